@@ -1,0 +1,103 @@
+//! The command line: `mamstm run | bench | check | …`, parsed with clap.
+
+use crate::config::input::Input;
+use crate::config::settings::Settings;
+use anyhow::Context;
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Autonomous STM manipulation of single molecules and atoms, learnt by Q-learning with virtual goals.
+#[derive(Debug, Parser)]
+#[command(name = "mamstm", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do (default: `run`, the TUI on the simulator).
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+/// Files every subcommand reads.
+#[derive(Debug, Clone, Args)]
+pub struct Common {
+    /// The learning problem (spaces, rewards, learning parameters).
+    #[arg(long, value_name = "FILE", default_value = "input.json")]
+    pub input: PathBuf,
+    /// Instrument, safety limits, keys and UI settings.
+    #[arg(long, value_name = "FILE", default_value = "config/mamstm.toml")]
+    pub config: PathBuf,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Validate input.json and the config, then print a summary.
+    Check(CheckArgs),
+    /// Run the learning-curve benchmark of the paper's Fig 12 on the simulator.
+    Bench(crate::bench::BenchArgs),
+}
+
+/// `mamstm check`.
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    /// Input and config files.
+    #[command(flatten)]
+    pub common: Common,
+    /// Print the reference of every input.json key (meaning, unit, default, range, paper section).
+    #[arg(long)]
+    pub explain: bool,
+}
+
+/// Loads both files, cross-checked; the config file may be absent when it is the default path.
+pub fn load(common: &Common) -> anyhow::Result<(Input, Settings)> {
+    let input = Input::load(&common.input)?;
+    let default_cfg = common.config == std::path::Path::new("config/mamstm.toml");
+    let settings = Settings::load(&common.config, !default_cfg)?;
+    settings.check_input(&input).map_err(|e| e.in_file(&common.input))?;
+    Ok((input, settings))
+}
+
+fn check(args: &CheckArgs) -> anyhow::Result<()> {
+    if args.explain {
+        print!("{}", crate::config::explain::markdown());
+        return Ok(());
+    }
+    let (input, settings) = load(&args.common)?;
+    let a = &input.actions;
+    println!("input:   {}", args.common.input.display());
+    println!("config:  {}", args.common.config.display());
+    println!("mode:    {}", input.raw.mode.name());
+    println!("|S|:     {} = {} d × {} φ", input.states.len(), input.states.d.len, input.states.phi.len);
+    println!(
+        "|A|:     {} = {} (v, z) pairs of {} × {} positions (unmasked {})",
+        a.len(),
+        a.mask.pairs.len(),
+        a.v.len * a.z.len,
+        a.n_pos(),
+        a.unmasked_len()
+    );
+    println!("Q-table: {:.1} MiB per mode (f32)", input.qtable_mib());
+    println!("a_max:   {} nm", input.a_max_nm());
+    println!("goal:    radius {} nm", input.raw.goal.radius_nm);
+    println!("safety:  |v| <= {} mV, z <= {} nm, I <= {} pA", settings.safety.max_bias_mV, settings.safety.max_approach_nm, settings.safety.i_max_pA);
+    for w in &input.warnings {
+        println!("warning: {w}");
+    }
+    Ok(())
+}
+
+/// Runs the program; errors print as one line without a backtrace.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Some(Command::Check(a)) => check(&a),
+        Some(Command::Bench(a)) => crate::bench::run(&a),
+        None => Err(anyhow::anyhow!("no subcommand yet")).context("mamstm"),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

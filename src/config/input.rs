@@ -1,0 +1,408 @@
+//! `input.json`: learning and space parameters with the paper's benchmark values as defaults
+//! (Ramsauer et al. 2024, Tables 1–3). Parsing is strict (unknown keys are errors); validation
+//! turns the raw file into [`Input`], whose grids are known to be consistent.
+
+use super::grid::{Closure, Grid, to_units};
+use super::{ConfigError, parse_json, read_file};
+use crate::learn::space::{ActionSpace, Mask, StateSpace, VzPair};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The state space (d, φ), paper section 1.1.1.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+#[allow(non_snake_case)]
+pub struct StateSpaceFile {
+    /// Smallest distance moiety → goal, nm.
+    pub d_min_nm: f64,
+    /// Largest distance; farther goals fall in the last bin, nm.
+    pub d_max_nm: f64,
+    /// Distance bin width, nm.
+    pub d_step_nm: f64,
+    /// Start of the angle range (included), degrees.
+    pub phi_min_deg: f64,
+    /// End of the angle range (excluded), degrees.
+    pub phi_max_deg: f64,
+    /// Angle bin width, degrees.
+    pub phi_step_deg: f64,
+}
+
+impl Default for StateSpaceFile {
+    fn default() -> Self {
+        Self { d_min_nm: 0.0, d_max_nm: 5.0, d_step_nm: 0.2, phi_min_deg: -180.0, phi_max_deg: 180.0, phi_step_deg: 1.0 }
+    }
+}
+
+/// The action space (v, z, y, x), paper section 1.1.2.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+#[allow(non_snake_case)]
+pub struct ActionSpaceFile {
+    /// Lowest bias, mV.
+    pub v_min_mV: f64,
+    /// Highest bias, mV.
+    pub v_max_mV: f64,
+    /// Bias step, mV.
+    pub v_step_mV: f64,
+    /// Smallest approach from imaging height, nm.
+    pub z_min_nm: f64,
+    /// Largest approach, nm.
+    pub z_max_nm: f64,
+    /// Approach step, nm.
+    pub z_step_nm: f64,
+    /// Tip x in the moiety frame, lowest, nm.
+    pub x_min_nm: f64,
+    /// Tip x, highest, nm.
+    pub x_max_nm: f64,
+    /// Tip x step, nm.
+    pub x_step_nm: f64,
+    /// Tip y in the moiety frame, lowest, nm.
+    pub y_min_nm: f64,
+    /// Tip y, highest, nm.
+    pub y_max_nm: f64,
+    /// Tip y step, nm.
+    pub y_step_nm: f64,
+}
+
+impl Default for ActionSpaceFile {
+    fn default() -> Self {
+        Self {
+            v_min_mV: -800.0,
+            v_max_mV: 800.0,
+            v_step_mV: 100.0,
+            z_min_nm: 0.0,
+            z_max_nm: 0.5,
+            z_step_nm: 0.05,
+            x_min_nm: -1.25,
+            x_max_nm: 1.25,
+            x_step_nm: 0.25,
+            y_min_nm: -1.25,
+            y_max_nm: 1.25,
+            y_step_nm: 0.25,
+        }
+    }
+}
+
+/// Which (v, z) pairs may be used: a list of `[v_mV, z_nm]`, `"all"`, or a path to `mask.json`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum MaskFile {
+    /// Explicit pairs `[v_mV, z_nm]`.
+    Pairs(Vec<[f64; 2]>),
+    /// `"all"` or a path to a mask file written by `mamstm mask`.
+    Path(String),
+}
+
+/// The paper's benchmark mask: it assumes the valid pairs known and states |A| = 4235 = 35 × 121.
+/// The 35 pairs are our assumption (the paper does not list them).
+pub fn benchmark_mask() -> Vec<[f64; 2]> {
+    let vs = [-800.0, -700.0, -600.0, 500.0, 600.0, 700.0, 800.0];
+    let zs = [0.1, 0.2, 0.3, 0.4, 0.5];
+    vs.iter().flat_map(|&v| zs.iter().map(move |&z| [v, z])).collect()
+}
+
+impl Default for MaskFile {
+    fn default() -> Self {
+        MaskFile::Pairs(benchmark_mask())
+    }
+}
+
+/// Q-learning parameters, paper section 1.2.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct QLearningFile {
+    /// Exploration probability ε of the ε-greedy policy (eq. 2).
+    pub epsilon: f64,
+    /// Learning rate α of the Bellman update (eq. 1).
+    pub alpha: f64,
+    /// Discount factor γ (eq. 1).
+    pub gamma: f64,
+    /// Replay each manipulation against every possible goal (paper section 1.3).
+    pub virtual_goals: bool,
+    /// Seed of every random draw of the agent and simulator.
+    pub seed: u64,
+}
+
+impl Default for QLearningFile {
+    fn default() -> Self {
+        Self { epsilon: 0.30, alpha: 0.001, gamma: 0.50, virtual_goals: true, seed: 1 }
+    }
+}
+
+/// Goal parameters.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct GoalFile {
+    /// A goal counts as reached when the moiety is closer than this, nm.
+    pub radius_nm: f64,
+}
+
+impl Default for GoalFile {
+    fn default() -> Self {
+        Self { radius_nm: 0.3 }
+    }
+}
+
+/// Manipulation mode.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Hash, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// Tip at (x, y), approach z, bias pulse v.
+    #[default]
+    Vertical,
+    /// Feedback off, approach z, drag through the moiety to goal + (x, y).
+    Lateral,
+}
+
+impl Mode {
+    /// Lower-case name as in input.json.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Vertical => "vertical",
+            Mode::Lateral => "lateral",
+        }
+    }
+
+    /// The other mode.
+    pub fn other(self) -> Self {
+        match self {
+            Mode::Vertical => Mode::Lateral,
+            Mode::Lateral => Mode::Vertical,
+        }
+    }
+}
+
+/// Vertical (pulse) manipulation parameters.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+#[allow(non_snake_case)]
+pub struct VerticalFile {
+    /// Pulse duration, s.
+    pub t_max_s: f64,
+    /// The pulse stops early when the current exceeds this, pA.
+    pub i_max_pA: f64,
+}
+
+impl Default for VerticalFile {
+    fn default() -> Self {
+        Self { t_max_s: 0.1, i_max_pA: 500.0 }
+    }
+}
+
+/// Lateral (drag) manipulation parameters.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct LateralFile {
+    /// Drag speed, nm/s.
+    pub speed_nm_s: f64,
+    /// The drag starts max(length, width) × this behind the moiety centre.
+    pub offset_factor: f64,
+}
+
+impl Default for LateralFile {
+    fn default() -> Self {
+        Self { speed_nm_s: 2.0, offset_factor: 1.25 }
+    }
+}
+
+/// The moiety's size and symmetry.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct MoietyFile {
+    /// Length along its orientation, nm.
+    pub length_nm: f64,
+    /// Width across it, nm.
+    pub width_nm: f64,
+    /// No readable orientation (adatom): φ is measured from the lab x axis.
+    pub isotropic: bool,
+}
+
+impl Default for MoietyFile {
+    fn default() -> Self {
+        Self { length_nm: 1.5, width_nm: 1.0, isotropic: false }
+    }
+}
+
+/// Reward shape parameters (our definitions, docs/method.md).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RewardFile {
+    /// Steepness of the vertical movement term tanh(k_move · Δd / a_max).
+    pub k_move: f64,
+    /// The precision term is positive within c_prec · a_max of the goal.
+    pub c_prec: f64,
+    /// Lateral linear penalty at d = a_max.
+    pub lateral_penalty: f64,
+}
+
+impl Default for RewardFile {
+    fn default() -> Self {
+        Self { k_move: 1.0, c_prec: 1.0, lateral_penalty: 0.25 }
+    }
+}
+
+/// The raw input.json as written.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct InputFile {
+    /// State space (d, φ).
+    pub state_space: StateSpaceFile,
+    /// Action space (v, z, y, x).
+    pub action_space: ActionSpaceFile,
+    /// Allowed (v, z) pairs.
+    pub mask: MaskFile,
+    /// Learning parameters.
+    pub q_learning: QLearningFile,
+    /// Goal parameters.
+    pub goal: GoalFile,
+    /// Manipulation mode.
+    pub mode: Mode,
+    /// Vertical-mode parameters.
+    pub vertical: VerticalFile,
+    /// Lateral-mode parameters.
+    pub lateral: LateralFile,
+    /// Moiety size and symmetry.
+    pub moiety: MoietyFile,
+    /// Reward shape.
+    pub reward: RewardFile,
+    /// The simulated moiety's response model.
+    pub simulation: crate::sim::model::SimulationFile,
+}
+
+/// A validated input.json.
+#[derive(Debug, Clone)]
+pub struct Input {
+    /// The file as parsed (for copies into run directories).
+    pub raw: InputFile,
+    /// Where it came from.
+    pub path: Option<PathBuf>,
+    /// The state space.
+    pub states: StateSpace,
+    /// The action space after the mask.
+    pub actions: ActionSpace,
+    /// Non-fatal remarks for `check`.
+    pub warnings: Vec<String>,
+}
+
+/// Fails unless `lo <= v <= hi` (bounds may be open, see `open`).
+fn check_range(key: &str, v: f64, lo: f64, hi: f64, allowed: &str) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= lo && v <= hi { Ok(()) } else { Err(ConfigError::field(key, v, allowed)) }
+}
+
+fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(ConfigError::field(key, v, "> 0")) }
+}
+
+impl InputFile {
+    /// Validates every range and builds the spaces; `base` resolves a relative mask path.
+    pub fn validate(self, base: &Path) -> Result<Input, ConfigError> {
+        let s = &self.state_space;
+        let d = Grid::new(["state_space.d_min_nm", "state_space.d_max_nm", "state_space.d_step_nm"], s.d_min_nm, s.d_max_nm, s.d_step_nm, Closure::Closed)?;
+        check_range("state_space.d_min_nm", s.d_min_nm, 0.0, f64::INFINITY, ">= 0")?;
+        let phi = Grid::new(["state_space.phi_min_deg", "state_space.phi_max_deg", "state_space.phi_step_deg"], s.phi_min_deg, s.phi_max_deg, s.phi_step_deg, Closure::HalfOpen)?;
+        let span = to_units("state_space.phi_max_deg", s.phi_max_deg)? - to_units("state_space.phi_min_deg", s.phi_min_deg)?;
+        if 360_000 % span != 0 {
+            return Err(ConfigError::field("state_space.phi_max_deg", s.phi_max_deg, "phi_min_deg + 360 (or + 360/n for an n-fold symmetric moiety)"));
+        }
+        let a = &self.action_space;
+        let v = Grid::new(["action_space.v_min_mV", "action_space.v_max_mV", "action_space.v_step_mV"], a.v_min_mV, a.v_max_mV, a.v_step_mV, Closure::Closed)?;
+        let z = Grid::new(["action_space.z_min_nm", "action_space.z_max_nm", "action_space.z_step_nm"], a.z_min_nm, a.z_max_nm, a.z_step_nm, Closure::Closed)?;
+        check_range("action_space.z_min_nm", a.z_min_nm, 0.0, f64::INFINITY, ">= 0 (an approach towards the surface)")?;
+        let x = Grid::new(["action_space.x_min_nm", "action_space.x_max_nm", "action_space.x_step_nm"], a.x_min_nm, a.x_max_nm, a.x_step_nm, Closure::Closed)?;
+        let y = Grid::new(["action_space.y_min_nm", "action_space.y_max_nm", "action_space.y_step_nm"], a.y_min_nm, a.y_max_nm, a.y_step_nm, Closure::Closed)?;
+        let q = &self.q_learning;
+        check_range("q_learning.epsilon", q.epsilon, 0.0, 1.0, "0 <= epsilon <= 1")?;
+        if !(q.alpha > 0.0 && q.alpha <= 1.0) {
+            return Err(ConfigError::field("q_learning.alpha", q.alpha, "0 < alpha <= 1"));
+        }
+        if !(q.gamma >= 0.0 && q.gamma < 1.0) {
+            return Err(ConfigError::field("q_learning.gamma", q.gamma, "0 <= gamma < 1"));
+        }
+        positive("goal.radius_nm", self.goal.radius_nm)?;
+        positive("vertical.t_max_s", self.vertical.t_max_s)?;
+        check_range("vertical.t_max_s", self.vertical.t_max_s, 0.0, 10.0, "0 < t_max_s <= 10")?;
+        positive("vertical.i_max_pA", self.vertical.i_max_pA)?;
+        positive("lateral.speed_nm_s", self.lateral.speed_nm_s)?;
+        check_range("lateral.offset_factor", self.lateral.offset_factor, 0.0, 10.0, "0 <= offset_factor <= 10")?;
+        positive("moiety.length_nm", self.moiety.length_nm)?;
+        positive("moiety.width_nm", self.moiety.width_nm)?;
+        positive("reward.k_move", self.reward.k_move)?;
+        positive("reward.c_prec", self.reward.c_prec)?;
+        check_range("reward.lateral_penalty", self.reward.lateral_penalty, 0.0, 10.0, "0 <= lateral_penalty <= 10")?;
+        self.simulation.validate()?;
+
+        let pairs = self.mask_pairs(&v, &z, base)?;
+        let states = StateSpace::new(d, phi);
+        let actions = ActionSpace::new(v, z, y, x, Mask::new(pairs));
+        let mut warnings = Vec::new();
+        let (box_x, box_y) = (a.x_max_nm - a.x_min_nm, a.y_max_nm - a.y_min_nm);
+        let m = &self.moiety;
+        if box_x <= m.length_nm || box_y <= m.width_nm {
+            warnings.push(format!(
+                "the action box ({box_x} × {box_y} nm) is not larger than the moiety ({} × {} nm); the paper makes it larger by Δl, Δw on each side",
+                m.length_nm, m.width_nm
+            ));
+        }
+        if matches!(self.mask, MaskFile::Pairs(ref p) if *p == benchmark_mask()) {
+            warnings.push("mask: the paper's benchmark mask (35 pairs) is our assumption; the paper does not list its pairs".into());
+        }
+        Ok(Input { raw: self, path: None, states, actions, warnings })
+    }
+
+    /// Resolves the mask into grid pairs, checking each lies on the (v, z) grid.
+    fn mask_pairs(&self, v: &Grid, z: &Grid, base: &Path) -> Result<Vec<VzPair>, ConfigError> {
+        let list: Vec<[f64; 2]> = match &self.mask {
+            MaskFile::Pairs(p) => p.clone(),
+            MaskFile::Path(s) if s == "all" => {
+                return Ok((0..v.len).flat_map(|i| (0..z.len).map(move |j| VzPair { v: i, z: j })).collect());
+            }
+            MaskFile::Path(s) => {
+                let path = base.join(s);
+                crate::session::mask_file::moved_pairs(&path).map_err(|e| ConfigError::message("mask", e).in_file(&path))?
+            }
+        };
+        if list.is_empty() {
+            return Err(ConfigError::message("mask", "no (v, z) pair is allowed: the action space is empty"));
+        }
+        let mut out = Vec::with_capacity(list.len());
+        for (k, [vm, zn]) in list.iter().copied().enumerate() {
+            let key = format!("mask[{k}]");
+            let vi = v.index_of(vm).ok_or_else(|| ConfigError::field(&key, format!("[{vm}, {zn}]"), &format!("v on the action_space v grid ({} … {} mV step {})", v.min, v.last(), v.step)))?;
+            let zi = z.index_of(zn).ok_or_else(|| ConfigError::field(&key, format!("[{vm}, {zn}]"), &format!("z on the action_space z grid ({} … {} nm step {})", z.min, z.last(), z.step)))?;
+            let p = VzPair { v: vi, z: zi };
+            if out.contains(&p) {
+                return Err(ConfigError::field(&key, format!("[{vm}, {zn}]"), "each pair once"));
+            }
+            out.push(p);
+        }
+        Ok(out)
+    }
+}
+
+impl Input {
+    /// Reads and validates an input.json file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = read_file(path)?;
+        let raw: InputFile = parse_json(&text).map_err(|e| e.in_file(path))?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        let mut input = raw.validate(base).map_err(|e| e.in_file(path))?;
+        input.path = Some(path.to_path_buf());
+        Ok(input)
+    }
+
+    /// The paper's defaults, as shipped in input.json.
+    pub fn paper() -> Self {
+        InputFile::default().validate(Path::new(".")).expect("defaults are valid")
+    }
+
+    /// a_max = max(|x_min|, |x_max|, |y_min|, |y_max|): the reward's length scale.
+    pub fn a_max_nm(&self) -> f64 {
+        let a = &self.raw.action_space;
+        [a.x_min_nm, a.x_max_nm, a.y_min_nm, a.y_max_nm].iter().fold(0.0f64, |m, v| m.max(v.abs()))
+    }
+
+    /// Q-table memory for one mode, MiB.
+    pub fn qtable_mib(&self) -> f64 {
+        (self.states.len() * self.actions.len() * 4) as f64 / (1024.0 * 1024.0)
+    }
+}

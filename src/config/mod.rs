@@ -1,0 +1,95 @@
+//! Configuration: `input.json` (the learning problem) and `config/mamstm.toml` (the instrument,
+//! safety limits, keys, UI). Every error names the file, the key path, the value and what is
+//! allowed.
+
+pub mod explain;
+pub mod grid;
+pub mod input;
+pub mod settings;
+
+use std::fmt;
+use std::path::Path;
+
+/// One configuration problem, printed as `file: key = value: allowed: …`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    /// The file the value came from, when known.
+    pub file: Option<String>,
+    /// Dotted key path, e.g. `action_space.v_step_mV`.
+    pub key: String,
+    /// The offending value as written (empty for parse errors).
+    pub value: String,
+    /// What would be accepted, or the parser's message.
+    pub allowed: String,
+}
+
+impl ConfigError {
+    /// A value outside its allowed range.
+    pub fn field(key: &str, value: impl fmt::Display, allowed: &str) -> Self {
+        Self { file: None, key: key.into(), value: value.to_string(), allowed: allowed.into() }
+    }
+
+    /// A problem that is not about one value (syntax, unknown key, I/O).
+    pub fn message(key: &str, msg: impl Into<String>) -> Self {
+        Self { file: None, key: key.into(), value: String::new(), allowed: msg.into() }
+    }
+
+    /// Attaches the file name.
+    pub fn in_file(mut self, file: &Path) -> Self {
+        self.file = Some(file.display().to_string());
+        self
+    }
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if let Some(file) = &self.file {
+            write!(f, "{file}: ")?;
+        }
+        match (self.key.is_empty(), self.value.is_empty()) {
+            (true, _) => write!(f, "{}", self.allowed),
+            (false, true) => write!(f, "{}: {}", self.key, self.allowed),
+            (false, false) => write!(f, "{} = {}: allowed: {}", self.key, self.value, self.allowed),
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// Parses text with serde, turning the error into a [`ConfigError`] with the key path.
+pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, ConfigError> {
+    let de = &mut serde_json::Deserializer::from_str(text);
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let key = e.path().to_string();
+        let inner = e.inner();
+        let msg = format!("{inner}");
+        ConfigError::message(if key == "." { "" } else { &key }, msg)
+    })
+}
+
+/// Parses TOML text with serde, turning the error into a [`ConfigError`] with the key path.
+pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, ConfigError> {
+    let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::message("", one_line(&e.to_string())))?;
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let key = e.path().to_string();
+        let msg = one_line(&e.inner().to_string());
+        ConfigError::message(if key == "." { "" } else { &key }, msg)
+    })
+}
+
+/// TOML errors span several lines with a source excerpt; keep the first meaningful one.
+fn one_line(s: &str) -> String {
+    let lines: Vec<&str> = s.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+    let excerpt = lines.iter().find(|l| l.starts_with('|') && l.len() > 1 && !l.trim_start_matches('|').trim().chars().all(|c| c == '^'));
+    match (lines.last(), excerpt) {
+        (Some(last), Some(ex)) if lines.len() > 1 => format!("{last} (at `{}`)", ex.trim_start_matches('|').trim()),
+        (Some(last), _) => (*last).to_string(),
+        _ => s.to_string(),
+    }
+}
+
+/// Reads a file, naming it in the error.
+pub fn read_file(path: &Path) -> Result<String, ConfigError> {
+    std::fs::read_to_string(path)
+        .map_err(|e| ConfigError::message("", format!("cannot read: {e}")).in_file(path))
+}

@@ -1,0 +1,285 @@
+//! `config/mamstm.toml`: the instrument, safety limits, key bindings, UI and journal settings.
+
+use super::{ConfigError, parse_toml, read_file};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Which instrument the session drives.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum InstrumentKind {
+    /// The embedded simulator.
+    #[default]
+    Sim,
+    /// A Nanonis V5 controller over its TCP programming interface.
+    Nanonis,
+}
+
+/// `[instrument]`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct InstrumentSettings {
+    /// `sim` or `nanonis`.
+    pub kind: InstrumentKind,
+    /// Timeout of one instrument call, ms.
+    pub timeout_ms: u64,
+    /// The simulated instrument.
+    pub sim: SimSettings,
+    /// The Nanonis connection.
+    pub nanonis: NanonisSettings,
+}
+
+impl Default for InstrumentSettings {
+    fn default() -> Self {
+        Self { kind: InstrumentKind::Sim, timeout_ms: 5000, sim: SimSettings::default(), nanonis: NanonisSettings::default() }
+    }
+}
+
+/// `[instrument.sim]`: the simulated surface and its images.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimSettings {
+    /// Side of the square surface, centred on 0, nm.
+    pub surface_nm: f64,
+    /// Side of the scan frame around the moiety, nm.
+    pub frame_nm: f64,
+    /// Pixels per side of a scan.
+    pub pixels: usize,
+    /// White noise of the height map, pm.
+    pub noise_pm: f64,
+    /// Random offset per scan line, pm.
+    pub line_noise_pm: f64,
+    /// Background tilt, pm per nm in x and y.
+    pub tilt_pm_per_nm: [f64; 2],
+    /// Thermal drift of the tip relative to the surface, nm per minute (x, y).
+    pub drift_nm_per_min: [f64; 2],
+    /// Fixed reference adsorbates (lab nm).
+    pub references_nm: Vec<[f64; 2]>,
+    /// Simulated timing: scan line speed and drag speed take real time.
+    pub realtime: bool,
+    /// Scan line time when realtime, s.
+    pub line_time_s: f64,
+}
+
+impl Default for SimSettings {
+    fn default() -> Self {
+        Self {
+            surface_nm: 40.0,
+            frame_nm: 6.0,
+            pixels: 64,
+            noise_pm: 5.0,
+            line_noise_pm: 5.0,
+            tilt_pm_per_nm: [3.0, -2.0],
+            drift_nm_per_min: [0.0, 0.0],
+            references_nm: vec![],
+            realtime: false,
+            line_time_s: 0.05,
+        }
+    }
+}
+
+/// `[instrument.nanonis]`: the TCP programming interface.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct NanonisSettings {
+    /// Host of the Nanonis PC.
+    pub host: String,
+    /// Main port (System › Options › TCP Programming Interface).
+    pub port: u16,
+    /// Second port for control commands (abort, feedback on, withdraw).
+    pub control_port: u16,
+    /// Scan channel index of the topography (Z).
+    pub topo_channel: u32,
+    /// Scan channel index of the current.
+    pub current_channel: u32,
+    /// Multiply Nanonis's Z (m) by this to get nm.
+    pub z_to_nm: f64,
+}
+
+impl Default for NanonisSettings {
+    fn default() -> Self {
+        Self { host: "127.0.0.1".into(), port: 6501, control_port: 6502, topo_channel: 14, current_channel: 0, z_to_nm: 1e9 }
+    }
+}
+
+/// `[safety]`: the envelope enforced below the agent.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+#[allow(non_snake_case)]
+pub struct SafetySettings {
+    /// Largest |bias|, mV.
+    pub max_bias_mV: f64,
+    /// Largest approach below imaging height, nm.
+    pub max_approach_nm: f64,
+    /// Hard current cap, pA (input.json's vertical.i_max_pA must not exceed it).
+    pub i_max_pA: f64,
+    /// Largest drag speed, nm/s.
+    pub max_drag_speed_nm_s: f64,
+    /// Allowed area for the tip and scans: [x_min, y_min, x_max, y_max], nm.
+    pub area_nm: [f64; 4],
+    /// Most manipulations in one run.
+    pub max_manipulations: u64,
+}
+
+impl Default for SafetySettings {
+    fn default() -> Self {
+        Self {
+            max_bias_mV: 1000.0,
+            max_approach_nm: 0.6,
+            i_max_pA: 1000.0,
+            max_drag_speed_nm_s: 10.0,
+            area_nm: [-20.0, -20.0, 20.0, 20.0],
+            max_manipulations: 1_000_000,
+        }
+    }
+}
+
+/// Canvas marker of the surface map.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Marker {
+    /// Braille dots (finest).
+    #[default]
+    Braille,
+    /// Half blocks.
+    HalfBlock,
+    /// Plain dots.
+    Dot,
+}
+
+/// What happens when the SSH connection drops.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum OnHangup {
+    /// Keep running headless, journalled, to the end; then the safe state.
+    #[default]
+    Continue,
+    /// Safe state now.
+    Abort,
+}
+
+/// `[ui]`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct UiSettings {
+    /// Canvas marker.
+    pub marker: Marker,
+    /// Least time between manipulations on the simulator, ms (0 = none).
+    pub min_interval_ms: u64,
+    /// Frame-rate cap.
+    pub max_fps: u32,
+    /// SIGHUP behaviour.
+    pub on_hangup: OnHangup,
+}
+
+impl Default for UiSettings {
+    fn default() -> Self {
+        Self { marker: Marker::Braille, min_interval_ms: 200, max_fps: 30, on_hangup: OnHangup::Continue }
+    }
+}
+
+/// `[journal]`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct JournalSettings {
+    /// Where run directories go.
+    pub runs_dir: String,
+    /// Q-table checkpoint interval, manipulations.
+    pub checkpoint_every: u64,
+    /// Save every scan image.
+    pub save_images: bool,
+}
+
+impl Default for JournalSettings {
+    fn default() -> Self {
+        Self { runs_dir: "runs".into(), checkpoint_every: 100, save_images: false }
+    }
+}
+
+/// The whole config file.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Settings {
+    /// Instrument.
+    pub instrument: InstrumentSettings,
+    /// Safety envelope.
+    pub safety: SafetySettings,
+    /// Key bindings: action name → key (e.g. `pause = "p"`).
+    pub keys: BTreeMap<String, String>,
+    /// UI.
+    pub ui: UiSettings,
+    /// Journal.
+    pub journal: JournalSettings,
+}
+
+fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(ConfigError::field(key, v, "> 0")) }
+}
+
+impl Settings {
+    /// Reads and validates a config file; a missing default file means the defaults.
+    pub fn load(path: &Path, must_exist: bool) -> Result<Self, ConfigError> {
+        if !must_exist && !path.exists() {
+            return Ok(Self::default());
+        }
+        let text = read_file(path)?;
+        let s: Settings = parse_toml(&text).map_err(|e| e.in_file(path))?;
+        s.validate().map_err(|e| e.in_file(path))?;
+        Ok(s)
+    }
+
+    /// Checks every range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let s = &self.safety;
+        positive("safety.max_bias_mV", s.max_bias_mV)?;
+        positive("safety.max_approach_nm", s.max_approach_nm)?;
+        positive("safety.i_max_pA", s.i_max_pA)?;
+        positive("safety.max_drag_speed_nm_s", s.max_drag_speed_nm_s)?;
+        let [x0, y0, x1, y1] = s.area_nm;
+        if !(x0 < x1 && y0 < y1) {
+            return Err(ConfigError::field("safety.area_nm", format!("{:?}", s.area_nm), "[x_min, y_min, x_max, y_max] with x_min < x_max, y_min < y_max"));
+        }
+        let sim = &self.instrument.sim;
+        positive("instrument.sim.surface_nm", sim.surface_nm)?;
+        positive("instrument.sim.frame_nm", sim.frame_nm)?;
+        if !(8..=1024).contains(&sim.pixels) {
+            return Err(ConfigError::field("instrument.sim.pixels", sim.pixels, "8 … 1024"));
+        }
+        if self.instrument.timeout_ms == 0 {
+            return Err(ConfigError::field("instrument.timeout_ms", 0, ">= 1"));
+        }
+        if self.ui.max_fps == 0 || self.ui.max_fps > 240 {
+            return Err(ConfigError::field("ui.max_fps", self.ui.max_fps, "1 … 240"));
+        }
+        if self.journal.checkpoint_every == 0 {
+            return Err(ConfigError::field("journal.checkpoint_every", 0, ">= 1"));
+        }
+        Ok(())
+    }
+
+    /// Cross-checks input.json against the envelope: a mask pair beyond it is an error.
+    pub fn check_input(&self, input: &super::input::Input) -> Result<(), ConfigError> {
+        let s = &self.safety;
+        let i_max = input.raw.vertical.i_max_pA;
+        if i_max > s.i_max_pA {
+            return Err(ConfigError::field("vertical.i_max_pA", i_max, &format!("<= safety.i_max_pA = {}", s.i_max_pA)));
+        }
+        let speed = input.raw.lateral.speed_nm_s;
+        if speed > s.max_drag_speed_nm_s {
+            return Err(ConfigError::field("lateral.speed_nm_s", speed, &format!("<= safety.max_drag_speed_nm_s = {}", s.max_drag_speed_nm_s)));
+        }
+        let a = &input.actions;
+        for (k, p) in a.mask.pairs.iter().enumerate() {
+            let (v, z) = (a.v.value(p.v), a.z.value(p.z));
+            if v.abs() > s.max_bias_mV || z > s.max_approach_nm {
+                return Err(ConfigError::field(
+                    &format!("mask[{k}]"),
+                    format!("[{v}, {z}]"),
+                    &format!("|v| <= safety.max_bias_mV = {} and z <= safety.max_approach_nm = {}", s.max_bias_mV, s.max_approach_nm),
+                ));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,13 @@
+//! The learning engine: spaces and binning, rewards, the Q-table, the ε-greedy agent with
+//! virtual goals, and a plain reference implementation to check the fast one against.
+
+pub mod agent;
+pub mod naive;
+pub mod polar;
+pub mod qtable;
+pub mod reward;
+pub mod space;
+pub mod transition;
+
+pub use agent::{Agent, Choice};
+pub use transition::Transition;

@@ -1,0 +1,13 @@
+//! mamstm: autonomous single-molecule manipulation with an STM tip, learnt by tabular Q-learning
+//! with virtual goals (after Ramsauer, Cartus, Hofmann, Comput. Phys. Commun. 2024).
+//!
+//! The engine (config, learn, sim, bench, instrument, session, vision, formats) knows nothing of
+//! the terminal; `ui` holds the front-ends.
+
+pub mod bench;
+pub mod cli;
+pub mod config;
+pub mod learn;
+pub mod sim;
+pub mod util;
+pub mod session;

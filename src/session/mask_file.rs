@@ -1,0 +1,61 @@
+//! The mask file written by the Action Space Mask routine (`mask.json`).
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Verdict on one (v, z) pair.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    /// The moiety moved: the pair stays in the action space.
+    Moved,
+    /// The moiety did not move.
+    Unchanged,
+    /// The moiety jumped onto the tip: never safe.
+    PickedUp,
+    /// Skipped (a gentler pair at this bias already picked it up).
+    NotMeasured,
+}
+
+/// One measured pair.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[allow(non_snake_case)]
+pub struct PairRecord {
+    /// Bias, mV.
+    pub v_mV: f64,
+    /// Approach, nm.
+    pub z_nm: f64,
+    /// Drags after which it moved.
+    pub moved: u32,
+    /// Drags after which it stayed.
+    pub unchanged: u32,
+    /// Drags after which it was picked up.
+    pub picked_up: u32,
+    /// The verdict.
+    pub verdict: Verdict,
+}
+
+/// The whole mask file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MaskFileDoc {
+    /// Schema tag, `mamstm.mask/1`.
+    pub schema: String,
+    /// Drag length, nm.
+    pub d_lat_nm: f64,
+    /// Repeats per pair.
+    pub repeats: u32,
+    /// Fraction of d_lat that counts as moved.
+    pub moved_fraction: f64,
+    /// Every pair.
+    pub pairs: Vec<PairRecord>,
+}
+
+/// The (v_mV, z_nm) pairs whose verdict is "moved".
+pub fn moved_pairs(path: &Path) -> Result<Vec<[f64; 2]>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read the mask file: {e}"))?;
+    let doc: MaskFileDoc = serde_json::from_str(&text).map_err(|e| format!("not a mask file: {e}"))?;
+    if doc.schema != "mamstm.mask/1" {
+        return Err(format!("schema `{}`, expected `mamstm.mask/1`", doc.schema));
+    }
+    Ok(doc.pairs.iter().filter(|p| p.verdict == Verdict::Moved).map(|p| [p.v_mV, p.z_nm]).collect())
+}
