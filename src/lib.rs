@@ -7,6 +7,7 @@
 pub mod bench;
 pub mod cli;
 pub mod config;
+pub mod image;
 pub mod learn;
 pub mod sim;
 pub mod util;
