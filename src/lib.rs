@@ -8,6 +8,7 @@ pub mod bench;
 pub mod cli;
 pub mod config;
 pub mod image;
+pub mod instrument;
 pub mod learn;
 pub mod sim;
 pub mod util;

@@ -1,0 +1,59 @@
+//! The instrument: one async trait the session drives, so the simulator and a real microscope are
+//! interchangeable. Units are physical (nm, mV, pA, s) in the lab frame. Safety limits are enforced
+//! by [`safety::Guarded`], the only way the session reaches an instrument.
+
+pub mod safety;
+pub mod sim;
+pub mod types;
+
+pub use types::*;
+
+use crate::image::{ScanFrame, ScanImage};
+use std::future::Future;
+
+/// Result of an instrument call.
+pub type InstrumentResult<T> = Result<T, InstrumentError>;
+
+/// What an instrument must do for imaging and both manipulation modes.
+///
+/// Cancellation: the session may drop any in-flight future (an abort, even mid-drag) and then
+/// calls [`Instrument::safe_state`], which must succeed from whatever state the drop left.
+pub trait Instrument: Send {
+    /// A one-line description (kind, address) for logs and the UI.
+    fn describe(&self) -> String;
+
+    /// What this instrument can and cannot do (e.g. whether I_max is honoured in hardware).
+    fn capabilities(&self) -> Capabilities;
+
+    /// Sets the scan frame (centre, size, pixels, angle).
+    fn set_frame(&mut self, frame: ScanFrame) -> impl Future<Output = InstrumentResult<()>> + Send;
+
+    /// Acquires one frame of a channel in the current frame (topography in nm, current in pA).
+    fn scan(&mut self, channel: Channel) -> impl Future<Output = InstrumentResult<ScanImage>> + Send;
+
+    /// Imaging bias and current setpoint.
+    fn imaging(&mut self) -> impl Future<Output = InstrumentResult<Imaging>> + Send;
+
+    /// Sets imaging bias and setpoint.
+    fn set_imaging(&mut self, imaging: Imaging) -> impl Future<Output = InstrumentResult<()>> + Send;
+
+    /// Moves the tip with feedback on to a lab position at a speed.
+    fn move_tip(&mut self, to_nm: (f64, f64), speed_nm_s: f64) -> impl Future<Output = InstrumentResult<()>> + Send;
+
+    /// The tip's lab position (e.g. where the user pointed with the instrument's own software).
+    fn tip_position(&mut self) -> impl Future<Output = InstrumentResult<(f64, f64)>> + Send;
+
+    /// Vertical manipulation at the current tip position: feedback off, approach, bias pulse for up
+    /// to the duration (ending early above I_max), back to imaging height, feedback on.
+    fn pulse(&mut self, pulse: PulseSpec) -> impl Future<Output = InstrumentResult<Trace>> + Send;
+
+    /// Lateral manipulation: tip to the start, feedback off, approach, bias, move to the end at the
+    /// speed, back to imaging height and bias, feedback on.
+    fn drag(&mut self, drag: DragSpec) -> impl Future<Output = InstrumentResult<Trace>> + Send;
+
+    /// Retracts the tip fully (the last resort when feedback cannot be restored).
+    fn withdraw(&mut self) -> impl Future<Output = InstrumentResult<()>> + Send;
+
+    /// Feedback on, imaging bias and setpoint restored, tip at imaging height, motion stopped.
+    fn safe_state(&mut self) -> impl Future<Output = InstrumentResult<()>> + Send;
+}
