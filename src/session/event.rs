@@ -1,0 +1,72 @@
+//! Typed events out of the session (a bounded stream; front-ends only read).
+
+use crate::config::input::Mode;
+
+/// Something that happened.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// One manipulation done.
+    StepDone {
+        /// Manipulations so far.
+        n: u64,
+        /// Its reward.
+        reward: f32,
+        /// Distance to the goal after, nm.
+        d_after_nm: f64,
+    },
+    /// A goal was reached.
+    GoalReached {
+        /// Moiety index.
+        moiety: usize,
+        /// Goal index.
+        goal: usize,
+        /// Manipulations it took.
+        manipulations: u32,
+    },
+    /// The moiety was not found after re-imaging.
+    MoietyLost {
+        /// Moiety index.
+        moiety: usize,
+    },
+    /// The moiety vanished right after a manipulation with the tip near it.
+    PickedUp {
+        /// Moiety index.
+        moiety: usize,
+    },
+    /// An action was refused by the safety envelope (not learnt from).
+    SafetyRefusal(String),
+    /// Mode switched (applies from the next manipulation).
+    ModeSwitched(Mode),
+    /// Paused.
+    Paused,
+    /// Resumed.
+    Resumed,
+    /// Aborted; safe state reached.
+    Aborted,
+    /// All goals reached.
+    Finished,
+    /// The instrument or journal failed.
+    Error(String),
+    /// Anything else worth a log line.
+    Info(String),
+}
+
+impl Event {
+    /// A one-line description for logs.
+    pub fn describe(&self) -> String {
+        match self {
+            Event::StepDone { n, reward, d_after_nm } => format!("manipulation {n}: reward {reward:+.3}, d = {d_after_nm:.2} nm"),
+            Event::GoalReached { moiety, goal, manipulations } => format!("moiety {moiety} reached goal {} in {manipulations} manipulations", goal + 1),
+            Event::MoietyLost { moiety } => format!("moiety {moiety} lost: not found after re-imaging; waiting for the user"),
+            Event::PickedUp { moiety } => format!("moiety {moiety} picked up by the tip; waiting for the user"),
+            Event::SafetyRefusal(r) => format!("refused: {r}"),
+            Event::ModeSwitched(m) => format!("mode: {} from the next manipulation", m.name()),
+            Event::Paused => "paused".into(),
+            Event::Resumed => "resumed".into(),
+            Event::Aborted => "aborted: instrument in the safe state".into(),
+            Event::Finished => "all goals reached: instrument in the safe state".into(),
+            Event::Error(e) => format!("error: {e}"),
+            Event::Info(i) => i.clone(),
+        }
+    }
+}

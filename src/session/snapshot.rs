@@ -1,0 +1,182 @@
+//! The session's state as an immutable snapshot for front-ends (published on a `watch` channel).
+
+use crate::config::input::Mode;
+use crate::image::{ScanFrame, ScanImage};
+use crate::session::mask_file::Verdict;
+use crate::sim::model::Pose;
+use std::sync::Arc;
+
+/// Where the run stands.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum RunStatus {
+    /// Preparing (first scan).
+    #[default]
+    Starting,
+    /// Manipulating.
+    Running,
+    /// Paused by the user.
+    Paused,
+    /// Stopped for the user to act (moiety lost, picked up, disk full…).
+    WaitingForUser(String),
+    /// Aborted; the instrument is in the safe state.
+    Aborted,
+    /// Every goal reached; the instrument is in the safe state.
+    Finished,
+    /// Stopped by an error; the instrument is in the safe state if it could be reached.
+    Failed(String),
+}
+
+impl RunStatus {
+    /// One word for the UI.
+    pub fn label(&self) -> &'static str {
+        match self {
+            RunStatus::Starting => "starting",
+            RunStatus::Running => "running",
+            RunStatus::Paused => "paused",
+            RunStatus::WaitingForUser(_) => "waiting for the user",
+            RunStatus::Aborted => "aborted",
+            RunStatus::Finished => "finished",
+            RunStatus::Failed(_) => "failed",
+        }
+    }
+
+    /// Whether the session has ended.
+    pub fn is_final(&self) -> bool {
+        matches!(self, RunStatus::Aborted | RunStatus::Finished | RunStatus::Failed(_))
+    }
+}
+
+/// One moiety as the session knows it (from detection).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MoietyView {
+    /// Last detected pose (lab nm, deg).
+    pub pose: Pose,
+    /// Positions after each manipulation (lab nm), bounded.
+    pub path: Vec<(f64, f64)>,
+    /// Its trajectory of goals (lab nm).
+    pub goals: Vec<(f64, f64)>,
+    /// Index of the current goal (== goals.len() when all reached).
+    pub goal_index: usize,
+    /// Goals reached so far.
+    pub reached: usize,
+}
+
+/// The state (d, φ) and its bin.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateView {
+    /// Distance to the goal, nm.
+    pub d_nm: f64,
+    /// Angle between orientation and goal direction, deg.
+    pub phi_deg: f64,
+    /// Flat state index.
+    pub index: usize,
+    /// Distance bin.
+    pub d_bin: usize,
+    /// Angle bin.
+    pub phi_bin: usize,
+}
+
+/// The chosen action.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActionView {
+    /// Action index.
+    pub index: usize,
+    /// Bias, mV.
+    pub v_mv: f64,
+    /// Approach, nm.
+    pub z_nm: f64,
+    /// x, nm (moiety frame).
+    pub x_nm: f64,
+    /// y, nm.
+    pub y_nm: f64,
+    /// Random (true) or greedy.
+    pub explore: bool,
+    /// Its Q value when chosen.
+    pub q: f32,
+}
+
+/// Counters.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Counters {
+    /// Manipulations done in this run.
+    pub manipulations: u64,
+    /// Goals reached.
+    pub goals_reached: u64,
+    /// Distinct actions learned (tried) in the current mode.
+    pub distinct_actions: usize,
+    /// |A| in the current mode.
+    pub n_actions: usize,
+    /// Actions refused by the safety envelope.
+    pub refusals: u64,
+}
+
+/// One cell of the ASM table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MaskCell {
+    /// Measured by the ASM routine.
+    Measured(Verdict),
+    /// In the action space (no measurement known).
+    Allowed,
+    /// Excluded by the mask.
+    Excluded,
+}
+
+/// The (v, z) grid for the ASM table.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct MaskView {
+    /// Bias values, mV (columns).
+    pub v_mv: Vec<f64>,
+    /// Approach values, nm (rows).
+    pub z_nm: Vec<f64>,
+    /// cells[z][v].
+    pub cells: Vec<Vec<MaskCell>>,
+}
+
+/// Everything a front-end shows.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Snapshot {
+    /// Run status.
+    pub status: RunStatus,
+    /// Mode of the next manipulation.
+    pub mode: Mode,
+    /// ε in force.
+    pub epsilon: f64,
+    /// Goal radius, nm.
+    pub radius_nm: f64,
+    /// All moieties being moved.
+    pub moieties: Vec<MoietyView>,
+    /// Index of the active moiety.
+    pub active: usize,
+    /// Other adsorbates known (overview scan), lab nm.
+    pub adsorbates: Vec<(f64, f64)>,
+    /// Current state.
+    pub state: Option<StateView>,
+    /// Last chosen action.
+    pub action: Option<ActionView>,
+    /// Reward of the last manipulation.
+    pub last_reward: Option<f32>,
+    /// Displacement of the last manipulation (lab nm).
+    pub last_displacement_nm: Option<(f64, f64)>,
+    /// Recent rewards, oldest first (bounded).
+    pub rewards: Vec<f32>,
+    /// Manipulations needed for each goal reached, in order.
+    pub manipulations_per_goal: Vec<u32>,
+    /// Counters.
+    pub counters: Counters,
+    /// Tip position after the last manipulation (lab nm).
+    pub tip_nm: Option<(f64, f64)>,
+    /// Drag path of the last lateral manipulation (start, end; lab nm).
+    pub drag_nm: Option<((f64, f64), (f64, f64))>,
+    /// Last scan frame.
+    pub frame: Option<ScanFrame>,
+    /// Last scan image.
+    pub image: Option<Arc<ScanImage>>,
+    /// Detection confidence of the active moiety's last detection.
+    pub confidence: Option<f64>,
+    /// The ASM table.
+    pub mask: MaskView,
+    /// Seconds since the session started.
+    pub elapsed_s: f64,
+    /// Where the run's files go, if journalled.
+    pub run_dir: Option<String>,
+}
