@@ -52,7 +52,9 @@ pub fn load(common: &Common) -> anyhow::Result<(Input, Settings)> {
     let input = Input::load(&common.input)?;
     let default_cfg = common.config == std::path::Path::new("config/mamstm.toml");
     let settings = Settings::load(&common.config, !default_cfg)?;
-    settings.check_input(&input).map_err(|e| e.in_file(&common.input))?;
+    settings
+        .check_input(&input)
+        .map_err(|e| e.in_file(&common.input))?;
     Ok((input, settings))
 }
 
@@ -66,7 +68,12 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     println!("input:   {}", args.common.input.display());
     println!("config:  {}", args.common.config.display());
     println!("mode:    {}", input.raw.mode.name());
-    println!("|S|:     {} = {} d × {} φ", input.states.len(), input.states.d.len, input.states.phi.len);
+    println!(
+        "|S|:     {} = {} d × {} φ",
+        input.states.len(),
+        input.states.d.len,
+        input.states.phi.len
+    );
     println!(
         "|A|:     {} = {} (v, z) pairs of {} × {} positions (unmasked {})",
         a.len(),
@@ -78,7 +85,10 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     println!("Q-table: {:.1} MiB per mode (f32)", input.qtable_mib());
     println!("a_max:   {} nm", input.a_max_nm());
     println!("goal:    radius {} nm", input.raw.goal.radius_nm);
-    println!("safety:  |v| <= {} mV, z <= {} nm, I <= {} pA", settings.safety.max_bias_mV, settings.safety.max_approach_nm, settings.safety.i_max_pA);
+    println!(
+        "safety:  |v| <= {} mV, z <= {} nm, I <= {} pA",
+        settings.safety.max_bias_mV, settings.safety.max_approach_nm, settings.safety.i_max_pA
+    );
     for w in &input.warnings {
         println!("warning: {w}");
     }

@@ -10,6 +10,6 @@ pub mod config;
 pub mod image;
 pub mod instrument;
 pub mod learn;
+pub mod session;
 pub mod sim;
 pub mod util;
-pub mod session;

@@ -54,7 +54,11 @@ impl Grid {
         closure: Closure,
     ) -> Result<Self, ConfigError> {
         let [kmin, kmax, kstep] = keys;
-        let (min_i, max_i, step_i) = (to_units(kmin, min)?, to_units(kmax, max)?, to_units(kstep, step)?);
+        let (min_i, max_i, step_i) = (
+            to_units(kmin, min)?,
+            to_units(kmax, max)?,
+            to_units(kstep, step)?,
+        );
         if step_i <= 0 {
             return Err(ConfigError::field(kstep, step, "> 0"));
         }
@@ -77,7 +81,13 @@ impl Grid {
             Closure::Closed => intervals + 1,
             Closure::HalfOpen => intervals,
         };
-        Ok(Self { min, step, len, min_i, step_i })
+        Ok(Self {
+            min,
+            step,
+            len,
+            min_i,
+            step_i,
+        })
     }
 
     /// The k-th grid value.

@@ -29,7 +29,14 @@ pub struct StateSpaceFile {
 
 impl Default for StateSpaceFile {
     fn default() -> Self {
-        Self { d_min_nm: 0.0, d_max_nm: 5.0, d_step_nm: 0.2, phi_min_deg: -180.0, phi_max_deg: 180.0, phi_step_deg: 1.0 }
+        Self {
+            d_min_nm: 0.0,
+            d_max_nm: 5.0,
+            d_step_nm: 0.2,
+            phi_min_deg: -180.0,
+            phi_max_deg: 180.0,
+            phi_step_deg: 1.0,
+        }
     }
 }
 
@@ -98,7 +105,9 @@ pub enum MaskFile {
 pub fn benchmark_mask() -> Vec<[f64; 2]> {
     let vs = [-800.0, -700.0, -600.0, 500.0, 600.0, 700.0, 800.0];
     let zs = [0.1, 0.2, 0.3, 0.4, 0.5];
-    vs.iter().flat_map(|&v| zs.iter().map(move |&z| [v, z])).collect()
+    vs.iter()
+        .flat_map(|&v| zs.iter().map(move |&z| [v, z]))
+        .collect()
 }
 
 impl Default for MaskFile {
@@ -125,7 +134,13 @@ pub struct QLearningFile {
 
 impl Default for QLearningFile {
     fn default() -> Self {
-        Self { epsilon: 0.30, alpha: 0.001, gamma: 0.50, virtual_goals: true, seed: 1 }
+        Self {
+            epsilon: 0.30,
+            alpha: 0.001,
+            gamma: 0.50,
+            virtual_goals: true,
+            seed: 1,
+        }
     }
 }
 
@@ -185,7 +200,10 @@ pub struct VerticalFile {
 
 impl Default for VerticalFile {
     fn default() -> Self {
-        Self { t_max_s: 0.1, i_max_pA: 500.0 }
+        Self {
+            t_max_s: 0.1,
+            i_max_pA: 500.0,
+        }
     }
 }
 
@@ -201,7 +219,10 @@ pub struct LateralFile {
 
 impl Default for LateralFile {
     fn default() -> Self {
-        Self { speed_nm_s: 2.0, offset_factor: 1.25 }
+        Self {
+            speed_nm_s: 2.0,
+            offset_factor: 1.25,
+        }
     }
 }
 
@@ -219,7 +240,11 @@ pub struct MoietyFile {
 
 impl Default for MoietyFile {
     fn default() -> Self {
-        Self { length_nm: 1.5, width_nm: 1.0, isotropic: false }
+        Self {
+            length_nm: 1.5,
+            width_nm: 1.0,
+            isotropic: false,
+        }
     }
 }
 
@@ -237,7 +262,11 @@ pub struct RewardFile {
 
 impl Default for RewardFile {
     fn default() -> Self {
-        Self { k_move: 1.0, c_prec: 1.0, lateral_penalty: 0.25 }
+        Self {
+            k_move: 1.0,
+            c_prec: 1.0,
+            lateral_penalty: 0.25,
+        }
     }
 }
 
@@ -286,49 +315,166 @@ pub struct Input {
 
 /// Fails unless `lo <= v <= hi` (bounds may be open, see `open`).
 fn check_range(key: &str, v: f64, lo: f64, hi: f64, allowed: &str) -> Result<(), ConfigError> {
-    if v.is_finite() && v >= lo && v <= hi { Ok(()) } else { Err(ConfigError::field(key, v, allowed)) }
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(ConfigError::field(key, v, allowed))
+    }
 }
 
 fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(ConfigError::field(key, v, "> 0")) }
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::field(key, v, "> 0"))
+    }
 }
 
 impl InputFile {
     /// Validates every range and builds the spaces; `base` resolves a relative mask path.
     pub fn validate(self, base: &Path) -> Result<Input, ConfigError> {
         let s = &self.state_space;
-        let d = Grid::new(["state_space.d_min_nm", "state_space.d_max_nm", "state_space.d_step_nm"], s.d_min_nm, s.d_max_nm, s.d_step_nm, Closure::Closed)?;
-        check_range("state_space.d_min_nm", s.d_min_nm, 0.0, f64::INFINITY, ">= 0")?;
-        let phi = Grid::new(["state_space.phi_min_deg", "state_space.phi_max_deg", "state_space.phi_step_deg"], s.phi_min_deg, s.phi_max_deg, s.phi_step_deg, Closure::HalfOpen)?;
-        let span = to_units("state_space.phi_max_deg", s.phi_max_deg)? - to_units("state_space.phi_min_deg", s.phi_min_deg)?;
+        let d = Grid::new(
+            [
+                "state_space.d_min_nm",
+                "state_space.d_max_nm",
+                "state_space.d_step_nm",
+            ],
+            s.d_min_nm,
+            s.d_max_nm,
+            s.d_step_nm,
+            Closure::Closed,
+        )?;
+        check_range(
+            "state_space.d_min_nm",
+            s.d_min_nm,
+            0.0,
+            f64::INFINITY,
+            ">= 0",
+        )?;
+        let phi = Grid::new(
+            [
+                "state_space.phi_min_deg",
+                "state_space.phi_max_deg",
+                "state_space.phi_step_deg",
+            ],
+            s.phi_min_deg,
+            s.phi_max_deg,
+            s.phi_step_deg,
+            Closure::HalfOpen,
+        )?;
+        let span = to_units("state_space.phi_max_deg", s.phi_max_deg)?
+            - to_units("state_space.phi_min_deg", s.phi_min_deg)?;
         if 360_000 % span != 0 {
-            return Err(ConfigError::field("state_space.phi_max_deg", s.phi_max_deg, "phi_min_deg + 360 (or + 360/n for an n-fold symmetric moiety)"));
+            return Err(ConfigError::field(
+                "state_space.phi_max_deg",
+                s.phi_max_deg,
+                "phi_min_deg + 360 (or + 360/n for an n-fold symmetric moiety)",
+            ));
         }
         let a = &self.action_space;
-        let v = Grid::new(["action_space.v_min_mV", "action_space.v_max_mV", "action_space.v_step_mV"], a.v_min_mV, a.v_max_mV, a.v_step_mV, Closure::Closed)?;
-        let z = Grid::new(["action_space.z_min_nm", "action_space.z_max_nm", "action_space.z_step_nm"], a.z_min_nm, a.z_max_nm, a.z_step_nm, Closure::Closed)?;
-        check_range("action_space.z_min_nm", a.z_min_nm, 0.0, f64::INFINITY, ">= 0 (an approach towards the surface)")?;
-        let x = Grid::new(["action_space.x_min_nm", "action_space.x_max_nm", "action_space.x_step_nm"], a.x_min_nm, a.x_max_nm, a.x_step_nm, Closure::Closed)?;
-        let y = Grid::new(["action_space.y_min_nm", "action_space.y_max_nm", "action_space.y_step_nm"], a.y_min_nm, a.y_max_nm, a.y_step_nm, Closure::Closed)?;
+        let v = Grid::new(
+            [
+                "action_space.v_min_mV",
+                "action_space.v_max_mV",
+                "action_space.v_step_mV",
+            ],
+            a.v_min_mV,
+            a.v_max_mV,
+            a.v_step_mV,
+            Closure::Closed,
+        )?;
+        let z = Grid::new(
+            [
+                "action_space.z_min_nm",
+                "action_space.z_max_nm",
+                "action_space.z_step_nm",
+            ],
+            a.z_min_nm,
+            a.z_max_nm,
+            a.z_step_nm,
+            Closure::Closed,
+        )?;
+        check_range(
+            "action_space.z_min_nm",
+            a.z_min_nm,
+            0.0,
+            f64::INFINITY,
+            ">= 0 (an approach towards the surface)",
+        )?;
+        let x = Grid::new(
+            [
+                "action_space.x_min_nm",
+                "action_space.x_max_nm",
+                "action_space.x_step_nm",
+            ],
+            a.x_min_nm,
+            a.x_max_nm,
+            a.x_step_nm,
+            Closure::Closed,
+        )?;
+        let y = Grid::new(
+            [
+                "action_space.y_min_nm",
+                "action_space.y_max_nm",
+                "action_space.y_step_nm",
+            ],
+            a.y_min_nm,
+            a.y_max_nm,
+            a.y_step_nm,
+            Closure::Closed,
+        )?;
         let q = &self.q_learning;
-        check_range("q_learning.epsilon", q.epsilon, 0.0, 1.0, "0 <= epsilon <= 1")?;
+        check_range(
+            "q_learning.epsilon",
+            q.epsilon,
+            0.0,
+            1.0,
+            "0 <= epsilon <= 1",
+        )?;
         if !(q.alpha > 0.0 && q.alpha <= 1.0) {
-            return Err(ConfigError::field("q_learning.alpha", q.alpha, "0 < alpha <= 1"));
+            return Err(ConfigError::field(
+                "q_learning.alpha",
+                q.alpha,
+                "0 < alpha <= 1",
+            ));
         }
         if !(q.gamma >= 0.0 && q.gamma < 1.0) {
-            return Err(ConfigError::field("q_learning.gamma", q.gamma, "0 <= gamma < 1"));
+            return Err(ConfigError::field(
+                "q_learning.gamma",
+                q.gamma,
+                "0 <= gamma < 1",
+            ));
         }
         positive("goal.radius_nm", self.goal.radius_nm)?;
         positive("vertical.t_max_s", self.vertical.t_max_s)?;
-        check_range("vertical.t_max_s", self.vertical.t_max_s, 0.0, 10.0, "0 < t_max_s <= 10")?;
+        check_range(
+            "vertical.t_max_s",
+            self.vertical.t_max_s,
+            0.0,
+            10.0,
+            "0 < t_max_s <= 10",
+        )?;
         positive("vertical.i_max_pA", self.vertical.i_max_pA)?;
         positive("lateral.speed_nm_s", self.lateral.speed_nm_s)?;
-        check_range("lateral.offset_factor", self.lateral.offset_factor, 0.0, 10.0, "0 <= offset_factor <= 10")?;
+        check_range(
+            "lateral.offset_factor",
+            self.lateral.offset_factor,
+            0.0,
+            10.0,
+            "0 <= offset_factor <= 10",
+        )?;
         positive("moiety.length_nm", self.moiety.length_nm)?;
         positive("moiety.width_nm", self.moiety.width_nm)?;
         positive("reward.k_move", self.reward.k_move)?;
         positive("reward.c_prec", self.reward.c_prec)?;
-        check_range("reward.lateral_penalty", self.reward.lateral_penalty, 0.0, 10.0, "0 <= lateral_penalty <= 10")?;
+        check_range(
+            "reward.lateral_penalty",
+            self.reward.lateral_penalty,
+            0.0,
+            10.0,
+            "0 <= lateral_penalty <= 10",
+        )?;
         self.simulation.validate()?;
 
         let pairs = self.mask_pairs(&v, &z, base)?;
@@ -346,7 +492,13 @@ impl InputFile {
         if matches!(self.mask, MaskFile::Pairs(ref p) if *p == benchmark_mask()) {
             warnings.push("mask: the paper's benchmark mask (35 pairs) is our assumption; the paper does not list its pairs".into());
         }
-        Ok(Input { raw: self, path: None, states, actions, warnings })
+        Ok(Input {
+            raw: self,
+            path: None,
+            states,
+            actions,
+            warnings,
+        })
     }
 
     /// Resolves the mask into grid pairs, checking each lies on the (v, z) grid.
@@ -354,24 +506,56 @@ impl InputFile {
         let list: Vec<[f64; 2]> = match &self.mask {
             MaskFile::Pairs(p) => p.clone(),
             MaskFile::Path(s) if s == "all" => {
-                return Ok((0..v.len).flat_map(|i| (0..z.len).map(move |j| VzPair { v: i, z: j })).collect());
+                return Ok((0..v.len)
+                    .flat_map(|i| (0..z.len).map(move |j| VzPair { v: i, z: j }))
+                    .collect());
             }
             MaskFile::Path(s) => {
                 let path = base.join(s);
-                crate::session::mask_file::moved_pairs(&path).map_err(|e| ConfigError::message("mask", e).in_file(&path))?
+                crate::session::mask_file::moved_pairs(&path)
+                    .map_err(|e| ConfigError::message("mask", e).in_file(&path))?
             }
         };
         if list.is_empty() {
-            return Err(ConfigError::message("mask", "no (v, z) pair is allowed: the action space is empty"));
+            return Err(ConfigError::message(
+                "mask",
+                "no (v, z) pair is allowed: the action space is empty",
+            ));
         }
         let mut out = Vec::with_capacity(list.len());
         for (k, [vm, zn]) in list.iter().copied().enumerate() {
             let key = format!("mask[{k}]");
-            let vi = v.index_of(vm).ok_or_else(|| ConfigError::field(&key, format!("[{vm}, {zn}]"), &format!("v on the action_space v grid ({} … {} mV step {})", v.min, v.last(), v.step)))?;
-            let zi = z.index_of(zn).ok_or_else(|| ConfigError::field(&key, format!("[{vm}, {zn}]"), &format!("z on the action_space z grid ({} … {} nm step {})", z.min, z.last(), z.step)))?;
+            let vi = v.index_of(vm).ok_or_else(|| {
+                ConfigError::field(
+                    &key,
+                    format!("[{vm}, {zn}]"),
+                    &format!(
+                        "v on the action_space v grid ({} … {} mV step {})",
+                        v.min,
+                        v.last(),
+                        v.step
+                    ),
+                )
+            })?;
+            let zi = z.index_of(zn).ok_or_else(|| {
+                ConfigError::field(
+                    &key,
+                    format!("[{vm}, {zn}]"),
+                    &format!(
+                        "z on the action_space z grid ({} … {} nm step {})",
+                        z.min,
+                        z.last(),
+                        z.step
+                    ),
+                )
+            })?;
             let p = VzPair { v: vi, z: zi };
             if out.contains(&p) {
-                return Err(ConfigError::field(&key, format!("[{vm}, {zn}]"), "each pair once"));
+                return Err(ConfigError::field(
+                    &key,
+                    format!("[{vm}, {zn}]"),
+                    "each pair once",
+                ));
             }
             out.push(p);
         }
@@ -392,13 +576,17 @@ impl Input {
 
     /// The paper's defaults, as shipped in input.json.
     pub fn paper() -> Self {
-        InputFile::default().validate(Path::new(".")).expect("defaults are valid")
+        InputFile::default()
+            .validate(Path::new("."))
+            .expect("defaults are valid")
     }
 
     /// a_max = max(|x_min|, |x_max|, |y_min|, |y_max|): the reward's length scale.
     pub fn a_max_nm(&self) -> f64 {
         let a = &self.raw.action_space;
-        [a.x_min_nm, a.x_max_nm, a.y_min_nm, a.y_max_nm].iter().fold(0.0f64, |m, v| m.max(v.abs()))
+        [a.x_min_nm, a.x_max_nm, a.y_min_nm, a.y_max_nm]
+            .iter()
+            .fold(0.0f64, |m, v| m.max(v.abs()))
     }
 
     /// Q-table memory for one mode, MiB.

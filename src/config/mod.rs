@@ -26,12 +26,22 @@ pub struct ConfigError {
 impl ConfigError {
     /// A value outside its allowed range.
     pub fn field(key: &str, value: impl fmt::Display, allowed: &str) -> Self {
-        Self { file: None, key: key.into(), value: value.to_string(), allowed: allowed.into() }
+        Self {
+            file: None,
+            key: key.into(),
+            value: value.to_string(),
+            allowed: allowed.into(),
+        }
     }
 
     /// A problem that is not about one value (syntax, unknown key, I/O).
     pub fn message(key: &str, msg: impl Into<String>) -> Self {
-        Self { file: None, key: key.into(), value: String::new(), allowed: msg.into() }
+        Self {
+            file: None,
+            key: key.into(),
+            value: String::new(),
+            allowed: msg.into(),
+        }
     }
 
     /// Attaches the file name.
@@ -49,7 +59,11 @@ impl fmt::Display for ConfigError {
         match (self.key.is_empty(), self.value.is_empty()) {
             (true, _) => write!(f, "{}", self.allowed),
             (false, true) => write!(f, "{}: {}", self.key, self.allowed),
-            (false, false) => write!(f, "{} = {}: allowed: {}", self.key, self.value, self.allowed),
+            (false, false) => write!(
+                f,
+                "{} = {}: allowed: {}",
+                self.key, self.value, self.allowed
+            ),
         }
     }
 }
@@ -69,7 +83,8 @@ pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, Confi
 
 /// Parses TOML text with serde, turning the error into a [`ConfigError`] with the key path.
 pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, ConfigError> {
-    let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::message("", one_line(&e.to_string())))?;
+    let de = toml::Deserializer::parse(text)
+        .map_err(|e| ConfigError::message("", one_line(&e.to_string())))?;
     serde_path_to_error::deserialize(de).map_err(|e| {
         let key = e.path().to_string();
         let msg = one_line(&e.inner().to_string());
@@ -80,9 +95,15 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, Confi
 /// TOML errors span several lines with a source excerpt; keep the first meaningful one.
 fn one_line(s: &str) -> String {
     let lines: Vec<&str> = s.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
-    let excerpt = lines.iter().find(|l| l.starts_with('|') && l.len() > 1 && !l.trim_start_matches('|').trim().chars().all(|c| c == '^'));
+    let excerpt = lines.iter().find(|l| {
+        l.starts_with('|')
+            && l.len() > 1
+            && !l.trim_start_matches('|').trim().chars().all(|c| c == '^')
+    });
     match (lines.last(), excerpt) {
-        (Some(last), Some(ex)) if lines.len() > 1 => format!("{last} (at `{}`)", ex.trim_start_matches('|').trim()),
+        (Some(last), Some(ex)) if lines.len() > 1 => {
+            format!("{last} (at `{}`)", ex.trim_start_matches('|').trim())
+        }
         (Some(last), _) => (*last).to_string(),
         _ => s.to_string(),
     }

@@ -32,7 +32,12 @@ pub struct InstrumentSettings {
 
 impl Default for InstrumentSettings {
     fn default() -> Self {
-        Self { kind: InstrumentKind::Sim, timeout_ms: 5000, sim: SimSettings::default(), nanonis: NanonisSettings::default() }
+        Self {
+            kind: InstrumentKind::Sim,
+            timeout_ms: 5000,
+            sim: SimSettings::default(),
+            nanonis: NanonisSettings::default(),
+        }
     }
 }
 
@@ -99,7 +104,14 @@ pub struct NanonisSettings {
 
 impl Default for NanonisSettings {
     fn default() -> Self {
-        Self { host: "127.0.0.1".into(), port: 6501, control_port: 6502, topo_channel: 14, current_channel: 0, z_to_nm: 1e9 }
+        Self {
+            host: "127.0.0.1".into(),
+            port: 6501,
+            control_port: 6502,
+            topo_channel: 14,
+            current_channel: 0,
+            z_to_nm: 1e9,
+        }
     }
 }
 
@@ -175,7 +187,12 @@ pub struct UiSettings {
 
 impl Default for UiSettings {
     fn default() -> Self {
-        Self { marker: Marker::Braille, min_interval_ms: 200, max_fps: 30, on_hangup: OnHangup::Continue }
+        Self {
+            marker: Marker::Braille,
+            min_interval_ms: 200,
+            max_fps: 30,
+            on_hangup: OnHangup::Continue,
+        }
     }
 }
 
@@ -193,7 +210,11 @@ pub struct JournalSettings {
 
 impl Default for JournalSettings {
     fn default() -> Self {
-        Self { runs_dir: "runs".into(), checkpoint_every: 100, save_images: false }
+        Self {
+            runs_dir: "runs".into(),
+            checkpoint_every: 100,
+            save_images: false,
+        }
     }
 }
 
@@ -214,7 +235,11 @@ pub struct Settings {
 }
 
 fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(ConfigError::field(key, v, "> 0")) }
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::field(key, v, "> 0"))
+    }
 }
 
 impl Settings {
@@ -238,13 +263,21 @@ impl Settings {
         positive("safety.max_drag_speed_nm_s", s.max_drag_speed_nm_s)?;
         let [x0, y0, x1, y1] = s.area_nm;
         if !(x0 < x1 && y0 < y1) {
-            return Err(ConfigError::field("safety.area_nm", format!("{:?}", s.area_nm), "[x_min, y_min, x_max, y_max] with x_min < x_max, y_min < y_max"));
+            return Err(ConfigError::field(
+                "safety.area_nm",
+                format!("{:?}", s.area_nm),
+                "[x_min, y_min, x_max, y_max] with x_min < x_max, y_min < y_max",
+            ));
         }
         let sim = &self.instrument.sim;
         positive("instrument.sim.surface_nm", sim.surface_nm)?;
         positive("instrument.sim.frame_nm", sim.frame_nm)?;
         if !(8..=1024).contains(&sim.pixels) {
-            return Err(ConfigError::field("instrument.sim.pixels", sim.pixels, "8 … 1024"));
+            return Err(ConfigError::field(
+                "instrument.sim.pixels",
+                sim.pixels,
+                "8 … 1024",
+            ));
         }
         if self.instrument.timeout_ms == 0 {
             return Err(ConfigError::field("instrument.timeout_ms", 0, ">= 1"));
@@ -263,11 +296,19 @@ impl Settings {
         let s = &self.safety;
         let i_max = input.raw.vertical.i_max_pA;
         if i_max > s.i_max_pA {
-            return Err(ConfigError::field("vertical.i_max_pA", i_max, &format!("<= safety.i_max_pA = {}", s.i_max_pA)));
+            return Err(ConfigError::field(
+                "vertical.i_max_pA",
+                i_max,
+                &format!("<= safety.i_max_pA = {}", s.i_max_pA),
+            ));
         }
         let speed = input.raw.lateral.speed_nm_s;
         if speed > s.max_drag_speed_nm_s {
-            return Err(ConfigError::field("lateral.speed_nm_s", speed, &format!("<= safety.max_drag_speed_nm_s = {}", s.max_drag_speed_nm_s)));
+            return Err(ConfigError::field(
+                "lateral.speed_nm_s",
+                speed,
+                &format!("<= safety.max_drag_speed_nm_s = {}", s.max_drag_speed_nm_s),
+            ));
         }
         let a = &input.actions;
         for (k, p) in a.mask.pairs.iter().enumerate() {
@@ -276,7 +317,10 @@ impl Settings {
                 return Err(ConfigError::field(
                     &format!("mask[{k}]"),
                     format!("[{v}, {z}]"),
-                    &format!("|v| <= safety.max_bias_mV = {} and z <= safety.max_approach_nm = {}", s.max_bias_mV, s.max_approach_nm),
+                    &format!(
+                        "|v| <= safety.max_bias_mV = {} and z <= safety.max_approach_nm = {}",
+                        s.max_bias_mV, s.max_approach_nm
+                    ),
                 ));
             }
         }

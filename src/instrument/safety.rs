@@ -2,7 +2,10 @@
 //! outside it never reaches the instrument; it is refused (no silent clipping). Every call also
 //! gets a timeout here.
 
-use super::{Capabilities, Channel, DragSpec, Imaging, Instrument, InstrumentError, InstrumentResult, PulseSpec, Trace};
+use super::{
+    Capabilities, Channel, DragSpec, Imaging, Instrument, InstrumentError, InstrumentResult,
+    PulseSpec, Trace,
+};
 use crate::config::settings::SafetySettings;
 use crate::image::{ScanFrame, ScanImage};
 use std::time::Duration;
@@ -17,13 +20,21 @@ pub struct Guarded<I> {
 
 /// Fails with `OutOfLimits` when `ok` is false.
 fn require(ok: bool, what: impl FnOnce() -> String) -> InstrumentResult<()> {
-    if ok { Ok(()) } else { Err(InstrumentError::OutOfLimits(what())) }
+    if ok {
+        Ok(())
+    } else {
+        Err(InstrumentError::OutOfLimits(what()))
+    }
 }
 
 impl<I: Instrument> Guarded<I> {
     /// Wraps an instrument with limits and a per-call timeout.
     pub fn new(inner: I, limits: SafetySettings, timeout: Duration) -> Self {
-        Self { inner, limits, timeout }
+        Self {
+            inner,
+            limits,
+            timeout,
+        }
     }
 
     /// The wrapped instrument (for simulator-only inspection in tests).
@@ -47,27 +58,48 @@ impl<I: Instrument> Guarded<I> {
     }
 
     fn check_point(&self, what: &str, p: (f64, f64)) -> InstrumentResult<()> {
-        require(p.0.is_finite() && p.1.is_finite() && self.in_area(p), || {
-            format!("{what} ({:.3}, {:.3}) nm is outside safety.area_nm {:?}", p.0, p.1, self.limits.area_nm)
-        })
+        require(
+            p.0.is_finite() && p.1.is_finite() && self.in_area(p),
+            || {
+                format!(
+                    "{what} ({:.3}, {:.3}) nm is outside safety.area_nm {:?}",
+                    p.0, p.1, self.limits.area_nm
+                )
+            },
+        )
     }
 
     fn check_bias(&self, v: f64) -> InstrumentResult<()> {
         require(v.is_finite() && v.abs() <= self.limits.max_bias_mV, || {
-            format!("bias {v} mV exceeds safety.max_bias_mV = {}", self.limits.max_bias_mV)
+            format!(
+                "bias {v} mV exceeds safety.max_bias_mV = {}",
+                self.limits.max_bias_mV
+            )
         })
     }
 
     fn check_approach(&self, z: f64) -> InstrumentResult<()> {
-        require(z.is_finite() && (0.0..=self.limits.max_approach_nm).contains(&z), || {
-            format!("approach {z} nm is outside 0 … safety.max_approach_nm = {}", self.limits.max_approach_nm)
-        })
+        require(
+            z.is_finite() && (0.0..=self.limits.max_approach_nm).contains(&z),
+            || {
+                format!(
+                    "approach {z} nm is outside 0 … safety.max_approach_nm = {}",
+                    self.limits.max_approach_nm
+                )
+            },
+        )
     }
 
     fn check_speed(&self, s: f64) -> InstrumentResult<()> {
-        require(s.is_finite() && s > 0.0 && s <= self.limits.max_drag_speed_nm_s, || {
-            format!("speed {s} nm/s is outside (0, safety.max_drag_speed_nm_s = {}]", self.limits.max_drag_speed_nm_s)
-        })
+        require(
+            s.is_finite() && s > 0.0 && s <= self.limits.max_drag_speed_nm_s,
+            || {
+                format!(
+                    "speed {s} nm/s is outside (0, safety.max_drag_speed_nm_s = {}]",
+                    self.limits.max_drag_speed_nm_s
+                )
+            },
+        )
     }
 
     /// Checks a pulse against the envelope without sending it.
@@ -75,10 +107,18 @@ impl<I: Instrument> Guarded<I> {
         self.check_point("tip position", tip_nm)?;
         self.check_bias(p.bias_mv)?;
         self.check_approach(p.approach_nm)?;
-        require(p.i_max_pa > 0.0 && p.i_max_pa <= self.limits.i_max_pA, || {
-            format!("I_max {} pA exceeds safety.i_max_pA = {}", p.i_max_pa, self.limits.i_max_pA)
-        })?;
-        require(p.duration_s > 0.0 && p.duration_s <= 10.0, || format!("pulse duration {} s is outside (0, 10]", p.duration_s))
+        require(
+            p.i_max_pa > 0.0 && p.i_max_pa <= self.limits.i_max_pA,
+            || {
+                format!(
+                    "I_max {} pA exceeds safety.i_max_pA = {}",
+                    p.i_max_pa, self.limits.i_max_pA
+                )
+            },
+        )?;
+        require(p.duration_s > 0.0 && p.duration_s <= 10.0, || {
+            format!("pulse duration {} s is outside (0, 10]", p.duration_s)
+        })
     }
 
     /// Checks a drag against the envelope without sending it.
@@ -92,7 +132,12 @@ impl<I: Instrument> Guarded<I> {
 
     /// Checks a scan frame: all four corners inside the allowed area.
     pub fn check_frame(&self, f: &ScanFrame) -> InstrumentResult<()> {
-        for (fx, fy) in [(0.0, 0.0), (f.size_nm.0, 0.0), (0.0, f.size_nm.1), f.size_nm] {
+        for (fx, fy) in [
+            (0.0, 0.0),
+            (f.size_nm.0, 0.0),
+            (0.0, f.size_nm.1),
+            f.size_nm,
+        ] {
             self.check_point("scan frame corner", f.to_lab(fx, fy))?;
         }
         Ok(())
@@ -111,66 +156,96 @@ impl<I: Instrument> Instrument for Guarded<I> {
     async fn set_frame(&mut self, frame: ScanFrame) -> InstrumentResult<()> {
         self.check_frame(&frame)?;
         let t = self.timeout;
-        tokio::time::timeout(t, self.inner.set_frame(frame)).await.unwrap_or_else(|_| Err(timeout("set_frame", t)))
+        tokio::time::timeout(t, self.inner.set_frame(frame))
+            .await
+            .unwrap_or_else(|_| Err(timeout("set_frame", t)))
     }
 
     async fn scan(&mut self, channel: Channel) -> InstrumentResult<ScanImage> {
         // A scan may take long on a real instrument: allow it 20 timeouts.
         let t = self.timeout * 20;
-        tokio::time::timeout(t, self.inner.scan(channel)).await.unwrap_or_else(|_| Err(timeout("scan", t)))
+        tokio::time::timeout(t, self.inner.scan(channel))
+            .await
+            .unwrap_or_else(|_| Err(timeout("scan", t)))
     }
 
     async fn imaging(&mut self) -> InstrumentResult<Imaging> {
         let t = self.timeout;
-        tokio::time::timeout(t, self.inner.imaging()).await.unwrap_or_else(|_| Err(timeout("imaging", t)))
+        tokio::time::timeout(t, self.inner.imaging())
+            .await
+            .unwrap_or_else(|_| Err(timeout("imaging", t)))
     }
 
     async fn set_imaging(&mut self, imaging: Imaging) -> InstrumentResult<()> {
         self.check_bias(imaging.bias_mv)?;
         require(imaging.setpoint_pa.abs() <= self.limits.i_max_pA, || {
-            format!("setpoint {} pA exceeds safety.i_max_pA = {}", imaging.setpoint_pa, self.limits.i_max_pA)
+            format!(
+                "setpoint {} pA exceeds safety.i_max_pA = {}",
+                imaging.setpoint_pa, self.limits.i_max_pA
+            )
         })?;
         let t = self.timeout;
-        tokio::time::timeout(t, self.inner.set_imaging(imaging)).await.unwrap_or_else(|_| Err(timeout("set_imaging", t)))
+        tokio::time::timeout(t, self.inner.set_imaging(imaging))
+            .await
+            .unwrap_or_else(|_| Err(timeout("set_imaging", t)))
     }
 
     async fn move_tip(&mut self, to_nm: (f64, f64), speed_nm_s: f64) -> InstrumentResult<()> {
         self.check_point("tip target", to_nm)?;
-        require(speed_nm_s.is_finite() && speed_nm_s > 0.0, || format!("tip speed {speed_nm_s} nm/s must be > 0"))?;
+        require(speed_nm_s.is_finite() && speed_nm_s > 0.0, || {
+            format!("tip speed {speed_nm_s} nm/s must be > 0")
+        })?;
         let t = self.timeout;
-        tokio::time::timeout(t, self.inner.move_tip(to_nm, speed_nm_s)).await.unwrap_or_else(|_| Err(timeout("move_tip", t)))
+        tokio::time::timeout(t, self.inner.move_tip(to_nm, speed_nm_s))
+            .await
+            .unwrap_or_else(|_| Err(timeout("move_tip", t)))
     }
 
     async fn tip_position(&mut self) -> InstrumentResult<(f64, f64)> {
         let t = self.timeout;
-        tokio::time::timeout(t, self.inner.tip_position()).await.unwrap_or_else(|_| Err(timeout("tip_position", t)))
+        tokio::time::timeout(t, self.inner.tip_position())
+            .await
+            .unwrap_or_else(|_| Err(timeout("tip_position", t)))
     }
 
     async fn pulse(&mut self, pulse: PulseSpec) -> InstrumentResult<Trace> {
         let t = self.timeout;
-        let tip = tokio::time::timeout(t, self.inner.tip_position()).await.unwrap_or_else(|_| Err(timeout("tip_position", t)))?;
+        let tip = tokio::time::timeout(t, self.inner.tip_position())
+            .await
+            .unwrap_or_else(|_| Err(timeout("tip_position", t)))?;
         self.check_pulse(tip, &pulse)?;
         let t = self.timeout + Duration::from_secs_f64(pulse.duration_s);
-        tokio::time::timeout(t, self.inner.pulse(pulse)).await.unwrap_or_else(|_| Err(timeout("pulse", t)))
+        tokio::time::timeout(t, self.inner.pulse(pulse))
+            .await
+            .unwrap_or_else(|_| Err(timeout("pulse", t)))
     }
 
     async fn drag(&mut self, drag: DragSpec) -> InstrumentResult<Trace> {
         self.check_drag(&drag)?;
         let t = self.timeout + Duration::from_secs_f64(drag.length_nm() / drag.speed_nm_s * 1.5);
-        tokio::time::timeout(t, self.inner.drag(drag)).await.unwrap_or_else(|_| Err(timeout("drag", t)))
+        tokio::time::timeout(t, self.inner.drag(drag))
+            .await
+            .unwrap_or_else(|_| Err(timeout("drag", t)))
     }
 
     async fn withdraw(&mut self) -> InstrumentResult<()> {
         let t = self.timeout;
-        tokio::time::timeout(t, self.inner.withdraw()).await.unwrap_or_else(|_| Err(timeout("withdraw", t)))
+        tokio::time::timeout(t, self.inner.withdraw())
+            .await
+            .unwrap_or_else(|_| Err(timeout("withdraw", t)))
     }
 
     async fn safe_state(&mut self) -> InstrumentResult<()> {
         let t = self.timeout;
-        tokio::time::timeout(t, self.inner.safe_state()).await.unwrap_or_else(|_| Err(timeout("safe_state", t)))
+        tokio::time::timeout(t, self.inner.safe_state())
+            .await
+            .unwrap_or_else(|_| Err(timeout("safe_state", t)))
     }
 }
 
 fn timeout(command: &str, t: Duration) -> InstrumentError {
-    InstrumentError::Timeout { command: command.into(), ms: t.as_millis() as u64 }
+    InstrumentError::Timeout {
+        command: command.into(),
+        ms: t.as_millis() as u64,
+    }
 }

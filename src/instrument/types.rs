@@ -52,7 +52,10 @@ pub struct Imaging {
 
 impl Default for Imaging {
     fn default() -> Self {
-        Self { bias_mv: 100.0, setpoint_pa: 50.0 }
+        Self {
+            bias_mv: 100.0,
+            setpoint_pa: 50.0,
+        }
     }
 }
 

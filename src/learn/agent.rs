@@ -19,6 +19,9 @@ use crate::config::input::{Input, Mode};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+/// How many states ahead pass 2 prefetches its Q-table line.
+const PREFETCH: usize = 32;
+
 /// Learning parameters that may change during a run.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Params {
@@ -58,6 +61,75 @@ pub struct Learned {
     pub updated: usize,
 }
 
+/// The branch-free part of pass 1: virtual goal after the motion, reward, candidate next state.
+struct Geometry<'a> {
+    m: &'a Motion,
+    reward: &'a Reward,
+    binner: &'a PolarBinner,
+    radius: f32,
+}
+
+impl Geometry<'_> {
+    /// Runs the loop with the widest vector unit the CPU has (same IEEE results on each: no FMA).
+    fn run<const LATERAL: bool>(
+        &self,
+        gx: &[f32],
+        gy: &[f32],
+        d: &[f32],
+        r: &mut [f32],
+        cand: &mut [u32],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { self.run_avx2::<LATERAL>(gx, gy, d, r, cand) };
+        }
+        self.body::<LATERAL>(gx, gy, d, r, cand)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn run_avx2<const LATERAL: bool>(
+        &self,
+        gx: &[f32],
+        gy: &[f32],
+        d: &[f32],
+        r: &mut [f32],
+        cand: &mut [u32],
+    ) {
+        self.body::<LATERAL>(gx, gy, d, r, cand)
+    }
+
+    #[inline(always)]
+    fn body<const LATERAL: bool>(
+        &self,
+        gx: &[f32],
+        gy: &[f32],
+        d: &[f32],
+        r: &mut [f32],
+        cand: &mut [u32],
+    ) {
+        let geo = gx
+            .iter()
+            .zip(gy)
+            .zip(d)
+            .zip(r.iter_mut())
+            .zip(cand.iter_mut());
+        for ((((&gx, &gy), &d0), r), cand) in geo {
+            let (nx, ny) = self.m.apply(gx, gy);
+            let dn = (nx * nx + ny * ny).sqrt();
+            *r = if LATERAL {
+                self.reward.lateral(dn)
+            } else {
+                self.reward.vertical(d0, dn)
+            };
+            let c = self.binner.candidate(nx, ny, dn);
+            // Terminal transitions need no bin: mark them with u32::MAX - 1.
+            *cand = if dn < self.radius { u32::MAX - 1 } else { c };
+        }
+    }
+}
+
 /// Precomputed per-state geometry of the sweep.
 #[derive(Debug, Clone)]
 struct Sweep {
@@ -70,6 +142,13 @@ struct Sweep {
     target: Vec<f32>,
     /// Scratch: action per active state (u32::MAX = skip).
     act: Vec<u32>,
+    /// Scratch: Q values before the write.
+    old: Vec<f32>,
+    /// The first active state when the active states are consecutive (they are on a d grid that
+    /// starts at 0: the terminal states are the first distance bins).
+    contiguous_from: Option<usize>,
+    /// Scratch: next state per active state (u32::MAX = decide exactly, MAX − 1 = terminal).
+    cand: Vec<u32>,
 }
 
 /// The agent: spaces, Q-table, policy and learning.
@@ -145,8 +224,16 @@ impl Agent {
     /// ε-greedy choice in state s.
     pub fn choose(&mut self, s: usize) -> Choice {
         let explore = self.rng.random::<f64>() < self.params.epsilon;
-        let action = if explore { self.rng.random_range(0..self.actions.len()) } else { self.greedy(s) };
-        Choice { action, explore, q: self.q.get(s, action) }
+        let action = if explore {
+            self.rng.random_range(0..self.actions.len())
+        } else {
+            self.greedy(s)
+        };
+        Choice {
+            action,
+            explore,
+            q: self.q.get(s, action),
+        }
     }
 
     /// ε-greedy choice that avoids the actions in `refused` (safety refusals); `None` when every
@@ -161,9 +248,15 @@ impl Agent {
                 return Some(c);
             }
         }
-        let allowed: Vec<usize> = (0..self.actions.len()).filter(|a| !refused.contains(a)).collect();
+        let allowed: Vec<usize> = (0..self.actions.len())
+            .filter(|a| !refused.contains(a))
+            .collect();
         let action = allowed[self.rng.random_range(0..allowed.len())];
-        Some(Choice { action, explore: true, q: self.q.get(s, action) })
+        Some(Choice {
+            action,
+            explore: true,
+            q: self.q.get(s, action),
+        })
     }
 
     /// Greedy action in state s, ties broken uniformly at random.
@@ -180,8 +273,17 @@ impl Agent {
         self.mark_tried(t.action);
         let q_before = self.q.get(t.state, t.action);
         let reward = self.reward.value(t.d_before() as f32, t.d_after() as f32);
-        let updated = if self.params.virtual_goals { self.sweep_virtual(t) } else { self.update_real(t, reward) };
-        Learned { reward, q_before, q_after: self.q.get(t.state, t.action), updated }
+        let updated = if self.params.virtual_goals {
+            self.sweep_virtual(t)
+        } else {
+            self.update_real(t, reward)
+        };
+        Learned {
+            reward,
+            q_before,
+            q_after: self.q.get(t.state, t.action),
+            updated,
+        }
     }
 
     /// Classic Q-learning: only the real state.
@@ -194,31 +296,82 @@ impl Agent {
             reward + self.params.gamma * self.q.row_max(self.binner.bin(x as f32, y as f32))
         };
         let q = self.q.get(t.state, t.action);
-        self.q.set(t.state, t.action, q + self.params.alpha * (target - q));
+        self.q
+            .set(t.state, t.action, q + self.params.alpha * (target - q));
         1
     }
 
     /// The virtual-goal sweep: targets first (from the table before), then the writes.
     fn sweep_virtual(&mut self, t: &Transition) -> usize {
         let m = Motion::of(t);
-        let lateral = self.lateral_end(t);
-        let (gamma, radius) = (self.params.gamma, self.params.radius_nm);
+        match self.mode {
+            Mode::Vertical => self.sweep_targets::<false>(&m),
+            Mode::Lateral => self.sweep_targets::<true>(&m),
+        }
+        self.sweep_actions(t);
+        self.sweep_write()
+    }
+
+    /// Pass 1: every active state's target r + γ max Q(s', ·), or r when the goal is reached.
+    /// The geometry loop is branch-free so that it vectorises; the gather of row maxima and the
+    /// rare exact re-binning near a boundary follow in a scalar loop.
+    fn sweep_targets<const LATERAL: bool>(&mut self, m: &Motion) {
         let sw = &mut self.sweep;
+        let g = Geometry {
+            m,
+            reward: &self.reward,
+            binner: &self.binner,
+            radius: self.params.radius_nm,
+        };
+        g.run::<LATERAL>(&sw.gx, &sw.gy, &sw.d, &mut sw.target, &mut sw.cand);
+        let gamma = self.params.gamma;
         let row_max = self.q.row_maxima();
         for i in 0..sw.active.len() {
-            let (gx, gy) = (sw.gx[i], sw.gy[i]);
-            let (nx, ny) = m.apply(gx, gy);
-            let d_next = (nx * nx + ny * ny).sqrt();
-            let r = self.reward.value(sw.d[i], d_next);
-            sw.target[i] = if d_next < radius { r } else { r + gamma * row_max[self.binner.bin(nx, ny)] };
-            sw.act[i] = match lateral {
-                None => t.action as u32,
-                Some((pair, ex, ey)) => match self.actions.snap(pair, (ex - gx) as f64, (ey - gy) as f64) {
-                    Some(a) => a as u32,
-                    None => u32::MAX,
-                },
+            let c = sw.cand[i];
+            if c == u32::MAX - 1 {
+                continue;
+            }
+            let s2 = if c == u32::MAX {
+                let (nx, ny) = m.apply(sw.gx[i], sw.gy[i]);
+                self.states.bin_vec(nx, ny)
+            } else {
+                c as usize
             };
+            sw.target[i] += gamma * row_max[s2];
         }
+    }
+
+    /// The action each active state is updated for (lateral: the same drag seen from its goal).
+    fn sweep_actions(&mut self, t: &Transition) {
+        let end = self.lateral_end(t);
+        let sw = &mut self.sweep;
+        match end {
+            None => sw.act.fill(t.action as u32),
+            Some((pair, ex, ey)) => {
+                for i in 0..sw.active.len() {
+                    let a = self
+                        .actions
+                        .snap(pair, (ex - sw.gx[i]) as f64, (ey - sw.gy[i]) as f64);
+                    sw.act[i] = a.map_or(u32::MAX, |a| a as u32);
+                }
+            }
+        }
+    }
+
+    /// Pass 2: Q(s, a) += α (target − Q(s, a)) for every active state.
+    fn sweep_write(&mut self) -> usize {
+        if let (Mode::Vertical, Some(first)) = (self.mode, self.sweep.contiguous_from) {
+            let sw = &mut self.sweep;
+            self.q.update_column(
+                sw.act[0] as usize,
+                first,
+                &sw.target,
+                self.params.alpha,
+                &mut sw.old,
+            );
+            return sw.active.len();
+        }
+        let sw = &self.sweep;
         let alpha = self.params.alpha;
         let mut n = 0;
         for i in 0..sw.active.len() {
@@ -226,11 +379,14 @@ impl Agent {
             if a == u32::MAX {
                 continue;
             }
+            if let Some(&ahead) = sw.active.get(i + PREFETCH) {
+                self.q
+                    .prefetch(ahead as usize, sw.act[i + PREFETCH].min(sw.act[i]) as usize);
+            }
             let (s, a) = (sw.active[i] as usize, a as usize);
-            let q = self.q.get(s, a);
-            self.q.set(s, a, q + alpha * (sw.target[i] - q));
-            n += 1;
+            self.q.update(s, a, |q| q + alpha * (sw.target[i] - q));
         }
+        n += sw.act.iter().filter(|&&a| a != u32::MAX).count();
         n
     }
 
@@ -239,7 +395,11 @@ impl Agent {
         (self.mode == Mode::Lateral).then(|| {
             let act = self.actions.action(t.action);
             let pair = t.action / self.actions.n_pos();
-            (pair, (t.goal_vec_nm.0 + act.x_nm) as f32, (t.goal_vec_nm.1 + act.y_nm) as f32)
+            (
+                pair,
+                (t.goal_vec_nm.0 + act.x_nm) as f32,
+                (t.goal_vec_nm.1 + act.y_nm) as f32,
+            )
         })
     }
 
@@ -290,7 +450,17 @@ pub fn table_header(states: &StateSpace, actions: &ActionSpace, mode: Mode) -> T
 
 impl Sweep {
     fn new(states: &StateSpace, radius: f32) -> Self {
-        let mut sw = Sweep { active: vec![], gx: vec![], gy: vec![], d: vec![], target: vec![], act: vec![] };
+        let mut sw = Sweep {
+            active: vec![],
+            gx: vec![],
+            gy: vec![],
+            d: vec![],
+            target: vec![],
+            act: vec![],
+            cand: vec![],
+            old: vec![],
+            contiguous_from: None,
+        };
         for s in 0..states.len() {
             let (d, _) = states.centre(s);
             if (d as f32) < radius {
@@ -304,6 +474,14 @@ impl Sweep {
         }
         sw.target = vec![0.0; sw.active.len()];
         sw.act = vec![0; sw.active.len()];
+        sw.cand = vec![0; sw.active.len()];
+        let first = sw.active.first().copied().unwrap_or(0) as usize;
+        let consecutive = sw
+            .active
+            .iter()
+            .enumerate()
+            .all(|(k, &s)| s as usize == first + k);
+        sw.contiguous_from = (consecutive && !sw.active.is_empty()).then_some(first);
         sw
     }
 }

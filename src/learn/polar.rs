@@ -25,15 +25,28 @@ pub struct PolarBinner {
     margin_phi: f32,
 }
 
+/// Truncation toward zero of a value in [0, 2^23) as a float, without a libm call.
+#[inline(always)]
+fn trunc(x: f32) -> f32 {
+    // SAFETY: callers pass finite values in [0, 2^23), which an i32 holds exactly.
+    unsafe { x.to_int_unchecked::<i32>() as f32 }
+}
+
 /// atan(t) for t in [0, 1] (Cephes atanf reduction and polynomial).
 #[inline(always)]
 fn atan_unit(t: f32) -> f32 {
     const TAN_PI_8: f32 = 0.414_213_57;
     let big = t > TAN_PI_8;
     let x = if big { (t - 1.0) / (t + 1.0) } else { t };
-    let base = if big { std::f32::consts::FRAC_PI_4 } else { 0.0 };
+    let base = if big {
+        std::f32::consts::FRAC_PI_4
+    } else {
+        0.0
+    };
     let z = x * x;
-    let p = (((8.053_744_5e-2 * z - 1.387_768_6e-1) * z + 1.997_771_1e-1) * z - 3.333_294_9e-1) * z * x + x;
+    let p =
+        (((8.053_744_5e-2 * z - 1.387_768_6e-1) * z + 1.997_771_1e-1) * z - 3.333_294_9e-1) * z * x
+            + x;
     base + p
 }
 
@@ -47,10 +60,11 @@ pub fn atan2_approx(y: f32, x: f32) -> f32 {
     if ay > ax {
         r = std::f32::consts::FRAC_PI_2 - r;
     }
-    if x < 0.0 {
+    // Sign bits, not comparisons, so that signed zeros follow atan2 (atan2(-0, -0) = -π).
+    if x.is_sign_negative() {
         r = std::f32::consts::PI - r;
     }
-    if y < 0.0 { -r } else { r }
+    if y.is_sign_negative() { -r } else { r }
 }
 
 impl PolarBinner {
@@ -81,6 +95,31 @@ impl PolarBinner {
         }
     }
 
+    /// Branch-free fast path for vectorised loops: the state, or `u32::MAX` when the vector is
+    /// too close to a bin boundary (the caller then uses [`StateSpace::bin_vec`]). `d` is |g|.
+    #[inline(always)]
+    pub fn candidate(&self, gx: f32, gy: f32, d: f32) -> u32 {
+        let top = self.n_d as f32;
+        // Clamped into [0, n_d − 0.5] so that truncation is floor and the last bin absorbs d > d_max.
+        let ud_raw = (d - self.d_min) * self.inv_d_step + 0.5;
+        let ud = ud_raw.max(0.0).min(top - 0.5);
+        let kd = trunc(ud);
+        let fd = ud - kd;
+        // A boundary only matters strictly inside the grid.
+        let d_amb = (fd < self.margin_d) & (ud_raw > 0.0)
+            | (fd > 1.0 - self.margin_d) & (ud_raw < top - 0.5);
+        let deg = atan2_approx(gy, gx) * (180.0 / std::f32::consts::PI);
+        let u = (deg - self.phi_min_deg) * self.inv_phi_step + 0.5 + self.phi_shift;
+        // u mod n_phi in floats (an integer % would not vectorise).
+        let n = self.n_phi as f32;
+        let um = u - n * trunc(u * (1.0 / n));
+        let k = trunc(um);
+        let f = um - k;
+        let p_amb = (f < self.margin_phi) | (f > 1.0 - self.margin_phi) | (um >= n);
+        let s = kd * n + k;
+        if d_amb | p_amb { u32::MAX } else { s as u32 }
+    }
+
     /// The fast path: `None` when the vector is too close to a bin boundary to decide in f32.
     #[inline(always)]
     fn try_bin(&self, gx: f32, gy: f32) -> Option<usize> {
@@ -100,7 +139,7 @@ impl PolarBinner {
             }
             (kd as usize).min(self.n_d - 1)
         };
-        let deg = atan2_approx(gy, gx).to_degrees();
+        let deg = atan2_approx(gy, gx) * (180.0 / std::f32::consts::PI);
         // Shift by whole periods so u > 0 and truncation is floor.
         let u = (deg - self.phi_min_deg) * self.inv_phi_step + 0.5 + self.phi_shift;
         let k = u as u32;
@@ -144,7 +183,12 @@ mod tests {
             let phi = (-180.0 + 0.5 * k as f64).to_radians();
             for d in [0.0, 0.1, 0.3, 0.29999, 1.0999999, 4.9, 5.1, 7.0] {
                 let (x, y) = ((d * phi.cos()) as f32, (d * phi.sin()) as f32);
-                assert_eq!(b.bin(x, y), sp.bin_vec(x, y), "d={d} phi={}", phi.to_degrees());
+                assert_eq!(
+                    b.bin(x, y),
+                    sp.bin_vec(x, y),
+                    "d={d} phi={}",
+                    phi.to_degrees()
+                );
             }
         }
         assert_eq!(b.bin(0.0, 0.0), sp.bin_vec(0.0, 0.0));

@@ -1,11 +1,18 @@
 //! The Q-table: f32 values for |S| × |A| with exact row maxima kept up to date.
 //!
-//! Layout: one sub-table per (v, z) mask pair, `q[pair][state][position]` (position = y·|x| + x).
-//! Why: the virtual-goal sweep writes one action (vertical) or one pair (lateral) for every state;
-//! with pair-major storage those writes stay inside one pair's sub-table (4.5 MB at paper size)
-//! instead of striding over all 158 MB. A row is split into blocks, one per pair (121 values,
-//! contiguous), with a block maximum per (state, pair) and a row maximum per state. When a row's
-//! maximum falls, only its block (121 values) and the row's block maxima (35) are rescanned.
+//! Layout: action-major, `q[action][state]` (action = pair · 121 + position). Why: the
+//! virtual-goal sweep writes one action for every state (vertical mode), which is then one
+//! contiguous run of 9360 floats (37 KB, ~590 cache lines) instead of 9360 lines strided over
+//! the table — the sweep is limited by how many distinct cache lines it touches. In lateral mode
+//! the sweep writes one pair's actions (a 4.5 MB sub-table) with neighbouring states mostly
+//! hitting neighbouring positions. A block — one row's 121 values for one pair — is strided, so
+//! its rescans are made rare (below).
+//!
+//! Maxima: two levels of [`Top`] trackers, one per block (over its 121 values, stored pair-major
+//! so the sweep streams through them) and one per row (over its 35 block maxima). Each keeps the
+//! maximum, how many values tie for it, and an upper bound on the largest value below it. With
+//! α = 0.001 an update moves a value by a tiny amount, so a falling unique maximum almost always
+//! stays above that bound and stays the maximum: a rescan (121 or 35 values) is rare.
 
 use std::io::{Read, Write};
 use std::path::Path;
@@ -15,6 +22,118 @@ pub const MAGIC: &[u8; 8] = b"MAMSTMQT";
 /// Format version of the Q-table file.
 pub const VERSION: u32 = 1;
 
+/// The maximum of a set of values, its tie count, and the value below it: exact with its count
+/// when known (`second_n > 0`), otherwise an upper bound (≤ max) on the largest value below max.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Top {
+    /// The exact maximum.
+    pub max: f32,
+    /// How many values equal `max`.
+    pub ties: u32,
+    /// The largest value below `max` (exact when `second_n > 0`, else an upper bound).
+    pub second: f32,
+    /// How many values equal `second` when it is exact; 0 when it is only a bound.
+    pub second_n: u32,
+}
+
+impl Top {
+    /// The tracker of `n` equal values.
+    pub fn uniform(v: f32, n: usize) -> Self {
+        Self {
+            max: v,
+            ties: n as u32,
+            second: f32::NEG_INFINITY,
+            second_n: 0,
+        }
+    }
+
+    /// The exact tracker of a set of values.
+    pub fn of(values: impl Iterator<Item = f32> + Clone) -> Self {
+        let max = values.clone().fold(f32::NEG_INFINITY, f32::max);
+        let (mut ties, mut second, mut second_n) = (0, f32::NEG_INFINITY, 0);
+        for v in values {
+            if v == max {
+                ties += 1;
+            } else if v > second {
+                (second, second_n) = (v, 1);
+            } else if v == second {
+                second_n += 1;
+            }
+        }
+        Self {
+            max,
+            ties,
+            second,
+            second_n,
+        }
+    }
+
+    /// One member changed from `old` to `new`. Returns false when the tracker cannot tell the new
+    /// maximum (the unique maximum fell and the value below it is not known): rescan.
+    #[inline(always)]
+    pub fn change(&mut self, old: f32, new: f32) -> bool {
+        if old == self.max {
+            self.max_changed(new)
+        } else {
+            self.other_changed(old, new);
+            true
+        }
+    }
+
+    /// A value below the maximum changed.
+    #[inline(always)]
+    fn other_changed(&mut self, old: f32, new: f32) {
+        if old == self.second && self.second_n > 0 {
+            self.second_n -= 1; // at 0 the old value stays a valid bound
+        }
+        if new > self.max {
+            (self.second, self.second_n) = (self.max, self.ties);
+            (self.max, self.ties) = (new, 1);
+        } else if new == self.max {
+            self.ties += 1;
+        } else {
+            self.lower_value(new);
+        }
+    }
+
+    /// A value equal to the maximum changed.
+    #[inline(always)]
+    fn max_changed(&mut self, new: f32) -> bool {
+        if new > self.max {
+            if self.ties > 1 {
+                (self.second, self.second_n) = (self.max, self.ties - 1);
+                self.ties = 1;
+            }
+            self.max = new;
+        } else if new < self.max {
+            if self.ties > 1 {
+                self.ties -= 1;
+                self.lower_value(new);
+            } else if new > self.second {
+                self.max = new;
+            } else if self.second_n > 0 {
+                // The second becomes the maximum; what lies below it is only bounded by it.
+                self.max = self.second;
+                self.ties = self.second_n + (new == self.second) as u32;
+                self.second_n = 0;
+            } else {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// A value below the maximum arrived.
+    #[inline(always)]
+    fn lower_value(&mut self, new: f32) {
+        if new > self.second {
+            (self.second, self.second_n) = (new, 1);
+        } else if new == self.second && self.second_n > 0 {
+            self.second_n += 1;
+        }
+    }
+}
+
 /// Q(s, a) with row maxima.
 #[derive(Debug, Clone)]
 pub struct QTable {
@@ -22,7 +141,11 @@ pub struct QTable {
     n_pairs: usize,
     n_pos: usize,
     q: Vec<f32>,
-    block_max: Vec<f32>,
+    /// Per block, `[pair][state]`.
+    blocks: Vec<Top>,
+    /// Per row, `[state]`.
+    rows: Vec<Top>,
+    /// The row maxima alone, `[state]`, for the sweep's gather.
     row_max: Vec<f32>,
 }
 
@@ -33,14 +156,15 @@ impl QTable {
             n_states,
             n_pairs,
             n_pos,
-            q: vec![0.0; n_states * n_pairs * n_pos],
-            block_max: vec![0.0; n_states * n_pairs],
+            q: huge_zeroed(n_states * n_pairs * n_pos),
+            blocks: vec![Top::uniform(0.0, n_pos); n_states * n_pairs],
+            rows: vec![Top::uniform(0.0, n_pairs); n_states],
             row_max: vec![0.0; n_states],
         }
     }
 
-    /// Touches every page so that the first updates do not pay the kernel's zero-fill faults
-    /// (~40 k pages at paper size); benchmarks call it to measure the steady state.
+    /// Touches every page so that the first updates do not pay the kernel's zero-fill faults;
+    /// benchmarks call it to measure the steady state.
     pub fn prefault(&mut self) {
         for chunk in self.q.chunks_mut(1024) {
             // A volatile write the optimiser cannot drop.
@@ -60,8 +184,7 @@ impl QTable {
 
     #[inline(always)]
     fn offset(&self, s: usize, a: usize) -> usize {
-        let (p, pos) = (a / self.n_pos, a % self.n_pos);
-        (p * self.n_states + s) * self.n_pos + pos
+        a * self.n_states + s
     }
 
     /// Q(s, a).
@@ -81,27 +204,105 @@ impl QTable {
         &self.row_max
     }
 
+    /// Hints the CPU to fetch the cache line of Q(s, a) (the sweep's writes stride the table).
+    #[inline(always)]
+    pub fn prefetch(&self, s: usize, a: usize) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let i = self.offset(s, a).min(self.q.len() - 1);
+            // SAFETY: the pointer is inside the table; prefetching never faults.
+            unsafe {
+                std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                    self.q.as_ptr().add(i).cast(),
+                )
+            };
+        }
+        let _ = (s, a);
+    }
+
+    /// Replaces Q(s, a) by f(Q(s, a)), keeping maxima exact.
+    #[inline(always)]
+    pub fn update(&mut self, s: usize, a: usize, f: impl FnOnce(f32) -> f32) {
+        let i = self.offset(s, a);
+        let old = self.q[i];
+        self.store(s, a, i, old, f(old));
+    }
+
     /// Sets Q(s, a), keeping block and row maxima exact.
     #[inline]
     pub fn set(&mut self, s: usize, a: usize, value: f32) {
         let i = self.offset(s, a);
-        let old = std::mem::replace(&mut self.q[i], value);
-        let bi = s * self.n_pairs + a / self.n_pos;
-        let bm = self.block_max[bi];
-        if value >= bm {
-            self.block_max[bi] = value;
-            if value > self.row_max[s] {
-                self.row_max[s] = value;
-            }
-        } else if old == bm {
-            let start = i - a % self.n_pos;
-            let nb = self.q[start..start + self.n_pos].iter().copied().fold(f32::NEG_INFINITY, f32::max);
-            self.block_max[bi] = nb;
-            if bm == self.row_max[s] && nb < bm {
-                let row = &self.block_max[s * self.n_pairs..(s + 1) * self.n_pairs];
-                self.row_max[s] = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let old = self.q[i];
+        self.store(s, a, i, old, value);
+    }
+
+    /// Q(s, a) += α (target_k − Q(s, a)) for one action and the consecutive states
+    /// `first_state + k`: the vertical sweep. The values update as one vectorised run; the maxima
+    /// follow, with the common case (neither old nor new value is the block's maximum) cheap.
+    pub fn update_column(
+        &mut self,
+        a: usize,
+        first_state: usize,
+        targets: &[f32],
+        alpha: f32,
+        old: &mut Vec<f32>,
+    ) {
+        let n = self.n_states;
+        let start = a * n + first_state;
+        let col = &mut self.q[start..start + targets.len()];
+        old.clear();
+        old.extend_from_slice(col);
+        for (q, &t) in col.iter_mut().zip(targets) {
+            *q += alpha * (t - *q);
+        }
+        let p = a / self.n_pos;
+        for (k, &before) in old.iter().enumerate() {
+            let (s, new) = (first_state + k, self.q[start + k]);
+            let b = &mut self.blocks[p * n + s];
+            if new < b.max && before != b.max {
+                b.other_changed(before, new); // the block maximum stays: the row is untouched
+            } else {
+                self.track(s, a, before, new);
             }
         }
+    }
+
+    #[inline(always)]
+    fn store(&mut self, s: usize, a: usize, i: usize, old: f32, value: f32) {
+        self.q[i] = value;
+        self.track(s, a, old, value);
+    }
+
+    /// Updates the block and row trackers after Q(s, a) changed from `old` to `value`.
+    #[inline(always)]
+    fn track(&mut self, s: usize, a: usize, old: f32, value: f32) {
+        let p = a / self.n_pos;
+        let bi = p * self.n_states + s;
+        let before = self.blocks[bi].max;
+        if !self.blocks[bi].change(old, value) {
+            self.blocks[bi] = self.block_top(s, p);
+        }
+        let after = self.blocks[bi].max;
+        if after != before {
+            if !self.rows[s].change(before, after) {
+                self.rescan_row(s);
+            }
+            self.row_max[s] = self.rows[s].max;
+        }
+    }
+
+    /// The exact tracker of block (s, p).
+    #[inline(never)]
+    fn block_top(&self, s: usize, p: usize) -> Top {
+        let (q, n) = (&self.q, self.n_states);
+        Top::of((p * self.n_pos..(p + 1) * self.n_pos).map(move |a| q[a * n + s]))
+    }
+
+    /// Recomputes a row's tracker from its block maxima.
+    #[inline(never)]
+    fn rescan_row(&mut self, s: usize) {
+        let (blocks, n) = (&self.blocks, self.n_states);
+        self.rows[s] = Top::of((0..self.n_pairs).map(|p| blocks[p * n + s].max));
     }
 
     /// Every action of row s whose value equals the row maximum (for random tie-breaking).
@@ -109,13 +310,12 @@ impl QTable {
         out.clear();
         let m = self.row_max[s];
         for p in 0..self.n_pairs {
-            if self.block_max[s * self.n_pairs + p] != m {
+            if self.blocks[p * self.n_states + s].max != m {
                 continue;
             }
-            let start = (p * self.n_states + s) * self.n_pos;
-            for (pos, &v) in self.q[start..start + self.n_pos].iter().enumerate() {
-                if v == m {
-                    out.push(p * self.n_pos + pos);
+            for a in p * self.n_pos..(p + 1) * self.n_pos {
+                if self.q[a * self.n_states + s] == m {
+                    out.push(a);
                 }
             }
         }
@@ -123,15 +323,14 @@ impl QTable {
 
     /// Rebuilds block and row maxima from the values (after loading).
     fn rebuild_maxima(&mut self) {
-        for s in 0..self.n_states {
-            let mut rm = f32::NEG_INFINITY;
-            for p in 0..self.n_pairs {
-                let start = (p * self.n_states + s) * self.n_pos;
-                let m = self.q[start..start + self.n_pos].iter().copied().fold(f32::NEG_INFINITY, f32::max);
-                self.block_max[s * self.n_pairs + p] = m;
-                rm = rm.max(m);
+        for p in 0..self.n_pairs {
+            for s in 0..self.n_states {
+                self.blocks[p * self.n_states + s] = self.block_top(s, p);
             }
-            self.row_max[s] = rm;
+        }
+        for s in 0..self.n_states {
+            self.rescan_row(s);
+            self.row_max[s] = self.rows[s].max;
         }
     }
 
@@ -146,11 +345,8 @@ impl QTable {
         buf.extend_from_slice(&json);
         let data_start = buf.len();
         for s in 0..self.n_states {
-            for p in 0..self.n_pairs {
-                let start = (p * self.n_states + s) * self.n_pos;
-                for v in &self.q[start..start + self.n_pos] {
-                    buf.extend_from_slice(&v.to_le_bytes());
-                }
+            for a in 0..self.n_actions() {
+                buf.extend_from_slice(&self.q[a * self.n_states + s].to_le_bytes());
             }
         }
         let sum = fnv1a(&buf[data_start..]);
@@ -160,22 +356,33 @@ impl QTable {
 
     /// Reads a table, refusing one whose header differs from `expect` (naming what differs).
     pub fn load(path: &Path, expect: &TableHeader) -> Result<Self, String> {
-        let mut f = std::fs::File::open(path).map_err(|e| format!("{}: cannot open: {e}", path.display()))?;
+        let mut f = std::fs::File::open(path)
+            .map_err(|e| format!("{}: cannot open: {e}", path.display()))?;
         let mut bytes = Vec::new();
-        f.read_to_end(&mut bytes).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+        f.read_to_end(&mut bytes)
+            .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
         let bad = |m: &str| format!("{}: not a valid Q-table file: {m}", path.display());
         if bytes.len() < 16 || &bytes[..8] != MAGIC {
             return Err(bad("wrong magic (expected MAMSTMQT)"));
         }
         let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
         if version != VERSION {
-            return Err(bad(&format!("format version {version}, this build reads {VERSION}")));
+            return Err(bad(&format!(
+                "format version {version}, this build reads {VERSION}"
+            )));
         }
         let hlen = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
-        let hend = 16usize.checked_add(hlen).filter(|&e| e <= bytes.len()).ok_or_else(|| bad("truncated header"))?;
-        let header: TableHeader = serde_json::from_slice(&bytes[16..hend]).map_err(|e| bad(&format!("header: {e}")))?;
+        let hend = 16usize
+            .checked_add(hlen)
+            .filter(|&e| e <= bytes.len())
+            .ok_or_else(|| bad("truncated header"))?;
+        let header: TableHeader =
+            serde_json::from_slice(&bytes[16..hend]).map_err(|e| bad(&format!("header: {e}")))?;
         if let Some(diff) = header.differs_from(expect) {
-            return Err(format!("{}: made for another space: {diff}", path.display()));
+            return Err(format!(
+                "{}: made for another space: {diff}",
+                path.display()
+            ));
         }
         let n = header.n_states * header.n_actions;
         let need = hend + n * 4 + 8;
@@ -219,6 +426,23 @@ impl QTable {
     }
 }
 
+/// A zeroed vector whose pages the kernel may back with 2 MiB huge pages: the sweep touches
+/// ~1100 distinct 4 KiB pages per update, and TLB misses were a large part of its cost.
+fn huge_zeroed(n: usize) -> Vec<f32> {
+    let v = vec![0.0f32; n];
+    #[cfg(target_os = "linux")]
+    {
+        const HUGE: usize = 2 << 20;
+        let start = v.as_ptr() as usize;
+        let (lo, hi) = (start.next_multiple_of(HUGE), (start + n * 4) & !(HUGE - 1));
+        if hi > lo {
+            // SAFETY: the range lies inside the allocation; MADV_HUGEPAGE only changes paging.
+            unsafe { libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE) };
+        }
+    }
+    v
+}
+
 /// FNV-1a 64-bit hash (stable across platforms and versions, unlike `std`'s hasher).
 pub fn fnv1a(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -253,17 +477,28 @@ impl TableHeader {
     pub fn differs_from(&self, other: &TableHeader) -> Option<String> {
         for ((name, a), (_, b)) in self.axes.iter().zip(&other.axes) {
             if a != b {
-                return Some(format!("dimension {name} is {a} in the file but {b} in input.json (min:step:count in integer units)"));
+                return Some(format!(
+                    "dimension {name} is {a} in the file but {b} in input.json (min:step:count in integer units)"
+                ));
             }
         }
-        if self.axes.len() != other.axes.len() || self.n_states != other.n_states || self.n_actions != other.n_actions {
-            return Some(format!("|S| × |A| is {} × {} in the file but {} × {} now", self.n_states, self.n_actions, other.n_states, other.n_actions));
+        if self.axes.len() != other.axes.len()
+            || self.n_states != other.n_states
+            || self.n_actions != other.n_actions
+        {
+            return Some(format!(
+                "|S| × |A| is {} × {} in the file but {} × {} now",
+                self.n_states, self.n_actions, other.n_states, other.n_actions
+            ));
         }
         if self.space_hash != other.space_hash {
             return Some("the space or mask definition differs (hash mismatch)".into());
         }
         if self.mode != other.mode {
-            return Some(format!("mode is {} in the file but {} now", self.mode, other.mode));
+            return Some(format!(
+                "mode is {} in the file but {} now",
+                self.mode, other.mode
+            ));
         }
         None
     }
@@ -275,10 +510,35 @@ mod tests {
     use proptest::prelude::*;
 
     fn brute_max(t: &QTable, s: usize) -> f32 {
-        (0..t.n_actions()).map(|a| t.get(s, a)).fold(f32::NEG_INFINITY, f32::max)
+        (0..t.n_actions())
+            .map(|a| t.get(s, a))
+            .fold(f32::NEG_INFINITY, f32::max)
     }
 
     proptest! {
+        #[test]
+        fn top_tracks_the_maximum(init in proptest::collection::vec(-3i32..3, 1..12), ops in proptest::collection::vec((0usize..12, -4i32..4), 1..200)) {
+            let mut vals: Vec<f32> = init.iter().map(|&v| v as f32).collect();
+            let mut top = Top::of(vals.iter().copied());
+            for (i, v) in ops {
+                let i = i % vals.len();
+                let old = vals[i];
+                vals[i] = v as f32 * 0.25;
+                if !top.change(old, vals[i]) {
+                    top = Top::of(vals.iter().copied());
+                }
+                let exact = Top::of(vals.iter().copied());
+                prop_assert_eq!(top.max, exact.max);
+                prop_assert_eq!(top.ties, exact.ties);
+                prop_assert!(top.second >= exact.second);
+                prop_assert!(top.second <= top.max);
+                if top.second_n > 0 {
+                    prop_assert_eq!(top.second, exact.second);
+                    prop_assert_eq!(top.second_n, exact.second_n);
+                }
+            }
+        }
+
         #[test]
         fn maxima_stay_exact(ops in proptest::collection::vec((0usize..6, 0usize..12, -3i32..3), 1..300)) {
             let mut t = QTable::zeros(6, 3, 4);

@@ -21,7 +21,14 @@ pub struct Reward {
 pub fn tanh_f32(x: f32) -> f32 {
     let x = x.clamp(-7.905_311, 7.905_311);
     let x2 = x * x;
-    let p = x2 * (x2 * (x2 * (x2 * (x2 * (x2 * -2.760_768_5e-16 + 2.000_188e-13) + -8.604_672e-11) + 5.122_297e-8) + 1.485_722_4e-5) + 6.372_619_3e-4) + 4.893_524_6e-3;
+    let p = x2
+        * (x2
+            * (x2
+                * (x2 * (x2 * (x2 * -2.760_768_5e-16 + 2.000_188e-13) + -8.604_672e-11)
+                    + 5.122_297e-8)
+                + 1.485_722_4e-5)
+            + 6.372_619_3e-4)
+        + 4.893_524_6e-3;
     let q = x2 * (x2 * (x2 * 1.198_258_4e-6 + 1.185_347_1e-4) + 2.268_434_6e-3) + 4.893_525e-3;
     x * p / q
 }
@@ -45,12 +52,24 @@ impl Reward {
         (1.0 - d_next * self.inv_prec).max(0.0)
     }
 
+    /// The vertical reward tanh(k Δd / a_max) + R_prec(d_{t+1}).
+    #[inline(always)]
+    pub fn vertical(&self, d_t: f32, d_next: f32) -> f32 {
+        tanh_f32(self.k_over_a * (d_t - d_next)) + self.precision(d_next)
+    }
+
+    /// The lateral reward R_prec(d_{t+1}) − penalty · d_{t+1} / a_max.
+    #[inline(always)]
+    pub fn lateral(&self, d_next: f32) -> f32 {
+        self.precision(d_next) - self.penalty_over_a * d_next
+    }
+
     /// r(d_t, d_{t+1}) in nm.
     #[inline(always)]
     pub fn value(&self, d_t: f32, d_next: f32) -> f32 {
         match self.mode {
-            Mode::Vertical => tanh_f32(self.k_over_a * (d_t - d_next)) + self.precision(d_next),
-            Mode::Lateral => self.precision(d_next) - self.penalty_over_a * d_next,
+            Mode::Vertical => self.vertical(d_t, d_next),
+            Mode::Lateral => self.lateral(d_next),
         }
     }
 }

@@ -24,8 +24,14 @@ impl Transition {
 
     /// Real goal vector after, in the new moiety frame: g' = R(−Δθ)(g − Δ).
     pub fn goal_vec_after(&self) -> (f64, f64) {
-        let (c, s) = (self.rot_deg.to_radians().cos(), self.rot_deg.to_radians().sin());
-        let (x, y) = (self.goal_vec_nm.0 - self.disp_nm.0, self.goal_vec_nm.1 - self.disp_nm.1);
+        let (c, s) = (
+            self.rot_deg.to_radians().cos(),
+            self.rot_deg.to_radians().sin(),
+        );
+        let (x, y) = (
+            self.goal_vec_nm.0 - self.disp_nm.0,
+            self.goal_vec_nm.1 - self.disp_nm.1,
+        );
         (c * x + s * y, -s * x + c * y)
     }
 
@@ -53,7 +59,12 @@ impl Motion {
     /// The motion of a transition.
     pub fn of(t: &Transition) -> Self {
         let r = t.rot_deg.to_radians();
-        Self { dx: t.disp_nm.0 as f32, dy: t.disp_nm.1 as f32, cos: r.cos() as f32, sin: r.sin() as f32 }
+        Self {
+            dx: t.disp_nm.0 as f32,
+            dy: t.disp_nm.1 as f32,
+            cos: r.cos() as f32,
+            sin: r.sin() as f32,
+        }
     }
 
     /// Virtual goal after the motion: g' = R(−Δθ)(g − Δ), in f32 as every sweep computes it.

@@ -55,10 +55,25 @@ impl Event {
     /// A one-line description for logs.
     pub fn describe(&self) -> String {
         match self {
-            Event::StepDone { n, reward, d_after_nm } => format!("manipulation {n}: reward {reward:+.3}, d = {d_after_nm:.2} nm"),
-            Event::GoalReached { moiety, goal, manipulations } => format!("moiety {moiety} reached goal {} in {manipulations} manipulations", goal + 1),
-            Event::MoietyLost { moiety } => format!("moiety {moiety} lost: not found after re-imaging; waiting for the user"),
-            Event::PickedUp { moiety } => format!("moiety {moiety} picked up by the tip; waiting for the user"),
+            Event::StepDone {
+                n,
+                reward,
+                d_after_nm,
+            } => format!("manipulation {n}: reward {reward:+.3}, d = {d_after_nm:.2} nm"),
+            Event::GoalReached {
+                moiety,
+                goal,
+                manipulations,
+            } => format!(
+                "moiety {moiety} reached goal {} in {manipulations} manipulations",
+                goal + 1
+            ),
+            Event::MoietyLost { moiety } => {
+                format!("moiety {moiety} lost: not found after re-imaging; waiting for the user")
+            }
+            Event::PickedUp { moiety } => {
+                format!("moiety {moiety} picked up by the tip; waiting for the user")
+            }
             Event::SafetyRefusal(r) => format!("refused: {r}"),
             Event::ModeSwitched(m) => format!("mode: {} from the next manipulation", m.name()),
             Event::Paused => "paused".into(),

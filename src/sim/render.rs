@@ -28,7 +28,13 @@ pub struct Noise {
 }
 
 /// Renders a frame.
-pub fn render(frame: &ScanFrame, moieties: &[RenderMoiety], _refs: &[(f64, f64)], _noise: &Noise, _rng: &mut impl rand::Rng) -> ScanImage {
+pub fn render(
+    frame: &ScanFrame,
+    moieties: &[RenderMoiety],
+    _refs: &[(f64, f64)],
+    _noise: &Noise,
+    _rng: &mut impl rand::Rng,
+) -> ScanImage {
     let (nx, ny) = frame.pixels;
     let mut data = vec![0f32; nx * ny];
     for r in 0..ny {
@@ -41,5 +47,10 @@ pub fn render(frame: &ScanFrame, moieties: &[RenderMoiety], _refs: &[(f64, f64)]
             }
         }
     }
-    ScanImage { frame: *frame, channel: "Z".into(), unit: "nm".into(), data }
+    ScanImage {
+        frame: *frame,
+        channel: "Z".into(),
+        unit: "nm".into(),
+        data,
+    }
 }
