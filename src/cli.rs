@@ -34,6 +34,8 @@ pub enum Command {
     Check(CheckArgs),
     /// Run the learning-curve benchmark of the paper's Fig 12 on the simulator.
     Bench(crate::bench::BenchArgs),
+    /// Detect adsorbates in a Nanonis .sxm or CreaTec .dat scan
+    Detect(crate::vision::cli::DetectArgs),
 }
 
 /// `mamstm check`.
@@ -91,6 +93,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Some(Command::Check(a)) => check(&a),
         Some(Command::Bench(a)) => crate::bench::run(&a),
+        Some(Command::Detect(a)) => crate::vision::cli::run(&a),
         None => Err(anyhow::anyhow!("no subcommand yet")).context("mamstm"),
     };
     match result {

@@ -7,8 +7,10 @@
 pub mod bench;
 pub mod cli;
 pub mod config;
+pub mod formats;
 pub mod image;
 pub mod learn;
 pub mod sim;
 pub mod util;
 pub mod session;
+pub mod vision;

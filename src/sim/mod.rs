@@ -1,6 +1,7 @@
 //! The built-in stochastic simulator of a moiety (paper section 2.1) and its lateral model.
 
 pub mod model;
+pub mod render;
 pub mod rng;
 
 pub use model::{LateralOutcome, Pose, ResponseModel};

@@ -1,0 +1,246 @@
+//! Readers of STM scan files (Nanonis `.sxm`, CreaTec `[Paramco32]` `.dat`) into one [`Scan`].
+//!
+//! Every channel becomes a [`ScanImage`] in lab orientation (row 0 at the bottom, x right,
+//! forward and backward alike); lengths are converted to nm, other units stay SI.
+
+pub mod createc;
+pub mod sxm;
+
+use crate::image::{ScanFrame, ScanImage};
+use std::path::{Path, PathBuf};
+
+/// Which file format a scan came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum Format {
+    /// Nanonis `.sxm`.
+    Sxm,
+    /// CreaTec `[Paramco32]` `.dat`.
+    Createc,
+}
+
+/// Fast-scan direction of a channel's frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum Direction {
+    /// Left to right.
+    Forward,
+    /// Right to left (stored mirrored; mirrored back on reading).
+    Backward,
+}
+
+/// Slow-scan direction: the order in which lines were recorded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum ScanDirection {
+    /// First line at the bottom.
+    Up,
+    /// First line at the top.
+    Down,
+}
+
+/// One recorded channel in one fast-scan direction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Channel {
+    /// Forward or backward.
+    pub direction: Direction,
+    /// The image (name in `image.channel`, unit in `image.unit`).
+    pub image: ScanImage,
+}
+
+/// A feedback setpoint as the header gives it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Setpoint {
+    /// Value in `unit`.
+    pub value: f64,
+    /// Unit (e.g. `A`).
+    pub unit: String,
+}
+
+/// A scan read from a file.
+#[derive(Debug, Clone)]
+pub struct Scan {
+    /// Source format.
+    pub format: Format,
+    /// Frame in instrument coordinates, nm (centre = scan offset).
+    pub frame: ScanFrame,
+    /// Slow-scan direction.
+    pub scan_dir: ScanDirection,
+    /// Sample bias, V, when the header gives it.
+    pub bias_v: Option<f64>,
+    /// Feedback setpoint, when the header gives it.
+    pub setpoint: Option<Setpoint>,
+    /// All channels, forward before backward for each name.
+    pub channels: Vec<Channel>,
+    /// The raw header, key/value pairs in file order.
+    pub header: Vec<(String, String)>,
+}
+
+impl Scan {
+    /// Value of the first header entry with this key.
+    pub fn header_value(&self, key: &str) -> Option<&str> {
+        self.header
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.as_str())
+    }
+
+    /// The channel named `name` (case-insensitive) in `dir`; `None` name picks the Z channel.
+    pub fn channel(&self, name: Option<&str>, dir: Direction) -> Option<&Channel> {
+        let want = name.unwrap_or("Z");
+        self.channels
+            .iter()
+            .find(|c| c.direction == dir && c.image.channel.eq_ignore_ascii_case(want))
+    }
+
+    /// Channel names (each once, in file order).
+    pub fn channel_names(&self) -> Vec<&str> {
+        let mut names: Vec<&str> = Vec::new();
+        for c in &self.channels {
+            if !names.contains(&c.image.channel.as_str()) {
+                names.push(&c.image.channel);
+            }
+        }
+        names
+    }
+}
+
+/// What is wrong with a file, without its name.
+#[derive(Debug, thiserror::Error)]
+pub enum Problem {
+    /// The file could not be read.
+    #[error("cannot read the file: {0}")]
+    Io(#[from] std::io::Error),
+    /// Neither format's magic.
+    #[error(
+        "unknown format: neither a Nanonis .sxm (':NANONIS_VERSION:') nor a CreaTec .dat ('[Paramco32]')"
+    )]
+    UnknownFormat,
+    /// A format variant this reader does not handle.
+    #[error("unsupported variant: {0}")]
+    Unsupported(String),
+    /// A required header key is absent.
+    #[error("header key '{0}' is missing")]
+    MissingKey(String),
+    /// A header value does not parse or is out of range.
+    #[error("header key '{key}' has a bad value '{value}'")]
+    BadValue {
+        /// The key.
+        key: String,
+        /// Its value as found.
+        value: String,
+    },
+    /// Fewer data bytes than the header announces.
+    #[error("truncated: {what} has {got} bytes, the header announces {want}")]
+    Truncated {
+        /// Which part.
+        what: &'static str,
+        /// Bytes present.
+        got: usize,
+        /// Bytes expected.
+        want: usize,
+    },
+    /// The parts of the file disagree.
+    #[error("inconsistent: {0}")]
+    Inconsistent(String),
+}
+
+/// A reading error: the file and what is wrong with it.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {problem}", path.display())]
+pub struct FormatError {
+    /// The file.
+    pub path: PathBuf,
+    /// What is wrong.
+    pub problem: Problem,
+}
+
+/// Reads a scan file; the format is told by its magic, not its extension.
+pub fn read(path: &Path) -> Result<Scan, FormatError> {
+    let bytes = std::fs::read(path).map_err(|e| FormatError {
+        path: path.into(),
+        problem: e.into(),
+    })?;
+    parse(&bytes, path)
+}
+
+/// Parses the bytes of a scan file; `path` only names it in errors.
+pub fn parse(bytes: &[u8], path: &Path) -> Result<Scan, FormatError> {
+    let result = if bytes.starts_with(sxm::MAGIC) {
+        sxm::parse(bytes)
+    } else if bytes.starts_with(createc::MAGIC) {
+        createc::parse(bytes)
+    } else if bytes.starts_with(b"[Param") {
+        Err(Problem::Unsupported(
+            "CreaTec files other than [Paramco32] (compressed 32-bit)".into(),
+        ))
+    } else {
+        Err(Problem::UnknownFormat)
+    };
+    result.map_err(|problem| FormatError {
+        path: path.into(),
+        problem,
+    })
+}
+
+/// Parses a float header value (decimal comma tolerated), naming the key on failure.
+fn num(key: &str, value: &str) -> Result<f64, Problem> {
+    let v: f64 = value
+        .trim()
+        .replace(',', ".")
+        .parse()
+        .map_err(|_| Problem::BadValue {
+            key: key.into(),
+            value: value.trim().into(),
+        })?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(Problem::BadValue {
+            key: key.into(),
+            value: value.trim().into(),
+        })
+    }
+}
+
+/// Largest accepted image side: guards allocations against corrupted headers.
+const MAX_SIDE: usize = 1 << 14;
+
+/// Parses a pixel count in 1..=MAX_SIDE.
+fn pixels(key: &str, value: &str) -> Result<usize, Problem> {
+    match value.trim().parse::<usize>() {
+        Ok(n) if (1..=MAX_SIDE).contains(&n) => Ok(n),
+        _ => Err(Problem::BadValue {
+            key: key.into(),
+            value: value.trim().into(),
+        }),
+    }
+}
+
+/// Builds a lab-oriented image from scan-order rows: flips rows for `Down`, columns for backward.
+fn orient(raw: &[f32], nx: usize, ny: usize, dir: ScanDirection, direction: Direction) -> Vec<f32> {
+    let mut out = vec![0.0f32; nx * ny];
+    for r in 0..ny {
+        let row = if dir == ScanDirection::Down {
+            ny - 1 - r
+        } else {
+            r
+        };
+        for c in 0..nx {
+            let col = if direction == Direction::Backward {
+                nx - 1 - c
+            } else {
+                c
+            };
+            out[row * nx + col] = raw[r * nx + c];
+        }
+    }
+    out
+}
+
+/// Converts length channels from m to nm; other units are kept.
+fn to_nm(unit: &str, data: &mut [f32]) -> String {
+    if unit == "m" {
+        data.iter_mut().for_each(|v| *v *= 1e9);
+        "nm".into()
+    } else {
+        unit.into()
+    }
+}

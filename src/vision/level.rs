@@ -1,0 +1,113 @@
+//! Background removal: least-squares plane, then per-line median offsets (STM line noise).
+
+/// Median of the values (NaN-free); 0 when empty.
+pub fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let mid = v.len() / 2;
+    *v.select_nth_unstable_by(mid, f64::total_cmp).1
+}
+
+/// Noise σ from the median absolute deviation of the pixels not excluded.
+pub fn robust_sigma(v: &[f64], exclude: Option<&[bool]>) -> f64 {
+    let kept: Vec<f64> = included(v, exclude).collect();
+    let m = median(kept.clone());
+    1.4826 * median(kept.into_iter().map(|x| (x - m).abs()).collect())
+}
+
+fn included<'a>(v: &'a [f64], exclude: Option<&'a [bool]>) -> impl Iterator<Item = f64> + 'a {
+    v.iter()
+        .enumerate()
+        .filter(move |(i, _)| exclude.is_none_or(|e| !e[*i]))
+        .map(|(_, &x)| x)
+}
+
+/// Subtracts a plane and then each row's median, both fitted on the pixels not excluded.
+pub fn level(z: &[f64], nx: usize, ny: usize, exclude: Option<&[bool]>) -> Vec<f64> {
+    let keep = |i: usize| exclude.is_none_or(|e| !e[i]);
+    let [a, b, c] = fit_plane(z, nx, &keep);
+    let mut out: Vec<f64> = z
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| v - a - b * (i % nx) as f64 - c * (i / nx) as f64)
+        .collect();
+    for r in 0..ny {
+        let row = r * nx..(r + 1) * nx;
+        let offset = median(row.clone().filter(|&i| keep(i)).map(|i| out[i]).collect());
+        out[row].iter_mut().for_each(|v| *v -= offset);
+    }
+    out
+}
+
+/// Least-squares `z = a + b·col + c·row` over the kept pixels.
+fn fit_plane(z: &[f64], nx: usize, keep: &impl Fn(usize) -> bool) -> [f64; 3] {
+    let mut m = [[0.0f64; 3]; 3];
+    let mut rhs = [0.0f64; 3];
+    for (i, &v) in z.iter().enumerate().filter(|(i, _)| keep(*i)) {
+        let basis = [1.0, (i % nx) as f64, (i / nx) as f64];
+        for j in 0..3 {
+            rhs[j] += basis[j] * v;
+            for k in 0..3 {
+                m[j][k] += basis[j] * basis[k];
+            }
+        }
+    }
+    super::fit::solve(&mut m.iter().map(|r| r.to_vec()).collect::<Vec<_>>(), &rhs)
+        .map_or([0.0; 3], |s| [s[0], s[1], s[2]])
+}
+
+/// Separable Gaussian blur with σ in pixels (x, y); edges use the nearest pixel.
+pub fn smooth(v: &[f64], nx: usize, ny: usize, sigma_px: (f64, f64)) -> Vec<f64> {
+    let pass = |src: &[f64], sigma: f64, along_x: bool| -> Vec<f64> {
+        if sigma < 0.3 {
+            return src.to_vec();
+        }
+        let r = (3.0 * sigma).ceil() as isize;
+        let k: Vec<f64> = (-r..=r)
+            .map(|d| (-0.5 * (d as f64 / sigma).powi(2)).exp())
+            .collect();
+        let norm: f64 = k.iter().sum();
+        let (n, m) = if along_x { (nx, ny) } else { (ny, nx) };
+        let mut out = vec![0.0; src.len()];
+        for line in 0..m {
+            for i in 0..n {
+                let acc: f64 = (-r..=r)
+                    .zip(&k)
+                    .map(|(d, w)| {
+                        let j = (i as isize + d).clamp(0, n as isize - 1) as usize;
+                        w * src[if along_x {
+                            line * nx + j
+                        } else {
+                            j * nx + line
+                        }]
+                    })
+                    .sum();
+                out[if along_x {
+                    line * nx + i
+                } else {
+                    i * nx + line
+                }] = acc / norm;
+            }
+        }
+        out
+    };
+    pass(&pass(v, sigma_px.0, true), sigma_px.1, false)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn removes_plane_and_line_offsets() {
+        let (nx, ny) = (20, 10);
+        let z: Vec<f64> = (0..nx * ny)
+            .map(|i| {
+                1.0 + 0.3 * (i % nx) as f64 - 0.2 * (i / nx) as f64 + [0.5, -0.4][(i / nx) % 2]
+            })
+            .collect();
+        let out = level(&z, nx, ny, None);
+        assert!(out.iter().all(|v| v.abs() < 1e-9), "{:?}", &out[..5]);
+    }
+}
