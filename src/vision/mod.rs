@@ -347,3 +347,6 @@ impl Moments {
         (l1 / l2).sqrt()
     }
 }
+
+#[cfg(test)]
+mod tests;
