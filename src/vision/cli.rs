@@ -132,7 +132,7 @@ fn print_table(file: &std::path::Path, img: &crate::image::ScanImage, found: &[D
             .orientation_deg
             .map_or("-".to_string(), |t| format!("{t:.1}"));
         println!(
-            "{:>3} {:>9.3} {:>9.3} {:>11.3} {:>11.3} {:>10.4} {:>8.3} {:>7} {:>5} {:>5.2}",
+            "{:>3} {:>9.3} {:>9.3} {:>11.3} {:>11.3} {:>10.3e} {:>8.3} {:>7} {:>5} {:>5.2}",
             i,
             d.frame_x_nm,
             d.frame_y_nm,
