@@ -7,9 +7,11 @@
 pub mod bench;
 pub mod cli;
 pub mod config;
+pub mod formats;
 pub mod image;
 pub mod instrument;
 pub mod learn;
 pub mod session;
 pub mod sim;
 pub mod util;
+pub mod vision;
