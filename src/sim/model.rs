@@ -111,7 +111,7 @@ impl SimulationFile {
                 "0 <= p <= 1",
             ));
         }
-        if !(l.release_sigma_nm >= 0.0) {
+        if l.release_sigma_nm.is_nan() || l.release_sigma_nm < 0.0 {
             return Err(ConfigError::field(
                 "simulation.lateral.release_sigma_nm",
                 l.release_sigma_nm,
