@@ -2,7 +2,6 @@
 
 use crate::config::input::Input;
 use crate::config::settings::Settings;
-use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -34,6 +33,8 @@ pub enum Command {
     Check(CheckArgs),
     /// Run the learning-curve benchmark of the paper's Fig 12 on the simulator.
     Bench(crate::bench::BenchArgs),
+    /// Move molecules to their goals, learning as it goes (TUI; --headless for lines on stdout).
+    Run(crate::launch::RunArgs),
     /// Detect adsorbates in a Nanonis .sxm or CreaTec .dat scan
     Detect(crate::vision::cli::DetectArgs),
 }
@@ -97,14 +98,26 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The exit code of a command that chooses its own.
+fn exit(r: anyhow::Result<ExitCode>) -> ExitCode {
+    r.unwrap_or_else(|e| {
+        eprintln!("error: {e:#}");
+        ExitCode::FAILURE
+    })
+}
+
 /// Runs the program; errors print as one line without a backtrace.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Some(Command::Run(a)) => return exit(crate::launch::run(&a)),
         Some(Command::Check(a)) => check(&a),
         Some(Command::Bench(a)) => crate::bench::run(&a),
         Some(Command::Detect(a)) => crate::vision::cli::run(&a),
-        None => Err(anyhow::anyhow!("no subcommand yet")).context("mamstm"),
+        None => match Cli::parse_from(["mamstm", "run"]).command {
+            Some(Command::Run(a)) => return exit(crate::launch::run(&a)),
+            _ => unreachable!("`run` parses as Run"),
+        },
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

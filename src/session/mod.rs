@@ -4,7 +4,10 @@
 
 pub mod command;
 pub mod event;
+pub mod geometry;
 pub mod mask_file;
+pub mod record;
+pub mod run;
 pub mod snapshot;
 
 pub use command::{Command, Request};

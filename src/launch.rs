@@ -1,0 +1,239 @@
+//! `mamstm run`: builds the instrument, the session and the front-end from the command line.
+
+use crate::cli::Common;
+use crate::config::input::{Input, Mode};
+use crate::config::settings::{InstrumentKind, Settings};
+use crate::config::{ConfigError, parse_toml, read_file};
+use crate::instrument::safety::Guarded;
+use crate::instrument::sim::{SimInstrument, SimMoiety};
+use crate::learn::Agent;
+use crate::session::Event;
+use crate::session::record::StepRecord;
+use crate::session::run::{MoietyPlan, Observer, Outcome, SessionConfig, spawn};
+use crate::sim::model::{Pose, ResponseModel};
+use anyhow::{Context, bail};
+use clap::Args;
+use serde::Deserialize;
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// `mamstm run`.
+#[derive(Debug, Clone, Args)]
+pub struct RunArgs {
+    /// Input and config files.
+    #[command(flatten)]
+    pub common: Common,
+    /// No terminal UI: one line per manipulation on stdout.
+    #[arg(long)]
+    pub headless: bool,
+    /// With --headless: JSON lines instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Laps of the goal trajectory (the demonstration's 10 nm square); 0 = until stopped.
+    #[arg(long, value_name = "N")]
+    pub laps: Option<u32>,
+    /// Stop after this many manipulations.
+    #[arg(long, value_name = "N")]
+    pub max_steps: Option<u64>,
+    /// Goals (TOML: `goals_nm = [[x, y], …]`, or `[[moiety]]` tables with `position_nm` and `goals_nm`).
+    #[arg(long, value_name = "FILE")]
+    pub goals: Option<PathBuf>,
+    /// Start from this Q-table (for the mode of input.json).
+    #[arg(long, value_name = "FILE")]
+    pub load_q: Option<PathBuf>,
+    /// Seed of every random draw (default: input.json's q_learning.seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// No pause between manipulations on the simulator.
+    #[arg(long)]
+    pub fast: bool,
+    /// Simulated instrument timing (scan lines, drag speed) in real time.
+    #[arg(long)]
+    pub realtime: bool,
+}
+
+/// One moiety of a goals file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GoalsMoiety {
+    position_nm: [f64; 2],
+    goals_nm: Vec<[f64; 2]>,
+}
+
+/// A goals file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GoalsFile {
+    #[serde(default)]
+    goals_nm: Vec<[f64; 2]>,
+    #[serde(default)]
+    moiety: Vec<GoalsMoiety>,
+}
+
+/// The paper's demonstration trajectory: a 10 nm square from the origin, back to the start.
+pub fn square_goals() -> Vec<(f64, f64)> {
+    vec![(10.0, 0.0), (10.0, 10.0), (0.0, 10.0), (0.0, 0.0)]
+}
+
+/// Reads a goals file into moiety plans (default start at the origin).
+pub fn load_goals(path: &std::path::Path) -> Result<Vec<MoietyPlan>, ConfigError> {
+    let f: GoalsFile = parse_toml(&read_file(path)?).map_err(|e| e.in_file(path))?;
+    let to = |v: &[[f64; 2]]| v.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>();
+    let mut plans: Vec<MoietyPlan> = f
+        .moiety
+        .iter()
+        .map(|m| MoietyPlan {
+            position_nm: (m.position_nm[0], m.position_nm[1]),
+            goals: to(&m.goals_nm),
+        })
+        .collect();
+    if !f.goals_nm.is_empty() {
+        plans.insert(
+            0,
+            MoietyPlan {
+                position_nm: (0.0, 0.0),
+                goals: to(&f.goals_nm),
+            },
+        );
+    }
+    if plans.is_empty() || plans.iter().any(|p| p.goals.is_empty()) {
+        return Err(
+            ConfigError::message("goals_nm", "at least one goal [x, y] for each moiety")
+                .in_file(path),
+        );
+    }
+    Ok(plans)
+}
+
+/// Builds the session configuration from the arguments.
+pub fn session_config(
+    args: &RunArgs,
+    input: &Input,
+    settings: &Settings,
+    tui: bool,
+) -> anyhow::Result<SessionConfig> {
+    let moieties = match &args.goals {
+        Some(p) => load_goals(p)?,
+        None => vec![MoietyPlan {
+            position_nm: (0.0, 0.0),
+            goals: square_goals(),
+        }],
+    };
+    let laps = args.laps.unwrap_or(if tui { 0 } else { 1 });
+    let interval = if args.fast || (!tui && args.headless) {
+        0
+    } else {
+        settings.ui.min_interval_ms
+    };
+    Ok(SessionConfig {
+        input: input.clone(),
+        settings: settings.clone(),
+        moieties,
+        cyclic: laps == 0,
+        laps,
+        max_steps: args.max_steps,
+        min_interval: Duration::from_millis(interval),
+        seed: args.seed.unwrap_or(input.raw.q_learning.seed),
+        load_q: args
+            .load_q
+            .iter()
+            .map(|p| (input.raw.mode, p.clone()))
+            .collect(),
+        adsorbates: vec![],
+        lost_tries: 2,
+    })
+}
+
+/// The simulated instrument with the planned moieties on its surface.
+pub fn sim_instrument(
+    input: &Input,
+    settings: &Settings,
+    plans: &[MoietyPlan],
+    seed: u64,
+    realtime: bool,
+) -> SimInstrument {
+    let m = &input.raw.moiety;
+    let moieties = plans
+        .iter()
+        .map(|p| SimMoiety {
+            pose: Pose {
+                x: p.position_nm.0,
+                y: p.position_nm.1,
+                theta_deg: 0.0,
+            },
+            length_nm: m.length_nm,
+            width_nm: m.width_nm,
+            isotropic: m.isotropic,
+            on_surface: true,
+        })
+        .collect();
+    let model = ResponseModel::new(input.raw.simulation.clone(), m.isotropic);
+    let mut s = settings.instrument.sim.clone();
+    s.realtime |= realtime;
+    SimInstrument::new(s, model, moieties, seed)
+}
+
+/// Forwards step records to the front-end.
+struct Forward(tokio::sync::mpsc::Sender<StepRecord>);
+
+impl Observer for Forward {
+    fn step(&mut self, record: &StepRecord, _: &Agent) -> Result<(), String> {
+        let _ = self.0.try_send(record.clone());
+        Ok(())
+    }
+    fn event(&mut self, _: &Event) -> Result<(), String> {
+        Ok(())
+    }
+    fn finish(&mut self, _: &[&Agent], _: &Outcome) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+/// Runs `mamstm run`; the exit code tells how it ended (0 all goals reached).
+pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
+    let (input, settings) = crate::cli::load(&args.common)?;
+    if !args.headless {
+        use std::io::IsTerminal;
+        if !std::io::stdout().is_terminal() {
+            bail!(
+                "stdout is not a terminal: the TUI needs one. Use `mamstm run --headless` (add --json for JSON lines)"
+            );
+        }
+        bail!("the terminal UI is not built yet: use `mamstm run --headless`");
+    }
+    let cfg = session_config(args, &input, &settings, false)?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("tokio runtime")?;
+    let outcome = rt.block_on(async {
+        let (tx, rx) = tokio::sync::mpsc::channel(1024);
+        let timeout = Duration::from_millis(settings.instrument.timeout_ms);
+        match settings.instrument.kind {
+            InstrumentKind::Sim => {
+                let inst =
+                    sim_instrument(&input, &settings, &cfg.moieties, cfg.seed, args.realtime);
+                let guarded = Guarded::new(inst, settings.safety.clone(), timeout);
+                let (handle, task) = spawn(guarded, cfg, Forward(tx));
+                let format = if args.json {
+                    crate::headless::Format::Json
+                } else {
+                    crate::headless::Format::Text
+                };
+                crate::headless::follow(handle, format, rx).await;
+                task.await.map_err(|e| anyhow::anyhow!("session task: {e}"))
+            }
+            InstrumentKind::Nanonis => {
+                bail!("instrument.kind = \"nanonis\": the Nanonis driver is not in this build yet")
+            }
+        }
+    })?;
+    let _ = Mode::Vertical;
+    Ok(match outcome {
+        Outcome::Finished => std::process::ExitCode::SUCCESS,
+        Outcome::StepLimit => std::process::ExitCode::from(3),
+        Outcome::Aborted => std::process::ExitCode::from(130),
+        Outcome::Failed(_) => std::process::ExitCode::from(1),
+    })
+}
