@@ -34,6 +34,8 @@ pub enum Command {
     Check(CheckArgs),
     /// Run the learning-curve benchmark of the paper's Fig 12 on the simulator.
     Bench(crate::bench::BenchArgs),
+    /// Serve the simulated instrument over the Nanonis TCP protocol.
+    SimServer(crate::instrument::nanonis::server::SimServerArgs),
 }
 
 /// `mamstm check`.
@@ -91,6 +93,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Some(Command::Check(a)) => check(&a),
         Some(Command::Bench(a)) => crate::bench::run(&a),
+        Some(Command::SimServer(a)) => crate::instrument::nanonis::server::run(a),
         None => Err(anyhow::anyhow!("no subcommand yet")).context("mamstm"),
     };
     match result {

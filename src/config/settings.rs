@@ -95,11 +95,38 @@ pub struct NanonisSettings {
     pub current_channel: u32,
     /// Multiply Nanonis's Z (m) by this to get nm.
     pub z_to_nm: f64,
+    /// Poll interval of the I_max watch and of move arrival, ms.
+    pub poll_ms: u64,
+    /// Tip speed for moves with feedback on (e.g. to a drag's start), nm/s.
+    pub move_speed_nm_s: f64,
 }
 
 impl Default for NanonisSettings {
     fn default() -> Self {
-        Self { host: "127.0.0.1".into(), port: 6501, control_port: 6502, topo_channel: 14, current_channel: 0, z_to_nm: 1e9 }
+        Self { host: "127.0.0.1".into(), port: 6501, control_port: 6502, topo_channel: 14, current_channel: 0, z_to_nm: 1e9, poll_ms: 2, move_speed_nm_s: 20.0 }
+    }
+}
+
+impl NanonisSettings {
+    /// Checks the host, ports, Z scale, move speed and poll interval.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.host.trim().is_empty() {
+            return Err(ConfigError::field("instrument.nanonis.host", "\"\"", "a host name or address"));
+        }
+        if self.port == 0 {
+            return Err(ConfigError::field("instrument.nanonis.port", 0, "1 … 65535"));
+        }
+        if self.control_port == 0 || self.control_port == self.port {
+            return Err(ConfigError::field("instrument.nanonis.control_port", self.control_port, "1 … 65535 and different from port"));
+        }
+        if !(self.z_to_nm.is_finite() && self.z_to_nm != 0.0) {
+            return Err(ConfigError::field("instrument.nanonis.z_to_nm", self.z_to_nm, "finite and non-zero"));
+        }
+        positive("instrument.nanonis.move_speed_nm_s", self.move_speed_nm_s)?;
+        if !(1..=1000).contains(&self.poll_ms) {
+            return Err(ConfigError::field("instrument.nanonis.poll_ms", self.poll_ms, "1 … 1000"));
+        }
+        Ok(())
     }
 }
 
@@ -246,6 +273,7 @@ impl Settings {
         if !(8..=1024).contains(&sim.pixels) {
             return Err(ConfigError::field("instrument.sim.pixels", sim.pixels, "8 … 1024"));
         }
+        self.instrument.nanonis.validate()?;
         if self.instrument.timeout_ms == 0 {
             return Err(ConfigError::field("instrument.timeout_ms", 0, ">= 1"));
         }

@@ -1,0 +1,355 @@
+//! `mamstm sim-server`: the simulated instrument behind the Nanonis TCP protocol, for testing the
+//! driver (and other Nanonis clients) without a controller. It listens on several ports like
+//! Nanonis, answers the command subset of [`Command`] with the exact layouts, replies with a
+//! Nanonis-style error section to unknown commands and bad bodies, closes a connection on a
+//! malformed header, records the command stream and can inject faults.
+
+use super::backend::{Backend, ChannelMap};
+use super::codec::{HEADER_LEN, decode_header, response_frame};
+use super::commands::{Command, Reply};
+use crate::config::settings::SimSettings;
+use crate::instrument::sim::{SimHandle, SimInstrument, SimMoiety};
+use crate::sim::model::{Pose, ResponseModel, SimulationFile};
+use anyhow::Context;
+use serde::Serialize;
+use std::io::Write;
+use std::net::{IpAddr, SocketAddr};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex as StdMutex};
+use std::time::{Duration, Instant};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::{TcpListener, TcpStream};
+use tokio::sync::Mutex;
+use tokio::task::JoinHandle;
+
+/// Largest request body the server reads (the subset's requests are tiny).
+const MAX_REQUEST: usize = 1 << 20;
+
+/// One request as received.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Recorded {
+    /// Milliseconds since the server started.
+    pub t_ms: f64,
+    /// Connection number (in accept order, from 0).
+    pub conn: usize,
+    /// Command name from the header.
+    pub name: String,
+    /// The parsed command (absent for unknown commands and bad bodies).
+    pub command: Option<Command>,
+}
+
+/// What an injected fault does.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FaultAction {
+    /// Close the connection without replying.
+    Drop,
+    /// Reply with this Nanonis error description.
+    Error(String),
+    /// Never reply (the connection stays open).
+    Stall,
+}
+
+/// A one-shot fault: fires on the next matching command.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fault {
+    /// Command name it fires on.
+    pub command: String,
+    /// What it does.
+    pub action: FaultAction,
+    /// Only while a drag is in progress.
+    pub while_dragging: bool,
+}
+
+impl std::str::FromStr for Fault {
+    type Err = String;
+    /// `drop:NAME[:drag]`, `stall:NAME[:drag]`, `error:NAME:DESCRIPTION`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        let mut it = s.splitn(3, ':');
+        let (kind, command, rest) = (it.next().unwrap_or(""), it.next().unwrap_or(""), it.next());
+        if command.is_empty() {
+            return Err(format!("fault {s:?}: expected KIND:COMMAND[:…]"));
+        }
+        let (action, while_dragging) = match kind {
+            "drop" => (FaultAction::Drop, rest == Some("drag")),
+            "stall" => (FaultAction::Stall, rest == Some("drag")),
+            "error" => (FaultAction::Error(rest.unwrap_or("injected error").into()), false),
+            _ => return Err(format!("fault {s:?}: kind must be drop, stall or error")),
+        };
+        Ok(Fault {
+            command: command.into(),
+            action,
+            while_dragging,
+        })
+    }
+}
+
+#[derive(Debug)]
+struct Shared {
+    backend: Mutex<Backend>,
+    world: SimHandle,
+    record: StdMutex<Vec<Recorded>>,
+    record_file: Option<StdMutex<std::fs::File>>,
+    faults: StdMutex<Vec<Fault>>,
+    t0: Instant,
+    next_conn: AtomicUsize,
+}
+
+/// A handle on a running server for tests: the command stream, faults, the simulated world.
+#[derive(Debug, Clone)]
+pub struct ServerHandle(Arc<Shared>);
+
+impl ServerHandle {
+    /// Every request received so far.
+    pub fn records(&self) -> Vec<Recorded> {
+        self.0.record.lock().unwrap_or_else(|p| p.into_inner()).clone()
+    }
+    /// Adds a one-shot fault.
+    pub fn inject(&self, f: Fault) {
+        self.0.faults.lock().unwrap_or_else(|p| p.into_inner()).push(f);
+    }
+    /// The simulated world.
+    pub fn world(&self) -> SimHandle {
+        self.0.world.clone()
+    }
+    /// From `at_s` into every pulse the current is multiplied by `factor` (None: off).
+    pub async fn set_pulse_spike(&self, spike: Option<(f64, f32)>) {
+        self.0.backend.lock().await.spike = spike;
+    }
+}
+
+/// A running sim-server; stops when dropped.
+#[derive(Debug)]
+pub struct SimServer {
+    addrs: Vec<SocketAddr>,
+    handle: ServerHandle,
+    tasks: Vec<JoinHandle<()>>,
+}
+
+impl SimServer {
+    /// Listens on `ports` (0 = ephemeral) of `ip`, all backed by the same simulated instrument.
+    pub async fn start(ip: IpAddr, ports: &[u16], sim: SimInstrument, channels: ChannelMap, record: Option<PathBuf>) -> anyhow::Result<Self> {
+        let record_file = match record {
+            Some(p) => Some(StdMutex::new(
+                std::fs::File::create(&p).with_context(|| format!("--record {}", p.display()))?,
+            )),
+            None => None,
+        };
+        let world = sim.handle();
+        let shared = Arc::new(Shared {
+            backend: Mutex::new(Backend::new(sim, channels)),
+            world,
+            record: StdMutex::new(Vec::new()),
+            record_file,
+            faults: StdMutex::new(Vec::new()),
+            t0: Instant::now(),
+            next_conn: AtomicUsize::new(0),
+        });
+        let (mut addrs, mut tasks) = (Vec::new(), Vec::new());
+        for &port in ports {
+            let l = TcpListener::bind((ip, port)).await.with_context(|| format!("bind {ip}:{port}"))?;
+            addrs.push(l.local_addr()?);
+            tasks.push(tokio::spawn(accept_loop(l, shared.clone())));
+        }
+        Ok(Self {
+            addrs,
+            handle: ServerHandle(shared),
+            tasks,
+        })
+    }
+
+    /// The bound addresses, in the order of the ports given.
+    pub fn addrs(&self) -> &[SocketAddr] {
+        &self.addrs
+    }
+
+    /// The test handle.
+    pub fn handle(&self) -> ServerHandle {
+        self.handle.clone()
+    }
+}
+
+impl Drop for SimServer {
+    fn drop(&mut self) {
+        self.tasks.iter().for_each(|t| t.abort());
+    }
+}
+
+async fn accept_loop(l: TcpListener, shared: Arc<Shared>) {
+    let mut conns = tokio::task::JoinSet::new();
+    loop {
+        match l.accept().await {
+            Ok((s, peer)) => {
+                let id = shared.next_conn.fetch_add(1, Ordering::SeqCst);
+                tracing::info!("connection {id} from {peer}");
+                let _ = s.set_nodelay(true);
+                conns.spawn(serve(id, s, shared.clone()));
+            }
+            Err(e) => tracing::warn!("accept: {e}"),
+        }
+        while conns.try_join_next().is_some() {}
+    }
+}
+
+/// Serves one connection until it closes or sends a malformed header.
+async fn serve(id: usize, mut s: TcpStream, shared: Arc<Shared>) {
+    loop {
+        let mut h = [0u8; HEADER_LEN];
+        if s.read_exact(&mut h).await.is_err() {
+            return;
+        }
+        let header = match decode_header(&h, MAX_REQUEST) {
+            Ok(h) => h,
+            Err(e) => {
+                // Framing is lost: nothing after this can be trusted.
+                tracing::warn!("connection {id}: {e}; closing");
+                return;
+            }
+        };
+        let mut body = vec![0u8; header.body_size];
+        if s.read_exact(&mut body).await.is_err() {
+            return;
+        }
+        let Some(reply) = answer(id, &header.name, &body, &shared).await else {
+            return;
+        };
+        if header.respond != 0 && s.write_all(&response_frame(&header.name, &reply)).await.is_err() {
+            return;
+        }
+    }
+}
+
+/// The response body, or None to drop the connection.
+async fn answer(id: usize, name: &str, body: &[u8], shared: &Shared) -> Option<Vec<u8>> {
+    let parsed = Command::parse(name, body);
+    record(shared, id, name, parsed.as_ref().ok().and_then(|c| c.clone()));
+    match take_fault(shared, name).await {
+        Some(FaultAction::Drop) => return None,
+        Some(FaultAction::Stall) => {
+            tokio::time::sleep(Duration::from_secs(3600)).await;
+            return None;
+        }
+        Some(FaultAction::Error(d)) => return Some(Reply::Empty.body(Some(&d))),
+        None => {}
+    }
+    let cmd = match parsed {
+        Ok(Some(c)) => c,
+        Ok(None) => return Some(Reply::Empty.body(Some(&format!("Unknown command: {name}")))),
+        Err(e) => {
+            return Some(Reply::Empty.body(Some(&format!("Error in command: {name}: invalid arguments: {e}"))));
+        }
+    };
+    let result = shared.backend.lock().await.handle(&cmd).await;
+    Some(match result {
+        Ok((reply, wait)) => {
+            if let Some(w) = wait {
+                tokio::time::sleep(w).await;
+            }
+            reply.body(None)
+        }
+        Err(d) => Reply::Empty.body(Some(&format!("Error in command: {name}: {d}"))),
+    })
+}
+
+fn record(shared: &Shared, conn: usize, name: &str, command: Option<Command>) {
+    let r = Recorded {
+        t_ms: shared.t0.elapsed().as_secs_f64() * 1e3,
+        conn,
+        name: name.into(),
+        command,
+    };
+    if let Some(f) = &shared.record_file
+        && let Ok(line) = serde_json::to_string(&r)
+    {
+        let _ = writeln!(f.lock().unwrap_or_else(|p| p.into_inner()), "{line}");
+    }
+    shared.record.lock().unwrap_or_else(|p| p.into_inner()).push(r);
+}
+
+async fn take_fault(shared: &Shared, name: &str) -> Option<FaultAction> {
+    let candidates: Vec<(usize, Fault)> = {
+        let f = shared.faults.lock().unwrap_or_else(|p| p.into_inner());
+        f.iter().cloned().enumerate().filter(|(_, f)| f.command == name).collect()
+    };
+    if candidates.is_empty() {
+        return None;
+    }
+    let dragging = shared.backend.lock().await.is_dragging();
+    let (i, f) = candidates.into_iter().find(|(_, f)| !f.while_dragging || dragging)?;
+    shared.faults.lock().unwrap_or_else(|p| p.into_inner()).remove(i);
+    Some(f.action)
+}
+
+/// `mamstm sim-server`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SimServerArgs {
+    /// Address to listen on (loopback by default: the server has no authentication).
+    #[arg(long, default_value = "127.0.0.1")]
+    pub bind: IpAddr,
+    /// First port; the server listens on this and the following ports, like Nanonis.
+    #[arg(long, default_value_t = 6501)]
+    pub port: u16,
+    /// How many consecutive ports to listen on (Nanonis offers up to 4 connections).
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u16).range(1..=8))]
+    pub ports: u16,
+    /// Scan channel index of the topography.
+    #[arg(long, default_value_t = 14)]
+    pub topo_channel: u32,
+    /// Scan channel index of the current.
+    #[arg(long, default_value_t = 0)]
+    pub current_channel: u32,
+    /// Seed of the simulated surface.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Write every request as a JSON line to this file.
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
+    /// Inject a one-shot fault: drop:CMD[:drag], stall:CMD[:drag], error:CMD:DESCRIPTION (repeatable).
+    #[arg(long, value_name = "SPEC")]
+    pub fault: Vec<Fault>,
+}
+
+/// A simulated instrument with one molecule at the origin and default settings.
+pub fn default_sim(seed: u64) -> SimInstrument {
+    let m = SimMoiety {
+        pose: Pose {
+            x: 0.0,
+            y: 0.0,
+            theta_deg: 0.0,
+        },
+        length_nm: 1.2,
+        width_nm: 0.6,
+        isotropic: false,
+        on_surface: true,
+    };
+    SimInstrument::new(
+        SimSettings::default(),
+        ResponseModel::new(SimulationFile::default(), false),
+        vec![m],
+        seed,
+    )
+}
+
+/// Runs the server until Ctrl-C.
+pub fn run(args: SimServerArgs) -> anyhow::Result<()> {
+    if !args.bind.is_loopback() {
+        eprintln!(
+            "warning: listening on {} — anyone who can reach it can drive the simulated instrument",
+            args.bind
+        );
+    }
+    let rt = tokio::runtime::Runtime::new()?;
+    rt.block_on(async {
+        let ports: Vec<u16> = (0..args.ports).map(|k| args.port.saturating_add(k)).collect();
+        let channels = ChannelMap {
+            topo: args.topo_channel,
+            current: args.current_channel,
+        };
+        let server = SimServer::start(args.bind, &ports, default_sim(args.seed), channels, args.record.clone()).await?;
+        args.fault.iter().for_each(|f| server.handle().inject(f.clone()));
+        let list: Vec<String> = server.addrs().iter().map(|a| a.to_string()).collect();
+        println!("sim-server listening on {}", list.join(", "));
+        tokio::signal::ctrl_c().await?;
+        Ok(())
+    })
+}
