@@ -332,7 +332,9 @@ impl Backend {
             return Err(format!("invalid pulse width {width_s} s"));
         }
         let v = if abs_rel == 1 { self.bias_v + bias_v } else { bias_v };
-        let (feedback, approach) = (self.world.world().feedback, self.approach_nm());
+        // Two statements: a world guard held across approach_nm() would deadlock.
+        let feedback = self.world.world().feedback;
+        let approach = self.approach_nm();
         let spec = PulseSpec {
             approach_nm: approach,
             bias_mv: v as f64 * 1e3,
