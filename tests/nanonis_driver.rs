@@ -222,9 +222,8 @@ async fn unknown_command_gets_a_nanonis_error() {
     let mut c = mamstm::instrument::nanonis::client::Connection::open(server.addrs()[0].to_string(), TIMEOUT)
         .await
         .unwrap();
-    // A bad body (Bias.Set wants 4 bytes) is refused with a description; the connection survives.
-    let err = c.call(&Command::ScanAction { action: 0, up: 1 }).await;
-    assert!(err.is_ok());
+    // A known command on a typed connection works alongside the raw one below.
+    c.call(&Command::ScanAction { action: 0, up: 1 }).await.unwrap();
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let mut s = tokio::net::TcpStream::connect(server.addrs()[0]).await.unwrap();
     s.write_all(&mamstm::instrument::nanonis::codec::request_frame("Foo.Bar", &[]))
@@ -233,6 +232,7 @@ async fn unknown_command_gets_a_nanonis_error() {
     let mut buf = vec![0u8; 40 + 8 + 24];
     s.read_exact(&mut buf).await.unwrap();
     assert_eq!(&buf[48..], b"Unknown command: Foo.Bar");
+    // A bad body (Bias.Set wants 4 bytes) is refused with a description; the connection survives.
     s.write_all(&mamstm::instrument::nanonis::codec::request_frame("Bias.Set", &[1, 2]))
         .await
         .unwrap();
