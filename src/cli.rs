@@ -37,6 +37,8 @@ pub enum Command {
     Run(crate::launch::RunArgs),
     /// Detect adsorbates in a Nanonis .sxm or CreaTec .dat scan
     Detect(crate::vision::cli::DetectArgs),
+    /// Serve the simulated instrument over the Nanonis TCP protocol.
+    SimServer(crate::instrument::nanonis::server::SimServerArgs),
 }
 
 /// `mamstm check`.
@@ -114,6 +116,7 @@ pub fn main() -> ExitCode {
         Some(Command::Check(a)) => check(&a),
         Some(Command::Bench(a)) => crate::bench::run(&a),
         Some(Command::Detect(a)) => crate::vision::cli::run(&a),
+        Some(Command::SimServer(a)) => crate::instrument::nanonis::server::run(a),
         None => match Cli::parse_from(["mamstm", "run"]).command {
             Some(Command::Run(a)) => return exit(crate::launch::run(&a)),
             _ => unreachable!("`run` parses as Run"),
