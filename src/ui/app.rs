@@ -1,0 +1,407 @@
+//! The one owner of UI state: the latest snapshot, the events log, the page, the map view,
+//! goal editing and pending questions. Keys turn into state changes and session commands.
+
+use crate::config::settings::{Marker, Settings};
+use crate::session::{Command, Event, RunStatus, Snapshot};
+use crate::ui::keys::{Action, Bindings};
+use crate::ui::theme::Theme;
+use ratatui::crossterm::event::{KeyEvent, KeyEventKind};
+use std::collections::VecDeque;
+use std::sync::Arc;
+
+/// Lines kept in the events log.
+const LOG_CAPACITY: usize = 1000;
+/// ε step of `e` / `E`.
+const EPSILON_STEP: f64 = 0.05;
+/// Zoom factor of one `+` / `-`.
+const ZOOM_STEP: f64 = 1.25;
+
+/// A page of the compact layout (the full layout shows all at once).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Page {
+    /// Map, state, action and a reward strip.
+    #[default]
+    Main,
+    /// The ASM table.
+    Asm,
+    /// Reward chart and learning curve.
+    Rewards,
+    /// Events log.
+    Log,
+}
+
+impl Page {
+    /// All pages in tab order.
+    pub const ALL: [Page; 4] = [Page::Main, Page::Asm, Page::Rewards, Page::Log];
+
+    /// Tab title.
+    pub fn title(self) -> &'static str {
+        match self {
+            Page::Main => "Main",
+            Page::Asm => "ASM",
+            Page::Rewards => "Rewards",
+            Page::Log => "Log",
+        }
+    }
+
+    fn index(self) -> usize {
+        Self::ALL.iter().position(|p| *p == self).unwrap_or(0)
+    }
+
+    fn offset(self, by: isize) -> Self {
+        let n = Self::ALL.len() as isize;
+        Self::ALL[(self.index() as isize + by).rem_euclid(n) as usize]
+    }
+}
+
+/// What the map is centred on.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Focus {
+    /// Everything known fits.
+    #[default]
+    Fit,
+    /// Follows the active moiety.
+    Moiety,
+    /// A fixed point (after panning), lab nm.
+    Point(f64, f64),
+}
+
+/// The map's view: focus and zoom.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MapView {
+    /// What is centred.
+    pub focus: Focus,
+    /// Magnification relative to the focus's natural span (1 = natural).
+    pub zoom: f64,
+}
+
+impl Default for MapView {
+    fn default() -> Self {
+        Self {
+            focus: Focus::Fit,
+            zoom: 1.0,
+        }
+    }
+}
+
+/// A question waiting for `y`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Question {
+    /// Abort the run?
+    Abort,
+    /// Quit (and abort the running session)?
+    Quit,
+}
+
+/// What the loop should do after a key.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Outcome {
+    /// Commands for the session, in order.
+    pub commands: Vec<Command>,
+    /// Leave the UI (after the session reached a final state, if it was asked to abort).
+    pub quit: bool,
+}
+
+/// The whole UI state.
+#[derive(Debug)]
+pub struct App {
+    /// Latest snapshot.
+    pub snapshot: Arc<Snapshot>,
+    /// Events log, oldest first.
+    pub log: VecDeque<String>,
+    /// Key bindings.
+    pub bindings: Bindings,
+    /// Current page (compact layout).
+    pub page: Page,
+    /// Map view.
+    pub view: MapView,
+    /// The goal-edit cursor (lab nm), when editing.
+    pub cursor: Option<(f64, f64)>,
+    /// Open question.
+    pub question: Option<Question>,
+    /// Help overlay shown.
+    pub help: bool,
+    /// Canvas marker.
+    pub marker: Marker,
+    /// Colours (or none, under NO_COLOR).
+    pub theme: Theme,
+    /// One-line feedback (last refusal, hint).
+    pub message: Option<String>,
+    /// Abort was sent; waiting for the safe state.
+    pub abort_sent: bool,
+    /// ε asked for and not yet in a snapshot.
+    pending_epsilon: Option<f64>,
+}
+
+impl App {
+    /// A fresh UI over a session's first snapshot.
+    pub fn new(snapshot: Arc<Snapshot>, settings: &Settings, bindings: Bindings) -> Self {
+        Self {
+            snapshot,
+            log: VecDeque::new(),
+            bindings,
+            page: Page::Main,
+            view: MapView::default(),
+            cursor: None,
+            question: None,
+            help: false,
+            marker: settings.ui.marker,
+            theme: Theme::from_env(),
+            message: None,
+            abort_sent: false,
+            pending_epsilon: None,
+        }
+    }
+
+    /// Takes a new snapshot.
+    pub fn set_snapshot(&mut self, snapshot: Arc<Snapshot>) {
+        if self
+            .pending_epsilon
+            .is_some_and(|e| (e - snapshot.epsilon).abs() < 1e-9)
+        {
+            self.pending_epsilon = None;
+        }
+        self.snapshot = snapshot;
+    }
+
+    /// Appends an event to the log.
+    pub fn push_event(&mut self, event: &Event) {
+        self.push_log(event.describe());
+    }
+
+    /// Appends a line to the log.
+    pub fn push_log(&mut self, line: String) {
+        tracing::info!(target: "mamstm::ui", "{line}");
+        if self.log.len() == LOG_CAPACITY {
+            self.log.pop_front();
+        }
+        self.log.push_back(line);
+    }
+
+    /// Whether the session still runs (quitting must ask first).
+    pub fn session_running(&self) -> bool {
+        !self.snapshot.status.is_final()
+    }
+
+    /// Handles one key event (presses only; repeats and releases are ignored).
+    pub fn on_key(&mut self, ev: &KeyEvent) -> Outcome {
+        if ev.kind != KeyEventKind::Press {
+            return Outcome::default();
+        }
+        let action = self.bindings.action(ev);
+        if let Some(q) = self.question.take() {
+            return self.answer(q, action == Some(Action::Confirm));
+        }
+        if self.help {
+            self.help = false;
+            return Outcome::default();
+        }
+        match action {
+            Some(a) => self.act(a),
+            None => Outcome::default(),
+        }
+    }
+
+    fn answer(&mut self, q: Question, yes: bool) -> Outcome {
+        if !yes {
+            self.message = Some("cancelled".into());
+            return Outcome::default();
+        }
+        let abort = self.session_running() && !self.abort_sent;
+        if abort {
+            self.abort_sent = true;
+            self.message = Some("aborting: reaching the safe state…".into());
+        }
+        Outcome {
+            commands: if abort { vec![Command::Abort] } else { vec![] },
+            quit: q == Question::Quit,
+        }
+    }
+
+    fn act(&mut self, a: Action) -> Outcome {
+        self.message = None;
+        let cmd = |c: Command| Outcome {
+            commands: vec![c],
+            quit: false,
+        };
+        match a {
+            Action::Pause => return self.pause_toggle(),
+            Action::Mode => return cmd(Command::SetMode(self.snapshot.mode.other())),
+            Action::GoalEdit => self.enter_goal_edit(),
+            Action::Left | Action::Right | Action::Up | Action::Down => self.step(a, false),
+            Action::FineLeft | Action::FineRight | Action::FineUp | Action::FineDown => {
+                self.step(a, true)
+            }
+            Action::AddGoal => return self.add_goal(),
+            Action::DeleteGoal => return cmd(Command::DeleteLastGoal),
+            Action::Leave => self.cursor = None,
+            Action::SelectMoiety => return self.select_moiety(),
+            Action::GoalFromTip => return cmd(Command::GoalFromTip),
+            Action::MoietyFromTip => return cmd(Command::MoietyFromTip),
+            Action::EpsilonDown => return self.epsilon(-EPSILON_STEP),
+            Action::EpsilonUp => return self.epsilon(EPSILON_STEP),
+            Action::Abort => self.ask(Question::Abort),
+            Action::Confirm => {}
+            Action::Quit => return self.quit(),
+            Action::Help => self.help = true,
+            Action::ZoomIn => self.view.zoom *= ZOOM_STEP,
+            Action::ZoomOut => self.view.zoom /= ZOOM_STEP,
+            Action::Centre => self.centre(),
+            Action::NextPage => self.page = self.page.offset(1),
+            Action::PrevPage => self.page = self.page.offset(-1),
+            Action::Page1 => self.page = Page::Main,
+            Action::Page2 => self.page = Page::Asm,
+            Action::Page3 => self.page = Page::Rewards,
+            Action::Page4 => self.page = Page::Log,
+        }
+        Outcome::default()
+    }
+
+    fn ask(&mut self, q: Question) {
+        if self.session_running() && !self.abort_sent {
+            self.question = Some(q);
+        } else {
+            self.message = Some(format!(
+                "the run has ended ({})",
+                self.snapshot.status.label()
+            ));
+        }
+    }
+
+    fn quit(&mut self) -> Outcome {
+        if self.session_running() && !self.abort_sent {
+            self.question = Some(Question::Quit);
+            return Outcome::default();
+        }
+        Outcome {
+            commands: vec![],
+            quit: true,
+        }
+    }
+
+    fn pause_toggle(&mut self) -> Outcome {
+        let c = match self.snapshot.status {
+            RunStatus::Paused | RunStatus::WaitingForUser(_) => Command::Resume,
+            RunStatus::Starting | RunStatus::Running => Command::Pause,
+            _ => {
+                self.message = Some(format!(
+                    "the run has ended ({})",
+                    self.snapshot.status.label()
+                ));
+                return Outcome::default();
+            }
+        };
+        Outcome {
+            commands: vec![c],
+            quit: false,
+        }
+    }
+
+    fn epsilon(&mut self, by: f64) -> Outcome {
+        let base = self.pending_epsilon.unwrap_or(self.snapshot.epsilon);
+        // Round to the step grid so repeated presses land on 0.05 multiples.
+        let e = (((base + by) / EPSILON_STEP).round() * EPSILON_STEP).clamp(0.0, 1.0);
+        self.pending_epsilon = Some(e);
+        Outcome {
+            commands: vec![Command::SetEpsilon(e)],
+            quit: false,
+        }
+    }
+
+    fn active_pos(&self) -> Option<(f64, f64)> {
+        self.snapshot
+            .moieties
+            .get(self.snapshot.active)
+            .map(|m| (m.pose.x, m.pose.y))
+    }
+
+    fn enter_goal_edit(&mut self) {
+        if self.cursor.is_none() {
+            let m = self.snapshot.moieties.get(self.snapshot.active);
+            let at = m
+                .and_then(|m| m.goals.get(m.goal_index).or(m.goals.last()).copied())
+                .or(self.active_pos());
+            self.cursor = Some(at.unwrap_or((0.0, 0.0)));
+        }
+    }
+
+    fn step(&mut self, a: Action, fine: bool) {
+        let coarse = crate::ui::view::map::cursor_step(self);
+        let s = if fine { coarse / 10.0 } else { coarse };
+        let (dx, dy) = match a {
+            Action::Left | Action::FineLeft => (-s, 0.0),
+            Action::Right | Action::FineRight => (s, 0.0),
+            Action::Up | Action::FineUp => (0.0, s),
+            _ => (0.0, -s),
+        };
+        if let Some((x, y)) = self.cursor.as_mut().map(|c| (&mut c.0, &mut c.1)) {
+            *x += dx;
+            *y += dy;
+        } else {
+            self.pan(dx, dy);
+        }
+    }
+
+    fn pan(&mut self, dx: f64, dy: f64) {
+        let (x, y) = match self.view.focus {
+            Focus::Point(x, y) => (x, y),
+            _ => crate::ui::view::map::centre_of(self),
+        };
+        self.view.focus = Focus::Point(x + dx, y + dy);
+    }
+
+    fn add_goal(&mut self) -> Outcome {
+        match self.cursor {
+            Some(at) => Outcome {
+                commands: vec![Command::AddGoal(at)],
+                quit: false,
+            },
+            None => {
+                self.message = Some(format!(
+                    "press {} to place goals with the cursor",
+                    self.bindings.label(Action::GoalEdit)
+                ));
+                Outcome::default()
+            }
+        }
+    }
+
+    fn select_moiety(&mut self) -> Outcome {
+        let n = self.snapshot.moieties.len();
+        if n == 0 {
+            return Outcome::default();
+        }
+        let next = match self.cursor {
+            Some((cx, cy)) => nearest(&self.snapshot, cx, cy),
+            None => (self.snapshot.active + 1) % n,
+        };
+        Outcome {
+            commands: vec![Command::SelectMoiety(next)],
+            quit: false,
+        }
+    }
+
+    fn centre(&mut self) {
+        self.view = match self.view.focus {
+            Focus::Moiety => MapView {
+                focus: Focus::Fit,
+                zoom: 1.0,
+            },
+            _ => MapView {
+                focus: Focus::Moiety,
+                zoom: 1.0,
+            },
+        };
+    }
+}
+
+/// Index of the moiety nearest a point.
+fn nearest(s: &Snapshot, x: f64, y: f64) -> usize {
+    let d2 = |i: usize| {
+        let p = &s.moieties[i].pose;
+        (p.x - x).powi(2) + (p.y - y).powi(2)
+    };
+    (0..s.moieties.len())
+        .min_by(|&a, &b| d2(a).total_cmp(&d2(b)))
+        .unwrap_or(0)
+}

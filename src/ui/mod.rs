@@ -1,0 +1,53 @@
+//! The terminal UI (ratatui + crossterm): watch and steer a running session from the keyboard.
+//!
+//! [`run_tui`] is the entry the CLI calls; [`run::run_loop`] is the loop itself, generic over
+//! the backend so tests drive it with `TestBackend`. See docs/tui.md.
+
+pub mod app;
+pub mod fake;
+pub mod keys;
+pub mod logging;
+pub mod run;
+pub mod terminal;
+pub mod theme;
+pub mod view;
+
+pub use app::App;
+pub use run::{ExitReason, Input, LoopOptions, run_loop};
+
+use crate::config::settings::Settings;
+use crate::session::SessionHandle;
+use anyhow::Context;
+use ratatui::Terminal;
+use ratatui::backend::CrosstermBackend;
+use tokio::sync::mpsc;
+
+/// Runs the UI on the real terminal over `handle` until the user quits or the terminal goes;
+/// the terminal is restored on every way out. After `ExitReason::Hangup` the session goes on.
+pub async fn run_tui(mut handle: SessionHandle, settings: &Settings) -> anyhow::Result<ExitReason> {
+    let bindings = keys::Bindings::from_config(&settings.keys)?;
+    let mut app = App::new(
+        handle.snapshots.borrow_and_update().clone(),
+        settings,
+        bindings,
+    );
+    let opts = LoopOptions {
+        max_fps: settings.ui.max_fps,
+        on_hangup: settings.ui.on_hangup,
+    };
+    let (tx, mut rx) = mpsc::channel(256);
+    let signals = terminal::spawn_signals(tx.clone()).context("installing signal handlers")?;
+    let guard = terminal::enter().context("preparing the terminal")?;
+    let reader = terminal::InputReader::spawn(tx);
+    let result = async {
+        let mut term = Terminal::new(CrosstermBackend::new(std::io::stdout()))?;
+        term.clear()?;
+        run_loop(&mut term, &mut app, &mut rx, &mut handle, opts).await
+    }
+    .await;
+    reader.stop();
+    signals.abort();
+    drop(guard);
+    tracing::info!(target: "mamstm::ui", "ui ended: {result:?}");
+    result
+}

@@ -1,0 +1,120 @@
+//! The real terminal: raw mode and alternate screen in, restored on every way out (drop, panic
+//! hook, signals), and a reader thread turning crossterm events into loop [`Input`].
+
+use crate::ui::run::Input;
+use ratatui::crossterm::{cursor, event, execute, terminal};
+use std::io;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+use tokio::sync::mpsc;
+
+/// Restores the terminal when dropped.
+#[derive(Debug)]
+pub struct TerminalGuard(());
+
+/// Raw mode, alternate screen, hidden cursor; installs the panic hook first.
+pub fn enter() -> io::Result<TerminalGuard> {
+    install_panic_hook();
+    terminal::enable_raw_mode()?;
+    let guard = TerminalGuard(());
+    execute!(io::stdout(), terminal::EnterAlternateScreen, cursor::Hide)?;
+    Ok(guard)
+}
+
+/// Puts the terminal back as the shell expects it (errors ignored: it may be gone).
+pub fn restore() {
+    let _ = execute!(
+        io::stdout(),
+        terminal::EndSynchronizedUpdate,
+        terminal::LeaveAlternateScreen,
+        cursor::Show
+    );
+    let _ = terminal::disable_raw_mode();
+}
+
+impl Drop for TerminalGuard {
+    fn drop(&mut self) {
+        restore();
+    }
+}
+
+fn install_panic_hook() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            restore();
+            previous(info);
+        }));
+    });
+}
+
+/// The thread reading terminal events; stops (and is joined) on [`InputReader::stop`].
+#[derive(Debug)]
+pub struct InputReader {
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl InputReader {
+    /// Starts reading into `tx`.
+    pub fn spawn(tx: mpsc::Sender<Input>) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let thread = std::thread::spawn(move || read_events(&tx, &flag));
+        Self {
+            stop,
+            thread: Some(thread),
+        }
+    }
+
+    /// Stops the thread (within one poll interval) and waits for it.
+    pub fn stop(mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn read_events(tx: &mpsc::Sender<Input>, stop: &AtomicBool) {
+    // Polling with a timeout lets the thread notice `stop` without a pending read.
+    while !stop.load(Ordering::Relaxed) {
+        let input = match event::poll(Duration::from_millis(100)) {
+            Ok(false) => continue,
+            Ok(true) => event::read().map(Input::Term).unwrap_or(Input::Closed),
+            Err(_) => Input::Closed,
+        };
+        let closed = input == Input::Closed;
+        if tx.blocking_send(input).is_err() || closed {
+            return;
+        }
+    }
+}
+
+/// Forwards SIGHUP and SIGTERM (Unix) or Ctrl-C (elsewhere) into the loop.
+pub fn spawn_signals(tx: mpsc::Sender<Input>) -> io::Result<tokio::task::JoinHandle<()>> {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        let mut hup = signal(SignalKind::hangup())?;
+        let mut term = signal(SignalKind::terminate())?;
+        Ok(tokio::spawn(async move {
+            let input = tokio::select! {
+                _ = hup.recv() => Input::Hangup,
+                _ = term.recv() => Input::Terminate,
+            };
+            let _ = tx.send(input).await;
+        }))
+    }
+    #[cfg(not(unix))]
+    {
+        // Windows: closing the console window is not caught (documented in docs/tui.md).
+        Ok(tokio::spawn(async move {
+            if tokio::signal::ctrl_c().await.is_ok() {
+                let _ = tx.send(Input::Terminate).await;
+            }
+        }))
+    }
+}

@@ -1,0 +1,324 @@
+//! The surface map: moieties, goals with radius circles and trajectory, the moiety's path,
+//! tip and drag, scan frame, scale bar, and the goal-edit cursor; in world units (nm).
+
+use crate::config::settings::Marker;
+use crate::session::Snapshot;
+use crate::ui::app::{App, Focus};
+use ratatui::Frame;
+use ratatui::layout::Rect;
+use ratatui::style::Color;
+use ratatui::symbols;
+use ratatui::text::Line as TextLine;
+use ratatui::widgets::Block;
+use ratatui::widgets::canvas::{Canvas, Circle, Context, Line, Points};
+
+/// Half-span around one moiety when following it, nm.
+const MOIETY_HALF_SPAN_NM: f64 = 4.0;
+/// Margin around everything when fitting, nm.
+const FIT_MARGIN_NM: f64 = 1.5;
+
+/// Axis-aligned bounds of the view, nm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bounds {
+    /// x range.
+    pub x: [f64; 2],
+    /// y range.
+    pub y: [f64; 2],
+}
+
+/// Every point worth seeing when fitting the view.
+fn content_points(s: &Snapshot) -> Vec<(f64, f64)> {
+    let mut pts: Vec<(f64, f64)> = s
+        .moieties
+        .iter()
+        .flat_map(|m| std::iter::once((m.pose.x, m.pose.y)).chain(m.goals.iter().copied()))
+        .collect();
+    pts.extend(s.adsorbates.iter().copied());
+    pts.extend(s.tip_nm);
+    if let Some(f) = &s.frame {
+        pts.extend(frame_corners(f));
+    }
+    pts
+}
+
+fn fit(s: &Snapshot) -> ((f64, f64), f64) {
+    let pts = content_points(s);
+    if pts.is_empty() {
+        return ((0.0, 0.0), MOIETY_HALF_SPAN_NM);
+    }
+    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for (x, y) in pts {
+        (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+    }
+    let half = ((x1 - x0).max(y1 - y0) / 2.0 + FIT_MARGIN_NM).max(2.0);
+    (((x0 + x1) / 2.0, (y0 + y1) / 2.0), half)
+}
+
+/// The centre of the view and its smaller half-span (zoom applied), nm.
+fn centre_and_span(app: &App) -> ((f64, f64), f64) {
+    let s = &app.snapshot;
+    let ((fx, fy), fit_half) = fit(s);
+    let (centre, half) = match app.view.focus {
+        Focus::Fit => ((fx, fy), fit_half),
+        Focus::Moiety => (
+            s.moieties
+                .get(s.active)
+                .map_or((fx, fy), |m| (m.pose.x, m.pose.y)),
+            MOIETY_HALF_SPAN_NM,
+        ),
+        Focus::Point(x, y) => ((x, y), fit_half),
+    };
+    (centre, half / app.view.zoom)
+}
+
+/// The point the view is centred on, nm.
+pub fn centre_of(app: &App) -> (f64, f64) {
+    centre_and_span(app).0
+}
+
+/// The coarse cursor step for the current zoom: a round tenth of the half-span, nm.
+pub fn cursor_step(app: &App) -> f64 {
+    nice(centre_and_span(app).1 / 10.0)
+}
+
+/// The view bounds for an area of `cols` × `rows` cells (cells are about twice as tall as wide).
+pub fn bounds(app: &App, cols: u16, rows: u16) -> Bounds {
+    let ((cx, cy), half) = centre_and_span(app);
+    let (w, h) = (f64::from(cols.max(1)), 2.0 * f64::from(rows.max(1)));
+    let (hx, hy) = (half * (w / h).max(1.0), half * (h / w).max(1.0));
+    Bounds {
+        x: [cx - hx, cx + hx],
+        y: [cy - hy, cy + hy],
+    }
+}
+
+/// The largest 1-2-5 × 10ⁿ not above `x`.
+pub fn nice(x: f64) -> f64 {
+    if !(x.is_finite() && x > 0.0) {
+        return 1.0;
+    }
+    let p = 10f64.powf(x.log10().floor());
+    let m = x / p;
+    p * if m >= 5.0 {
+        5.0
+    } else if m >= 2.0 {
+        2.0
+    } else {
+        1.0
+    }
+}
+
+fn frame_corners(f: &crate::image::ScanFrame) -> [(f64, f64); 4] {
+    let (s, c) = f.angle_deg.to_radians().sin_cos();
+    let (hw, hh) = (f.size_nm.0 / 2.0, f.size_nm.1 / 2.0);
+    [(-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)]
+        .map(|(x, y)| (f.centre_nm.0 + c * x - s * y, f.centre_nm.1 + s * x + c * y))
+}
+
+fn marker(m: Marker) -> symbols::Marker {
+    match m {
+        Marker::Braille => symbols::Marker::Braille,
+        Marker::HalfBlock => symbols::Marker::HalfBlock,
+        Marker::Dot => symbols::Marker::Dot,
+    }
+}
+
+fn title(app: &App) -> String {
+    let focus = match app.view.focus {
+        Focus::Fit => "fit",
+        Focus::Moiety => "moiety",
+        Focus::Point(..) => "panned",
+    };
+    match app.cursor {
+        Some((x, y)) => format!(
+            " Goal edit: cursor ({x:.2}, {y:.2}) nm, step {} nm ",
+            cursor_step(app)
+        ),
+        None => format!(" Surface (nm) · {focus} · zoom ×{:.2} ", app.view.zoom),
+    }
+}
+
+/// Draws the map into `area`.
+pub fn draw(f: &mut Frame, area: Rect, app: &App) {
+    let block = Block::bordered()
+        .title(title(app))
+        .border_style(app.theme.label());
+    let inner = block.inner(area);
+    let b = bounds(app, inner.width, inner.height);
+    let canvas = Canvas::default()
+        .block(block)
+        .marker(marker(app.marker))
+        .x_bounds(b.x)
+        .y_bounds(b.y)
+        .paint(|ctx| paint(ctx, app, b));
+    f.render_widget(canvas, area);
+}
+
+fn paint(ctx: &mut Context, app: &App, b: Bounds) {
+    let s = &app.snapshot;
+    let t = &app.theme;
+    let half = (b.x[1] - b.x[0]).min(b.y[1] - b.y[0]) / 2.0;
+    if let Some(fr) = &s.frame {
+        let c = frame_corners(fr);
+        for i in 0..4 {
+            let (a, z) = (c[i], c[(i + 1) % 4]);
+            ctx.draw(&Line::new(a.0, a.1, z.0, z.1, t.paint(Color::DarkGray)));
+        }
+    }
+    ctx.draw(&Points {
+        coords: &s.adsorbates,
+        color: t.paint(Color::Gray),
+    });
+    paint_tip(ctx, app);
+    ctx.layer();
+    for (i, m) in s.moieties.iter().enumerate() {
+        paint_goals(ctx, app, i);
+        for w in m.path.windows(2) {
+            ctx.draw(&Line::new(
+                w[0].0,
+                w[0].1,
+                w[1].0,
+                w[1].1,
+                t.paint(Color::Cyan),
+            ));
+        }
+    }
+    ctx.layer();
+    for (i, m) in s.moieties.iter().enumerate() {
+        let active = i == s.active;
+        let color = t.paint(if active {
+            Color::LightYellow
+        } else {
+            Color::White
+        });
+        let r = if active { half * 0.04 } else { half * 0.03 };
+        ctx.draw(&Circle {
+            x: m.pose.x,
+            y: m.pose.y,
+            radius: r,
+            color,
+        });
+        if active {
+            paint_arrow(
+                ctx,
+                (m.pose.x, m.pose.y),
+                m.pose.theta_deg,
+                half * 0.15,
+                color,
+            );
+        } else {
+            ctx.print(
+                m.pose.x + r,
+                m.pose.y + r,
+                TextLine::styled(format!("m{i}"), t.label()),
+            );
+        }
+    }
+    paint_cursor(ctx, app, half);
+    paint_scale_bar(ctx, app, b);
+}
+
+fn paint_goals(ctx: &mut Context, app: &App, i: usize) {
+    let s = &app.snapshot;
+    let t = &app.theme;
+    let m = &s.moieties[i];
+    let active = i == s.active;
+    if let Some(g) = m.goals.get(m.goal_index) {
+        ctx.draw(&Line::new(
+            m.pose.x,
+            m.pose.y,
+            g.0,
+            g.1,
+            t.paint(if active { Color::Yellow } else { Color::Gray }),
+        ));
+    }
+    for (k, g) in m.goals.iter().enumerate() {
+        let color = t.paint(match k {
+            k if k < m.goal_index => Color::DarkGray,
+            k if k == m.goal_index && active => Color::Yellow,
+            _ => Color::White,
+        });
+        if let Some(n) = m.goals.get(k + 1) {
+            ctx.draw(&Line::new(g.0, g.1, n.0, n.1, t.paint(Color::DarkGray)));
+        }
+        ctx.draw(&Circle {
+            x: g.0,
+            y: g.1,
+            radius: s.radius_nm.max(1e-3),
+            color,
+        });
+        let label = if active {
+            format!("{}", k + 1)
+        } else {
+            format!("{i}.{}", k + 1)
+        };
+        ctx.print(g.0, g.1, TextLine::styled(label, t.fg(color)));
+    }
+}
+
+fn paint_arrow(ctx: &mut Context, from: (f64, f64), theta_deg: f64, len: f64, color: Color) {
+    let dir = |deg: f64| {
+        let (s, c) = deg.to_radians().sin_cos();
+        (c, s)
+    };
+    let (dx, dy) = dir(theta_deg);
+    let tip = (from.0 + dx * len, from.1 + dy * len);
+    ctx.draw(&Line::new(from.0, from.1, tip.0, tip.1, color));
+    for side in [150.0, -150.0] {
+        let (hx, hy) = dir(theta_deg + side);
+        ctx.draw(&Line::new(
+            tip.0,
+            tip.1,
+            tip.0 + hx * len * 0.35,
+            tip.1 + hy * len * 0.35,
+            color,
+        ));
+    }
+}
+
+fn paint_tip(ctx: &mut Context, app: &App) {
+    let s = &app.snapshot;
+    let red = app.theme.paint(Color::LightRed);
+    if let Some((a, z)) = s.drag_nm {
+        ctx.draw(&Line::new(a.0, a.1, z.0, z.1, red));
+    }
+    if let Some((x, y)) = s.tip_nm {
+        ctx.print(
+            x,
+            y,
+            TextLine::styled("×tip", app.theme.fg(Color::LightRed)),
+        );
+    }
+}
+
+fn paint_cursor(ctx: &mut Context, app: &App, half: f64) {
+    let Some((x, y)) = app.cursor else { return };
+    let c = app.theme.paint(Color::Magenta);
+    let l = half * 0.08;
+    ctx.draw(&Line::new(x - l, y, x + l, y, c));
+    ctx.draw(&Line::new(x, y - l, x, y + l, c));
+    ctx.draw(&Circle {
+        x,
+        y,
+        radius: app.snapshot.radius_nm.max(1e-3),
+        color: c,
+    });
+}
+
+fn paint_scale_bar(ctx: &mut Context, app: &App, b: Bounds) {
+    let w = b.x[1] - b.x[0];
+    let len = nice(w / 5.0);
+    let (x0, y0) = (b.x[0] + w * 0.04, b.y[0] + (b.y[1] - b.y[0]) * 0.05);
+    let c = app.theme.paint(Color::White);
+    ctx.draw(&Line::new(x0, y0, x0 + len, y0, c));
+    let label = if len < 1.0 {
+        format!("{} pm", (len * 1000.0).round())
+    } else {
+        format!("{len} nm")
+    };
+    ctx.print(
+        x0,
+        y0 + (b.y[1] - b.y[0]) * 0.04,
+        TextLine::styled(label, app.theme.label()),
+    );
+}
