@@ -255,6 +255,7 @@ impl Settings {
         if self.journal.checkpoint_every == 0 {
             return Err(ConfigError::field("journal.checkpoint_every", 0, ">= 1"));
         }
+        crate::ui::keys::Bindings::from_config(&self.keys).map_err(|e| ConfigError::message("", e.to_string()))?;
         Ok(())
     }
 

@@ -81,7 +81,10 @@ pub fn draw_state(f: &mut Frame, area: Rect, app: &App) {
         kv(
             app,
             &[
-                ("moiety", format!("{} of {}", s.active, s.moieties.len())),
+                (
+                    "moiety",
+                    format!("{} ({} in all)", s.active, s.moieties.len()),
+                ),
                 ("goal", goal_text(app)),
             ],
         ),

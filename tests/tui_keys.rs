@@ -1,0 +1,198 @@
+//! Key tests: the real loop over a fake session, driven by synthetic key presses.
+
+mod tui_common;
+
+use mamstm::config::input::Mode;
+use mamstm::session::{Command, RunStatus};
+use mamstm::ui::ExitReason;
+use mamstm::ui::fake::demo_snapshot;
+use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
+use tui_common::{ch, drive, key};
+
+const SMALL: (u16, u16) = (80, 24);
+
+#[tokio::test]
+async fn pause_shows_paused_and_resume_follows() {
+    let d = drive(demo_snapshot(), SMALL, vec![ch('p')]).await;
+    assert_eq!(d.received, vec![Command::Pause]);
+    assert!(d.screen.contains("status paused"), "{}", d.screen);
+    assert!(
+        d.screen.contains("p resume"),
+        "status bar offers resume:\n{}",
+        d.screen
+    );
+    let d = drive(demo_snapshot(), SMALL, vec![ch('p'), ch('p')]).await;
+    assert_eq!(d.received, vec![Command::Pause, Command::Resume]);
+    assert!(d.screen.contains("status running"), "{}", d.screen);
+}
+
+#[tokio::test]
+async fn key_releases_and_repeats_are_ignored() {
+    let mut release = ch('p');
+    release.kind = KeyEventKind::Release;
+    let mut repeat = ch('m');
+    repeat.kind = KeyEventKind::Repeat;
+    let d = drive(demo_snapshot(), SMALL, vec![release, repeat]).await;
+    assert!(d.received.is_empty(), "{:?}", d.received);
+}
+
+#[tokio::test]
+async fn goal_edit_adds_and_deletes_goals_in_the_session() {
+    // Cursor starts on the current goal (3, 1); step at this zoom: see the title.
+    let keys = vec![
+        ch('g'),
+        key(KeyCode::Right),
+        ch('k'),
+        KeyEvent::new(KeyCode::Left, KeyModifiers::SHIFT),
+        key(KeyCode::Enter),
+        ch('d'),
+        key(KeyCode::Backspace),
+        key(KeyCode::Esc),
+    ];
+    let d = drive(demo_snapshot(), SMALL, keys).await;
+    let [
+        Command::AddGoal((x, y)),
+        Command::DeleteLastGoal,
+        Command::DeleteLastGoal,
+    ] = d.received.as_slice()
+    else {
+        panic!("{:?}", d.received)
+    };
+    // One coarse right, one coarse up, one fine left from (3, 1): x > 3, y > 1.
+    assert!(
+        *x > 3.0 && *y > 1.0 && *x - 3.0 < *y - 1.0,
+        "goal at ({x}, {y})"
+    );
+    // The fake applied add, delete, delete: goals 1 and 2 of 3 remain... down to the current one.
+    assert!(d.screen.contains("goal 2 of 2"), "{}", d.screen);
+    assert!(
+        !d.screen.contains("Goal edit"),
+        "Esc leaves goal edit:\n{}",
+        d.screen
+    );
+}
+
+#[tokio::test]
+async fn refused_command_is_reported() {
+    let mut s = demo_snapshot();
+    s.moieties[0].goals.truncate(1);
+    s.moieties[0].goal_index = 1;
+    let d = drive(s, SMALL, vec![ch('d')]).await;
+    assert_eq!(d.received, vec![Command::DeleteLastGoal]);
+    assert!(d.screen.contains("no goal left to delete"), "{}", d.screen);
+}
+
+#[tokio::test]
+async fn mode_switch_reaches_the_session() {
+    let d = drive(demo_snapshot(), SMALL, vec![ch('m')]).await;
+    assert_eq!(d.received, vec![Command::SetMode(Mode::Lateral)]);
+    assert!(d.screen.contains("mode lateral"), "{}", d.screen);
+}
+
+#[tokio::test]
+async fn epsilon_steps_and_clamps() {
+    let d = drive(demo_snapshot(), SMALL, vec![ch('e'), ch('e'), ch('E')]).await;
+    let eps: Vec<f64> = d
+        .received
+        .iter()
+        .map(|c| {
+            if let Command::SetEpsilon(e) = c {
+                *e
+            } else {
+                panic!("{c:?}")
+            }
+        })
+        .collect();
+    assert!(
+        (eps[0] - 0.25).abs() < 1e-9
+            && (eps[1] - 0.20).abs() < 1e-9
+            && (eps[2] - 0.25).abs() < 1e-9,
+        "{eps:?}"
+    );
+    assert!(d.screen.contains("ε 0.25"), "{}", d.screen);
+    let mut s = demo_snapshot();
+    s.epsilon = 0.98;
+    let d = drive(s, SMALL, vec![ch('E')]).await;
+    assert_eq!(d.received, vec![Command::SetEpsilon(1.0)]);
+}
+
+#[tokio::test]
+async fn select_cycles_moieties() {
+    let d = drive(demo_snapshot(), SMALL, vec![ch('s')]).await;
+    assert_eq!(d.received, vec![Command::SelectMoiety(1)]);
+    assert!(d.screen.contains("moiety 1 (2 in all)"), "{}", d.screen);
+}
+
+#[tokio::test]
+async fn abort_asks_then_sends_abort_and_shows_the_safe_state() {
+    let d = drive(demo_snapshot(), SMALL, vec![ch('x')]).await;
+    assert!(
+        d.received.is_empty(),
+        "nothing sent before the confirmation"
+    );
+    assert!(d.screen.contains("Abort the run?"), "{}", d.screen);
+    let d = drive(demo_snapshot(), SMALL, vec![ch('x'), ch('n')]).await;
+    assert!(d.received.is_empty(), "any other key cancels");
+    let d = drive(demo_snapshot(), SMALL, vec![ch('x'), ch('y')]).await;
+    assert_eq!(d.received, vec![Command::Abort]);
+    assert!(
+        d.screen.contains("aborted: instrument in the safe state"),
+        "{}",
+        d.screen
+    );
+    assert_eq!(
+        d.reason,
+        ExitReason::InputClosed,
+        "the UI stays after an abort"
+    );
+}
+
+#[tokio::test]
+async fn quit_while_running_confirms_and_aborts() {
+    let d = drive(demo_snapshot(), SMALL, vec![ch('q'), ch('y')]).await;
+    assert_eq!(d.received, vec![Command::Abort]);
+    assert_eq!(d.reason, ExitReason::Quit);
+    let mut s = demo_snapshot();
+    s.status = RunStatus::Finished;
+    let d = drive(s, SMALL, vec![ch('q')]).await;
+    assert_eq!(
+        (d.received.len(), d.reason),
+        (0, ExitReason::Quit),
+        "a finished run quits at once"
+    );
+}
+
+#[tokio::test]
+async fn finished_run_still_accepts_keys() {
+    let mut s = demo_snapshot();
+    s.status = RunStatus::Finished;
+    let d = drive(s, SMALL, vec![ch('2'), ch('p')]).await;
+    assert!(
+        d.screen.contains("Action space mask"),
+        "page 2 shown:\n{}",
+        d.screen
+    );
+    assert!(
+        d.screen.contains("the run has ended (finished)"),
+        "{}",
+        d.screen
+    );
+    assert!(d.received.is_empty());
+}
+
+#[tokio::test]
+async fn tab_cycles_pages_and_help_opens() {
+    let d = drive(
+        demo_snapshot(),
+        SMALL,
+        vec![key(KeyCode::Tab), key(KeyCode::Tab)],
+    )
+    .await;
+    assert!(
+        d.screen.contains("Manipulations per goal"),
+        "page 3:\n{}",
+        d.screen
+    );
+    let d = drive(demo_snapshot(), SMALL, vec![ch('?')]).await;
+    assert!(d.screen.contains("Keys (any key closes)"), "{}", d.screen);
+}

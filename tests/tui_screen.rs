@@ -1,0 +1,177 @@
+//! Screen tests: full frames at 80×24 and 160×48 (insta), ASM colours, small terminals, help.
+
+mod tui_common;
+
+use mamstm::session::mask_file::Verdict;
+use mamstm::session::snapshot::MaskCell;
+use mamstm::ui::app::Page;
+use mamstm::ui::theme::{Theme, mask_glyph};
+use ratatui::buffer::Buffer;
+use ratatui::style::Color;
+use tui_common::{demo_app, render, text};
+
+#[test]
+fn main_page_80x24() {
+    insta::assert_snapshot!("main_80x24", text(&render(&demo_app(), 80, 24)));
+}
+
+#[test]
+fn full_screen_160x48() {
+    insta::assert_snapshot!("full_160x48", text(&render(&demo_app(), 160, 48)));
+}
+
+#[test]
+fn compact_pages_80x24() {
+    for page in [Page::Asm, Page::Rewards, Page::Log] {
+        let mut app = demo_app();
+        app.page = page;
+        app.push_log("manipulation 125: reward +0.350, d = 2.62 nm".into());
+        insta::assert_snapshot!(
+            format!("page_{}_80x24", page.title().to_lowercase()),
+            text(&render(&app, 80, 24))
+        );
+    }
+}
+
+#[test]
+fn help_overlay_lists_every_binding() {
+    let mut app = demo_app();
+    app.help = true;
+    let screen = text(&render(&app, 160, 48));
+    for &(action, ..) in mamstm::ui::keys::ACTIONS {
+        assert!(
+            screen.contains(action.description()),
+            "help lacks {action:?}:\n{screen}"
+        );
+    }
+    assert!(screen.contains("Shift-Left/H"), "{screen}");
+}
+
+#[test]
+fn too_small_says_how_much_room_is_needed() {
+    let screen = text(&render(&demo_app(), 60, 20));
+    assert!(
+        screen.contains("needs 80×24; this terminal is 60×20"),
+        "{screen}"
+    );
+}
+
+#[test]
+fn resize_switches_layout() {
+    let app = demo_app();
+    let mut t = ratatui::Terminal::new(ratatui::backend::TestBackend::new(160, 48)).unwrap();
+    mamstm::ui::run::draw(&mut t, &app).unwrap();
+    assert!(
+        text(t.backend().buffer()).contains("Action space mask"),
+        "full layout shows the ASM table"
+    );
+    t.backend_mut().resize(80, 24);
+    mamstm::ui::run::draw(&mut t, &app).unwrap();
+    let screen = text(t.backend().buffer());
+    assert!(
+        screen.contains("1 Main") && !screen.contains("Action space mask"),
+        "{screen}"
+    );
+    t.backend_mut().resize(50, 10);
+    mamstm::ui::run::draw(&mut t, &app).unwrap();
+    assert!(text(t.backend().buffer()).contains("needs 80×24"));
+}
+
+/// Foreground colours of every cell showing `glyph`, status bar excluded.
+fn colours_of(buf: &Buffer, glyph: char) -> Vec<Color> {
+    let g = glyph.to_string();
+    let mut out = vec![];
+    for y in 0..buf.area.height - 1 {
+        for x in 0..buf.area.width {
+            if buf[(x, y)].symbol() == g {
+                out.push(buf[(x, y)].fg);
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn asm_cells_are_coloured_by_verdict() {
+    let mut app = demo_app();
+    app.page = Page::Asm;
+    let buf = render(&app, 80, 24);
+    let expect = [
+        (MaskCell::Measured(Verdict::Moved), Color::Green),
+        (MaskCell::Measured(Verdict::Unchanged), Color::Yellow),
+        (MaskCell::Measured(Verdict::PickedUp), Color::Red),
+        (MaskCell::Measured(Verdict::NotMeasured), Color::Blue),
+        (MaskCell::Allowed, Color::Cyan),
+        (MaskCell::Excluded, Color::DarkGray),
+    ];
+    for (cell, colour) in expect {
+        let found = colours_of(&buf, mask_glyph(cell));
+        assert!(
+            found.len() > 1,
+            "{cell:?}: grid and legend expected, found {found:?}"
+        );
+        assert!(
+            found.iter().all(|c| *c == colour),
+            "{cell:?}: {found:?}, expected {colour:?}"
+        );
+    }
+}
+
+#[test]
+fn no_color_draws_glyphs_without_colour() {
+    let mut app = demo_app();
+    app.theme = Theme::new(false);
+    app.page = Page::Asm;
+    let buf = render(&app, 80, 24);
+    let moved = colours_of(&buf, mask_glyph(MaskCell::Measured(Verdict::Moved)));
+    assert!(
+        !moved.is_empty() && moved.iter().all(|c| *c == Color::Reset),
+        "{moved:?}"
+    );
+    let full = render(&app, 160, 48);
+    let coloured = full
+        .content
+        .iter()
+        .filter(|c| !matches!(c.fg, Color::Reset) || !matches!(c.bg, Color::Reset))
+        .count();
+    assert_eq!(coloured, 0, "NO_COLOR must not paint any cell");
+}
+
+#[test]
+fn goal_edit_shows_the_cursor_position() {
+    let mut app = demo_app();
+    app.cursor = Some((3.0, 1.0));
+    let screen = text(&render(&app, 80, 24));
+    assert!(
+        screen.contains("Goal edit: cursor (3.00, 1.00) nm"),
+        "{screen}"
+    );
+    assert!(
+        screen.contains("Enter add"),
+        "status bar shows the edit keys:\n{screen}"
+    );
+}
+
+/// Render time of a full 160×48 frame; run with `--ignored --nocapture`.
+#[test]
+#[ignore]
+fn render_time_160x48() {
+    let app = demo_app();
+    let mut t = ratatui::Terminal::new(ratatui::backend::TestBackend::new(160, 48)).unwrap();
+    let n = 300;
+    let mut app2 = demo_app();
+    let start = std::time::Instant::now();
+    for i in 0..n {
+        // Alternate two states so every frame has real changes to diff.
+        let a = if i % 2 == 0 {
+            &app
+        } else {
+            app2.view.zoom = 1.3;
+            &app2
+        };
+        mamstm::ui::run::draw(&mut t, a).unwrap();
+    }
+    let us = start.elapsed().as_micros() as f64 / f64::from(n);
+    println!("full 160x48 frame: {us:.0} µs");
+    assert!(us < 20_000.0, "{us} µs per frame");
+}
