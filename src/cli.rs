@@ -34,6 +34,8 @@ pub enum Command {
     Check(CheckArgs),
     /// Run the learning-curve benchmark of the paper's Fig 12 on the simulator.
     Bench(crate::bench::BenchArgs),
+    /// Detect adsorbates in a Nanonis .sxm or CreaTec .dat scan
+    Detect(crate::vision::cli::DetectArgs),
 }
 
 /// `mamstm check`.
@@ -52,7 +54,9 @@ pub fn load(common: &Common) -> anyhow::Result<(Input, Settings)> {
     let input = Input::load(&common.input)?;
     let default_cfg = common.config == std::path::Path::new("config/mamstm.toml");
     let settings = Settings::load(&common.config, !default_cfg)?;
-    settings.check_input(&input).map_err(|e| e.in_file(&common.input))?;
+    settings
+        .check_input(&input)
+        .map_err(|e| e.in_file(&common.input))?;
     Ok((input, settings))
 }
 
@@ -66,7 +70,12 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     println!("input:   {}", args.common.input.display());
     println!("config:  {}", args.common.config.display());
     println!("mode:    {}", input.raw.mode.name());
-    println!("|S|:     {} = {} d × {} φ", input.states.len(), input.states.d.len, input.states.phi.len);
+    println!(
+        "|S|:     {} = {} d × {} φ",
+        input.states.len(),
+        input.states.d.len,
+        input.states.phi.len
+    );
     println!(
         "|A|:     {} = {} (v, z) pairs of {} × {} positions (unmasked {})",
         a.len(),
@@ -78,7 +87,10 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     println!("Q-table: {:.1} MiB per mode (f32)", input.qtable_mib());
     println!("a_max:   {} nm", input.a_max_nm());
     println!("goal:    radius {} nm", input.raw.goal.radius_nm);
-    println!("safety:  |v| <= {} mV, z <= {} nm, I <= {} pA", settings.safety.max_bias_mV, settings.safety.max_approach_nm, settings.safety.i_max_pA);
+    println!(
+        "safety:  |v| <= {} mV, z <= {} nm, I <= {} pA",
+        settings.safety.max_bias_mV, settings.safety.max_approach_nm, settings.safety.i_max_pA
+    );
     for w in &input.warnings {
         println!("warning: {w}");
     }
@@ -91,6 +103,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Some(Command::Check(a)) => check(&a),
         Some(Command::Bench(a)) => crate::bench::run(&a),
+        Some(Command::Detect(a)) => crate::vision::cli::run(&a),
         None => Err(anyhow::anyhow!("no subcommand yet")).context("mamstm"),
     };
     match result {

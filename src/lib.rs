@@ -7,6 +7,7 @@
 pub mod bench;
 pub mod cli;
 pub mod config;
+pub mod formats;
 pub mod image;
 pub mod instrument;
 pub mod learn;
@@ -14,3 +15,4 @@ pub mod session;
 pub mod sim;
 pub mod ui;
 pub mod util;
+pub mod vision;
