@@ -1,0 +1,136 @@
+//! End to end in a real terminal: the TUI inside tmux, keys sent as a person would type them,
+//! the pane read back, and the shell checked to be usable after quitting.
+//!
+//! Runs the `tui_demo` example (the UI over the fake session) until the CLI's `run` lands;
+//! skipped with a message when tmux or the example binary is missing.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+struct Tmux {
+    socket: String,
+}
+
+impl Tmux {
+    fn run(&self, args: &[&str]) -> Output {
+        Command::new("tmux")
+            .arg("-L")
+            .arg(&self.socket)
+            .args(args)
+            .output()
+            .expect("running tmux")
+    }
+
+    fn pane(&self) -> String {
+        String::from_utf8_lossy(&self.run(&["capture-pane", "-p", "-t", "t"]).stdout).into_owned()
+    }
+
+    fn keys(&self, keys: &[&str]) {
+        let mut args = vec!["send-keys", "-t", "t"];
+        args.extend_from_slice(keys);
+        assert!(self.run(&args).status.success());
+    }
+
+    /// Waits until the pane shows `what`; panics with the pane after `secs`.
+    fn wait_for(&self, what: &str, secs: u64) -> String {
+        let until = Instant::now() + Duration::from_secs(secs);
+        loop {
+            let pane = self.pane();
+            if pane.contains(what) {
+                return pane;
+            }
+            assert!(
+                Instant::now() < until,
+                "waited {secs} s for {what:?}; the pane shows:\n{pane}"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}
+
+impl Drop for Tmux {
+    fn drop(&mut self) {
+        let _ = self.run(&["kill-server"]);
+    }
+}
+
+fn demo_binary() -> Option<PathBuf> {
+    // target/<profile>/deps/tui_tmux-… → target/<profile>/examples/tui_demo
+    let exe = std::env::current_exe().ok()?;
+    let bin = exe.parent()?.parent()?.join("examples").join("tui_demo");
+    bin.exists().then_some(bin)
+}
+
+#[test]
+fn tui_in_tmux_pauses_quits_and_leaves_a_usable_shell() {
+    if Command::new("tmux").arg("-V").output().is_err() {
+        eprintln!("SKIPPED: tmux is not installed");
+        return;
+    }
+    let Some(bin) = demo_binary() else {
+        eprintln!("SKIPPED: build the demo first: cargo build --release --example tui_demo");
+        return;
+    };
+    let tmux = Tmux {
+        socket: format!("mamstm-test-{}", std::process::id()),
+    };
+    let log = std::env::temp_dir().join(format!("mamstm-tui-tmux-{}.log", std::process::id()));
+    let shell =
+        "env -i PATH=/usr/bin:/bin TERM=xterm-256color PS1='READY$ ' bash --norc --noprofile";
+    assert!(
+        tmux.run(&[
+            "new-session",
+            "-d",
+            "-s",
+            "t",
+            "-x",
+            "100",
+            "-y",
+            "30",
+            shell
+        ])
+        .status
+        .success()
+    );
+    tmux.wait_for("READY$", 5);
+    tmux.keys(&[
+        &format!("MAMSTM_TUI_LOG={} {}", log.display(), bin.display()),
+        "Enter",
+    ]);
+
+    let screen = tmux.wait_for("status running", 10);
+    assert!(
+        screen.contains("Surface (nm)") && screen.contains("p pause"),
+        "{screen}"
+    );
+    tmux.keys(&["p"]);
+    let screen = tmux.wait_for("status paused", 5);
+    assert!(screen.contains("p resume"), "{screen}");
+    tmux.keys(&["q"]);
+    tmux.wait_for("Quit? The run is aborted", 5);
+    tmux.keys(&["y"]);
+    tmux.wait_for("ui ended: Quit", 10);
+
+    let alt = tmux.run(&["display-message", "-p", "-t", "t", "#{alternate_on}"]);
+    assert_eq!(
+        String::from_utf8_lossy(&alt.stdout).trim(),
+        "0",
+        "left the alternate screen"
+    );
+    tmux.keys(&[
+        "echo MODES=$(stty -a | tr ' ' '\\n' | grep -c -x -e icanon -e echo)",
+        "Enter",
+    ]);
+    let pane = tmux.wait_for("\nMODES=", 5);
+    assert!(
+        pane.contains("\nMODES=2"),
+        "canonical mode and echo back on:\n{pane}"
+    );
+    let logged = std::fs::read_to_string(&log).unwrap_or_default();
+    assert!(
+        logged.contains("command: Pause") && logged.contains("command: Abort"),
+        "log file:\n{logged}"
+    );
+    let _ = std::fs::remove_file(log);
+}
