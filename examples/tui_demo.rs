@@ -3,6 +3,7 @@
 
 use mamstm::config::settings::Settings;
 use mamstm::ui::{fake, logging, run_tui};
+use std::io::Write;
 
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
@@ -13,6 +14,7 @@ async fn main() -> anyhow::Result<()> {
     logging::init_file_log(&log)?;
     let (handle, _fake) = fake::spawn(fake::demo_snapshot());
     let reason = run_tui(handle, &Settings::default()).await?;
-    println!("ui ended: {reason:?}");
+    // After a hang-up the terminal is gone: a failed write must not panic.
+    let _ = writeln!(std::io::stdout(), "ui ended: {reason:?}");
     Ok(())
 }

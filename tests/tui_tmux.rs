@@ -134,3 +134,49 @@ fn tui_in_tmux_pauses_quits_and_leaves_a_usable_shell() {
     );
     let _ = std::fs::remove_file(log);
 }
+
+#[test]
+fn hangup_restores_and_ends_the_ui_with_the_session_going_on() {
+    if Command::new("tmux").arg("-V").output().is_err() {
+        eprintln!("SKIPPED: tmux is not installed");
+        return;
+    }
+    let Some(bin) = demo_binary() else {
+        eprintln!("SKIPPED: build the demo first: cargo build --release --example tui_demo");
+        return;
+    };
+    let tmux = Tmux {
+        socket: format!("mamstm-hup-{}", std::process::id()),
+    };
+    let log = std::env::temp_dir().join(format!("mamstm-tui-hup-{}.log", std::process::id()));
+    let cmd = format!("env MAMSTM_TUI_LOG={} {}", log.display(), bin.display());
+    assert!(
+        tmux.run(&[
+            "new-session",
+            "-d",
+            "-s",
+            "t",
+            "-x",
+            "100",
+            "-y",
+            "30",
+            &cmd
+        ])
+        .status
+        .success()
+    );
+    tmux.wait_for("status running", 10);
+    // Killing the session closes the pty: the process gets SIGHUP, as when SSH drops.
+    tmux.run(&["kill-session", "-t", "t"]);
+    let until = Instant::now() + Duration::from_secs(5);
+    let mut logged = String::new();
+    while Instant::now() < until && !logged.contains("ui ended") {
+        std::thread::sleep(Duration::from_millis(100));
+        logged = std::fs::read_to_string(&log).unwrap_or_default();
+    }
+    assert!(
+        logged.contains("hang-up: Continue") && logged.contains("ui ended: Ok(Hangup)"),
+        "log file:\n{logged}"
+    );
+    let _ = std::fs::remove_file(log);
+}

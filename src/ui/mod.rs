@@ -39,12 +39,17 @@ pub async fn run_tui(mut handle: SessionHandle, settings: &Settings) -> anyhow::
     let signals = terminal::spawn_signals(tx.clone()).context("installing signal handlers")?;
     let guard = terminal::enter().context("preparing the terminal")?;
     let reader = terminal::InputReader::spawn(tx);
-    let result = async {
-        let mut term = Terminal::new(CrosstermBackend::new(std::io::stdout()))?;
-        term.clear()?;
-        run_loop(&mut term, &mut app, &mut rx, &mut handle, opts).await
+    let mut term = Terminal::new(CrosstermBackend::new(std::io::stdout()))?;
+    let result = match term.clear() {
+        Ok(()) => run_loop(&mut term, &mut app, &mut rx, &mut handle, opts).await,
+        Err(e) => Err(e.into()),
+    };
+    if matches!(result, Ok(ExitReason::Hangup)) {
+        // Before `term` drops: its Drop writes to the terminal, which must no longer be the dead tty.
+        terminal::restore();
+        terminal::detach_from_tty();
     }
-    .await;
+    drop(term);
     reader.stop();
     signals.abort();
     drop(guard);

@@ -50,11 +50,14 @@ fn install_panic_hook() {
     });
 }
 
-/// The thread reading terminal events; stops (and is joined) on [`InputReader::stop`].
+/// How long [`InputReader::stop`] waits for the thread before leaving it behind.
+const STOP_WAIT: Duration = Duration::from_millis(500);
+
+/// The thread reading terminal events; stops on [`InputReader::stop`].
 #[derive(Debug)]
 pub struct InputReader {
     stop: Arc<AtomicBool>,
-    thread: Option<std::thread::JoinHandle<()>>,
+    done: std::sync::mpsc::Receiver<()>,
 }
 
 impl InputReader {
@@ -62,18 +65,19 @@ impl InputReader {
     pub fn spawn(tx: mpsc::Sender<Input>) -> Self {
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
-        let thread = std::thread::spawn(move || read_events(&tx, &flag));
-        Self {
-            stop,
-            thread: Some(thread),
-        }
+        let (done_tx, done) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            read_events(&tx, &flag);
+            let _ = done_tx.send(());
+        });
+        Self { stop, done }
     }
 
-    /// Stops the thread (within one poll interval) and waits for it.
-    pub fn stop(mut self) {
+    /// Stops the thread (within one poll interval); never blocks longer than [`STOP_WAIT`].
+    pub fn stop(self) {
         self.stop.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
+        if self.done.recv_timeout(STOP_WAIT).is_err() {
+            tracing::warn!(target: "mamstm::ui", "the terminal reader did not stop; left behind");
         }
     }
 }
@@ -118,3 +122,31 @@ pub fn spawn_signals(tx: mpsc::Sender<Input>) -> io::Result<tokio::task::JoinHan
         }))
     }
 }
+
+/// After a hang-up: points stdin at an empty non-blocking pipe and stdout/stderr at /dev/null,
+/// so the dead tty is closed. crossterm's reader spins forever on a hung-up tty (it retries
+/// reads that return EOF or EIO); once no descriptor refers to the tty its poll times out
+/// and the reader thread can stop, leaving the headless session a quiet process.
+#[cfg(unix)]
+pub fn detach_from_tty() {
+    // SAFETY: plain descriptor juggling on 0, 1, 2; no memory is shared with Rust objects.
+    unsafe {
+        let mut fds = [0; 2];
+        if libc::pipe(fds.as_mut_ptr()) == 0 {
+            libc::fcntl(fds[0], libc::F_SETFL, libc::O_NONBLOCK);
+            libc::dup2(fds[0], libc::STDIN_FILENO);
+            libc::close(fds[0]);
+            // The write end stays open (never closed) so reads say "would block", not EOF.
+        }
+        let null = libc::open(c"/dev/null".as_ptr(), libc::O_WRONLY);
+        if null >= 0 {
+            libc::dup2(null, libc::STDOUT_FILENO);
+            libc::dup2(null, libc::STDERR_FILENO);
+            libc::close(null);
+        }
+    }
+}
+
+/// Elsewhere there is no hang-up to detach from.
+#[cfg(not(unix))]
+pub fn detach_from_tty() {}
