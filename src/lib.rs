@@ -16,5 +16,6 @@ pub mod learn;
 pub mod session;
 pub mod signals;
 pub mod sim;
+pub mod ui;
 pub mod util;
 pub mod vision;
