@@ -1,7 +1,7 @@
 //! `mamstm run`: builds the instrument, the session and the front-end from the command line.
 
 use crate::cli::Common;
-use crate::config::input::{Input, Mode};
+use crate::config::input::Input;
 use crate::config::settings::{InstrumentKind, Settings};
 use crate::config::{ConfigError, parse_toml, read_file};
 use crate::instrument::safety::Guarded;
@@ -189,51 +189,66 @@ impl Observer for Forward {
     }
 }
 
-/// Runs `mamstm run`; the exit code tells how it ended (0 all goals reached).
+/// Runs `mamstm run`; the exit code tells how it ended (0 all goals reached or the user quit).
 pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
     let (input, settings) = crate::cli::load(&args.common)?;
-    if !args.headless {
+    let tui = !args.headless;
+    if tui {
         use std::io::IsTerminal;
         if !std::io::stdout().is_terminal() {
-            bail!(
-                "stdout is not a terminal: the TUI needs one. Use `mamstm run --headless` (add --json for JSON lines)"
-            );
+            bail!("stdout is not a terminal: the TUI needs one. Use `mamstm run --headless` (add --json for JSON lines)");
         }
-        bail!("the terminal UI is not built yet: use `mamstm run --headless`");
+        let log = PathBuf::from(&settings.journal.runs_dir).join("mamstm.log");
+        crate::ui::logging::init_file_log(&log).with_context(|| format!("log file {}", log.display()))?;
     }
-    let cfg = session_config(args, &input, &settings, false)?;
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .context("tokio runtime")?;
+    let cfg = session_config(args, &input, &settings, tui)?;
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().context("tokio runtime")?;
     let outcome = rt.block_on(async {
-        let (tx, rx) = tokio::sync::mpsc::channel(1024);
         let timeout = Duration::from_millis(settings.instrument.timeout_ms);
         match settings.instrument.kind {
             InstrumentKind::Sim => {
-                let inst =
-                    sim_instrument(&input, &settings, &cfg.moieties, cfg.seed, args.realtime);
-                let guarded = Guarded::new(inst, settings.safety.clone(), timeout);
-                let (handle, task) = spawn(guarded, cfg, Forward(tx));
-                let format = if args.json {
-                    crate::headless::Format::Json
-                } else {
-                    crate::headless::Format::Text
-                };
-                crate::headless::follow(handle, format, rx).await;
-                task.await.map_err(|e| anyhow::anyhow!("session task: {e}"))
+                let inst = sim_instrument(&input, &settings, &cfg.moieties, cfg.seed, args.realtime);
+                drive(Guarded::new(inst, settings.safety.clone(), timeout), cfg, &settings, args).await
             }
             InstrumentKind::Nanonis => {
-                bail!("instrument.kind = \"nanonis\": the Nanonis driver is not in this build yet")
+                let n = &settings.instrument.nanonis;
+                let inst = crate::instrument::nanonis::driver::NanonisInstrument::connect(n, timeout)
+                    .await
+                    .with_context(|| format!("cannot connect to Nanonis at {}:{} (control port {})", n.host, n.port, n.control_port))?;
+                drive(Guarded::new(inst, settings.safety.clone(), timeout), cfg, &settings, args).await
             }
         }
     })?;
-    let _ = Mode::Vertical;
     Ok(match outcome {
         Outcome::Finished => std::process::ExitCode::SUCCESS,
         Outcome::StepLimit => std::process::ExitCode::from(3),
+        Outcome::Aborted if tui => std::process::ExitCode::SUCCESS,
         Outcome::Aborted => std::process::ExitCode::from(130),
         Outcome::Failed(_) => std::process::ExitCode::from(1),
     })
+}
+
+/// Runs a session on an instrument with the chosen front-end until it ends.
+async fn drive<I: crate::instrument::Instrument + 'static>(inst: Guarded<I>, cfg: SessionConfig, settings: &Settings, args: &RunArgs) -> anyhow::Result<Outcome> {
+    let (tx, rx) = tokio::sync::mpsc::channel(1024);
+    let (handle, mut task) = spawn(inst, cfg, Forward(tx));
+    if args.headless {
+        let format = if args.json { crate::headless::Format::Json } else { crate::headless::Format::Text };
+        crate::headless::follow(handle, format, rx).await;
+    } else {
+        drop(rx);
+        let commander = handle.commander();
+        let reason = crate::ui::run_tui(handle, settings).await?;
+        tracing::info!("TUI ended: {reason:?}");
+        if reason == crate::ui::ExitReason::Hangup && settings.ui.on_hangup == crate::config::settings::OnHangup::Continue {
+            // The run goes on headless, journalled, to its end; a later signal still aborts it.
+            tokio::select! {
+                _ = crate::signals::termination() => { let _ = commander.send(crate::session::Command::Abort).await; }
+                r = &mut task => return r.map_err(|e| anyhow::anyhow!("session task: {e}")),
+            }
+        } else {
+            let _ = commander.send(crate::session::Command::Abort).await;
+        }
+    }
+    task.await.map_err(|e| anyhow::anyhow!("session task: {e}"))
 }
