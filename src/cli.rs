@@ -36,6 +36,8 @@ pub enum Command {
     Bench(crate::bench::BenchArgs),
     /// Detect adsorbates in a Nanonis .sxm or CreaTec .dat scan
     Detect(crate::vision::cli::DetectArgs),
+    /// Measure the Action Space Mask: sweep (v, z) with back-and-forth lateral manipulations.
+    Mask(crate::session::asm::MaskArgs),
 }
 
 /// `mamstm check`.
@@ -104,6 +106,7 @@ pub fn main() -> ExitCode {
         Some(Command::Check(a)) => check(&a),
         Some(Command::Bench(a)) => crate::bench::run(&a),
         Some(Command::Detect(a)) => crate::vision::cli::run(&a),
+        Some(Command::Mask(a)) => crate::session::asm::cli::run(&a),
         None => Err(anyhow::anyhow!("no subcommand yet")).context("mamstm"),
     };
     match result {

@@ -46,8 +46,14 @@ pub struct MaskFileDoc {
     pub repeats: u32,
     /// Fraction of d_lat that counts as moved.
     pub moved_fraction: f64,
-    /// Every pair.
+    /// Every pair, in the order measured (pairs not reached are "not_measured").
     pub pairs: Vec<PairRecord>,
+    /// The two fixed points the moiety shuttled between, lab nm (eqs 3–4).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fixed_points_nm: Option<[[f64; 2]; 2]>,
+    /// Why the sweep ended early (`None`: every pair was measured or skipped by rule).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stopped: Option<String>,
 }
 
 /// The (v_mV, z_nm) pairs whose verdict is "moved".

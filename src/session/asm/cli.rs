@@ -1,0 +1,197 @@
+//! `mamstm mask`: measure the Action Space Mask on the simulator (or, with `--instrument`, on
+//! the configured instrument) and write mask.json, mask.csv and drags.csv into a run directory.
+
+use super::{Headless, MaskPlan, measure_mask, output};
+use crate::config::input::Input;
+use crate::config::settings::{InstrumentKind, Settings};
+use crate::instrument::safety::Guarded;
+use crate::instrument::sim::{SimHandle, SimInstrument, SimMoiety};
+use crate::session::mask_file::{MaskFileDoc, Verdict};
+use crate::sim::model::{Pose, ResponseModel, wrap_deg};
+use anyhow::Context;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+/// `mamstm mask`.
+#[derive(Debug, clap::Args)]
+pub struct MaskArgs {
+    /// Input and config files.
+    #[command(flatten)]
+    pub common: crate::cli::Common,
+    /// Drag length d_lat (distance between the two fixed points), nm.
+    #[arg(long, default_value_t = 5.0)]
+    pub d_lat: f64,
+    /// A drag counts as "moved" when the moiety went at least this fraction of d_lat.
+    #[arg(long, default_value_t = 0.5)]
+    pub moved_fraction: f64,
+    /// Drags per (v, z) pair; the verdict is the majority (any pick-up: picked up).
+    #[arg(long, default_value_t = 1)]
+    pub repeats: u32,
+    /// Output directory (default: a new runs/<UTC timestamp>-mask/).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Seed of the simulated surface, its responses and its images.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Use the instrument configured in [instrument] instead of the simulator.
+    #[arg(long)]
+    pub instrument: bool,
+}
+
+/// A simulated instrument with one moiety placed so that the shuttle is centred on the origin,
+/// its orientation fixed by the seed; the plan looks for it there.
+pub fn simulated(
+    input: &Input,
+    settings: &Settings,
+    plan: &mut MaskPlan,
+    seed: u64,
+) -> (Guarded<SimInstrument>, SimHandle) {
+    let m = &input.raw.moiety;
+    let theta_deg = if m.isotropic {
+        plan.axis_deg
+    } else {
+        wrap_deg(37.0 * seed as f64)
+    };
+    let u = super::geometry::unit(theta_deg);
+    let half = plan.d_lat_nm / 2.0;
+    let pose = Pose {
+        x: -half * u.0,
+        y: -half * u.1,
+        theta_deg,
+    };
+    let moiety = SimMoiety {
+        pose,
+        length_nm: m.length_nm,
+        width_nm: m.width_nm,
+        isotropic: m.isotropic,
+        on_surface: true,
+    };
+    let model = ResponseModel::new(input.raw.simulation.clone(), m.isotropic);
+    let sim = SimInstrument::new(settings.instrument.sim.clone(), model, vec![moiety], seed);
+    let handle = sim.handle();
+    // Pointed at roughly, as a user would: the first scan finds the exact position.
+    plan.start_nm = Some((pose.x + 0.3, pose.y - 0.2));
+    let timeout = Duration::from_millis(settings.instrument.timeout_ms);
+    (Guarded::new(sim, settings.safety.clone(), timeout), handle)
+}
+
+/// Runs the subcommand.
+pub fn run(args: &MaskArgs) -> anyhow::Result<()> {
+    let (input, settings) = crate::cli::load(&args.common)?;
+    if args.instrument && settings.instrument.kind == InstrumentKind::Nanonis {
+        anyhow::bail!(
+            "--instrument: the configured instrument is a Nanonis controller, but this build of mamstm has no Nanonis driver; run without --instrument to measure the mask on the simulator"
+        );
+    }
+    let mut plan = MaskPlan::from_input(&input, &settings, args.d_lat);
+    plan.moved_fraction = args.moved_fraction;
+    plan.repeats = args.repeats;
+    let (mut inst, handle) = simulated(&input, &settings, &mut plan, args.seed);
+    let out = match &args.out {
+        Some(d) => d.clone(),
+        None => new_run_dir(Path::new(&settings.journal.runs_dir))?,
+    };
+    eprintln!(
+        "mask: {} (v, z) pairs x {} repeat(s), d_lat = {} nm, on {}",
+        plan.pairs(),
+        plan.repeats,
+        plan.d_lat_nm,
+        crate::instrument::Instrument::describe(&inst)
+    );
+    let mut hooks = Headless {
+        sim: Some((handle.clone(), 0)),
+        verbose: true,
+        drags: Vec::new(),
+    };
+    let t0 = Instant::now();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_time()
+        .build()?;
+    let result = rt.block_on(measure_mask(&mut inst, &plan, &mut hooks));
+    let wall_s = t0.elapsed().as_secs_f64();
+    let doc = match &result {
+        Ok(d) => d,
+        Err(e) => e.partial().context(e.to_string())?,
+    };
+    output::write_all(&out, doc, &hooks.drags)
+        .with_context(|| format!("writing {}", out.display()))?;
+    print!("{}", output::table(doc));
+    summary(
+        doc,
+        &input,
+        &out,
+        wall_s,
+        handle.world().clock_s,
+        hooks.drags.len(),
+    );
+    result.map(|_| ()).map_err(anyhow::Error::from)
+}
+
+fn summary(doc: &MaskFileDoc, input: &Input, out: &Path, wall_s: f64, sim_s: f64, drags: usize) {
+    let moved = doc
+        .pairs
+        .iter()
+        .filter(|p| p.verdict == Verdict::Moved)
+        .count();
+    println!(
+        "moved pairs: {moved} of {}  ->  |A| = {moved} x {} = {}",
+        doc.pairs.len(),
+        input.actions.n_pos(),
+        moved * input.actions.n_pos()
+    );
+    println!("drags: {drags}; wall time {wall_s:.1} s; simulated instrument time {sim_s:.0} s");
+    if let Some(why) = &doc.stopped {
+        println!("stopped: {why}");
+    }
+    println!(
+        "wrote {}/mask.json (set input.json \"mask\" to this path), mask.csv, drags.csv",
+        out.display()
+    );
+}
+
+/// A new `<runs>/<UTC yyyymmddThhmmssZ>-mask` directory (suffixed if taken).
+fn new_run_dir(runs: &Path) -> anyhow::Result<PathBuf> {
+    let stamp = utc_stamp(SystemTime::now().duration_since(UNIX_EPOCH)?.as_secs());
+    for k in 0..100 {
+        let name = if k == 0 {
+            format!("{stamp}-mask")
+        } else {
+            format!("{stamp}-mask-{k}")
+        };
+        let dir = runs.join(name);
+        if !dir.exists() {
+            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+            return Ok(dir);
+        }
+    }
+    anyhow::bail!("cannot find a free run directory under {}", runs.display())
+}
+
+/// `yyyymmddThhmmssZ` for Unix seconds (civil-from-days, proleptic Gregorian).
+pub fn utc_stamp(secs: u64) -> String {
+    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn utc_stamp_of_known_instants() {
+        assert_eq!(super::utc_stamp(0), "19700101T000000Z");
+        assert_eq!(super::utc_stamp(1_709_251_199), "20240229T235959Z");
+    }
+}
