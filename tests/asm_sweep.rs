@@ -5,8 +5,13 @@ use mamstm::config::input::Input;
 use mamstm::config::settings::Settings;
 use mamstm::instrument::safety::Guarded;
 use mamstm::instrument::sim::{SimCall, SimHandle, SimInstrument};
-use mamstm::session::asm::{AsmError, Headless, MaskPlan, cli::simulated, measure_mask, output};
+use mamstm::session::asm::{
+    AsmError, Headless, MaskHooks, MaskPlan, Pickup, PickupAction, Progress, cli::simulated,
+    measure_mask, output,
+};
 use mamstm::session::mask_file::{MaskFileDoc, Verdict, moved_pairs};
+use mamstm::session::snapshot::MaskCell;
+use std::ops::ControlFlow;
 use std::time::Instant;
 
 /// The paper's input with the simulator's part-way drops switched off (so a pair's verdict is
@@ -32,7 +37,7 @@ fn setup(
 fn run(
     inst: &mut Guarded<SimInstrument>,
     plan: &MaskPlan,
-    hooks: &mut Headless,
+    hooks: &mut impl MaskHooks,
 ) -> Result<MaskFileDoc, AsmError> {
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_time()
@@ -290,4 +295,116 @@ fn mamstm_mask_writes_its_files_and_prints_the_table() {
         "{stdout}"
     );
     assert!(dir.path().join("mask.csv").exists() && dir.path().join("drags.csv").exists());
+}
+
+/// Hooks that end the sweep after `stop_after` pairs, or claim a re-preparation that never
+/// happened.
+struct Scripted {
+    stop_after: usize,
+    pairs: usize,
+}
+
+impl MaskHooks for Scripted {
+    fn on_pair(
+        &mut self,
+        _: &mamstm::session::mask_file::PairRecord,
+        at: Progress,
+    ) -> ControlFlow<()> {
+        self.pairs = at.done;
+        if at.done >= self.stop_after {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    }
+
+    async fn on_pickup(&mut self, _: &Pickup) -> PickupAction {
+        PickupAction::Resume
+    }
+}
+
+#[test]
+fn a_hook_can_end_the_sweep_cleanly() {
+    let (input, settings) = (input(false), Settings::default());
+    let (mut inst, handle, plan) = setup(&input, &settings, 10);
+    let mut hooks = Scripted {
+        stop_after: 5,
+        pairs: 0,
+    };
+    let doc = run(&mut inst, &plan, &mut hooks).expect("stopped cleanly");
+    assert_eq!(hooks.pairs, 5);
+    let measured = doc
+        .pairs
+        .iter()
+        .filter(|p| p.verdict != Verdict::NotMeasured)
+        .count();
+    assert_eq!(measured, 5);
+    assert!(
+        doc.stopped
+            .as_deref()
+            .unwrap_or("")
+            .contains("stopped by the caller")
+    );
+    assert!(handle.world().is_safe());
+}
+
+#[test]
+fn resuming_without_a_moiety_fails_with_what_was_measured() {
+    let (input, settings) = (input(false), Settings::default());
+    let (mut inst, handle, plan) = setup(&input, &settings, 11);
+    let mut hooks = Scripted {
+        stop_after: usize::MAX,
+        pairs: 0,
+    };
+    let err = run(&mut inst, &plan, &mut hooks).unwrap_err();
+    assert!(err.to_string().contains("after re-preparation"), "{err}");
+    let partial = err.partial().expect("partial doc");
+    let picked = partial
+        .pairs
+        .iter()
+        .filter(|p| p.verdict == Verdict::PickedUp)
+        .count();
+    assert_eq!(picked, 1);
+    assert!(handle.world().is_safe());
+}
+
+#[test]
+fn instrument_flag_with_a_nanonis_config_says_the_driver_is_missing() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("mamstm.toml");
+    std::fs::write(&cfg, "[instrument]\nkind = \"nanonis\"\n").unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mamstm"))
+        .args(["mask", "--instrument", "--input", "input.json", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(dir.path().join("run"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("no Nanonis driver"), "{stderr}");
+    assert!(!dir.path().join("run").exists());
+}
+
+#[test]
+fn the_tui_view_holds_every_verdict_in_grid_order() {
+    let (doc, _, _, _) = full_sweep(12);
+    let view = output::view(&doc);
+    assert_eq!((view.v_mv.len(), view.z_nm.len()), (17, 11));
+    assert_eq!(view.v_mv.first(), Some(&-800.0));
+    let at = |v: f64, z: f64| {
+        let (i, j) = (
+            view.v_mv.iter().position(|&x| x == v).unwrap(),
+            view.z_nm
+                .iter()
+                .position(|&x| (x - z).abs() < 1e-9)
+                .unwrap(),
+        );
+        view.cells[j][i]
+    };
+    assert_eq!(
+        at(800.0, 0.2),
+        MaskCell::Measured(verdict(&doc, 800.0, 0.2))
+    );
+    assert_eq!(at(0.0, 0.5), MaskCell::Measured(Verdict::NotMeasured));
 }

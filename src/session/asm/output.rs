@@ -90,29 +90,47 @@ pub fn glyph(v: Verdict) -> char {
 
 /// The (v × z) table: one row per approach, one column per bias, both ascending.
 pub fn table(doc: &MaskFileDoc) -> String {
-    let mut vs: Vec<f64> = doc.pairs.iter().map(|p| p.v_mV).collect();
-    let mut zs: Vec<f64> = doc.pairs.iter().map(|p| p.z_nm).collect();
-    for a in [&mut vs, &mut zs] {
-        a.sort_by(f64::total_cmp);
-        a.dedup();
-    }
+    use crate::session::snapshot::MaskCell;
+    let t = view(doc);
     let mut s = String::from("z_nm \\ v_mV");
-    vs.iter().for_each(|v| {
+    t.v_mv.iter().for_each(|v| {
         let _ = write!(s, "{v:>6}");
     });
     s.push('\n');
-    for z in &zs {
+    for (z, row) in t.z_nm.iter().zip(&t.cells) {
         let _ = write!(s, "{z:>11.3}");
-        for v in &vs {
-            let g = doc
-                .pairs
-                .iter()
-                .find(|p| p.v_mV == *v && p.z_nm == *z)
-                .map_or(' ', |p| glyph(p.verdict));
+        for c in row {
+            let g = match c {
+                MaskCell::Measured(v) => glyph(*v),
+                _ => ' ',
+            };
             let _ = write!(s, "{g:>6}");
         }
         s.push('\n');
     }
     s.push_str("M moved   . unchanged   P picked up   - not measured\n");
     s
+}
+
+/// The doc as the TUI's ASM table (cells[z][v], both ascending); pairs absent from the doc are
+/// shown as excluded.
+pub fn view(doc: &MaskFileDoc) -> crate::session::snapshot::MaskView {
+    use crate::session::snapshot::{MaskCell, MaskView};
+    let mut v_mv: Vec<f64> = doc.pairs.iter().map(|p| p.v_mV).collect();
+    let mut z_nm: Vec<f64> = doc.pairs.iter().map(|p| p.z_nm).collect();
+    for a in [&mut v_mv, &mut z_nm] {
+        a.sort_by(f64::total_cmp);
+        a.dedup();
+    }
+    let cell = |v: f64, z: f64| {
+        doc.pairs
+            .iter()
+            .find(|p| p.v_mV == v && p.z_nm == z)
+            .map_or(MaskCell::Excluded, |p| MaskCell::Measured(p.verdict))
+    };
+    let cells = z_nm
+        .iter()
+        .map(|&z| v_mv.iter().map(|&v| cell(v, z)).collect())
+        .collect();
+    MaskView { v_mv, z_nm, cells }
 }
