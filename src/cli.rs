@@ -39,6 +39,8 @@ pub enum Command {
     Detect(crate::vision::cli::DetectArgs),
     /// Serve the simulated instrument over the Nanonis TCP protocol.
     SimServer(crate::instrument::nanonis::server::SimServerArgs),
+    /// Measure the Action Space Mask: sweep (v, z) with back-and-forth lateral manipulations.
+    Mask(crate::session::asm::MaskArgs),
 }
 
 /// `mamstm check`.
@@ -117,6 +119,7 @@ pub fn main() -> ExitCode {
         Some(Command::Bench(a)) => crate::bench::run(&a),
         Some(Command::Detect(a)) => crate::vision::cli::run(&a),
         Some(Command::SimServer(a)) => crate::instrument::nanonis::server::run(a),
+        Some(Command::Mask(a)) => crate::session::asm::cli::run(&a),
         None => match Cli::parse_from(["mamstm", "run"]).command {
             Some(Command::Run(a)) => return exit(crate::launch::run(&a)),
             _ => unreachable!("`run` parses as Run"),
