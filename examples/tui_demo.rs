@@ -7,10 +7,7 @@ use std::io::Write;
 
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
-    let log = std::env::var_os("MAMSTM_TUI_LOG").map_or_else(
-        || std::env::temp_dir().join("mamstm-tui-demo.log"),
-        Into::into,
-    );
+    let log = std::env::var_os("MAMSTM_TUI_LOG").map_or_else(|| std::env::temp_dir().join("mamstm-tui-demo.log"), Into::into);
     logging::init_file_log(&log)?;
     let (handle, _fake) = fake::spawn(fake::demo_snapshot());
     let reason = run_tui(handle, &Settings::default()).await?;

@@ -59,9 +59,7 @@ pub fn load(common: &Common) -> anyhow::Result<(Input, Settings)> {
     let input = Input::load(&common.input)?;
     let default_cfg = common.config == std::path::Path::new("config/mamstm.toml");
     let settings = Settings::load(&common.config, !default_cfg)?;
-    settings
-        .check_input(&input)
-        .map_err(|e| e.in_file(&common.input))?;
+    settings.check_input(&input).map_err(|e| e.in_file(&common.input))?;
     Ok((input, settings))
 }
 
@@ -75,12 +73,7 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     println!("input:   {}", args.common.input.display());
     println!("config:  {}", args.common.config.display());
     println!("mode:    {}", input.raw.mode.name());
-    println!(
-        "|S|:     {} = {} d × {} φ",
-        input.states.len(),
-        input.states.d.len,
-        input.states.phi.len
-    );
+    println!("|S|:     {} = {} d × {} φ", input.states.len(), input.states.d.len, input.states.phi.len);
     println!(
         "|A|:     {} = {} (v, z) pairs of {} × {} positions (unmasked {})",
         a.len(),

@@ -15,11 +15,7 @@ pub enum Format {
 }
 
 /// Prints the session's events until it ends; a termination signal aborts it safely.
-pub async fn follow(
-    mut handle: SessionHandle,
-    format: Format,
-    mut steps: tokio::sync::mpsc::Receiver<StepRecord>,
-) {
+pub async fn follow(mut handle: SessionHandle, format: Format, mut steps: tokio::sync::mpsc::Receiver<StepRecord>) {
     let commander = handle.commander();
     let mut stop = std::pin::pin!(crate::signals::termination());
     let (mut aborting, mut steps_open) = (false, true);
@@ -85,9 +81,7 @@ fn print_event(out: &mut impl Write, e: &Event, format: Format) {
         return; // the step line says it
     }
     let line = match format {
-        Format::Json => {
-            serde_json::to_string(&serde_json::json!({"event": e.describe()})).unwrap_or_default()
-        }
+        Format::Json => serde_json::to_string(&serde_json::json!({"event": e.describe()})).unwrap_or_default(),
         Format::Text => format!("-- {}", e.describe()),
     };
     let _ = writeln!(out, "{line}");

@@ -26,30 +26,21 @@ impl ScanFrame {
 
     /// Pixel size (x, y), nm.
     pub fn pixel_nm(&self) -> (f64, f64) {
-        (
-            self.size_nm.0 / self.pixels.0 as f64,
-            self.size_nm.1 / self.pixels.1 as f64,
-        )
+        (self.size_nm.0 / self.pixels.0 as f64, self.size_nm.1 / self.pixels.1 as f64)
     }
 
     /// Lab coordinates (nm) of a point given in frame coordinates (nm from the lower-left corner).
     pub fn to_lab(&self, fx: f64, fy: f64) -> (f64, f64) {
         let (dx, dy) = (fx - self.size_nm.0 / 2.0, fy - self.size_nm.1 / 2.0);
         let (s, c) = self.angle_deg.to_radians().sin_cos();
-        (
-            self.centre_nm.0 + c * dx - s * dy,
-            self.centre_nm.1 + s * dx + c * dy,
-        )
+        (self.centre_nm.0 + c * dx - s * dy, self.centre_nm.1 + s * dx + c * dy)
     }
 
     /// Frame coordinates (nm from the lower-left corner) of a lab point.
     pub fn to_frame(&self, x: f64, y: f64) -> (f64, f64) {
         let (dx, dy) = (x - self.centre_nm.0, y - self.centre_nm.1);
         let (s, c) = self.angle_deg.to_radians().sin_cos();
-        (
-            c * dx + s * dy + self.size_nm.0 / 2.0,
-            -s * dx + c * dy + self.size_nm.1 / 2.0,
-        )
+        (c * dx + s * dy + self.size_nm.0 / 2.0, -s * dx + c * dy + self.size_nm.1 / 2.0)
     }
 
     /// Frame coordinates (nm) of the centre of pixel (col, row); row 0 is the bottom row.

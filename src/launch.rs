@@ -97,21 +97,13 @@ pub fn load_goals(path: &std::path::Path) -> Result<Vec<MoietyPlan>, ConfigError
         );
     }
     if plans.is_empty() || plans.iter().any(|p| p.goals.is_empty()) {
-        return Err(
-            ConfigError::message("goals_nm", "at least one goal [x, y] for each moiety")
-                .in_file(path),
-        );
+        return Err(ConfigError::message("goals_nm", "at least one goal [x, y] for each moiety").in_file(path));
     }
     Ok(plans)
 }
 
 /// Builds the session configuration from the arguments.
-pub fn session_config(
-    args: &RunArgs,
-    input: &Input,
-    settings: &Settings,
-    tui: bool,
-) -> anyhow::Result<SessionConfig> {
+pub fn session_config(args: &RunArgs, input: &Input, settings: &Settings, tui: bool) -> anyhow::Result<SessionConfig> {
     let moieties = match &args.goals {
         Some(p) => load_goals(p)?,
         None => vec![MoietyPlan {
@@ -134,24 +126,14 @@ pub fn session_config(
         max_steps: args.max_steps,
         min_interval: Duration::from_millis(interval),
         seed: args.seed.unwrap_or(input.raw.q_learning.seed),
-        load_q: args
-            .load_q
-            .iter()
-            .map(|p| (input.raw.mode, p.clone()))
-            .collect(),
+        load_q: args.load_q.iter().map(|p| (input.raw.mode, p.clone())).collect(),
         adsorbates: vec![],
         lost_tries: 2,
     })
 }
 
 /// The simulated instrument with the planned moieties on its surface.
-pub fn sim_instrument(
-    input: &Input,
-    settings: &Settings,
-    plans: &[MoietyPlan],
-    seed: u64,
-    realtime: bool,
-) -> SimInstrument {
+pub fn sim_instrument(input: &Input, settings: &Settings, plans: &[MoietyPlan], seed: u64, realtime: bool) -> SimInstrument {
     let m = &input.raw.moiety;
     let moieties = plans
         .iter()
@@ -202,7 +184,11 @@ pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
         crate::ui::logging::init_file_log(&log).with_context(|| format!("log file {}", log.display()))?;
     }
     let cfg = session_config(args, &input, &settings, tui)?;
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().context("tokio runtime")?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("tokio runtime")?;
     let outcome = rt.block_on(async {
         let timeout = Duration::from_millis(settings.instrument.timeout_ms);
         match settings.instrument.kind {
@@ -229,11 +215,20 @@ pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
 }
 
 /// Runs a session on an instrument with the chosen front-end until it ends.
-async fn drive<I: crate::instrument::Instrument + 'static>(inst: Guarded<I>, cfg: SessionConfig, settings: &Settings, args: &RunArgs) -> anyhow::Result<Outcome> {
+async fn drive<I: crate::instrument::Instrument + 'static>(
+    inst: Guarded<I>,
+    cfg: SessionConfig,
+    settings: &Settings,
+    args: &RunArgs,
+) -> anyhow::Result<Outcome> {
     let (tx, rx) = tokio::sync::mpsc::channel(1024);
     let (handle, mut task) = spawn(inst, cfg, Forward(tx));
     if args.headless {
-        let format = if args.json { crate::headless::Format::Json } else { crate::headless::Format::Text };
+        let format = if args.json {
+            crate::headless::Format::Json
+        } else {
+            crate::headless::Format::Text
+        };
         crate::headless::follow(handle, format, rx).await;
     } else {
         drop(rx);

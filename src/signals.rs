@@ -7,10 +7,7 @@ pub async fn termination() -> &'static str {
     #[cfg(unix)]
     {
         use tokio::signal::unix::{SignalKind, signal};
-        let (mut term, mut hup) = match (
-            signal(SignalKind::terminate()),
-            signal(SignalKind::hangup()),
-        ) {
+        let (mut term, mut hup) = match (signal(SignalKind::terminate()), signal(SignalKind::hangup())) {
             (Ok(t), Ok(h)) => (t, h),
             _ => {
                 let _ = tokio::signal::ctrl_c().await;

@@ -5,10 +5,7 @@ use mamstm::config::input::Input;
 use mamstm::config::settings::Settings;
 use mamstm::instrument::safety::Guarded;
 use mamstm::instrument::sim::{SimCall, SimHandle, SimInstrument};
-use mamstm::session::asm::{
-    AsmError, Headless, MaskHooks, MaskPlan, Pickup, PickupAction, Progress, cli::simulated,
-    measure_mask, output,
-};
+use mamstm::session::asm::{AsmError, Headless, MaskHooks, MaskPlan, Pickup, PickupAction, Progress, cli::simulated, measure_mask, output};
 use mamstm::session::mask_file::{MaskFileDoc, Verdict, moved_pairs};
 use mamstm::session::snapshot::MaskCell;
 use std::ops::ControlFlow;
@@ -24,25 +21,14 @@ fn input(drops: bool) -> Input {
     input
 }
 
-fn setup(
-    input: &Input,
-    settings: &Settings,
-    seed: u64,
-) -> (Guarded<SimInstrument>, SimHandle, MaskPlan) {
+fn setup(input: &Input, settings: &Settings, seed: u64) -> (Guarded<SimInstrument>, SimHandle, MaskPlan) {
     let mut plan = MaskPlan::from_input(input, settings, 5.0);
     let (inst, handle) = simulated(input, settings, &mut plan, seed);
     (inst, handle, plan)
 }
 
-fn run(
-    inst: &mut Guarded<SimInstrument>,
-    plan: &MaskPlan,
-    hooks: &mut impl MaskHooks,
-) -> Result<MaskFileDoc, AsmError> {
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_time()
-        .build()
-        .unwrap();
+fn run(inst: &mut Guarded<SimInstrument>, plan: &MaskPlan, hooks: &mut impl MaskHooks) -> Result<MaskFileDoc, AsmError> {
+    let rt = tokio::runtime::Builder::new_current_thread().enable_time().build().unwrap();
     rt.block_on(measure_mask(inst, plan, hooks))
 }
 
@@ -89,10 +75,7 @@ fn full_sweep_matches_the_model_regions() {
             // up from z ≈ 0.43 nm: judge only pairs three widths or more from a boundary.
             let excess = p.v_mV.abs() - (700.0 - 1000.0 * p.z_nm);
             let want = if p.z_nm >= 0.5 - 1e-9 {
-                assert!(
-                    matches!(p.verdict, Verdict::PickedUp | Verdict::NotMeasured),
-                    "{p:?}"
-                );
+                assert!(matches!(p.verdict, Verdict::PickedUp | Verdict::NotMeasured), "{p:?}");
                 continue;
             } else if p.z_nm > 0.36 || excess.abs() < 60.0 {
                 continue;
@@ -131,11 +114,7 @@ fn with_drops_and_three_repeats_the_majority_still_finds_the_regions() {
 #[test]
 fn sweep_runs_gentle_to_harsh_and_skips_harsher_approaches_after_a_pickup() {
     let (doc, hooks, _, _) = full_sweep(4);
-    let order: Vec<(f64, f64)> = hooks
-        .drags
-        .iter()
-        .map(|d| (d.drag.bias_mv, d.drag.approach_nm))
-        .collect();
+    let order: Vec<(f64, f64)> = hooks.drags.iter().map(|d| (d.drag.bias_mv, d.drag.approach_nm)).collect();
     for w in order.windows(2) {
         let ((v0, z0), (v1, z1)) = (w[0], w[1]);
         assert!(v0.abs() <= v1.abs(), "{w:?}");
@@ -149,16 +128,8 @@ fn sweep_runs_gentle_to_harsh_and_skips_harsher_approaches_after_a_pickup() {
         let first_pick = row.iter().position(|p| p.verdict == Verdict::PickedUp);
         let k = first_pick.expect("every bias ends in a pick-up at z = 0.5 at the latest");
         assert!(row[..k].iter().all(|p| p.verdict != Verdict::NotMeasured));
-        assert!(
-            row[k + 1..]
-                .iter()
-                .all(|p| p.verdict == Verdict::NotMeasured)
-        );
-        assert!(
-            row[k + 1..]
-                .iter()
-                .all(|p| p.moved + p.unchanged + p.picked_up == 0)
-        );
+        assert!(row[k + 1..].iter().all(|p| p.verdict == Verdict::NotMeasured));
+        assert!(row[k + 1..].iter().all(|p| p.moved + p.unchanged + p.picked_up == 0));
     }
 }
 
@@ -168,11 +139,7 @@ fn written_mask_loads_through_moved_pairs_and_input_json() {
     let dir = tempfile::tempdir().unwrap();
     output::write_all(dir.path(), &doc, &hooks.drags).unwrap();
     let mask = dir.path().join("mask.json");
-    let moved = doc
-        .pairs
-        .iter()
-        .filter(|p| p.verdict == Verdict::Moved)
-        .count();
+    let moved = doc.pairs.iter().filter(|p| p.verdict == Verdict::Moved).count();
     assert!(moved > 20, "{moved}");
     assert_eq!(moved_pairs(&mask).unwrap().len(), moved);
     let csv = std::fs::read_to_string(dir.path().join("mask.csv")).unwrap();
@@ -180,8 +147,7 @@ fn written_mask_loads_through_moved_pairs_and_input_json() {
     let drags = std::fs::read_to_string(dir.path().join("drags.csv")).unwrap();
     assert_eq!(drags.lines().count(), 1 + hooks.drags.len());
 
-    let mut json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string("input.json").unwrap()).unwrap();
+    let mut json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string("input.json").unwrap()).unwrap();
     json["mask"] = serde_json::Value::String(mask.display().to_string());
     let input_path = dir.path().join("input.json");
     std::fs::write(&input_path, json.to_string()).unwrap();
@@ -252,11 +218,7 @@ fn a_pickup_off_the_simulator_stops_the_sweep_and_keeps_what_was_measured() {
     let why = doc.stopped.as_deref().expect("stopped");
     assert!(why.contains("picked up"), "{why}");
     // The gentlest bias is 0 mV: its approaches run up to the pick-up, then nothing more.
-    let measured: Vec<_> = doc
-        .pairs
-        .iter()
-        .filter(|p| p.verdict != Verdict::NotMeasured)
-        .collect();
+    let measured: Vec<_> = doc.pairs.iter().filter(|p| p.verdict != Verdict::NotMeasured).collect();
     assert!(measured.iter().all(|p| p.v_mV == 0.0), "{measured:?}");
     assert_eq!(measured.last().map(|p| p.verdict), Some(Verdict::PickedUp));
     assert_eq!(measured.len(), hooks.drags.len());
@@ -265,9 +227,7 @@ fn a_pickup_off_the_simulator_stops_the_sweep_and_keeps_what_was_measured() {
     assert!(handle.world().is_safe());
     let dir = tempfile::tempdir().unwrap();
     output::write_all(dir.path(), &doc, &hooks.drags).unwrap();
-    let back: MaskFileDoc =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("mask.json")).unwrap())
-            .unwrap();
+    let back: MaskFileDoc = serde_json::from_str(&std::fs::read_to_string(dir.path().join("mask.json")).unwrap()).unwrap();
     // Pairs and the reason survive the round trip (fixed points may differ in the last ulp).
     assert!(back.pairs == doc.pairs, "pairs differ after the round trip");
     assert_eq!(back.stopped, doc.stopped);
@@ -282,18 +242,11 @@ fn mamstm_mask_writes_its_files_and_prints_the_table() {
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(stdout.contains("z_nm \\ v_mV"), "{stdout}");
     assert!(stdout.contains("|A| = "), "{stdout}");
     let n = moved_pairs(&dir.path().join("mask.json")).unwrap().len();
-    assert!(
-        stdout.contains(&format!("moved pairs: {n} of 187")),
-        "{stdout}"
-    );
+    assert!(stdout.contains(&format!("moved pairs: {n} of 187")), "{stdout}");
     assert!(dir.path().join("mask.csv").exists() && dir.path().join("drags.csv").exists());
 }
 
@@ -305,11 +258,7 @@ struct Scripted {
 }
 
 impl MaskHooks for Scripted {
-    fn on_pair(
-        &mut self,
-        _: &mamstm::session::mask_file::PairRecord,
-        at: Progress,
-    ) -> ControlFlow<()> {
+    fn on_pair(&mut self, _: &mamstm::session::mask_file::PairRecord, at: Progress) -> ControlFlow<()> {
         self.pairs = at.done;
         if at.done >= self.stop_after {
             ControlFlow::Break(())
@@ -327,24 +276,12 @@ impl MaskHooks for Scripted {
 fn a_hook_can_end_the_sweep_cleanly() {
     let (input, settings) = (input(false), Settings::default());
     let (mut inst, handle, plan) = setup(&input, &settings, 10);
-    let mut hooks = Scripted {
-        stop_after: 5,
-        pairs: 0,
-    };
+    let mut hooks = Scripted { stop_after: 5, pairs: 0 };
     let doc = run(&mut inst, &plan, &mut hooks).expect("stopped cleanly");
     assert_eq!(hooks.pairs, 5);
-    let measured = doc
-        .pairs
-        .iter()
-        .filter(|p| p.verdict != Verdict::NotMeasured)
-        .count();
+    let measured = doc.pairs.iter().filter(|p| p.verdict != Verdict::NotMeasured).count();
     assert_eq!(measured, 5);
-    assert!(
-        doc.stopped
-            .as_deref()
-            .unwrap_or("")
-            .contains("stopped by the caller")
-    );
+    assert!(doc.stopped.as_deref().unwrap_or("").contains("stopped by the caller"));
     assert!(handle.world().is_safe());
 }
 
@@ -359,11 +296,7 @@ fn resuming_without_a_moiety_fails_with_what_was_measured() {
     let err = run(&mut inst, &plan, &mut hooks).unwrap_err();
     assert!(err.to_string().contains("after re-preparation"), "{err}");
     let partial = err.partial().expect("partial doc");
-    let picked = partial
-        .pairs
-        .iter()
-        .filter(|p| p.verdict == Verdict::PickedUp)
-        .count();
+    let picked = partial.pairs.iter().filter(|p| p.verdict == Verdict::PickedUp).count();
     assert_eq!(picked, 1);
     assert!(handle.world().is_safe());
 }
@@ -395,16 +328,10 @@ fn the_tui_view_holds_every_verdict_in_grid_order() {
     let at = |v: f64, z: f64| {
         let (i, j) = (
             view.v_mv.iter().position(|&x| x == v).unwrap(),
-            view.z_nm
-                .iter()
-                .position(|&x| (x - z).abs() < 1e-9)
-                .unwrap(),
+            view.z_nm.iter().position(|&x| (x - z).abs() < 1e-9).unwrap(),
         );
         view.cells[j][i]
     };
-    assert_eq!(
-        at(800.0, 0.2),
-        MaskCell::Measured(verdict(&doc, 800.0, 0.2))
-    );
+    assert_eq!(at(800.0, 0.2), MaskCell::Measured(verdict(&doc, 800.0, 0.2)));
     assert_eq!(at(0.0, 0.5), MaskCell::Measured(Verdict::NotMeasured));
 }

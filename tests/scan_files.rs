@@ -64,18 +64,9 @@ fn mismatch(a: &[f32], b: &[f32], nx: usize, mirror: bool) -> f64 {
 fn sxm_backward_frames_are_unmirrored_and_rotation_read() {
     let s = read("Au_mica_2023_Y_A_diPAMY_195.sxm");
     assert_eq!(s.scan_dir, ScanDirection::Down);
-    assert!(
-        close(s.frame.angle_deg, -135.1, 1e-9),
-        "Nanonis clockwise angle becomes CCW"
-    );
-    let f = &s
-        .channel(Some("Current"), Direction::Forward)
-        .unwrap()
-        .image;
-    let b = &s
-        .channel(Some("current"), Direction::Backward)
-        .unwrap()
-        .image;
+    assert!(close(s.frame.angle_deg, -135.1, 1e-9), "Nanonis clockwise angle becomes CCW");
+    let f = &s.channel(Some("Current"), Direction::Forward).unwrap().image;
+    let b = &s.channel(Some("current"), Direction::Backward).unwrap().image;
     let nx = f.width();
     assert!(mismatch(&f.data, &b.data, nx, false) < 0.5 * mismatch(&f.data, &b.data, nx, true));
 }
@@ -85,53 +76,30 @@ fn createc_file_scales_pixels_and_names_channels() {
     let s = read("createc_scan_molecular_30nm_pos.dat");
     assert_eq!(s.format, Format::Createc);
     assert_eq!(s.frame.pixels, (512, 512));
-    let length_nm = s
-        .header_value("Length x[A]")
-        .unwrap()
-        .parse::<f64>()
-        .unwrap()
-        / 10.0;
-    assert!(
-        close(s.frame.pixel_nm().0, length_nm / 512.0, 1e-4),
-        "{:?}",
-        s.frame
-    );
+    let length_nm = s.header_value("Length x[A]").unwrap().parse::<f64>().unwrap() / 10.0;
+    assert!(close(s.frame.pixel_nm().0, length_nm / 512.0, 1e-4), "{:?}", s.frame);
     assert_eq!(s.channel_names(), vec!["Z", "Current"]);
     assert_eq!(s.channels.len(), 4);
     assert!(close(s.bias_v.unwrap(), 1.1552, 1e-9));
     assert!(close(s.setpoint.as_ref().unwrap().value, 4.43e-11, 1e-20));
-    assert_eq!(
-        s.channel(None, Direction::Backward).unwrap().image.unit,
-        "nm"
-    );
+    assert_eq!(s.channel(None, Direction::Backward).unwrap().image.unit, "nm");
 }
 
 #[test]
 fn partial_createc_scan_is_cropped_to_its_scanned_lines() {
     let s = read("A250407.141806.dat");
     let z = &s.channel(None, Direction::Forward).unwrap().image;
-    assert!(
-        z.height() < 256 && z.height() > 0 && z.width() == 256,
-        "{:?}",
-        z.frame.pixels
-    );
+    assert!(z.height() < 256 && z.height() > 0 && z.width() == 256, "{:?}", z.frame.pixels);
     assert!(
         z.data.chunks(256).all(|row| row.iter().any(|&v| v != 0.0)),
         "no unscanned (zero) line kept"
     );
-    assert!(close(
-        z.frame.size_nm.1,
-        z.frame.pixel_nm().0 * z.height() as f64,
-        1e-3
-    ));
+    assert!(close(z.frame.size_nm.1, z.frame.pixel_nm().0 * z.height() as f64, 1e-3));
 }
 
 fn detections(name: &str) -> (formats::Scan, Vec<mamstm::vision::Detection>) {
     let s = read(name);
-    let found = detect_all(
-        &s.channel(None, Direction::Forward).unwrap().image,
-        &DetectParams::default(),
-    );
+    let found = detect_all(&s.channel(None, Direction::Forward).unwrap().image, &DetectParams::default());
     (s, found)
 }
 
@@ -142,9 +110,7 @@ fn molecular_30nm_scan_has_its_point_adsorbates() {
     // Seen in the PNG preview: three inside the frame, one cut by the left edge.
     for (x, y) in [(15.1, 5.1), (16.4, 18.5), (12.0, 21.5)] {
         assert!(
-            found
-                .iter()
-                .any(|d| !d.edge && (d.frame_x_nm - x).hypot(d.frame_y_nm - y) < 0.7),
+            found.iter().any(|d| !d.edge && (d.frame_x_nm - x).hypot(d.frame_y_nm - y) < 0.7),
             "none near ({x}, {y}): {found:#?}"
         );
     }
@@ -160,10 +126,7 @@ fn zoom_15nm_scan_has_one_adsorbate() {
     let (s, found) = detections("createc_scan_zoom_15nm.dat");
     assert_eq!(found.len(), 1, "{found:#?}");
     let d = &found[0];
-    assert!(
-        !d.edge && close(d.frame_x_nm, 7.5, 0.3) && close(d.frame_y_nm, 9.8, 0.3),
-        "{d:?}"
-    );
+    assert!(!d.edge && close(d.frame_x_nm, 7.5, 0.3) && close(d.frame_y_nm, 9.8, 0.3), "{d:?}");
     let (lx, ly) = s.frame.to_lab(d.frame_x_nm, d.frame_y_nm);
     assert!(close(lx, d.x_nm, 1e-6) && close(ly, d.y_nm, 1e-6));
 }
@@ -183,11 +146,7 @@ fn detect_json_from_the_binary() {
         .arg(&path)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
     assert_eq!(v["channel"], "Z");
     assert!(close(v["pixel_nm"].as_f64().unwrap(), 14.99 / 512.0, 1e-4));
@@ -211,56 +170,30 @@ fn detect_json_from_the_binary() {
 
 #[test]
 fn errors_name_the_file_and_the_problem() {
-    let err = formats::read(&data_dir().join("PROVENANCE.md"))
-        .unwrap_err()
-        .to_string();
-    assert!(
-        err.contains("PROVENANCE.md") && err.contains("unknown format"),
-        "{err}"
-    );
+    let err = formats::read(&data_dir().join("PROVENANCE.md")).unwrap_err().to_string();
+    assert!(err.contains("PROVENANCE.md") && err.contains("unknown format"), "{err}");
     let bytes = std::fs::read(file("sxm_moire_10nm.sxm")).unwrap();
-    let err = formats::parse(&bytes[..bytes.len() - 10], "cut.sxm".as_ref())
-        .unwrap_err()
-        .to_string();
-    assert!(
-        err.contains("cut.sxm") && err.contains("truncated"),
-        "{err}"
-    );
+    let err = formats::parse(&bytes[..bytes.len() - 10], "cut.sxm".as_ref()).unwrap_err().to_string();
+    assert!(err.contains("cut.sxm") && err.contains("truncated"), "{err}");
     let needle = b":SCAN_PIXELS:\n       160       160";
-    let at = bytes
-        .windows(needle.len())
-        .position(|w| w == needle)
-        .expect("SCAN_PIXELS in header");
+    let at = bytes.windows(needle.len()).position(|w| w == needle).expect("SCAN_PIXELS in header");
     let mut bad = bytes.clone();
     bad[at + needle.len() - 1] = b'1';
-    let err = formats::parse(&bad, "bad.sxm".as_ref())
-        .unwrap_err()
-        .to_string();
-    assert!(
-        err.contains("bad.sxm") && err.contains("truncated"),
-        "{err}"
-    );
+    let err = formats::parse(&bad, "bad.sxm".as_ref()).unwrap_err().to_string();
+    assert!(err.contains("bad.sxm") && err.contains("truncated"), "{err}");
 }
 
 fn real(name: &'static str) -> &'static [u8] {
     static FILES: OnceLock<Vec<(&'static str, Vec<u8>)>> = OnceLock::new();
     let all = FILES.get_or_init(|| {
-        [
-            "sxm_moire_10nm.sxm",
-            "createc_scan_zoom_15nm.dat",
-            "A250407.141806.dat",
-        ]
-        .map(|n| (n, std::fs::read(file(n)).unwrap()))
-        .into()
+        ["sxm_moire_10nm.sxm", "createc_scan_zoom_15nm.dat", "A250407.141806.dat"]
+            .map(|n| (n, std::fs::read(file(n)).unwrap()))
+            .into()
     });
     &all.iter().find(|(n, _)| *n == name).unwrap().1
 }
 
-const NAMES: [&str; 3] = [
-    "sxm_moire_10nm.sxm",
-    "createc_scan_zoom_15nm.dat",
-    "A250407.141806.dat",
-];
+const NAMES: [&str; 3] = ["sxm_moire_10nm.sxm", "createc_scan_zoom_15nm.dat", "A250407.141806.dat"];
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(48))]

@@ -5,10 +5,7 @@ use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use std::collections::BTreeMap;
 
 fn cfg(pairs: &[(&str, &str)]) -> BTreeMap<String, String> {
-    pairs
-        .iter()
-        .map(|(a, k)| (a.to_string(), k.to_string()))
-        .collect()
+    pairs.iter().map(|(a, k)| (a.to_string(), k.to_string())).collect()
 }
 
 #[test]
@@ -22,45 +19,23 @@ fn duplicate_binding_names_both_actions_and_the_key() {
             second: "mode"
         }
     );
-    assert_eq!(
-        err.to_string(),
-        "keys: `p` is bound to both `pause` and `mode`"
-    );
+    assert_eq!(err.to_string(), "keys: `p` is bound to both `pause` and `mode`");
 }
 
 #[test]
 fn unknown_action_and_bad_key_are_rejected() {
-    let e = Bindings::from_config(&cfg(&[("paus", "p")]))
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.starts_with("keys.paus: unknown action (known: pause, mode"),
-        "{e}"
-    );
-    let e = Bindings::from_config(&cfg(&[("pause", "Ctrl-Bogus")]))
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.starts_with("keys.pause: `Ctrl-Bogus` is not a key"),
-        "{e}"
-    );
+    let e = Bindings::from_config(&cfg(&[("paus", "p")])).unwrap_err().to_string();
+    assert!(e.starts_with("keys.paus: unknown action (known: pause, mode"), "{e}");
+    let e = Bindings::from_config(&cfg(&[("pause", "Ctrl-Bogus")])).unwrap_err().to_string();
+    assert!(e.starts_with("keys.pause: `Ctrl-Bogus` is not a key"), "{e}");
 }
 
 #[test]
 fn overrides_rebind_and_the_status_labels_follow() {
     let b = Bindings::from_config(&cfg(&[("pause", "Space"), ("quit", "Ctrl-q F10")])).unwrap();
-    assert_eq!(
-        b.action(&KeyEvent::new(KeyCode::Char(' '), KeyModifiers::NONE)),
-        Some(Action::Pause)
-    );
-    assert_eq!(
-        b.action(&KeyEvent::new(KeyCode::Char('p'), KeyModifiers::NONE)),
-        None
-    );
-    assert_eq!(
-        b.action(&KeyEvent::new(KeyCode::Char('q'), KeyModifiers::CONTROL)),
-        Some(Action::Quit)
-    );
+    assert_eq!(b.action(&KeyEvent::new(KeyCode::Char(' '), KeyModifiers::NONE)), Some(Action::Pause));
+    assert_eq!(b.action(&KeyEvent::new(KeyCode::Char('p'), KeyModifiers::NONE)), None);
+    assert_eq!(b.action(&KeyEvent::new(KeyCode::Char('q'), KeyModifiers::CONTROL)), Some(Action::Quit));
     assert_eq!(b.labels(Action::Quit), "Ctrl-q/F10");
     assert_eq!(b.label(Action::Pause), "Space");
 }
@@ -68,22 +43,10 @@ fn overrides_rebind_and_the_status_labels_follow() {
 #[test]
 fn shifted_letters_match_with_or_without_the_shift_flag() {
     let b = Bindings::default();
-    assert_eq!(
-        b.action(&KeyEvent::new(KeyCode::Char('E'), KeyModifiers::SHIFT)),
-        Some(Action::EpsilonUp)
-    );
-    assert_eq!(
-        b.action(&KeyEvent::new(KeyCode::Char('E'), KeyModifiers::NONE)),
-        Some(Action::EpsilonUp)
-    );
-    assert_eq!(
-        b.action(&KeyEvent::new(KeyCode::Left, KeyModifiers::SHIFT)),
-        Some(Action::FineLeft)
-    );
-    assert_eq!(
-        b.action(&KeyEvent::new(KeyCode::BackTab, KeyModifiers::SHIFT)),
-        Some(Action::PrevPage)
-    );
+    assert_eq!(b.action(&KeyEvent::new(KeyCode::Char('E'), KeyModifiers::SHIFT)), Some(Action::EpsilonUp));
+    assert_eq!(b.action(&KeyEvent::new(KeyCode::Char('E'), KeyModifiers::NONE)), Some(Action::EpsilonUp));
+    assert_eq!(b.action(&KeyEvent::new(KeyCode::Left, KeyModifiers::SHIFT)), Some(Action::FineLeft));
+    assert_eq!(b.action(&KeyEvent::new(KeyCode::BackTab, KeyModifiers::SHIFT)), Some(Action::PrevPage));
     assert_eq!(Key::parse("Shift-Up").unwrap().to_string(), "Shift-Up");
 }
 

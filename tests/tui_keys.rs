@@ -16,11 +16,7 @@ async fn pause_shows_paused_and_resume_follows() {
     let d = drive(demo_snapshot(), SMALL, vec![ch('p')]).await;
     assert_eq!(d.received, vec![Command::Pause]);
     assert!(d.screen.contains("status paused"), "{}", d.screen);
-    assert!(
-        d.screen.contains("p resume"),
-        "status bar offers resume:\n{}",
-        d.screen
-    );
+    assert!(d.screen.contains("p resume"), "status bar offers resume:\n{}", d.screen);
     let d = drive(demo_snapshot(), SMALL, vec![ch('p'), ch('p')]).await;
     assert_eq!(d.received, vec![Command::Pause, Command::Resume]);
     assert!(d.screen.contains("status running"), "{}", d.screen);
@@ -50,26 +46,14 @@ async fn goal_edit_adds_and_deletes_goals_in_the_session() {
         key(KeyCode::Esc),
     ];
     let d = drive(demo_snapshot(), SMALL, keys).await;
-    let [
-        Command::AddGoal((x, y)),
-        Command::DeleteLastGoal,
-        Command::DeleteLastGoal,
-    ] = d.received.as_slice()
-    else {
+    let [Command::AddGoal((x, y)), Command::DeleteLastGoal, Command::DeleteLastGoal] = d.received.as_slice() else {
         panic!("{:?}", d.received)
     };
     // One coarse right, one coarse up, one fine left from (3, 1): x > 3, y > 1.
-    assert!(
-        *x > 3.0 && *y > 1.0 && *x - 3.0 < *y - 1.0,
-        "goal at ({x}, {y})"
-    );
+    assert!(*x > 3.0 && *y > 1.0 && *x - 3.0 < *y - 1.0, "goal at ({x}, {y})");
     // The fake applied add, delete, delete: goals 1 and 2 of 3 remain... down to the current one.
     assert!(d.screen.contains("goal 2 of 2"), "{}", d.screen);
-    assert!(
-        !d.screen.contains("Goal edit"),
-        "Esc leaves goal edit:\n{}",
-        d.screen
-    );
+    assert!(!d.screen.contains("Goal edit"), "Esc leaves goal edit:\n{}", d.screen);
 }
 
 #[tokio::test]
@@ -95,18 +79,10 @@ async fn epsilon_steps_and_clamps() {
     let eps: Vec<f64> = d
         .received
         .iter()
-        .map(|c| {
-            if let Command::SetEpsilon(e) = c {
-                *e
-            } else {
-                panic!("{c:?}")
-            }
-        })
+        .map(|c| if let Command::SetEpsilon(e) = c { *e } else { panic!("{c:?}") })
         .collect();
     assert!(
-        (eps[0] - 0.25).abs() < 1e-9
-            && (eps[1] - 0.20).abs() < 1e-9
-            && (eps[2] - 0.25).abs() < 1e-9,
+        (eps[0] - 0.25).abs() < 1e-9 && (eps[1] - 0.20).abs() < 1e-9 && (eps[2] - 0.25).abs() < 1e-9,
         "{eps:?}"
     );
     assert!(d.screen.contains("ε 0.25"), "{}", d.screen);
@@ -126,25 +102,14 @@ async fn select_cycles_moieties() {
 #[tokio::test]
 async fn abort_asks_then_sends_abort_and_shows_the_safe_state() {
     let d = drive(demo_snapshot(), SMALL, vec![ch('x')]).await;
-    assert!(
-        d.received.is_empty(),
-        "nothing sent before the confirmation"
-    );
+    assert!(d.received.is_empty(), "nothing sent before the confirmation");
     assert!(d.screen.contains("Abort the run?"), "{}", d.screen);
     let d = drive(demo_snapshot(), SMALL, vec![ch('x'), ch('n')]).await;
     assert!(d.received.is_empty(), "any other key cancels");
     let d = drive(demo_snapshot(), SMALL, vec![ch('x'), ch('y')]).await;
     assert_eq!(d.received, vec![Command::Abort]);
-    assert!(
-        d.screen.contains("aborted: instrument in the safe state"),
-        "{}",
-        d.screen
-    );
-    assert_eq!(
-        d.reason,
-        ExitReason::InputClosed,
-        "the UI stays after an abort"
-    );
+    assert!(d.screen.contains("aborted: instrument in the safe state"), "{}", d.screen);
+    assert_eq!(d.reason, ExitReason::InputClosed, "the UI stays after an abort");
 }
 
 #[tokio::test]
@@ -155,11 +120,7 @@ async fn quit_while_running_confirms_and_aborts() {
     let mut s = demo_snapshot();
     s.status = RunStatus::Finished;
     let d = drive(s, SMALL, vec![ch('q')]).await;
-    assert_eq!(
-        (d.received.len(), d.reason),
-        (0, ExitReason::Quit),
-        "a finished run quits at once"
-    );
+    assert_eq!((d.received.len(), d.reason), (0, ExitReason::Quit), "a finished run quits at once");
 }
 
 #[tokio::test]
@@ -167,32 +128,15 @@ async fn finished_run_still_accepts_keys() {
     let mut s = demo_snapshot();
     s.status = RunStatus::Finished;
     let d = drive(s, SMALL, vec![ch('2'), ch('p')]).await;
-    assert!(
-        d.screen.contains("Action space mask"),
-        "page 2 shown:\n{}",
-        d.screen
-    );
-    assert!(
-        d.screen.contains("the run has ended (finished)"),
-        "{}",
-        d.screen
-    );
+    assert!(d.screen.contains("Action space mask"), "page 2 shown:\n{}", d.screen);
+    assert!(d.screen.contains("the run has ended (finished)"), "{}", d.screen);
     assert!(d.received.is_empty());
 }
 
 #[tokio::test]
 async fn tab_cycles_pages_and_help_opens() {
-    let d = drive(
-        demo_snapshot(),
-        SMALL,
-        vec![key(KeyCode::Tab), key(KeyCode::Tab)],
-    )
-    .await;
-    assert!(
-        d.screen.contains("Manipulations per goal"),
-        "page 3:\n{}",
-        d.screen
-    );
+    let d = drive(demo_snapshot(), SMALL, vec![key(KeyCode::Tab), key(KeyCode::Tab)]).await;
+    assert!(d.screen.contains("Manipulations per goal"), "page 3:\n{}", d.screen);
     let d = drive(demo_snapshot(), SMALL, vec![ch('?')]).await;
     assert!(d.screen.contains("Keys (any key closes)"), "{}", d.screen);
 }

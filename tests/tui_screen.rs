@@ -26,10 +26,7 @@ fn compact_pages_80x24() {
         let mut app = demo_app();
         app.page = page;
         app.push_log("manipulation 125: reward +0.350, d = 2.62 nm".into());
-        insta::assert_snapshot!(
-            format!("page_{}_80x24", page.title().to_lowercase()),
-            text(&render(&app, 80, 24))
-        );
+        insta::assert_snapshot!(format!("page_{}_80x24", page.title().to_lowercase()), text(&render(&app, 80, 24)));
     }
 }
 
@@ -39,10 +36,7 @@ fn help_overlay_lists_every_binding() {
     app.help = true;
     let screen = text(&render(&app, 160, 48));
     for &(action, ..) in mamstm::ui::keys::ACTIONS {
-        assert!(
-            screen.contains(action.description()),
-            "help lacks {action:?}:\n{screen}"
-        );
+        assert!(screen.contains(action.description()), "help lacks {action:?}:\n{screen}");
     }
     assert!(screen.contains("Shift-Left/H"), "{screen}");
 }
@@ -50,10 +44,7 @@ fn help_overlay_lists_every_binding() {
 #[test]
 fn too_small_says_how_much_room_is_needed() {
     let screen = text(&render(&demo_app(), 60, 20));
-    assert!(
-        screen.contains("needs 80×24; this terminal is 60×20"),
-        "{screen}"
-    );
+    assert!(screen.contains("needs 80×24; this terminal is 60×20"), "{screen}");
 }
 
 #[test]
@@ -68,10 +59,7 @@ fn resize_switches_layout() {
     t.backend_mut().resize(80, 24);
     mamstm::ui::run::draw(&mut t, &app).unwrap();
     let screen = text(t.backend().buffer());
-    assert!(
-        screen.contains("1 Main") && !screen.contains("Action space mask"),
-        "{screen}"
-    );
+    assert!(screen.contains("1 Main") && !screen.contains("Action space mask"), "{screen}");
     t.backend_mut().resize(50, 10);
     mamstm::ui::run::draw(&mut t, &app).unwrap();
     assert!(text(t.backend().buffer()).contains("needs 80×24"));
@@ -106,14 +94,8 @@ fn asm_cells_are_coloured_by_verdict() {
     ];
     for (cell, colour) in expect {
         let found = colours_of(&buf, mask_glyph(cell));
-        assert!(
-            found.len() > 1,
-            "{cell:?}: grid and legend expected, found {found:?}"
-        );
-        assert!(
-            found.iter().all(|c| *c == colour),
-            "{cell:?}: {found:?}, expected {colour:?}"
-        );
+        assert!(found.len() > 1, "{cell:?}: grid and legend expected, found {found:?}");
+        assert!(found.iter().all(|c| *c == colour), "{cell:?}: {found:?}, expected {colour:?}");
     }
 }
 
@@ -124,10 +106,7 @@ fn no_color_draws_glyphs_without_colour() {
     app.page = Page::Asm;
     let buf = render(&app, 80, 24);
     let moved = colours_of(&buf, mask_glyph(MaskCell::Measured(Verdict::Moved)));
-    assert!(
-        !moved.is_empty() && moved.iter().all(|c| *c == Color::Reset),
-        "{moved:?}"
-    );
+    assert!(!moved.is_empty() && moved.iter().all(|c| *c == Color::Reset), "{moved:?}");
     let full = render(&app, 160, 48);
     let coloured = full
         .content
@@ -142,14 +121,8 @@ fn goal_edit_shows_the_cursor_position() {
     let mut app = demo_app();
     app.cursor = Some((3.0, 1.0));
     let screen = text(&render(&app, 80, 24));
-    assert!(
-        screen.contains("Goal edit: cursor (3.00, 1.00) nm"),
-        "{screen}"
-    );
-    assert!(
-        screen.contains("Enter add"),
-        "status bar shows the edit keys:\n{screen}"
-    );
+    assert!(screen.contains("Goal edit: cursor (3.00, 1.00) nm"), "{screen}");
+    assert!(screen.contains("Enter add"), "status bar shows the edit keys:\n{screen}");
 }
 
 /// Render time of a full 160×48 frame; run with `--ignored --nocapture`.

@@ -40,10 +40,7 @@ impl Tmux {
             if pane.contains(what) {
                 return pane;
             }
-            assert!(
-                Instant::now() < until,
-                "waited {secs} s for {what:?}; the pane shows:\n{pane}"
-            );
+            assert!(Instant::now() < until, "waited {secs} s for {what:?}; the pane shows:\n{pane}");
             std::thread::sleep(Duration::from_millis(100));
         }
     }
@@ -76,34 +73,17 @@ fn tui_in_tmux_pauses_quits_and_leaves_a_usable_shell() {
         socket: format!("mamstm-test-{}", std::process::id()),
     };
     let log = std::env::temp_dir().join(format!("mamstm-tui-tmux-{}.log", std::process::id()));
-    let shell =
-        "env -i PATH=/usr/bin:/bin TERM=xterm-256color PS1='READY$ ' bash --norc --noprofile";
+    let shell = "env -i PATH=/usr/bin:/bin TERM=xterm-256color PS1='READY$ ' bash --norc --noprofile";
     assert!(
-        tmux.run(&[
-            "new-session",
-            "-d",
-            "-s",
-            "t",
-            "-x",
-            "100",
-            "-y",
-            "30",
-            shell
-        ])
-        .status
-        .success()
+        tmux.run(&["new-session", "-d", "-s", "t", "-x", "100", "-y", "30", shell])
+            .status
+            .success()
     );
     tmux.wait_for("READY$", 5);
-    tmux.keys(&[
-        &format!("MAMSTM_TUI_LOG={} {}", log.display(), bin.display()),
-        "Enter",
-    ]);
+    tmux.keys(&[&format!("MAMSTM_TUI_LOG={} {}", log.display(), bin.display()), "Enter"]);
 
     let screen = tmux.wait_for("status running", 10);
-    assert!(
-        screen.contains("Surface (nm)") && screen.contains("p pause"),
-        "{screen}"
-    );
+    assert!(screen.contains("Surface (nm)") && screen.contains("p pause"), "{screen}");
     tmux.keys(&["p"]);
     let screen = tmux.wait_for("status paused", 5);
     assert!(screen.contains("p resume"), "{screen}");
@@ -113,20 +93,10 @@ fn tui_in_tmux_pauses_quits_and_leaves_a_usable_shell() {
     tmux.wait_for("ui ended: Quit", 10);
 
     let alt = tmux.run(&["display-message", "-p", "-t", "t", "#{alternate_on}"]);
-    assert_eq!(
-        String::from_utf8_lossy(&alt.stdout).trim(),
-        "0",
-        "left the alternate screen"
-    );
-    tmux.keys(&[
-        "echo MODES=$(stty -a | tr ' ' '\\n' | grep -c -x -e icanon -e echo)",
-        "Enter",
-    ]);
+    assert_eq!(String::from_utf8_lossy(&alt.stdout).trim(), "0", "left the alternate screen");
+    tmux.keys(&["echo MODES=$(stty -a | tr ' ' '\\n' | grep -c -x -e icanon -e echo)", "Enter"]);
     let pane = tmux.wait_for("\nMODES=", 5);
-    assert!(
-        pane.contains("\nMODES=2"),
-        "canonical mode and echo back on:\n{pane}"
-    );
+    assert!(pane.contains("\nMODES=2"), "canonical mode and echo back on:\n{pane}");
     let logged = std::fs::read_to_string(&log).unwrap_or_default();
     assert!(
         logged.contains("command: Pause") && logged.contains("command: Abort"),
@@ -151,19 +121,9 @@ fn hangup_restores_and_ends_the_ui_with_the_session_going_on() {
     let log = std::env::temp_dir().join(format!("mamstm-tui-hup-{}.log", std::process::id()));
     let cmd = format!("env MAMSTM_TUI_LOG={} {}", log.display(), bin.display());
     assert!(
-        tmux.run(&[
-            "new-session",
-            "-d",
-            "-s",
-            "t",
-            "-x",
-            "100",
-            "-y",
-            "30",
-            &cmd
-        ])
-        .status
-        .success()
+        tmux.run(&["new-session", "-d", "-s", "t", "-x", "100", "-y", "30", &cmd])
+            .status
+            .success()
     );
     tmux.wait_for("status running", 10);
     // Killing the session closes the pty: the process gets SIGHUP, as when SSH drops.

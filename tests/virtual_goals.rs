@@ -27,28 +27,15 @@ fn compare(input: &Input, mode: Mode, updates: usize, seed: u64) {
     let mut fast = Agent::new(input, mode, seed);
     let p = fast.params;
     let params = Params { ..p };
-    let mut naive = NaiveLearner::new(
-        input.states.clone(),
-        input.actions.clone(),
-        params,
-        fast.reward(),
-        mode,
-    );
+    let mut naive = NaiveLearner::new(input.states.clone(), input.actions.clone(), params, fast.reward(), mode);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let n_a = input.actions.len();
     for k in 0..updates {
         let s = rng.random_range(0..input.states.len());
         // Mix greedy and random actions so that maxima are both raised and lowered.
-        let a = if k % 3 == 0 {
-            fast.greedy(s)
-        } else {
-            rng.random_range(0..n_a)
-        };
+        let a = if k % 3 == 0 { fast.greedy(s) } else { rng.random_range(0..n_a) };
         let (d, phi) = input.states.centre(s);
-        let (d, phi) = (
-            d + rng.random_range(-0.09..0.09f64).max(-d),
-            phi + rng.random_range(-0.4..0.4),
-        );
+        let (d, phi) = (d + rng.random_range(-0.09..0.09f64).max(-d), phi + rng.random_range(-0.4..0.4));
         let t = Transition {
             state: s,
             action: a,
@@ -63,24 +50,13 @@ fn compare(input: &Input, mode: Mode, updates: usize, seed: u64) {
     assert_eq!(got.len(), naive.q.len());
     let mut nonzero = 0;
     for (i, (a, b)) in got.iter().zip(&naive.q).enumerate() {
-        assert_eq!(
-            a.to_bits(),
-            b.to_bits(),
-            "Q[{}][{}] fast {a} naive {b}",
-            i / n_a,
-            i % n_a
-        );
+        assert_eq!(a.to_bits(), b.to_bits(), "Q[{}][{}] fast {a} naive {b}", i / n_a, i % n_a);
         nonzero += (*a != 0.0) as usize;
     }
-    assert!(
-        nonzero > 100,
-        "the comparison must cover many updated values ({nonzero})"
-    );
+    assert!(nonzero > 100, "the comparison must cover many updated values ({nonzero})");
     // Row maxima must equal a brute-force scan.
     for s in 0..input.states.len() {
-        let brute = (0..n_a)
-            .map(|a| fast.q.get(s, a))
-            .fold(f32::NEG_INFINITY, f32::max);
+        let brute = (0..n_a).map(|a| fast.q.get(s, a)).fold(f32::NEG_INFINITY, f32::max);
         assert_eq!(fast.q.row_max(s), brute, "row max of state {s}");
     }
 }

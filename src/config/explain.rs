@@ -53,13 +53,7 @@ pub const KEYS: &[KeyDoc] = &[
         "distance bin width (binning: nearest grid point)",
         "1.1.1"
     ),
-    k!(
-        "state_space.phi_min_deg",
-        "deg",
-        "any",
-        "start of the angle range (included)",
-        "1.1.1"
-    ),
+    k!("state_space.phi_min_deg", "deg", "any", "start of the angle range (included)", "1.1.1"),
     k!(
         "state_space.phi_max_deg",
         "deg",
@@ -67,49 +61,13 @@ pub const KEYS: &[KeyDoc] = &[
         "end of the angle range (excluded; periodic)",
         "1.1.1"
     ),
-    k!(
-        "state_space.phi_step_deg",
-        "deg",
-        "> 0, divides the span",
-        "angle bin width",
-        "1.1.1"
-    ),
-    k!(
-        "action_space.v_min_mV",
-        "mV",
-        "< v_max",
-        "lowest bias",
-        "1.1.2"
-    ),
-    k!(
-        "action_space.v_max_mV",
-        "mV",
-        "v_min + k·v_step",
-        "highest bias",
-        "1.1.2"
-    ),
+    k!("state_space.phi_step_deg", "deg", "> 0, divides the span", "angle bin width", "1.1.1"),
+    k!("action_space.v_min_mV", "mV", "< v_max", "lowest bias", "1.1.2"),
+    k!("action_space.v_max_mV", "mV", "v_min + k·v_step", "highest bias", "1.1.2"),
     k!("action_space.v_step_mV", "mV", "> 0", "bias step", "1.1.2"),
-    k!(
-        "action_space.z_min_nm",
-        "nm",
-        ">= 0",
-        "smallest approach from imaging height",
-        "1.1.2"
-    ),
-    k!(
-        "action_space.z_max_nm",
-        "nm",
-        "z_min + k·z_step",
-        "largest approach",
-        "1.1.2"
-    ),
-    k!(
-        "action_space.z_step_nm",
-        "nm",
-        "> 0",
-        "approach step",
-        "1.1.2"
-    ),
+    k!("action_space.z_min_nm", "nm", ">= 0", "smallest approach from imaging height", "1.1.2"),
+    k!("action_space.z_max_nm", "nm", "z_min + k·z_step", "largest approach", "1.1.2"),
+    k!("action_space.z_step_nm", "nm", "> 0", "approach step", "1.1.2"),
     k!(
         "action_space.x_min_nm",
         "nm",
@@ -117,28 +75,10 @@ pub const KEYS: &[KeyDoc] = &[
         "tip x in the moiety frame (vertical) / drag end x relative to the goal (lateral)",
         "1.1.2"
     ),
-    k!(
-        "action_space.x_max_nm",
-        "nm",
-        "x_min + k·x_step",
-        "largest tip x",
-        "1.1.2"
-    ),
+    k!("action_space.x_max_nm", "nm", "x_min + k·x_step", "largest tip x", "1.1.2"),
     k!("action_space.x_step_nm", "nm", "> 0", "tip x step", "1.1.2"),
-    k!(
-        "action_space.y_min_nm",
-        "nm",
-        "< y_max",
-        "tip y, same frame as x",
-        "1.1.2"
-    ),
-    k!(
-        "action_space.y_max_nm",
-        "nm",
-        "y_min + k·y_step",
-        "largest tip y",
-        "1.1.2"
-    ),
+    k!("action_space.y_min_nm", "nm", "< y_max", "tip y, same frame as x", "1.1.2"),
+    k!("action_space.y_max_nm", "nm", "y_min + k·y_step", "largest tip y", "1.1.2"),
     k!("action_space.y_step_nm", "nm", "> 0", "tip y step", "1.1.2"),
     k!(
         "mask",
@@ -147,13 +87,7 @@ pub const KEYS: &[KeyDoc] = &[
         "allowed (v, z) pairs; default: our 35-pair benchmark assumption",
         "1.4"
     ),
-    k!(
-        "q_learning.epsilon",
-        "-",
-        "0 … 1",
-        "exploration probability ε (eq. 2)",
-        "1.2"
-    ),
+    k!("q_learning.epsilon", "-", "0 … 1", "exploration probability ε (eq. 2)", "1.2"),
     k!(
         "q_learning.alpha",
         "-",
@@ -161,13 +95,7 @@ pub const KEYS: &[KeyDoc] = &[
         "learning rate α (eq. 1): how fast old estimates are overwritten",
         "1.2"
     ),
-    k!(
-        "q_learning.gamma",
-        "-",
-        "[0, 1)",
-        "discount γ (eq. 1): weight of future reward",
-        "1.2"
-    ),
+    k!("q_learning.gamma", "-", "[0, 1)", "discount γ (eq. 1): weight of future reward", "1.2"),
     k!(
         "q_learning.virtual_goals",
         "-",
@@ -175,34 +103,10 @@ pub const KEYS: &[KeyDoc] = &[
         "replay each manipulation against every goal",
         "1.3"
     ),
-    k!(
-        "q_learning.seed",
-        "-",
-        "0 … 2^64−1",
-        "seed of every random draw",
-        "ours"
-    ),
-    k!(
-        "goal.radius_nm",
-        "nm",
-        "> 0",
-        "a goal is reached closer than this",
-        "2.2"
-    ),
-    k!(
-        "mode",
-        "-",
-        "\"vertical\" | \"lateral\"",
-        "manipulation mode",
-        "1.1.2"
-    ),
-    k!(
-        "vertical.t_max_s",
-        "s",
-        "(0, 10]",
-        "pulse duration",
-        "1.1.2"
-    ),
+    k!("q_learning.seed", "-", "0 … 2^64−1", "seed of every random draw", "ours"),
+    k!("goal.radius_nm", "nm", "> 0", "a goal is reached closer than this", "2.2"),
+    k!("mode", "-", "\"vertical\" | \"lateral\"", "manipulation mode", "1.1.2"),
+    k!("vertical.t_max_s", "s", "(0, 10]", "pulse duration", "1.1.2"),
     k!(
         "vertical.i_max_pA",
         "pA",
@@ -224,13 +128,7 @@ pub const KEYS: &[KeyDoc] = &[
         "drag starts max(l, w) × this behind the centre",
         "1.1.2"
     ),
-    k!(
-        "moiety.length_nm",
-        "nm",
-        "> 0",
-        "length along the orientation",
-        "1.1.2"
-    ),
+    k!("moiety.length_nm", "nm", "> 0", "length along the orientation", "1.1.2"),
     k!("moiety.width_nm", "nm", "> 0", "width across it", "1.1.2"),
     k!(
         "moiety.isotropic",
@@ -239,13 +137,7 @@ pub const KEYS: &[KeyDoc] = &[
         "no readable orientation (adatom): lab frame",
         "ours"
     ),
-    k!(
-        "reward.k_move",
-        "-",
-        "> 0",
-        "vertical: R_move = tanh(k_move · Δd / a_max)",
-        "1.1.3, ours"
-    ),
+    k!("reward.k_move", "-", "> 0", "vertical: R_move = tanh(k_move · Δd / a_max)", "1.1.3, ours"),
     k!(
         "reward.c_prec",
         "-",
@@ -274,34 +166,10 @@ pub const KEYS: &[KeyDoc] = &[
         "tip positions (moiety frame) where a pulse always moves it",
         "2.1"
     ),
-    k!(
-        "simulation.sigma_noise_nm",
-        "nm",
-        ">= 0",
-        "σ of the random displacement N(0, σ)",
-        "2.1"
-    ),
-    k!(
-        "simulation.rot_mu_nm",
-        "nm",
-        "any",
-        "μ of the rotation probability in z",
-        "2.1"
-    ),
-    k!(
-        "simulation.rot_sigma_nm",
-        "nm",
-        "> 0",
-        "σ_rot of the rotation probability in z",
-        "2.1"
-    ),
-    k!(
-        "simulation.rot_step_deg",
-        "deg",
-        "any",
-        "rotation step when it rotates",
-        "2.1"
-    ),
+    k!("simulation.sigma_noise_nm", "nm", ">= 0", "σ of the random displacement N(0, σ)", "2.1"),
+    k!("simulation.rot_mu_nm", "nm", "any", "μ of the rotation probability in z", "2.1"),
+    k!("simulation.rot_sigma_nm", "nm", "> 0", "σ_rot of the rotation probability in z", "2.1"),
+    k!("simulation.rot_step_deg", "deg", "any", "rotation step when it rotates", "2.1"),
     k!(
         "simulation.lateral.v_move_at_z0_mV",
         "mV",
@@ -395,11 +263,7 @@ mod tests {
             match v {
                 serde_json::Value::Object(m) => {
                     for (k, v) in m {
-                        let p = if prefix.is_empty() {
-                            k.clone()
-                        } else {
-                            format!("{prefix}.{k}")
-                        };
+                        let p = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
                         leaves(&p, v, out);
                     }
                 }
@@ -407,20 +271,13 @@ mod tests {
             }
         }
         let mut keys = Vec::new();
-        leaves(
-            "",
-            &serde_json::to_value(InputFile::default()).unwrap(),
-            &mut keys,
-        );
+        leaves("", &serde_json::to_value(InputFile::default()).unwrap(), &mut keys);
         let documented: Vec<&str> = KEYS.iter().map(|k| k.key).collect();
         for k in &keys {
             assert!(documented.contains(&k.as_str()), "undocumented key {k}");
         }
         for k in &documented {
-            assert!(
-                keys.iter().any(|x| x == k),
-                "documented key {k} does not exist"
-            );
+            assert!(keys.iter().any(|x| x == k), "documented key {k} does not exist");
         }
     }
 }

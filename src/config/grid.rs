@@ -35,30 +35,16 @@ pub fn to_units(key: &str, v: f64) -> Result<i64, ConfigError> {
     let scaled = v * SCALE;
     let r = scaled.round();
     if !v.is_finite() || (scaled - r).abs() > 1e-6 * r.abs().max(1.0) {
-        return Err(ConfigError::field(
-            key,
-            v,
-            "a finite number with at most 3 decimals in its unit",
-        ));
+        return Err(ConfigError::field(key, v, "a finite number with at most 3 decimals in its unit"));
     }
     Ok(r as i64)
 }
 
 impl Grid {
     /// Builds a grid from `<prefix>_min<unit>`, `_max`, `_step`; `keys` names them for errors.
-    pub fn new(
-        keys: [&str; 3],
-        min: f64,
-        max: f64,
-        step: f64,
-        closure: Closure,
-    ) -> Result<Self, ConfigError> {
+    pub fn new(keys: [&str; 3], min: f64, max: f64, step: f64, closure: Closure) -> Result<Self, ConfigError> {
         let [kmin, kmax, kstep] = keys;
-        let (min_i, max_i, step_i) = (
-            to_units(kmin, min)?,
-            to_units(kmax, max)?,
-            to_units(kstep, step)?,
-        );
+        let (min_i, max_i, step_i) = (to_units(kmin, min)?, to_units(kmax, max)?, to_units(kstep, step)?);
         if step_i <= 0 {
             return Err(ConfigError::field(kstep, step, "> 0"));
         }

@@ -105,9 +105,7 @@ pub enum MaskFile {
 pub fn benchmark_mask() -> Vec<[f64; 2]> {
     let vs = [-800.0, -700.0, -600.0, 500.0, 600.0, 700.0, 800.0];
     let zs = [0.1, 0.2, 0.3, 0.4, 0.5];
-    vs.iter()
-        .flat_map(|&v| zs.iter().map(move |&z| [v, z]))
-        .collect()
+    vs.iter().flat_map(|&v| zs.iter().map(move |&z| [v, z])).collect()
 }
 
 impl Default for MaskFile {
@@ -335,36 +333,21 @@ impl InputFile {
     pub fn validate(self, base: &Path) -> Result<Input, ConfigError> {
         let s = &self.state_space;
         let d = Grid::new(
-            [
-                "state_space.d_min_nm",
-                "state_space.d_max_nm",
-                "state_space.d_step_nm",
-            ],
+            ["state_space.d_min_nm", "state_space.d_max_nm", "state_space.d_step_nm"],
             s.d_min_nm,
             s.d_max_nm,
             s.d_step_nm,
             Closure::Closed,
         )?;
-        check_range(
-            "state_space.d_min_nm",
-            s.d_min_nm,
-            0.0,
-            f64::INFINITY,
-            ">= 0",
-        )?;
+        check_range("state_space.d_min_nm", s.d_min_nm, 0.0, f64::INFINITY, ">= 0")?;
         let phi = Grid::new(
-            [
-                "state_space.phi_min_deg",
-                "state_space.phi_max_deg",
-                "state_space.phi_step_deg",
-            ],
+            ["state_space.phi_min_deg", "state_space.phi_max_deg", "state_space.phi_step_deg"],
             s.phi_min_deg,
             s.phi_max_deg,
             s.phi_step_deg,
             Closure::HalfOpen,
         )?;
-        let span = to_units("state_space.phi_max_deg", s.phi_max_deg)?
-            - to_units("state_space.phi_min_deg", s.phi_min_deg)?;
+        let span = to_units("state_space.phi_max_deg", s.phi_max_deg)? - to_units("state_space.phi_min_deg", s.phi_min_deg)?;
         if 360_000 % span != 0 {
             return Err(ConfigError::field(
                 "state_space.phi_max_deg",
@@ -374,22 +357,14 @@ impl InputFile {
         }
         let a = &self.action_space;
         let v = Grid::new(
-            [
-                "action_space.v_min_mV",
-                "action_space.v_max_mV",
-                "action_space.v_step_mV",
-            ],
+            ["action_space.v_min_mV", "action_space.v_max_mV", "action_space.v_step_mV"],
             a.v_min_mV,
             a.v_max_mV,
             a.v_step_mV,
             Closure::Closed,
         )?;
         let z = Grid::new(
-            [
-                "action_space.z_min_nm",
-                "action_space.z_max_nm",
-                "action_space.z_step_nm",
-            ],
+            ["action_space.z_min_nm", "action_space.z_max_nm", "action_space.z_step_nm"],
             a.z_min_nm,
             a.z_max_nm,
             a.z_step_nm,
@@ -403,67 +378,33 @@ impl InputFile {
             ">= 0 (an approach towards the surface)",
         )?;
         let x = Grid::new(
-            [
-                "action_space.x_min_nm",
-                "action_space.x_max_nm",
-                "action_space.x_step_nm",
-            ],
+            ["action_space.x_min_nm", "action_space.x_max_nm", "action_space.x_step_nm"],
             a.x_min_nm,
             a.x_max_nm,
             a.x_step_nm,
             Closure::Closed,
         )?;
         let y = Grid::new(
-            [
-                "action_space.y_min_nm",
-                "action_space.y_max_nm",
-                "action_space.y_step_nm",
-            ],
+            ["action_space.y_min_nm", "action_space.y_max_nm", "action_space.y_step_nm"],
             a.y_min_nm,
             a.y_max_nm,
             a.y_step_nm,
             Closure::Closed,
         )?;
         let q = &self.q_learning;
-        check_range(
-            "q_learning.epsilon",
-            q.epsilon,
-            0.0,
-            1.0,
-            "0 <= epsilon <= 1",
-        )?;
+        check_range("q_learning.epsilon", q.epsilon, 0.0, 1.0, "0 <= epsilon <= 1")?;
         if !(q.alpha > 0.0 && q.alpha <= 1.0) {
-            return Err(ConfigError::field(
-                "q_learning.alpha",
-                q.alpha,
-                "0 < alpha <= 1",
-            ));
+            return Err(ConfigError::field("q_learning.alpha", q.alpha, "0 < alpha <= 1"));
         }
         if !(q.gamma >= 0.0 && q.gamma < 1.0) {
-            return Err(ConfigError::field(
-                "q_learning.gamma",
-                q.gamma,
-                "0 <= gamma < 1",
-            ));
+            return Err(ConfigError::field("q_learning.gamma", q.gamma, "0 <= gamma < 1"));
         }
         positive("goal.radius_nm", self.goal.radius_nm)?;
         positive("vertical.t_max_s", self.vertical.t_max_s)?;
-        check_range(
-            "vertical.t_max_s",
-            self.vertical.t_max_s,
-            0.0,
-            10.0,
-            "0 < t_max_s <= 10",
-        )?;
+        check_range("vertical.t_max_s", self.vertical.t_max_s, 0.0, 10.0, "0 < t_max_s <= 10")?;
         positive("vertical.i_max_pA", self.vertical.i_max_pA)?;
         positive("lateral.speed_nm_s", self.lateral.speed_nm_s)?;
-        check_range(
-            "lateral.offset_factor",
-            self.lateral.offset_factor,
-            0.0,
-            10.0,
-            "0 <= offset_factor <= 10",
-        )?;
+        check_range("lateral.offset_factor", self.lateral.offset_factor, 0.0, 10.0, "0 <= offset_factor <= 10")?;
         positive("moiety.length_nm", self.moiety.length_nm)?;
         positive("moiety.width_nm", self.moiety.width_nm)?;
         positive("reward.k_move", self.reward.k_move)?;
@@ -506,21 +447,15 @@ impl InputFile {
         let list: Vec<[f64; 2]> = match &self.mask {
             MaskFile::Pairs(p) => p.clone(),
             MaskFile::Path(s) if s == "all" => {
-                return Ok((0..v.len)
-                    .flat_map(|i| (0..z.len).map(move |j| VzPair { v: i, z: j }))
-                    .collect());
+                return Ok((0..v.len).flat_map(|i| (0..z.len).map(move |j| VzPair { v: i, z: j })).collect());
             }
             MaskFile::Path(s) => {
                 let path = base.join(s);
-                crate::session::mask_file::moved_pairs(&path)
-                    .map_err(|e| ConfigError::message("mask", e).in_file(&path))?
+                crate::session::mask_file::moved_pairs(&path).map_err(|e| ConfigError::message("mask", e).in_file(&path))?
             }
         };
         if list.is_empty() {
-            return Err(ConfigError::message(
-                "mask",
-                "no (v, z) pair is allowed: the action space is empty",
-            ));
+            return Err(ConfigError::message("mask", "no (v, z) pair is allowed: the action space is empty"));
         }
         let mut out = Vec::with_capacity(list.len());
         for (k, [vm, zn]) in list.iter().copied().enumerate() {
@@ -529,33 +464,19 @@ impl InputFile {
                 ConfigError::field(
                     &key,
                     format!("[{vm}, {zn}]"),
-                    &format!(
-                        "v on the action_space v grid ({} … {} mV step {})",
-                        v.min,
-                        v.last(),
-                        v.step
-                    ),
+                    &format!("v on the action_space v grid ({} … {} mV step {})", v.min, v.last(), v.step),
                 )
             })?;
             let zi = z.index_of(zn).ok_or_else(|| {
                 ConfigError::field(
                     &key,
                     format!("[{vm}, {zn}]"),
-                    &format!(
-                        "z on the action_space z grid ({} … {} nm step {})",
-                        z.min,
-                        z.last(),
-                        z.step
-                    ),
+                    &format!("z on the action_space z grid ({} … {} nm step {})", z.min, z.last(), z.step),
                 )
             })?;
             let p = VzPair { v: vi, z: zi };
             if out.contains(&p) {
-                return Err(ConfigError::field(
-                    &key,
-                    format!("[{vm}, {zn}]"),
-                    "each pair once",
-                ));
+                return Err(ConfigError::field(&key, format!("[{vm}, {zn}]"), "each pair once"));
             }
             out.push(p);
         }
@@ -576,9 +497,7 @@ impl Input {
 
     /// The paper's defaults, as shipped in input.json.
     pub fn paper() -> Self {
-        InputFile::default()
-            .validate(Path::new("."))
-            .expect("defaults are valid")
+        InputFile::default().validate(Path::new(".")).expect("defaults are valid")
     }
 
     /// a_max = max(|x_min|, |x_max|, |y_min|, |y_max|): the reward's length scale.

@@ -59,11 +59,7 @@ impl fmt::Display for ConfigError {
         match (self.key.is_empty(), self.value.is_empty()) {
             (true, _) => write!(f, "{}", self.allowed),
             (false, true) => write!(f, "{}: {}", self.key, self.allowed),
-            (false, false) => write!(
-                f,
-                "{} = {}: allowed: {}",
-                self.key, self.value, self.allowed
-            ),
+            (false, false) => write!(f, "{} = {}: allowed: {}", self.key, self.value, self.allowed),
         }
     }
 }
@@ -83,8 +79,7 @@ pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, Confi
 
 /// Parses TOML text with serde, turning the error into a [`ConfigError`] with the key path.
 pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, ConfigError> {
-    let de = toml::Deserializer::parse(text)
-        .map_err(|e| ConfigError::message("", one_line(&e.to_string())))?;
+    let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::message("", one_line(&e.to_string())))?;
     serde_path_to_error::deserialize(de).map_err(|e| {
         let key = e.path().to_string();
         let msg = one_line(&e.inner().to_string());
@@ -95,11 +90,9 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, Confi
 /// TOML errors span several lines with a source excerpt; keep the first meaningful one.
 fn one_line(s: &str) -> String {
     let lines: Vec<&str> = s.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
-    let excerpt = lines.iter().find(|l| {
-        l.starts_with('|')
-            && l.len() > 1
-            && !l.trim_start_matches('|').trim().chars().all(|c| c == '^')
-    });
+    let excerpt = lines
+        .iter()
+        .find(|l| l.starts_with('|') && l.len() > 1 && !l.trim_start_matches('|').trim().chars().all(|c| c == '^'));
     match (lines.last(), excerpt) {
         (Some(last), Some(ex)) if lines.len() > 1 => {
             format!("{last} (at `{}`)", ex.trim_start_matches('|').trim())
@@ -111,6 +104,5 @@ fn one_line(s: &str) -> String {
 
 /// Reads a file, naming it in the error.
 pub fn read_file(path: &Path) -> Result<String, ConfigError> {
-    std::fs::read_to_string(path)
-        .map_err(|e| ConfigError::message("", format!("cannot read: {e}")).in_file(path))
+    std::fs::read_to_string(path).map_err(|e| ConfigError::message("", format!("cannot read: {e}")).in_file(path))
 }

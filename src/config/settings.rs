@@ -108,7 +108,16 @@ pub struct NanonisSettings {
 
 impl Default for NanonisSettings {
     fn default() -> Self {
-        Self { host: "127.0.0.1".into(), port: 6501, control_port: 6502, topo_channel: 14, current_channel: 0, z_to_nm: 1e9, poll_ms: 2, move_speed_nm_s: 20.0 }
+        Self {
+            host: "127.0.0.1".into(),
+            port: 6501,
+            control_port: 6502,
+            topo_channel: 14,
+            current_channel: 0,
+            z_to_nm: 1e9,
+            poll_ms: 2,
+            move_speed_nm_s: 20.0,
+        }
     }
 }
 
@@ -122,7 +131,11 @@ impl NanonisSettings {
             return Err(ConfigError::field("instrument.nanonis.port", 0, "1 … 65535"));
         }
         if self.control_port == 0 || self.control_port == self.port {
-            return Err(ConfigError::field("instrument.nanonis.control_port", self.control_port, "1 … 65535 and different from port"));
+            return Err(ConfigError::field(
+                "instrument.nanonis.control_port",
+                self.control_port,
+                "1 … 65535 and different from port",
+            ));
         }
         if !(self.z_to_nm.is_finite() && self.z_to_nm != 0.0) {
             return Err(ConfigError::field("instrument.nanonis.z_to_nm", self.z_to_nm, "finite and non-zero"));
@@ -293,11 +306,7 @@ impl Settings {
         positive("instrument.sim.surface_nm", sim.surface_nm)?;
         positive("instrument.sim.frame_nm", sim.frame_nm)?;
         if !(8..=1024).contains(&sim.pixels) {
-            return Err(ConfigError::field(
-                "instrument.sim.pixels",
-                sim.pixels,
-                "8 … 1024",
-            ));
+            return Err(ConfigError::field("instrument.sim.pixels", sim.pixels, "8 … 1024"));
         }
         self.instrument.nanonis.validate()?;
         if self.instrument.timeout_ms == 0 {

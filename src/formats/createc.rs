@@ -2,9 +2,7 @@
 //! stream of little-endian float32 in DAC units: one leading non-pixel float, then
 //! channels × Num.Y × Num.X, then trailing floats that are not pixels.
 
-use super::{
-    Channel, Direction, Format, Problem, Scan, ScanDirection, Setpoint, num, orient, pixels,
-};
+use super::{Channel, Direction, Format, Problem, Scan, ScanDirection, Setpoint, num, orient, pixels};
 use crate::image::{ScanFrame, ScanImage};
 use std::io::Read;
 
@@ -15,20 +13,14 @@ pub const MAGIC: &[u8] = b"[Paramco32]";
 const DATA_TAG: &[u8] = b"\nDATA";
 
 /// Channel names by bit of `Channelselectval`.
-const CHANNEL_BITS: [&str; 8] = [
-    "Z", "Current", "ADC1", "ADC2", "ADC3", "ADC4", "ADC5", "ADC6",
-];
+const CHANNEL_BITS: [&str; 8] = ["Z", "Current", "ADC1", "ADC2", "ADC3", "ADC4", "ADC5", "ADC6"];
 
 /// Parses a whole `.dat` file.
 pub fn parse(bytes: &[u8]) -> Result<Scan, Problem> {
-    let end = super::sxm::find(bytes, DATA_TAG)
-        .ok_or(Problem::MissingKey("DATA (end of header)".into()))?;
+    let end = super::sxm::find(bytes, DATA_TAG).ok_or(Problem::MissingKey("DATA (end of header)".into()))?;
     let header = parse_header(&cp1252(&bytes[..end]));
     let h = Header(&header);
-    let (nx, ny) = (
-        pixels("Num.X", h.get("Num.X")?)?,
-        pixels("Num.Y", h.get("Num.Y")?)?,
-    );
+    let (nx, ny) = (pixels("Num.X", h.get("Num.X")?)?, pixels("Num.Y", h.get("Num.Y")?)?);
     let n_chan = h.num("Channels")?;
     if !(1.0..=64.0).contains(&n_chan) || n_chan.fract() != 0.0 {
         return Err(Problem::BadValue {
@@ -65,10 +57,7 @@ pub fn parse(bytes: &[u8]) -> Result<Scan, Problem> {
         });
     }
     let bias_v = h.opt_num("Biasvolt[mV]")?.map(|mv| mv * 1e-3);
-    let setpoint = h.opt_num("SetPoint")?.map(|value| Setpoint {
-        value,
-        unit: "A".into(),
-    });
+    let setpoint = h.opt_num("SetPoint")?.map(|value| Setpoint { value, unit: "A".into() });
     Ok(Scan {
         format: Format::Createc,
         frame,
@@ -89,8 +78,7 @@ impl Header<'_> {
         self.0.iter().find(|(k, _)| hit(k)).map(|(_, v)| v.as_str())
     }
     fn get(&self, key: &str) -> Result<&str, Problem> {
-        self.find(key)
-            .ok_or_else(|| Problem::MissingKey(key.into()))
+        self.find(key).ok_or_else(|| Problem::MissingKey(key.into()))
     }
     fn num(&self, key: &str) -> Result<f64, Problem> {
         num(key, self.get(key)?)
@@ -123,10 +111,7 @@ fn inflate(compressed: &[u8], want_floats: usize) -> Result<Vec<f32>, Problem> {
             want,
         });
     }
-    Ok(out
-        .chunks_exact(4)
-        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-        .collect())
+    Ok(out.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect())
 }
 
 /// Lines actually scanned: unscanned lines are zeros; a last line cut short is dropped too.
@@ -135,9 +120,7 @@ fn scanned_lines(first: &[f32], nx: usize) -> Result<usize, Problem> {
     let last = rows
         .iter()
         .rposition(|r| r.iter().any(|&v| v != 0.0))
-        .ok_or_else(|| {
-            Problem::Inconsistent("no scanned line: the first channel is all zeros".into())
-        })?;
+        .ok_or_else(|| Problem::Inconsistent("no scanned line: the first channel is all zeros".into()))?;
     let complete = rows[last][nx - 1] != 0.0;
     match if complete { last + 1 } else { last } {
         0 => Err(Problem::Inconsistent("no complete scanned line".into())),
@@ -181,11 +164,7 @@ fn frame(h: &Header, nx: usize, ny: usize) -> Result<ScanFrame, Problem> {
 fn crop(full: &ScanFrame, kept: usize, dir: ScanDirection) -> ScanFrame {
     let (w, h) = full.size_nm;
     let hk = h * kept as f64 / full.pixels.1 as f64;
-    let cy = if dir == ScanDirection::Down {
-        h - hk / 2.0
-    } else {
-        hk / 2.0
-    };
+    let cy = if dir == ScanDirection::Down { h - hk / 2.0 } else { hk / 2.0 };
     ScanFrame {
         centre_nm: full.to_lab(w / 2.0, cy),
         size_nm: (w, hk),
@@ -196,10 +175,7 @@ fn crop(full: &ScanFrame, kept: usize, dir: ScanDirection) -> ScanFrame {
 
 /// Names and directions of the stored channels: the selected ones forward, then backward.
 fn channel_names(h: &Header, n: usize) -> Vec<(String, Direction)> {
-    let mask = h
-        .find("Channelselectval")
-        .and_then(|v| v.trim().parse::<u32>().ok())
-        .unwrap_or(0);
+    let mask = h.find("Channelselectval").and_then(|v| v.trim().parse::<u32>().ok()).unwrap_or(0);
     let selected: Vec<&str> = (0..CHANNEL_BITS.len())
         .filter(|b| mask & (1 << b) != 0)
         .map(|b| CHANNEL_BITS[b])
@@ -208,14 +184,7 @@ fn channel_names(h: &Header, n: usize) -> Vec<(String, Direction)> {
     (0..n)
         .map(|i| match k {
             0 => (format!("Channel{i}"), Direction::Forward),
-            _ if n == 2 * k => (
-                selected[i % k].to_string(),
-                if i < k {
-                    Direction::Forward
-                } else {
-                    Direction::Backward
-                },
-            ),
+            _ if n == 2 * k => (selected[i % k].to_string(), if i < k { Direction::Forward } else { Direction::Backward }),
             _ if n == k => (selected[i].to_string(), Direction::Forward),
             _ => (format!("Channel{i}"), Direction::Forward),
         })
@@ -229,28 +198,20 @@ fn scale(h: &Header, name: &str, data: &mut [f32]) -> Result<String, Problem> {
         .and_then(|v| v.trim_end_matches("bit").trim().parse::<i32>().ok())
         .unwrap_or(20);
     let (factor, unit) = match name {
-        "Z" => (
-            h.num("Dacto[A]z")? * h.opt_num("GainZ")?.unwrap_or(1.0) * 0.1,
-            "nm",
-        ),
+        "Z" => (h.num("Dacto[A]z")? * h.opt_num("GainZ")?.unwrap_or(1.0) * 0.1, "nm"),
         // The current amplifier inverts: positive DAC counts are negative current.
-        "Current" => (
-            -10.0 / 2f64.powi(bits) / 10f64.powf(h.opt_num("GainPre 10^")?.unwrap_or(9.0)),
-            "A",
-        ),
+        "Current" => (-10.0 / 2f64.powi(bits) / 10f64.powf(h.opt_num("GainPre 10^")?.unwrap_or(9.0)), "A"),
         _ => (1.0, "DAC"),
     };
-    data.iter_mut()
-        .for_each(|v| *v = (*v as f64 * factor) as f32);
+    data.iter_mut().for_each(|v| *v = (*v as f64 * factor) as f32);
     Ok(unit.into())
 }
 
 /// Windows-1252 decoding (bytes 0x80–0x9F differ from Latin-1; undefined ones become U+FFFD).
 fn cp1252(bytes: &[u8]) -> String {
     const HIGH: [char; 32] = [
-        '€', '\u{FFFD}', '‚', 'ƒ', '„', '…', '†', '‡', 'ˆ', '‰', 'Š', '‹', 'Œ', '\u{FFFD}', 'Ž',
-        '\u{FFFD}', '\u{FFFD}', '‘', '’', '“', '”', '•', '–', '—', '˜', '™', 'š', '›', 'œ',
-        '\u{FFFD}', 'ž', 'Ÿ',
+        '€', '\u{FFFD}', '‚', 'ƒ', '„', '…', '†', '‡', 'ˆ', '‰', 'Š', '‹', 'Œ', '\u{FFFD}', 'Ž', '\u{FFFD}', '\u{FFFD}', '‘', '’', '“', '”', '•',
+        '–', '—', '˜', '™', 'š', '›', 'œ', '\u{FFFD}', 'ž', 'Ÿ',
     ];
     bytes
         .iter()

@@ -76,10 +76,7 @@ pub struct Scan {
 impl Scan {
     /// Value of the first header entry with this key.
     pub fn header_value(&self, key: &str) -> Option<&str> {
-        self.header
-            .iter()
-            .find(|(k, _)| k == key)
-            .map(|(_, v)| v.as_str())
+        self.header.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_str())
     }
 
     /// The channel named `name` (case-insensitive) in `dir`; `None` name picks the Z channel.
@@ -109,9 +106,7 @@ pub enum Problem {
     #[error("cannot read the file: {0}")]
     Io(#[from] std::io::Error),
     /// Neither format's magic.
-    #[error(
-        "unknown format: neither a Nanonis .sxm (':NANONIS_VERSION:') nor a CreaTec .dat ('[Paramco32]')"
-    )]
+    #[error("unknown format: neither a Nanonis .sxm (':NANONIS_VERSION:') nor a CreaTec .dat ('[Paramco32]')")]
     UnknownFormat,
     /// A format variant this reader does not handle.
     #[error("unsupported variant: {0}")]
@@ -168,28 +163,19 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Scan, FormatError> {
     } else if bytes.starts_with(createc::MAGIC) {
         createc::parse(bytes)
     } else if bytes.starts_with(b"[Param") {
-        Err(Problem::Unsupported(
-            "CreaTec files other than [Paramco32] (compressed 32-bit)".into(),
-        ))
+        Err(Problem::Unsupported("CreaTec files other than [Paramco32] (compressed 32-bit)".into()))
     } else {
         Err(Problem::UnknownFormat)
     };
-    result.map_err(|problem| FormatError {
-        path: path.into(),
-        problem,
-    })
+    result.map_err(|problem| FormatError { path: path.into(), problem })
 }
 
 /// Parses a float header value (decimal comma tolerated), naming the key on failure.
 fn num(key: &str, value: &str) -> Result<f64, Problem> {
-    let v: f64 = value
-        .trim()
-        .replace(',', ".")
-        .parse()
-        .map_err(|_| Problem::BadValue {
-            key: key.into(),
-            value: value.trim().into(),
-        })?;
+    let v: f64 = value.trim().replace(',', ".").parse().map_err(|_| Problem::BadValue {
+        key: key.into(),
+        value: value.trim().into(),
+    })?;
     if v.is_finite() {
         Ok(v)
     } else {
@@ -218,17 +204,9 @@ fn pixels(key: &str, value: &str) -> Result<usize, Problem> {
 fn orient(raw: &[f32], nx: usize, ny: usize, dir: ScanDirection, direction: Direction) -> Vec<f32> {
     let mut out = vec![0.0f32; nx * ny];
     for r in 0..ny {
-        let row = if dir == ScanDirection::Down {
-            ny - 1 - r
-        } else {
-            r
-        };
+        let row = if dir == ScanDirection::Down { ny - 1 - r } else { r };
         for c in 0..nx {
-            let col = if direction == Direction::Backward {
-                nx - 1 - c
-            } else {
-                c
-            };
+            let col = if direction == Direction::Backward { nx - 1 - c } else { c };
             out[row * nx + col] = raw[r * nx + c];
         }
     }

@@ -1,8 +1,6 @@
 //! Nanonis `.sxm`: `:KEY:` header lines, `:SCANIT_END:`, bytes 0x1A 0x04, then float32 frames.
 
-use super::{
-    Channel, Direction, Format, Problem, Scan, ScanDirection, Setpoint, num, orient, pixels, to_nm,
-};
+use super::{Channel, Direction, Format, Problem, Scan, ScanDirection, Setpoint, num, orient, pixels, to_nm};
 use crate::image::{ScanFrame, ScanImage};
 
 /// The first bytes of every `.sxm` file.
@@ -40,8 +38,7 @@ fn build(header: Vec<(String, String)>, data: &[u8]) -> Result<Scan, Problem> {
             value: get("SCAN_RANGE")?.into(),
         });
     }
-    let (ox, oy) =
-        value(&header, "SCAN_OFFSET").map_or(Ok((0.0, 0.0)), |v| pair(v, "SCAN_OFFSET", num))?;
+    let (ox, oy) = value(&header, "SCAN_OFFSET").map_or(Ok((0.0, 0.0)), |v| pair(v, "SCAN_OFFSET", num))?;
     let angle = value(&header, "SCAN_ANGLE").map_or(Ok(0.0), |v| num("SCAN_ANGLE", v))?;
     let scan_dir = match get("SCAN_DIR")?.trim() {
         "up" => ScanDirection::Up,
@@ -132,10 +129,7 @@ fn parse_header(text: &str) -> Vec<(String, String)> {
 }
 
 fn value<'a>(header: &'a [(String, String)], key: &str) -> Option<&'a str> {
-    header
-        .iter()
-        .find(|(k, _)| k == key)
-        .map(|(_, v)| v.as_str())
+    header.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_str())
 }
 
 fn endianness(v: &str) -> Result<bool, Problem> {
@@ -143,19 +137,12 @@ fn endianness(v: &str) -> Result<bool, Problem> {
     match words.as_slice() {
         ["FLOAT", "MSBFIRST"] => Ok(true),
         ["FLOAT", "LSBFIRST"] => Ok(false),
-        _ => Err(Problem::Unsupported(format!(
-            "SCANIT_TYPE '{}' (only FLOAT MSBFIRST/LSBFIRST)",
-            v.trim()
-        ))),
+        _ => Err(Problem::Unsupported(format!("SCANIT_TYPE '{}' (only FLOAT MSBFIRST/LSBFIRST)", v.trim()))),
     }
 }
 
 /// Two whitespace-separated values.
-fn pair<T>(
-    v: &str,
-    key: &str,
-    f: impl Fn(&str, &str) -> Result<T, Problem>,
-) -> Result<(T, T), Problem> {
+fn pair<T>(v: &str, key: &str, f: impl Fn(&str, &str) -> Result<T, Problem>) -> Result<(T, T), Problem> {
     let words: Vec<&str> = v.split_whitespace().collect();
     match words.as_slice() {
         [a, b] => Ok((f(key, a)?, f(key, b)?)),
@@ -173,12 +160,7 @@ fn data_info(v: &str) -> Result<Vec<ChannelInfo>, Problem> {
         value: v.trim().into(),
     };
     let mut rows = v.lines().map(str::trim).filter(|l| !l.is_empty());
-    let head: Vec<&str> = rows
-        .next()
-        .ok_or_else(bad)?
-        .split('\t')
-        .map(str::trim)
-        .collect();
+    let head: Vec<&str> = rows.next().ok_or_else(bad)?.split('\t').map(str::trim).collect();
     let col = |name: &str| head.iter().position(|h| *h == name).ok_or_else(bad);
     let (ni, ui, di) = (col("Name")?, col("Unit")?, col("Direction")?);
     let mut out = Vec::new();
@@ -218,11 +200,7 @@ fn floats(chunk: &[u8], big_endian: bool) -> Vec<f32> {
         .chunks_exact(4)
         .map(|b| {
             let b = [b[0], b[1], b[2], b[3]];
-            if big_endian {
-                f32::from_be_bytes(b)
-            } else {
-                f32::from_le_bytes(b)
-            }
+            if big_endian { f32::from_be_bytes(b) } else { f32::from_le_bytes(b) }
         })
         .collect()
 }

@@ -30,26 +30,16 @@ pub trait Instrument: Send {
     fn set_frame(&mut self, frame: ScanFrame) -> impl Future<Output = InstrumentResult<()>> + Send;
 
     /// Acquires one frame of a channel in the current frame (topography in nm, current in pA).
-    fn scan(
-        &mut self,
-        channel: Channel,
-    ) -> impl Future<Output = InstrumentResult<ScanImage>> + Send;
+    fn scan(&mut self, channel: Channel) -> impl Future<Output = InstrumentResult<ScanImage>> + Send;
 
     /// Imaging bias and current setpoint.
     fn imaging(&mut self) -> impl Future<Output = InstrumentResult<Imaging>> + Send;
 
     /// Sets imaging bias and setpoint.
-    fn set_imaging(
-        &mut self,
-        imaging: Imaging,
-    ) -> impl Future<Output = InstrumentResult<()>> + Send;
+    fn set_imaging(&mut self, imaging: Imaging) -> impl Future<Output = InstrumentResult<()>> + Send;
 
     /// Moves the tip with feedback on to a lab position at a speed.
-    fn move_tip(
-        &mut self,
-        to_nm: (f64, f64),
-        speed_nm_s: f64,
-    ) -> impl Future<Output = InstrumentResult<()>> + Send;
+    fn move_tip(&mut self, to_nm: (f64, f64), speed_nm_s: f64) -> impl Future<Output = InstrumentResult<()>> + Send;
 
     /// The tip's lab position (e.g. where the user pointed with the instrument's own software).
     fn tip_position(&mut self) -> impl Future<Output = InstrumentResult<(f64, f64)>> + Send;

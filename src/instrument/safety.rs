@@ -2,10 +2,7 @@
 //! outside it never reaches the instrument; it is refused (no silent clipping). Every call also
 //! gets a timeout here.
 
-use super::{
-    Capabilities, Channel, DragSpec, Imaging, Instrument, InstrumentError, InstrumentResult,
-    PulseSpec, Trace,
-};
+use super::{Capabilities, Channel, DragSpec, Imaging, Instrument, InstrumentError, InstrumentResult, PulseSpec, Trace};
 use crate::config::settings::SafetySettings;
 use crate::image::{ScanFrame, ScanImage};
 use std::time::Duration;
@@ -20,21 +17,13 @@ pub struct Guarded<I> {
 
 /// Fails with `OutOfLimits` when `ok` is false.
 fn require(ok: bool, what: impl FnOnce() -> String) -> InstrumentResult<()> {
-    if ok {
-        Ok(())
-    } else {
-        Err(InstrumentError::OutOfLimits(what()))
-    }
+    if ok { Ok(()) } else { Err(InstrumentError::OutOfLimits(what())) }
 }
 
 impl<I: Instrument> Guarded<I> {
     /// Wraps an instrument with limits and a per-call timeout.
     pub fn new(inner: I, limits: SafetySettings, timeout: Duration) -> Self {
-        Self {
-            inner,
-            limits,
-            timeout,
-        }
+        Self { inner, limits, timeout }
     }
 
     /// The wrapped instrument (for simulator-only inspection in tests).
@@ -58,48 +47,30 @@ impl<I: Instrument> Guarded<I> {
     }
 
     fn check_point(&self, what: &str, p: (f64, f64)) -> InstrumentResult<()> {
-        require(
-            p.0.is_finite() && p.1.is_finite() && self.in_area(p),
-            || {
-                format!(
-                    "{what} ({:.3}, {:.3}) nm is outside safety.area_nm {:?}",
-                    p.0, p.1, self.limits.area_nm
-                )
-            },
-        )
+        require(p.0.is_finite() && p.1.is_finite() && self.in_area(p), || {
+            format!("{what} ({:.3}, {:.3}) nm is outside safety.area_nm {:?}", p.0, p.1, self.limits.area_nm)
+        })
     }
 
     fn check_bias(&self, v: f64) -> InstrumentResult<()> {
         require(v.is_finite() && v.abs() <= self.limits.max_bias_mV, || {
-            format!(
-                "bias {v} mV exceeds safety.max_bias_mV = {}",
-                self.limits.max_bias_mV
-            )
+            format!("bias {v} mV exceeds safety.max_bias_mV = {}", self.limits.max_bias_mV)
         })
     }
 
     fn check_approach(&self, z: f64) -> InstrumentResult<()> {
-        require(
-            z.is_finite() && (0.0..=self.limits.max_approach_nm).contains(&z),
-            || {
-                format!(
-                    "approach {z} nm is outside 0 … safety.max_approach_nm = {}",
-                    self.limits.max_approach_nm
-                )
-            },
-        )
+        require(z.is_finite() && (0.0..=self.limits.max_approach_nm).contains(&z), || {
+            format!("approach {z} nm is outside 0 … safety.max_approach_nm = {}", self.limits.max_approach_nm)
+        })
     }
 
     fn check_speed(&self, s: f64) -> InstrumentResult<()> {
-        require(
-            s.is_finite() && s > 0.0 && s <= self.limits.max_drag_speed_nm_s,
-            || {
-                format!(
-                    "speed {s} nm/s is outside (0, safety.max_drag_speed_nm_s = {}]",
-                    self.limits.max_drag_speed_nm_s
-                )
-            },
-        )
+        require(s.is_finite() && s > 0.0 && s <= self.limits.max_drag_speed_nm_s, || {
+            format!(
+                "speed {s} nm/s is outside (0, safety.max_drag_speed_nm_s = {}]",
+                self.limits.max_drag_speed_nm_s
+            )
+        })
     }
 
     /// Checks a pulse against the envelope without sending it.
@@ -107,15 +78,9 @@ impl<I: Instrument> Guarded<I> {
         self.check_point("tip position", tip_nm)?;
         self.check_bias(p.bias_mv)?;
         self.check_approach(p.approach_nm)?;
-        require(
-            p.i_max_pa > 0.0 && p.i_max_pa <= self.limits.i_max_pA,
-            || {
-                format!(
-                    "I_max {} pA exceeds safety.i_max_pA = {}",
-                    p.i_max_pa, self.limits.i_max_pA
-                )
-            },
-        )?;
+        require(p.i_max_pa > 0.0 && p.i_max_pa <= self.limits.i_max_pA, || {
+            format!("I_max {} pA exceeds safety.i_max_pA = {}", p.i_max_pa, self.limits.i_max_pA)
+        })?;
         require(p.duration_s > 0.0 && p.duration_s <= 10.0, || {
             format!("pulse duration {} s is outside (0, 10]", p.duration_s)
         })
@@ -132,12 +97,7 @@ impl<I: Instrument> Guarded<I> {
 
     /// Checks a scan frame: all four corners inside the allowed area.
     pub fn check_frame(&self, f: &ScanFrame) -> InstrumentResult<()> {
-        for (fx, fy) in [
-            (0.0, 0.0),
-            (f.size_nm.0, 0.0),
-            (0.0, f.size_nm.1),
-            f.size_nm,
-        ] {
+        for (fx, fy) in [(0.0, 0.0), (f.size_nm.0, 0.0), (0.0, f.size_nm.1), f.size_nm] {
             self.check_point("scan frame corner", f.to_lab(fx, fy))?;
         }
         Ok(())
@@ -179,10 +139,7 @@ impl<I: Instrument> Instrument for Guarded<I> {
     async fn set_imaging(&mut self, imaging: Imaging) -> InstrumentResult<()> {
         self.check_bias(imaging.bias_mv)?;
         require(imaging.setpoint_pa.abs() <= self.limits.i_max_pA, || {
-            format!(
-                "setpoint {} pA exceeds safety.i_max_pA = {}",
-                imaging.setpoint_pa, self.limits.i_max_pA
-            )
+            format!("setpoint {} pA exceeds safety.i_max_pA = {}", imaging.setpoint_pa, self.limits.i_max_pA)
         })?;
         let t = self.timeout;
         tokio::time::timeout(t, self.inner.set_imaging(imaging))

@@ -2,9 +2,7 @@
 //! simulator's response models, rendered scans, optional drift and realistic timing. It records
 //! the command stream so tests can assert what reached the "microscope".
 
-use super::{
-    Capabilities, Channel, DragSpec, Imaging, Instrument, InstrumentResult, PulseSpec, Trace,
-};
+use super::{Capabilities, Channel, DragSpec, Imaging, Instrument, InstrumentResult, PulseSpec, Trace};
 use crate::config::settings::SimSettings;
 use crate::image::{ScanFrame, ScanImage};
 use crate::sim::model::{LateralOutcome, Pose, ResponseModel};
@@ -89,10 +87,7 @@ pub struct World {
 impl World {
     /// Drift offset now: a surface point p appears at p + offset in instrument coordinates.
     pub fn drift_offset(&self) -> (f64, f64) {
-        (
-            self.drift_nm_s.0 * self.clock_s,
-            self.drift_nm_s.1 * self.clock_s,
-        )
+        (self.drift_nm_s.0 * self.clock_s, self.drift_nm_s.1 * self.clock_s)
     }
 
     /// An instrument position in surface coordinates.
@@ -156,29 +151,17 @@ pub struct SimInstrument {
 
 impl SimInstrument {
     /// A surface with the given moieties, seeded.
-    pub fn new(
-        settings: SimSettings,
-        model: ResponseModel,
-        moieties: Vec<SimMoiety>,
-        seed: u64,
-    ) -> Self {
+    pub fn new(settings: SimSettings, model: ResponseModel, moieties: Vec<SimMoiety>, seed: u64) -> Self {
         let world = World {
             moieties,
-            references: settings
-                .references_nm
-                .iter()
-                .map(|p| (p[0], p[1]))
-                .collect(),
+            references: settings.references_nm.iter().map(|p| (p[0], p[1])).collect(),
             tip: (0.0, 0.0),
             feedback: true,
             approach_nm: 0.0,
             imaging: Imaging::default(),
             frame: ScanFrame::square((0.0, 0.0), settings.frame_nm, settings.pixels),
             clock_s: 0.0,
-            drift_nm_s: (
-                settings.drift_nm_per_min[0] / 60.0,
-                settings.drift_nm_per_min[1] / 60.0,
-            ),
+            drift_nm_s: (settings.drift_nm_per_min[0] / 60.0, settings.drift_nm_per_min[1] / 60.0),
             log: Vec::new(),
         };
         let time_scale = if settings.realtime { 1.0 } else { 0.0 };
@@ -248,11 +231,7 @@ impl SimInstrument {
                 })
                 .collect();
             let o = w.drift_offset();
-            let refs: Vec<(f64, f64)> = w
-                .references
-                .iter()
-                .map(|r| (r.0 + o.0, r.1 + o.1))
-                .collect();
+            let refs: Vec<(f64, f64)> = w.references.iter().map(|r| (r.0 + o.0, r.1 + o.1)).collect();
             (w.frame, ms, refs)
         };
         let noise = Noise {
@@ -263,22 +242,12 @@ impl SimInstrument {
         render::render(&frame, &moieties, &refs, &noise, &mut self.image_rng)
     }
 
-    fn current_trace(
-        &mut self,
-        base_pa: f64,
-        duration_s: f64,
-        jump_at: Option<f64>,
-        i_max: f64,
-    ) -> Trace {
+    fn current_trace(&mut self, base_pa: f64, duration_s: f64, jump_at: Option<f64>, i_max: f64) -> Trace {
         let n = 50;
         let mut tr = Trace::default();
         for k in 0..n {
             let t = duration_s * k as f64 / (n - 1) as f64;
-            let step = if jump_at.is_some_and(|j| t >= j) {
-                0.6
-            } else {
-                1.0
-            };
+            let step = if jump_at.is_some_and(|j| t >= j) { 0.6 } else { 1.0 };
             let i = base_pa * step * (1.0 + 0.02 * self.rng.random::<f64>());
             tr.t_s.push(t as f32);
             tr.current_pa.push(i as f32);
@@ -322,9 +291,7 @@ impl Instrument for SimInstrument {
         let mut img = self.render_now();
         if channel == Channel::Current {
             let sp = self.world().imaging.setpoint_pa;
-            img.data
-                .iter_mut()
-                .for_each(|h| *h = (sp * (2.0 * *h as f64).exp()) as f32);
+            img.data.iter_mut().for_each(|h| *h = (sp * (2.0 * *h as f64).exp()) as f32);
             img.channel = "Current".into();
             img.unit = "pA".into();
         }
@@ -370,16 +337,12 @@ impl Instrument for SimInstrument {
         let (moved, base) = {
             let w = self.world().clone();
             let tip_s = w.to_surface(w.tip);
-            let base = w.imaging.setpoint_pa
-                * (2.0 * p.approach_nm).exp()
-                * (p.bias_mv.abs() / w.imaging.bias_mv.abs().max(1.0)).sqrt();
+            let base = w.imaging.setpoint_pa * (2.0 * p.approach_nm).exp() * (p.bias_mv.abs() / w.imaging.bias_mv.abs().max(1.0)).sqrt();
             let moved = match self.nearest(&w, tip_s, 3.0) {
                 Some(i) => {
                     let m = &w.moieties[i];
                     let (ax, ay) = m.pose.to_frame((tip_s.0 - m.pose.x, tip_s.1 - m.pose.y));
-                    let new =
-                        self.model
-                            .pulse(m.pose, p.bias_mv, p.approach_nm, ax, ay, &mut self.rng);
+                    let new = self.model.pulse(m.pose, p.bias_mv, p.approach_nm, ax, ay, &mut self.rng);
                     let moved = new != m.pose;
                     self.world().moieties[i].pose = new;
                     moved
@@ -390,8 +353,7 @@ impl Instrument for SimInstrument {
         };
         let jump = moved.then(|| p.duration_s * self.rng.random::<f64>());
         let tr = self.current_trace(base, p.duration_s, jump, p.i_max_pa);
-        self.pass(tr.t_s.last().copied().unwrap_or(0.0) as f64)
-            .await;
+        self.pass(tr.t_s.last().copied().unwrap_or(0.0) as f64).await;
         let mut w = self.world();
         w.approach_nm = 0.0;
         w.log.push(SimCall::Retract);
@@ -423,8 +385,7 @@ impl Instrument for SimInstrument {
                 d.start_nm.1 + f * (d.end_nm.1 - d.start_nm.1),
             );
             tr.t_s.push((dt * k as f64) as f32);
-            tr.current_pa
-                .push((w.imaging.setpoint_pa * (2.0 * d.approach_nm).exp()) as f32);
+            tr.current_pa.push((w.imaging.setpoint_pa * (2.0 * d.approach_nm).exp()) as f32);
             tr.z_nm.push(-d.approach_nm as f32);
         }
         let w = self.world().clone();
@@ -434,13 +395,7 @@ impl Instrument for SimInstrument {
             .nearest(&w, mid, d.length_nm() / 2.0 + 0.5)
             .filter(|&i| on_path(&w.moieties[i].pose, s, e, 0.6));
         if let Some(i) = hit {
-            let (pose, outcome) = self.model.drag(
-                w.moieties[i].pose,
-                d.bias_mv,
-                d.approach_nm,
-                e,
-                &mut self.rng,
-            );
+            let (pose, outcome) = self.model.drag(w.moieties[i].pose, d.bias_mv, d.approach_nm, e, &mut self.rng);
             let mut wm = self.world();
             wm.moieties[i].pose = pose;
             if outcome == LateralOutcome::PickedUp {

@@ -71,14 +71,7 @@ struct Geometry<'a> {
 
 impl Geometry<'_> {
     /// Runs the loop with the widest vector unit the CPU has (same IEEE results on each: no FMA).
-    fn run<const LATERAL: bool>(
-        &self,
-        gx: &[f32],
-        gy: &[f32],
-        d: &[f32],
-        r: &mut [f32],
-        cand: &mut [u32],
-    ) {
+    fn run<const LATERAL: bool>(&self, gx: &[f32], gy: &[f32], d: &[f32], r: &mut [f32], cand: &mut [u32]) {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above).
@@ -89,32 +82,13 @@ impl Geometry<'_> {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn run_avx2<const LATERAL: bool>(
-        &self,
-        gx: &[f32],
-        gy: &[f32],
-        d: &[f32],
-        r: &mut [f32],
-        cand: &mut [u32],
-    ) {
+    unsafe fn run_avx2<const LATERAL: bool>(&self, gx: &[f32], gy: &[f32], d: &[f32], r: &mut [f32], cand: &mut [u32]) {
         self.body::<LATERAL>(gx, gy, d, r, cand)
     }
 
     #[inline(always)]
-    fn body<const LATERAL: bool>(
-        &self,
-        gx: &[f32],
-        gy: &[f32],
-        d: &[f32],
-        r: &mut [f32],
-        cand: &mut [u32],
-    ) {
-        let geo = gx
-            .iter()
-            .zip(gy)
-            .zip(d)
-            .zip(r.iter_mut())
-            .zip(cand.iter_mut());
+    fn body<const LATERAL: bool>(&self, gx: &[f32], gy: &[f32], d: &[f32], r: &mut [f32], cand: &mut [u32]) {
+        let geo = gx.iter().zip(gy).zip(d).zip(r.iter_mut()).zip(cand.iter_mut());
         for ((((&gx, &gy), &d0), r), cand) in geo {
             let (nx, ny) = self.m.apply(gx, gy);
             let dn = (nx * nx + ny * ny).sqrt();
@@ -248,9 +222,7 @@ impl Agent {
                 return Some(c);
             }
         }
-        let allowed: Vec<usize> = (0..self.actions.len())
-            .filter(|a| !refused.contains(a))
-            .collect();
+        let allowed: Vec<usize> = (0..self.actions.len()).filter(|a| !refused.contains(a)).collect();
         let action = allowed[self.rng.random_range(0..allowed.len())];
         Some(Choice {
             action,
@@ -296,8 +268,7 @@ impl Agent {
             reward + self.params.gamma * self.q.row_max(self.binner.bin(x as f32, y as f32))
         };
         let q = self.q.get(t.state, t.action);
-        self.q
-            .set(t.state, t.action, q + self.params.alpha * (target - q));
+        self.q.set(t.state, t.action, q + self.params.alpha * (target - q));
         1
     }
 
@@ -349,9 +320,7 @@ impl Agent {
             None => sw.act.fill(t.action as u32),
             Some((pair, ex, ey)) => {
                 for i in 0..sw.active.len() {
-                    let a = self
-                        .actions
-                        .snap(pair, (ex - sw.gx[i]) as f64, (ey - sw.gy[i]) as f64);
+                    let a = self.actions.snap(pair, (ex - sw.gx[i]) as f64, (ey - sw.gy[i]) as f64);
                     sw.act[i] = a.map_or(u32::MAX, |a| a as u32);
                 }
             }
@@ -362,13 +331,8 @@ impl Agent {
     fn sweep_write(&mut self) -> usize {
         if let (Mode::Vertical, Some(first)) = (self.mode, self.sweep.contiguous_from) {
             let sw = &mut self.sweep;
-            self.q.update_column(
-                sw.act[0] as usize,
-                first,
-                &sw.target,
-                self.params.alpha,
-                &mut sw.old,
-            );
+            self.q
+                .update_column(sw.act[0] as usize, first, &sw.target, self.params.alpha, &mut sw.old);
             return sw.active.len();
         }
         let sw = &self.sweep;
@@ -380,8 +344,7 @@ impl Agent {
                 continue;
             }
             if let Some(&ahead) = sw.active.get(i + PREFETCH) {
-                self.q
-                    .prefetch(ahead as usize, sw.act[i + PREFETCH].min(sw.act[i]) as usize);
+                self.q.prefetch(ahead as usize, sw.act[i + PREFETCH].min(sw.act[i]) as usize);
             }
             let (s, a) = (sw.active[i] as usize, a as usize);
             self.q.update(s, a, |q| q + alpha * (sw.target[i] - q));
@@ -395,11 +358,7 @@ impl Agent {
         (self.mode == Mode::Lateral).then(|| {
             let act = self.actions.action(t.action);
             let pair = t.action / self.actions.n_pos();
-            (
-                pair,
-                (t.goal_vec_nm.0 + act.x_nm) as f32,
-                (t.goal_vec_nm.1 + act.y_nm) as f32,
-            )
+            (pair, (t.goal_vec_nm.0 + act.x_nm) as f32, (t.goal_vec_nm.1 + act.y_nm) as f32)
         })
     }
 
@@ -476,11 +435,7 @@ impl Sweep {
         sw.act = vec![0; sw.active.len()];
         sw.cand = vec![0; sw.active.len()];
         let first = sw.active.first().copied().unwrap_or(0) as usize;
-        let consecutive = sw
-            .active
-            .iter()
-            .enumerate()
-            .all(|(k, &s)| s as usize == first + k);
+        let consecutive = sw.active.iter().enumerate().all(|(k, &s)| s as usize == first + k);
         sw.contiguous_from = (consecutive && !sw.active.is_empty()).then_some(first);
         sw
     }

@@ -25,13 +25,7 @@ pub struct NaiveLearner {
 
 impl NaiveLearner {
     /// An all-zero learner.
-    pub fn new(
-        states: StateSpace,
-        actions: ActionSpace,
-        params: Params,
-        reward: Reward,
-        mode: Mode,
-    ) -> Self {
+    pub fn new(states: StateSpace, actions: ActionSpace, params: Params, reward: Reward, mode: Mode) -> Self {
         let q = vec![0.0; states.len() * actions.len()];
         Self {
             states,
@@ -45,10 +39,7 @@ impl NaiveLearner {
 
     fn row_max(&self, s: usize) -> f32 {
         let n = self.actions.len();
-        self.q[s * n..(s + 1) * n]
-            .iter()
-            .copied()
-            .fold(f32::NEG_INFINITY, f32::max)
+        self.q[s * n..(s + 1) * n].iter().copied().fold(f32::NEG_INFINITY, f32::max)
     }
 
     /// One update, virtual goals on: every non-terminal state, targets from the old table.

@@ -38,15 +38,9 @@ fn atan_unit(t: f32) -> f32 {
     const TAN_PI_8: f32 = 0.414_213_57;
     let big = t > TAN_PI_8;
     let x = if big { (t - 1.0) / (t + 1.0) } else { t };
-    let base = if big {
-        std::f32::consts::FRAC_PI_4
-    } else {
-        0.0
-    };
+    let base = if big { std::f32::consts::FRAC_PI_4 } else { 0.0 };
     let z = x * x;
-    let p =
-        (((8.053_744_5e-2 * z - 1.387_768_6e-1) * z + 1.997_771_1e-1) * z - 3.333_295e-1) * z * x
-            + x;
+    let p = (((8.053_744_5e-2 * z - 1.387_768_6e-1) * z + 1.997_771_1e-1) * z - 3.333_295e-1) * z * x + x;
     base + p
 }
 
@@ -106,8 +100,7 @@ impl PolarBinner {
         let kd = trunc(ud);
         let fd = ud - kd;
         // A boundary only matters strictly inside the grid.
-        let d_amb = (fd < self.margin_d) & (ud_raw > 0.0)
-            | (fd > 1.0 - self.margin_d) & (ud_raw < top - 0.5);
+        let d_amb = (fd < self.margin_d) & (ud_raw > 0.0) | (fd > 1.0 - self.margin_d) & (ud_raw < top - 0.5);
         let deg = atan2_approx(gy, gx) * (180.0 / std::f32::consts::PI);
         let u = (deg - self.phi_min_deg) * self.inv_phi_step + 0.5 + self.phi_shift;
         // u mod n_phi in floats (an integer % would not vectorise).
@@ -183,12 +176,7 @@ mod tests {
             let phi = (-180.0 + 0.5 * k as f64).to_radians();
             for d in [0.0, 0.1, 0.3, 0.29999, 1.0999999, 4.9, 5.1, 7.0] {
                 let (x, y) = ((d * phi.cos()) as f32, (d * phi.sin()) as f32);
-                assert_eq!(
-                    b.bin(x, y),
-                    sp.bin_vec(x, y),
-                    "d={d} phi={}",
-                    phi.to_degrees()
-                );
+                assert_eq!(b.bin(x, y), sp.bin_vec(x, y), "d={d} phi={}", phi.to_degrees());
             }
         }
         assert_eq!(b.bin(0.0, 0.0), sp.bin_vec(0.0, 0.0));

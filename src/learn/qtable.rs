@@ -60,12 +60,7 @@ impl Top {
                 second_n += 1;
             }
         }
-        Self {
-            max,
-            ties,
-            second,
-            second_n,
-        }
+        Self { max, ties, second, second_n }
     }
 
     /// One member changed from `old` to `new`. Returns false when the tracker cannot tell the new
@@ -211,11 +206,7 @@ impl QTable {
         {
             let i = self.offset(s, a).min(self.q.len() - 1);
             // SAFETY: the pointer is inside the table; prefetching never faults.
-            unsafe {
-                std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
-                    self.q.as_ptr().add(i).cast(),
-                )
-            };
+            unsafe { std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(self.q.as_ptr().add(i).cast()) };
         }
         let _ = (s, a);
     }
@@ -239,14 +230,7 @@ impl QTable {
     /// Q(s, a) += α (target_k − Q(s, a)) for one action and the consecutive states
     /// `first_state + k`: the vertical sweep. The values update as one vectorised run; the maxima
     /// follow, with the common case (neither old nor new value is the block's maximum) cheap.
-    pub fn update_column(
-        &mut self,
-        a: usize,
-        first_state: usize,
-        targets: &[f32],
-        alpha: f32,
-        old: &mut Vec<f32>,
-    ) {
+    pub fn update_column(&mut self, a: usize, first_state: usize, targets: &[f32], alpha: f32, old: &mut Vec<f32>) {
         let n = self.n_states;
         let start = a * n + first_state;
         let col = &mut self.q[start..start + targets.len()];
@@ -356,33 +340,25 @@ impl QTable {
 
     /// Reads a table, refusing one whose header differs from `expect` (naming what differs).
     pub fn load(path: &Path, expect: &TableHeader) -> Result<Self, String> {
-        let mut f = std::fs::File::open(path)
-            .map_err(|e| format!("{}: cannot open: {e}", path.display()))?;
+        let mut f = std::fs::File::open(path).map_err(|e| format!("{}: cannot open: {e}", path.display()))?;
         let mut bytes = Vec::new();
-        f.read_to_end(&mut bytes)
-            .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+        f.read_to_end(&mut bytes).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
         let bad = |m: &str| format!("{}: not a valid Q-table file: {m}", path.display());
         if bytes.len() < 16 || &bytes[..8] != MAGIC {
             return Err(bad("wrong magic (expected MAMSTMQT)"));
         }
         let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
         if version != VERSION {
-            return Err(bad(&format!(
-                "format version {version}, this build reads {VERSION}"
-            )));
+            return Err(bad(&format!("format version {version}, this build reads {VERSION}")));
         }
         let hlen = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
         let hend = 16usize
             .checked_add(hlen)
             .filter(|&e| e <= bytes.len())
             .ok_or_else(|| bad("truncated header"))?;
-        let header: TableHeader =
-            serde_json::from_slice(&bytes[16..hend]).map_err(|e| bad(&format!("header: {e}")))?;
+        let header: TableHeader = serde_json::from_slice(&bytes[16..hend]).map_err(|e| bad(&format!("header: {e}")))?;
         if let Some(diff) = header.differs_from(expect) {
-            return Err(format!(
-                "{}: made for another space: {diff}",
-                path.display()
-            ));
+            return Err(format!("{}: made for another space: {diff}", path.display()));
         }
         let n = header.n_states * header.n_actions;
         let need = hend + n * 4 + 8;
@@ -482,10 +458,7 @@ impl TableHeader {
                 ));
             }
         }
-        if self.axes.len() != other.axes.len()
-            || self.n_states != other.n_states
-            || self.n_actions != other.n_actions
-        {
+        if self.axes.len() != other.axes.len() || self.n_states != other.n_states || self.n_actions != other.n_actions {
             return Some(format!(
                 "|S| × |A| is {} × {} in the file but {} × {} now",
                 self.n_states, self.n_actions, other.n_states, other.n_actions
@@ -495,10 +468,7 @@ impl TableHeader {
             return Some("the space or mask definition differs (hash mismatch)".into());
         }
         if self.mode != other.mode {
-            return Some(format!(
-                "mode is {} in the file but {} now",
-                self.mode, other.mode
-            ));
+            return Some(format!("mode is {} in the file but {} now", self.mode, other.mode));
         }
         None
     }
@@ -510,9 +480,7 @@ mod tests {
     use proptest::prelude::*;
 
     fn brute_max(t: &QTable, s: usize) -> f32 {
-        (0..t.n_actions())
-            .map(|a| t.get(s, a))
-            .fold(f32::NEG_INFINITY, f32::max)
+        (0..t.n_actions()).map(|a| t.get(s, a)).fold(f32::NEG_INFINITY, f32::max)
     }
 
     proptest! {

@@ -44,21 +44,13 @@ impl StateSpace {
     pub fn wrap_phi(&self, phi_deg: f64) -> f64 {
         let w = (phi_deg - self.phi.min).rem_euclid(self.phi_span) + self.phi.min;
         // rem_euclid can return exactly span for tiny negative inputs.
-        if w >= self.phi.min + self.phi_span {
-            self.phi.min
-        } else {
-            w
-        }
+        if w >= self.phi.min + self.phi_span { self.phi.min } else { w }
     }
 
     /// Distance bin: nearest grid point, beyond d_max in the last bin.
     pub fn d_bin(&self, d_nm: f64) -> usize {
         let u = (d_nm - self.d.min) / self.d.step + 0.5;
-        if u <= 0.0 {
-            0
-        } else {
-            (u.floor() as usize).min(self.d.len - 1)
-        }
+        if u <= 0.0 { 0 } else { (u.floor() as usize).min(self.d.len - 1) }
     }
 
     /// Angle bin: nearest grid point on the circle.
@@ -202,12 +194,7 @@ impl ActionSpace {
 
     /// Canonical description for hashes and file headers.
     pub fn describe(&self) -> String {
-        let pairs: Vec<String> = self
-            .mask
-            .pairs
-            .iter()
-            .map(|p| format!("{}/{}", p.v, p.z))
-            .collect();
+        let pairs: Vec<String> = self.mask.pairs.iter().map(|p| format!("{}/{}", p.v, p.z)).collect();
         format!(
             "v={} z={} y={} x={} mask={}",
             self.v.describe(),

@@ -24,14 +24,8 @@ impl Transition {
 
     /// Real goal vector after, in the new moiety frame: g' = R(−Δθ)(g − Δ).
     pub fn goal_vec_after(&self) -> (f64, f64) {
-        let (c, s) = (
-            self.rot_deg.to_radians().cos(),
-            self.rot_deg.to_radians().sin(),
-        );
-        let (x, y) = (
-            self.goal_vec_nm.0 - self.disp_nm.0,
-            self.goal_vec_nm.1 - self.disp_nm.1,
-        );
+        let (c, s) = (self.rot_deg.to_radians().cos(), self.rot_deg.to_radians().sin());
+        let (x, y) = (self.goal_vec_nm.0 - self.disp_nm.0, self.goal_vec_nm.1 - self.disp_nm.1);
         (c * x + s * y, -s * x + c * y)
     }
 

@@ -87,29 +87,16 @@ impl MaskPlan {
             return bad(format!("d_lat = {} nm must be > 0", self.d_lat_nm));
         }
         if !(self.moved_fraction > 0.0 && self.moved_fraction <= 1.0) {
-            return bad(format!(
-                "moved fraction {} must be in (0, 1]",
-                self.moved_fraction
-            ));
+            return bad(format!("moved fraction {} must be in (0, 1]", self.moved_fraction));
         }
         if self.repeats == 0 || self.v_mv.is_empty() || self.z_nm.is_empty() {
             return bad("at least one repeat and one (v, z) pair are needed".into());
         }
         if let Some(v) = self.v_mv.iter().find(|v| v.abs() > limits.max_bias_mV) {
-            return bad(format!(
-                "v = {v} mV exceeds safety.max_bias_mV = {}",
-                limits.max_bias_mV
-            ));
+            return bad(format!("v = {v} mV exceeds safety.max_bias_mV = {}", limits.max_bias_mV));
         }
-        if let Some(z) = self
-            .z_nm
-            .iter()
-            .find(|z| !(0.0..=limits.max_approach_nm).contains(*z))
-        {
-            return bad(format!(
-                "z = {z} nm is outside 0 … safety.max_approach_nm = {}",
-                limits.max_approach_nm
-            ));
+        if let Some(z) = self.z_nm.iter().find(|z| !(0.0..=limits.max_approach_nm).contains(*z)) {
+            return bad(format!("z = {z} nm is outside 0 … safety.max_approach_nm = {}", limits.max_approach_nm));
         }
         if !(self.speed_nm_s > 0.0 && self.speed_nm_s <= limits.max_drag_speed_nm_s) {
             return bad(format!(
@@ -183,11 +170,7 @@ impl AsmError {
 /// Measures the mask through the safety envelope; the instrument is left in its safe state
 /// whatever happens. A sweep stopped by a hook (or a headless pick-up) returns what it measured,
 /// with `stopped` set.
-pub async fn measure_mask<I: Instrument>(
-    inst: &mut Guarded<I>,
-    plan: &MaskPlan,
-    hooks: &mut impl MaskHooks,
-) -> Result<MaskFileDoc, AsmError> {
+pub async fn measure_mask<I: Instrument>(inst: &mut Guarded<I>, plan: &MaskPlan, hooks: &mut impl MaskHooks) -> Result<MaskFileDoc, AsmError> {
     plan.check(inst.limits())?;
     let mut sweep = Sweep::new(plan, plan.look(inst.limits()));
     let result = sweep.run(inst, hooks).await;
@@ -225,11 +208,7 @@ impl<'p> Sweep<'p> {
         }
     }
 
-    async fn run<I: Instrument>(
-        &mut self,
-        inst: &mut Guarded<I>,
-        hooks: &mut impl MaskHooks,
-    ) -> Result<(), Failure> {
+    async fn run<I: Instrument>(&mut self, inst: &mut Guarded<I>, hooks: &mut impl MaskHooks) -> Result<(), Failure> {
         let first = self.first_sighting(inst).await?;
         let phi = first.phi_deg.unwrap_or(self.plan.axis_deg);
         self.fixed = Some(FixedPoints::new(first.pos, phi, self.plan.d_lat_nm));
@@ -249,10 +228,7 @@ impl<'p> Sweep<'p> {
                     total: self.plan.pairs(),
                 };
                 if hooks.on_pair(&rec, progress).is_break() {
-                    self.stopped = Some(format!(
-                        "stopped by the caller after v = {} mV, z = {z} nm",
-                        row.v_mv
-                    ));
+                    self.stopped = Some(format!("stopped by the caller after v = {} mV, z = {z} nm", row.v_mv));
                     return Ok(());
                 }
                 if picked {
@@ -267,10 +243,7 @@ impl<'p> Sweep<'p> {
     }
 
     /// The first scan: where the moiety is, and so the fixed points.
-    async fn first_sighting<I: Instrument>(
-        &self,
-        inst: &mut Guarded<I>,
-    ) -> Result<Sighting, Failure> {
+    async fn first_sighting<I: Instrument>(&self, inst: &mut Guarded<I>) -> Result<Sighting, Failure> {
         let at = match self.plan.start_nm {
             Some(p) => p,
             None => inst.tip_position().await?,
@@ -279,11 +252,7 @@ impl<'p> Sweep<'p> {
     }
 
     /// One scan of the first-frame size around `at`, any moiety within it.
-    async fn look_at<I: Instrument>(
-        &self,
-        inst: &mut Guarded<I>,
-        at: Xy,
-    ) -> Result<Option<Sighting>, Failure> {
+    async fn look_at<I: Instrument>(&self, inst: &mut Guarded<I>, at: Xy) -> Result<Option<Sighting>, Failure> {
         let side = self.plan.first_frame_nm;
         Ok(self.look.find(inst, at, side, &[(at, side / 2.0)]).await?)
     }
@@ -309,18 +278,9 @@ impl<'p> Sweep<'p> {
     }
 
     /// One drag towards the farther fixed point, then a scan to see where the moiety went.
-    async fn drag_once<I: Instrument>(
-        &mut self,
-        inst: &mut Guarded<I>,
-        v: f64,
-        z: f64,
-        repeat: u32,
-    ) -> Result<DragRecord, Failure> {
+    async fn drag_once<I: Instrument>(&mut self, inst: &mut Guarded<I>, v: f64, z: f64, repeat: u32) -> Result<DragRecord, Failure> {
         let plan = self.plan;
-        let (fixed, at) = (
-            self.fixed.expect("fixed points"),
-            self.at.expect("a sighting"),
-        );
+        let (fixed, at) = (self.fixed.expect("fixed points"), self.at.expect("a sighting"));
         let phi = at.phi_deg.unwrap_or_else(|| axis_deg(&fixed));
         let dir = drag_direction_deg(at.pos, phi, plan.d_lat_nm, fixed.farther(at.pos));
         let (start, end) = drag_path(at.pos, dir, plan.d_lat_nm, plan.lat_offset_nm);
@@ -335,17 +295,9 @@ impl<'p> Sweep<'p> {
         let centre = ((at.pos.0 + end.0) / 2.0, (at.pos.1 + end.1) / 2.0);
         let side = plan.d_lat_nm + 2.0 * plan.margin_nm();
         // Likeliest first: moved to the end, stayed, anywhere in the frame.
-        let guesses = [
-            (end, plan.moiety_nm),
-            (at.pos, plan.moiety_nm),
-            (centre, side / 2.0),
-        ];
+        let guesses = [(end, plan.moiety_nm), (at.pos, plan.moiety_nm), (centre, side / 2.0)];
         let seen = self.look.find(inst, centre, side, &guesses).await?;
-        let outcome = classify(
-            seen.map(|s| dist(s.pos, at.pos)),
-            plan.d_lat_nm,
-            plan.moved_fraction,
-        );
+        let outcome = classify(seen.map(|s| dist(s.pos, at.pos)), plan.d_lat_nm, plan.moved_fraction);
         if let Some(s) = seen {
             self.at = Some(s);
         }
@@ -360,18 +312,9 @@ impl<'p> Sweep<'p> {
     }
 
     /// Asks the hooks; on `Resume` finds the re-prepared moiety. Returns whether to go on.
-    async fn after_pickup<I: Instrument>(
-        &mut self,
-        inst: &mut Guarded<I>,
-        hooks: &mut impl MaskHooks,
-        v: f64,
-        z: f64,
-    ) -> Result<bool, Failure> {
+    async fn after_pickup<I: Instrument>(&mut self, inst: &mut Guarded<I>, hooks: &mut impl MaskHooks, v: f64, z: f64) -> Result<bool, Failure> {
         let fixed = self.fixed.expect("fixed points");
-        let phi_deg = self
-            .at
-            .and_then(|s| s.phi_deg)
-            .unwrap_or_else(|| axis_deg(&fixed));
+        let phi_deg = self.at.and_then(|s| s.phi_deg).unwrap_or_else(|| axis_deg(&fixed));
         let pickup = Pickup {
             v_mv: v,
             z_nm: z,
@@ -386,10 +329,7 @@ impl<'p> Sweep<'p> {
         }
         // Make sure the instrument is imaging again before looking (the tip may have been conditioned).
         inst.safe_state().await?;
-        let s = self
-            .look_at(inst, fixed.start)
-            .await?
-            .ok_or(Failure::Lost(fixed.start))?;
+        let s = self.look_at(inst, fixed.start).await?.ok_or(Failure::Lost(fixed.start))?;
         self.at = Some(s);
         Ok(true)
     }
@@ -410,9 +350,7 @@ impl<'p> Sweep<'p> {
             repeats: self.plan.repeats,
             moved_fraction: self.plan.moved_fraction,
             pairs,
-            fixed_points_nm: self
-                .fixed
-                .map(|f| [[f.start.0, f.start.1], [f.end.0, f.end.1]]),
+            fixed_points_nm: self.fixed.map(|f| [[f.start.0, f.start.1], [f.end.0, f.end.1]]),
             stopped: self.stopped.clone(),
         }
     }
@@ -420,7 +358,5 @@ impl<'p> Sweep<'p> {
 
 /// The direction start → end of the fixed points, degrees (the axis of an isotropic moiety).
 fn axis_deg(f: &FixedPoints) -> f64 {
-    (f.end.1 - f.start.1)
-        .atan2(f.end.0 - f.start.0)
-        .to_degrees()
+    (f.end.1 - f.start.1).atan2(f.end.0 - f.start.0).to_degrees()
 }

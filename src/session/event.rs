@@ -55,19 +55,10 @@ impl Event {
     /// A one-line description for logs.
     pub fn describe(&self) -> String {
         match self {
-            Event::StepDone {
-                n,
-                reward,
-                d_after_nm,
-            } => format!("manipulation {n}: reward {reward:+.3}, d = {d_after_nm:.2} nm"),
-            Event::GoalReached {
-                moiety,
-                goal,
-                manipulations,
-            } => format!(
-                "moiety {moiety} reached goal {} in {manipulations} manipulations",
-                goal + 1
-            ),
+            Event::StepDone { n, reward, d_after_nm } => format!("manipulation {n}: reward {reward:+.3}, d = {d_after_nm:.2} nm"),
+            Event::GoalReached { moiety, goal, manipulations } => {
+                format!("moiety {moiety} reached goal {} in {manipulations} manipulations", goal + 1)
+            }
             Event::MoietyLost { moiety } => {
                 format!("moiety {moiety} lost: not found after re-imaging; waiting for the user")
             }

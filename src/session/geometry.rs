@@ -4,14 +4,7 @@ use crate::sim::model::{Pose, wrap_deg};
 
 /// The moiety's frame for the agent: its own (anisotropic) or the lab frame (isotropic).
 pub fn agent_frame(pose: Pose, isotropic: bool) -> Pose {
-    if isotropic {
-        Pose {
-            theta_deg: 0.0,
-            ..pose
-        }
-    } else {
-        pose
-    }
+    if isotropic { Pose { theta_deg: 0.0, ..pose } } else { pose }
 }
 
 /// Goal vector g in the agent frame, nm.
@@ -28,11 +21,7 @@ pub fn polar(g: (f64, f64)) -> (f64, f64) {
 pub fn motion(before: Pose, after: Pose, isotropic: bool) -> ((f64, f64), f64) {
     let f = agent_frame(before, isotropic);
     let disp = f.to_frame((after.x - before.x, after.y - before.y));
-    let rot = if isotropic {
-        0.0
-    } else {
-        wrap_deg(after.theta_deg - before.theta_deg)
-    };
+    let rot = if isotropic { 0.0 } else { wrap_deg(after.theta_deg - before.theta_deg) };
     (disp, rot)
 }
 
@@ -44,26 +33,13 @@ pub fn tip_position(frame: Pose, x_nm: f64, y_nm: f64) -> (f64, f64) {
 
 /// Lateral mode: the drag from `offset` behind the moiety through its centre to
 /// E = goal + (x, y) (agent frame). Returns (start, end), lab nm.
-pub fn drag_path(
-    frame: Pose,
-    goal: (f64, f64),
-    x_nm: f64,
-    y_nm: f64,
-    offset_nm: f64,
-) -> ((f64, f64), (f64, f64)) {
+pub fn drag_path(frame: Pose, goal: (f64, f64), x_nm: f64, y_nm: f64, offset_nm: f64) -> ((f64, f64), (f64, f64)) {
     let (lx, ly) = frame.to_lab((x_nm, y_nm));
     let end = (goal.0 + lx, goal.1 + ly);
     let (dx, dy) = (end.0 - frame.x, end.1 - frame.y);
     let len = dx.hypot(dy);
-    let dir = if len > 1e-9 {
-        (dx / len, dy / len)
-    } else {
-        frame.to_lab((1.0, 0.0))
-    };
-    (
-        (frame.x - dir.0 * offset_nm, frame.y - dir.1 * offset_nm),
-        end,
-    )
+    let dir = if len > 1e-9 { (dx / len, dy / len) } else { frame.to_lab((1.0, 0.0)) };
+    ((frame.x - dir.0 * offset_nm, frame.y - dir.1 * offset_nm), end)
 }
 
 #[cfg(test)]

@@ -58,10 +58,8 @@ pub struct MaskFileDoc {
 
 /// The (v_mV, z_nm) pairs whose verdict is "moved".
 pub fn moved_pairs(path: &Path) -> Result<Vec<[f64; 2]>, String> {
-    let text =
-        std::fs::read_to_string(path).map_err(|e| format!("cannot read the mask file: {e}"))?;
-    let doc: MaskFileDoc =
-        serde_json::from_str(&text).map_err(|e| format!("not a mask file: {e}"))?;
+    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read the mask file: {e}"))?;
+    let doc: MaskFileDoc = serde_json::from_str(&text).map_err(|e| format!("not a mask file: {e}"))?;
     if doc.schema != "mamstm.mask/1" {
         return Err(format!("schema `{}`, expected `mamstm.mask/1`", doc.schema));
     }

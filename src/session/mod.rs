@@ -47,14 +47,10 @@ impl Commander {
     /// Sends without waiting for the acknowledgement (for UIs that must not block).
     pub fn try_send(&self, command: Command) -> Result<(), String> {
         let (ack, _rx) = oneshot::channel();
-        self.0
-            .try_send(Request { command, ack })
-            .map_err(|e| match e {
-                mpsc::error::TrySendError::Full(_) => {
-                    "the session is busy: command queue full".to_string()
-                }
-                mpsc::error::TrySendError::Closed(_) => "the session has ended".to_string(),
-            })
+        self.0.try_send(Request { command, ack }).map_err(|e| match e {
+            mpsc::error::TrySendError::Full(_) => "the session is busy: command queue full".to_string(),
+            mpsc::error::TrySendError::Closed(_) => "the session has ended".to_string(),
+        })
     }
 }
 

@@ -198,7 +198,7 @@ fn expand_goals(goals: &[(f64, f64)], laps: u32) -> Vec<(f64, f64)> {
 /// What a manipulation attempt came to.
 enum Attempt {
     /// Done: learn from it.
-    Done(StepRecord),
+    Done(Box<StepRecord>),
     /// The envelope refused the action; try another.
     Refused,
     /// The session must stop or wait; the status says why.
@@ -210,8 +210,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         let outcome = self.main().await;
         // Whatever happened, the instrument ends in the safe state.
         if let Err(e) = self.inst.safe_state().await {
-            self.emit(Event::Error(format!("could not reach the safe state: {e}")))
-                .await;
+            self.emit(Event::Error(format!("could not reach the safe state: {e}"))).await;
         }
         let agents: Vec<&Agent> = self.agents.iter().flatten().collect();
         if let Err(e) = self.observer.finish(&agents, &outcome) {
@@ -255,11 +254,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         self.status = RunStatus::Running;
         self.publish();
         let mut n_steps = 0u64;
-        let limit = self
-            .cfg
-            .max_steps
-            .unwrap_or(u64::MAX)
-            .min(self.cfg.settings.safety.max_manipulations);
+        let limit = self.cfg.max_steps.unwrap_or(u64::MAX).min(self.cfg.settings.safety.max_manipulations);
         let mut refused: Vec<usize> = Vec::new();
         loop {
             if let Some(o) = self.handle_commands().await {
@@ -269,20 +264,16 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                 return Outcome::Finished;
             }
             if n_steps >= limit {
-                self.emit(Event::Info(format!("manipulation limit {limit} reached")))
-                    .await;
+                self.emit(Event::Info(format!("manipulation limit {limit} reached"))).await;
                 return Outcome::StepLimit;
             }
             match self.manipulate(&mut refused).await {
                 Ok(Attempt::Done(rec)) => {
                     n_steps += 1;
                     refused.clear();
-                    if let Err(e) = self.record(rec).await {
+                    if let Err(e) = self.record(*rec).await {
                         self.status = RunStatus::WaitingForUser(format!("journal: {e}"));
-                        self.emit(Event::Error(format!(
-                            "journal: {e}; paused in the safe state"
-                        )))
-                        .await;
+                        self.emit(Event::Error(format!("journal: {e}; paused in the safe state"))).await;
                         let _ = self.inst.safe_state().await;
                     }
                 }
@@ -333,10 +324,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                     return Some(o);
                 }
             }
-            if !matches!(
-                self.status,
-                RunStatus::Paused | RunStatus::WaitingForUser(_)
-            ) {
+            if !matches!(self.status, RunStatus::Paused | RunStatus::WaitingForUser(_)) {
                 return None;
             }
             self.publish();
@@ -370,10 +358,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                 }
             }
             Command::Resume => {
-                if matches!(
-                    self.status,
-                    RunStatus::Paused | RunStatus::WaitingForUser(_)
-                ) {
+                if matches!(self.status, RunStatus::Paused | RunStatus::WaitingForUser(_)) {
                     self.status = RunStatus::Running;
                     self.emit(Event::Resumed).await;
                 }
@@ -394,17 +379,15 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                 self.check_goal(*to_nm)?;
                 let m = &mut self.moieties[self.active];
                 let n = m.goals.len();
-                let g = m.goals.get_mut(*index).ok_or_else(|| {
-                    format!("goal {index} does not exist (0 … {})", n.saturating_sub(1))
-                })?;
+                let g = m
+                    .goals
+                    .get_mut(*index)
+                    .ok_or_else(|| format!("goal {index} does not exist (0 … {})", n.saturating_sub(1)))?;
                 *g = *to_nm;
             }
             Command::SelectMoiety(i) => {
                 if *i >= self.moieties.len() {
-                    return Err(format!(
-                        "moiety {i} does not exist (0 … {})",
-                        self.moieties.len() - 1
-                    ));
+                    return Err(format!("moiety {i} does not exist (0 … {})", self.moieties.len() - 1));
                 }
                 self.active = *i;
             }
@@ -477,11 +460,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             }
             if self.active + 1 < self.moieties.len() {
                 self.active += 1;
-            } else if let Some(i) = self
-                .moieties
-                .iter()
-                .position(|m| m.goal_index < m.goals.len())
-            {
+            } else if let Some(i) = self.moieties.iter().position(|m| m.goal_index < m.goals.len()) {
                 self.active = i;
             } else {
                 return false;
@@ -496,11 +475,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     }
 
     /// Scans a frame around a position; instrument errors stop the session.
-    async fn image(
-        &mut self,
-        centre: (f64, f64),
-        scale: f64,
-    ) -> Result<ScanImage, InstrumentError> {
+    async fn image(&mut self, centre: (f64, f64), scale: f64) -> Result<ScanImage, InstrumentError> {
         let frame = self.scan_frame(centre, scale);
         self.inst.set_frame(frame).await?;
         let img = self.inst.scan(Channel::Topography).await?;
@@ -545,10 +520,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                 None
             }
             Ok(None) => {
-                self.status = RunStatus::WaitingForUser(format!(
-                    "moiety {i} not found at ({:.2}, {:.2}) nm",
-                    p.0, p.1
-                ));
+                self.status = RunStatus::WaitingForUser(format!("moiety {i} not found at ({:.2}, {:.2}) nm", p.0, p.1));
                 self.emit(Event::MoietyLost { moiety: i }).await;
                 self.handle_commands().await
             }
@@ -578,9 +550,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         let agent = self.agent_mut_for(mode);
         let s = agent.state_of(g.0, g.1);
         let Some(choice) = agent.choose_avoiding(s, refused) else {
-            self.status = RunStatus::WaitingForUser(
-                "every action is refused by the safety envelope here".into(),
-            );
+            self.status = RunStatus::WaitingForUser("every action is refused by the safety envelope here".into());
             return Ok(Attempt::Stop);
         };
         let act = agent.actions.action(choice.action);
@@ -620,8 +590,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             }
             Mode::Lateral => {
                 let mo = &self.cfg.input.raw.moiety;
-                let offset =
-                    mo.length_nm.max(mo.width_nm) * self.cfg.input.raw.lateral.offset_factor;
+                let offset = mo.length_nm.max(mo.width_nm) * self.cfg.input.raw.lateral.offset_factor;
                 let (start, end) = drag_path(frame, goal, act.x_nm, act.y_nm, offset);
                 let dspec = DragSpec {
                     approach_nm: act.z_nm,
@@ -662,9 +631,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                 } else {
                     ("lost", Event::MoietyLost { moiety: mi })
                 };
-                self.status = RunStatus::WaitingForUser(format!(
-                    "moiety {mi} {why}: re-prepare, then resume"
-                ));
+                self.status = RunStatus::WaitingForUser(format!("moiety {mi} {why}: re-prepare, then resume"));
                 self.emit(ev).await;
                 return Ok(Attempt::Stop);
             }
@@ -722,7 +689,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         if m.path.len() > PATH_KEPT {
             m.path.pop_front();
         }
-        Ok(Attempt::Done(rec))
+        Ok(Attempt::Done(Box::new(rec)))
     }
 
     /// Runs an instrument operation; an Abort arriving meanwhile drops it (even mid-drag) and
@@ -759,19 +726,14 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     async fn record(&mut self, rec: StepRecord) -> Result<(), String> {
         self.snap.counters.manipulations = rec.n;
         self.snap.last_reward = Some(rec.reward);
-        let (lx, ly) = (
-            rec.after.x_nm - rec.before.x_nm,
-            rec.after.y_nm - rec.before.y_nm,
-        );
+        let (lx, ly) = (rec.after.x_nm - rec.before.x_nm, rec.after.y_nm - rec.before.y_nm);
         self.snap.last_displacement_nm = Some((lx, ly));
         self.snap.rewards.push(rec.reward);
         if self.snap.rewards.len() > REWARDS_KEPT {
             self.snap.rewards.remove(0);
         }
         self.snap.confidence = Some(rec.after.confidence);
-        let agent = self.agents[self.mode as usize]
-            .as_ref()
-            .expect("the agent acted");
+        let agent = self.agents[self.mode as usize].as_ref().expect("the agent acted");
         let r = self.observer.step(&rec, agent);
         self.emit(Event::StepDone {
             n: rec.n,
@@ -811,9 +773,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     fn publish(&mut self) {
         let mode = self.mode;
         let n_actions = self.cfg.input.actions.len();
-        let distinct = self.agents[mode as usize]
-            .as_ref()
-            .map_or(0, |a| a.distinct_actions());
+        let distinct = self.agents[mode as usize].as_ref().map_or(0, |a| a.distinct_actions());
         let s = &mut self.snap;
         s.status = self.status.clone();
         s.mode = mode;
@@ -858,11 +818,7 @@ pub fn mask_view(input: &Input) -> MaskView {
             (0..a.v.len)
                 .map(|vi| {
                     let p = crate::learn::space::VzPair { v: vi, z: zi };
-                    if a.mask.allows(p) {
-                        MaskCell::Allowed
-                    } else {
-                        MaskCell::Excluded
-                    }
+                    if a.mask.allows(p) { MaskCell::Allowed } else { MaskCell::Excluded }
                 })
                 .collect()
         })

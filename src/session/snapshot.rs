@@ -42,10 +42,7 @@ impl RunStatus {
 
     /// Whether the session has ended.
     pub fn is_final(&self) -> bool {
-        matches!(
-            self,
-            RunStatus::Aborted | RunStatus::Finished | RunStatus::Failed(_)
-        )
+        matches!(self, RunStatus::Aborted | RunStatus::Finished | RunStatus::Failed(_))
     }
 }
 

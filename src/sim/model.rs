@@ -88,17 +88,10 @@ impl SimulationFile {
     pub fn validate(&self) -> Result<(), ConfigError> {
         pos("simulation.sigma_fix_nm", self.sigma_fix_nm)?;
         if self.fixed_points_nm.is_empty() {
-            return Err(ConfigError::message(
-                "simulation.fixed_points_nm",
-                "at least one [x, y] point",
-            ));
+            return Err(ConfigError::message("simulation.fixed_points_nm", "at least one [x, y] point"));
         }
         if !(self.sigma_noise_nm.is_finite() && self.sigma_noise_nm >= 0.0) {
-            return Err(ConfigError::field(
-                "simulation.sigma_noise_nm",
-                self.sigma_noise_nm,
-                ">= 0",
-            ));
+            return Err(ConfigError::field("simulation.sigma_noise_nm", self.sigma_noise_nm, ">= 0"));
         }
         pos("simulation.rot_sigma_nm", self.rot_sigma_nm)?;
         let l = &self.lateral;
@@ -112,11 +105,7 @@ impl SimulationFile {
             ));
         }
         if l.release_sigma_nm.is_nan() || l.release_sigma_nm < 0.0 {
-            return Err(ConfigError::field(
-                "simulation.lateral.release_sigma_nm",
-                l.release_sigma_nm,
-                ">= 0",
-            ));
+            return Err(ConfigError::field("simulation.lateral.release_sigma_nm", l.release_sigma_nm, ">= 0"));
         }
         Ok(())
     }
@@ -191,8 +180,7 @@ impl ResponseModel {
             return 0.0;
         }
         let s = self.file.rot_sigma_nm;
-        let g = (-(az - self.file.rot_mu_nm).powi(2) / (2.0 * s * s)).exp()
-            / (s * (2.0 * std::f64::consts::PI).sqrt());
+        let g = (-(az - self.file.rot_mu_nm).powi(2) / (2.0 * s * s)).exp() / (s * (2.0 * std::f64::consts::PI).sqrt());
         g.min(1.0)
     }
 
@@ -204,15 +192,7 @@ impl ResponseModel {
     }
 
     /// One vertical pulse with the tip at (a_x, a_y) in the moiety frame: the new pose.
-    pub fn pulse(
-        &self,
-        pose: Pose,
-        v_mv: f64,
-        z_nm: f64,
-        ax: f64,
-        ay: f64,
-        rng: &mut impl Rng,
-    ) -> Pose {
+    pub fn pulse(&self, pose: Pose, v_mv: f64, z_nm: f64, ax: f64, ay: f64, rng: &mut impl Rng) -> Pose {
         let mut out = pose;
         // Draw both decisions always, so the number of draws per pulse is fixed.
         let (u_move, u_rot): (f64, f64) = (rng.random(), rng.random());
@@ -248,17 +228,9 @@ impl ResponseModel {
     }
 
     /// One lateral drag that passes through the moiety's centre and ends at `end` (lab, nm).
-    pub fn drag(
-        &self,
-        pose: Pose,
-        v_mv: f64,
-        z_nm: f64,
-        end: (f64, f64),
-        rng: &mut impl Rng,
-    ) -> (Pose, LateralOutcome) {
+    pub fn drag(&self, pose: Pose, v_mv: f64, z_nm: f64, end: (f64, f64), rng: &mut impl Rng) -> (Pose, LateralOutcome) {
         let l = &self.file.lateral;
-        let (u_pick, u_follow, u_drop, u_where): (f64, f64, f64, f64) =
-            (rng.random(), rng.random(), rng.random(), rng.random());
+        let (u_pick, u_follow, u_drop, u_where): (f64, f64, f64, f64) = (rng.random(), rng.random(), rng.random(), rng.random());
         let (nx, ny): (f64, f64) = (StandardNormal.sample(rng), StandardNormal.sample(rng));
         if u_pick < self.p_pickup(z_nm) {
             return (pose, LateralOutcome::PickedUp);
@@ -308,12 +280,7 @@ mod tests {
             y: 0.0,
             theta_deg: 0.0,
         };
-        let moved = |ax, ay, rng: &mut _| {
-            (0..N)
-                .filter(|_| m.pulse(p0, 600.0, 0.2, ax, ay, rng).x != 0.0)
-                .count() as f64
-                / N as f64
-        };
+        let moved = |ax, ay, rng: &mut _| (0..N).filter(|_| m.pulse(p0, 600.0, 0.2, ax, ay, rng).x != 0.0).count() as f64 / N as f64;
         assert!(moved(0.5, 0.5, &mut rng) > 0.999);
         assert!(moved(3.0, 3.0, &mut rng) < 0.001);
         // On the grid p_move never falls below ~0.1 (e.g. the corner (1.25, -1.25)).
@@ -342,16 +309,8 @@ mod tests {
         }
         let (ex, ey) = m.mean_shift(v, z, ax, ay);
         let se = 0.17 / (n as f64).sqrt();
-        assert!(
-            (sx / n as f64 - ex).abs() < 5.0 * se,
-            "{} vs {ex}",
-            sx / n as f64
-        );
-        assert!(
-            (sy / n as f64 - ey).abs() < 5.0 * se,
-            "{} vs {ey}",
-            sy / n as f64
-        );
+        assert!((sx / n as f64 - ex).abs() < 5.0 * se, "{} vs {ex}", sx / n as f64);
+        assert!((sy / n as f64 - ey).abs() < 5.0 * se, "{} vs {ey}", sy / n as f64);
     }
 
     #[test]
@@ -363,10 +322,7 @@ mod tests {
             y: 0.0,
             theta_deg: 0.0,
         };
-        let rotated = (0..N)
-            .filter(|_| m.pulse(p0, 500.0, 0.4, 0.25, 0.5, &mut rng).theta_deg != 0.0)
-            .count() as f64
-            / N as f64;
+        let rotated = (0..N).filter(|_| m.pulse(p0, 500.0, 0.4, 0.25, 0.5, &mut rng).theta_deg != 0.0).count() as f64 / N as f64;
         let p = m.p_rot(0.5, 0.4);
         let se = (p * (1.0 - p) / N as f64).sqrt();
         assert!((rotated - p).abs() < 5.0 * se, "{rotated} vs {p}");

@@ -77,13 +77,7 @@ fn gauss2(u: f64, v: f64, su: f64, sv: f64) -> f64 {
 }
 
 /// Renders the height map (channel `Z`, nm) of `frame`.
-pub fn render(
-    frame: &ScanFrame,
-    moieties: &[RenderMoiety],
-    references_nm: &[(f64, f64)],
-    noise: &Noise,
-    rng: &mut impl rand::Rng,
-) -> ScanImage {
+pub fn render(frame: &ScanFrame, moieties: &[RenderMoiety], references_nm: &[(f64, f64)], noise: &Noise, rng: &mut impl rand::Rng) -> ScanImage {
     let (nx, ny) = frame.pixels;
     let white = Normal::new(0.0, noise.white_pm * 1e-3).expect("finite σ");
     let line = Normal::new(0.0, noise.line_pm * 1e-3).expect("finite σ");
@@ -98,9 +92,7 @@ pub fn render(
             z += moieties.iter().map(|m| moiety_height(m, x, y)).sum::<f64>();
             z += references_nm
                 .iter()
-                .map(|&(rx, ry)| {
-                    REFERENCE_NM * gauss2(x - rx, y - ry, REFERENCE_SIGMA_NM, REFERENCE_SIGMA_NM)
-                })
+                .map(|&(rx, ry)| REFERENCE_NM * gauss2(x - rx, y - ry, REFERENCE_SIGMA_NM, REFERENCE_SIGMA_NM))
                 .sum::<f64>();
             data.push(z as f32);
         }
@@ -148,24 +140,10 @@ mod tests {
             width_nm: 1.0,
             isotropic: true,
         };
-        let img = render(
-            &frame,
-            &[m],
-            &[],
-            &Noise::none(),
-            &mut rand_chacha::ChaCha8Rng::seed_from_u64(1),
-        );
-        let (i, _) = img
-            .data
-            .iter()
-            .enumerate()
-            .max_by(|a, b| a.1.total_cmp(b.1))
-            .unwrap();
+        let img = render(&frame, &[m], &[], &Noise::none(), &mut rand_chacha::ChaCha8Rng::seed_from_u64(1));
+        let (i, _) = img.data.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap();
         let (fx, fy) = frame.pixel_centre(i % 64, i / 64);
         let (x, y) = frame.to_lab(fx, fy);
-        assert!(
-            (x - 0.5).abs() < 0.1 && (y + 0.5).abs() < 0.1,
-            "peak at {x}, {y}"
-        );
+        assert!((x - 0.5).abs() < 0.1 && (y + 0.5).abs() < 0.1, "peak at {x}, {y}");
     }
 }

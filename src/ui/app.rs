@@ -155,10 +155,7 @@ impl App {
 
     /// Takes a new snapshot.
     pub fn set_snapshot(&mut self, snapshot: Arc<Snapshot>) {
-        if self
-            .pending_epsilon
-            .is_some_and(|e| (e - snapshot.epsilon).abs() < 1e-9)
-        {
+        if self.pending_epsilon.is_some_and(|e| (e - snapshot.epsilon).abs() < 1e-9) {
             self.pending_epsilon = None;
         }
         self.snapshot = snapshot;
@@ -229,9 +226,7 @@ impl App {
             Action::Mode => return cmd(Command::SetMode(self.snapshot.mode.other())),
             Action::GoalEdit => self.enter_goal_edit(),
             Action::Left | Action::Right | Action::Up | Action::Down => self.step(a, false),
-            Action::FineLeft | Action::FineRight | Action::FineUp | Action::FineDown => {
-                self.step(a, true)
-            }
+            Action::FineLeft | Action::FineRight | Action::FineUp | Action::FineDown => self.step(a, true),
             Action::AddGoal => return self.add_goal(),
             Action::DeleteGoal => return cmd(Command::DeleteLastGoal),
             Action::Leave => self.cursor = None,
@@ -261,10 +256,7 @@ impl App {
         if self.session_running() && !self.abort_sent {
             self.question = Some(q);
         } else {
-            self.message = Some(format!(
-                "the run has ended ({})",
-                self.snapshot.status.label()
-            ));
+            self.message = Some(format!("the run has ended ({})", self.snapshot.status.label()));
         }
     }
 
@@ -284,10 +276,7 @@ impl App {
             RunStatus::Paused | RunStatus::WaitingForUser(_) => Command::Resume,
             RunStatus::Starting | RunStatus::Running => Command::Pause,
             _ => {
-                self.message = Some(format!(
-                    "the run has ended ({})",
-                    self.snapshot.status.label()
-                ));
+                self.message = Some(format!("the run has ended ({})", self.snapshot.status.label()));
                 return Outcome::default();
             }
         };
@@ -309,10 +298,7 @@ impl App {
     }
 
     fn active_pos(&self) -> Option<(f64, f64)> {
-        self.snapshot
-            .moieties
-            .get(self.snapshot.active)
-            .map(|m| (m.pose.x, m.pose.y))
+        self.snapshot.moieties.get(self.snapshot.active).map(|m| (m.pose.x, m.pose.y))
     }
 
     fn enter_goal_edit(&mut self) {
@@ -357,10 +343,7 @@ impl App {
                 quit: false,
             },
             None => {
-                self.message = Some(format!(
-                    "press {} to place goals with the cursor",
-                    self.bindings.label(Action::GoalEdit)
-                ));
+                self.message = Some(format!("press {} to place goals with the cursor", self.bindings.label(Action::GoalEdit)));
                 Outcome::default()
             }
         }
@@ -401,7 +384,5 @@ fn nearest(s: &Snapshot, x: f64, y: f64) -> usize {
         let p = &s.moieties[i].pose;
         (p.x - x).powi(2) + (p.y - y).powi(2)
     };
-    (0..s.moieties.len())
-        .min_by(|&a, &b| d2(a).total_cmp(&d2(b)))
-        .unwrap_or(0)
+    (0..s.moieties.len()).min_by(|&a, &b| d2(a).total_cmp(&d2(b))).unwrap_or(0)
 }

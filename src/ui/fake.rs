@@ -43,10 +43,7 @@ async fn serve(
     received: Arc<Mutex<Vec<Command>>>,
 ) {
     while let Some(req) = rx.recv().await {
-        received
-            .lock()
-            .expect("fake session log")
-            .push(req.command.clone());
+        received.lock().expect("fake session log").push(req.command.clone());
         let mut s = (**snaps.borrow()).clone();
         let result = apply(&mut s, &req.command);
         if let Ok(Some(ev)) = &result {
@@ -79,12 +76,7 @@ fn apply(s: &mut Snapshot, c: &Command) -> Result<Option<Event>, String> {
         }
         Command::AddGoal(p) => {
             m.goals.push(*p);
-            Event::Info(format!(
-                "goal {} at ({:.2}, {:.2}) nm",
-                m.goals.len(),
-                p.0,
-                p.1
-            ))
+            Event::Info(format!("goal {} at ({:.2}, {:.2}) nm", m.goals.len(), p.0, p.1))
         }
         Command::DeleteLastGoal if m.goals.len() > m.goal_index => {
             m.goals.pop();
@@ -123,16 +115,9 @@ fn apply(s: &mut Snapshot, c: &Command) -> Result<Option<Event>, String> {
 /// A deterministic snapshot with something in every panel (two moieties, goals, a mask).
 pub fn demo_snapshot() -> Snapshot {
     let path: Vec<(f64, f64)> = (0..12)
-        .map(|i| {
-            (
-                -1.0 + 0.2 * f64::from(i),
-                -2.0 + 0.1 * f64::from(i * i) / 4.0,
-            )
-        })
+        .map(|i| (-1.0 + 0.2 * f64::from(i), -2.0 + 0.1 * f64::from(i * i) / 4.0))
         .collect();
-    let rewards: Vec<f32> = (0..150)
-        .map(|i| (i as f32 * 0.37).sin() * 0.6 + i as f32 / 150.0 - 0.5)
-        .collect();
+    let rewards: Vec<f32> = (0..150).map(|i| (i as f32 * 0.37).sin() * 0.6 + i as f32 / 150.0 - 0.5).collect();
     Snapshot {
         status: RunStatus::Running,
         mode: Mode::Vertical,

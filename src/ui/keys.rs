@@ -78,95 +78,30 @@ pub enum Action {
 pub const ACTIONS: &[(Action, &str, &str, &str)] = &[
     (Action::Pause, "pause", "p", "pause / resume"),
     (Action::Mode, "mode", "m", "switch vertical / lateral"),
-    (
-        Action::GoalEdit,
-        "goal_edit",
-        "g",
-        "goal-edit mode (cursor on the map)",
-    ),
-    (
-        Action::Left,
-        "left",
-        "Left h",
-        "cursor left (pans the map outside goal edit)",
-    ),
+    (Action::GoalEdit, "goal_edit", "g", "goal-edit mode (cursor on the map)"),
+    (Action::Left, "left", "Left h", "cursor left (pans the map outside goal edit)"),
     (Action::Right, "right", "Right l", "cursor right"),
     (Action::Up, "up", "Up k", "cursor up"),
     (Action::Down, "down", "Down j", "cursor down"),
-    (
-        Action::FineLeft,
-        "fine_left",
-        "Shift-Left H",
-        "cursor left, fine step",
-    ),
-    (
-        Action::FineRight,
-        "fine_right",
-        "Shift-Right L",
-        "cursor right, fine step",
-    ),
-    (
-        Action::FineUp,
-        "fine_up",
-        "Shift-Up K",
-        "cursor up, fine step",
-    ),
-    (
-        Action::FineDown,
-        "fine_down",
-        "Shift-Down J",
-        "cursor down, fine step",
-    ),
-    (
-        Action::AddGoal,
-        "add_goal",
-        "Enter",
-        "add a goal at the cursor",
-    ),
-    (
-        Action::DeleteGoal,
-        "delete_goal",
-        "d Backspace",
-        "delete the last goal",
-    ),
+    (Action::FineLeft, "fine_left", "Shift-Left H", "cursor left, fine step"),
+    (Action::FineRight, "fine_right", "Shift-Right L", "cursor right, fine step"),
+    (Action::FineUp, "fine_up", "Shift-Up K", "cursor up, fine step"),
+    (Action::FineDown, "fine_down", "Shift-Down J", "cursor down, fine step"),
+    (Action::AddGoal, "add_goal", "Enter", "add a goal at the cursor"),
+    (Action::DeleteGoal, "delete_goal", "d Backspace", "delete the last goal"),
     (Action::Leave, "leave", "Esc", "leave goal edit / close"),
-    (
-        Action::SelectMoiety,
-        "select_moiety",
-        "s",
-        "select moiety (under cursor, or next)",
-    ),
-    (
-        Action::GoalFromTip,
-        "goal_from_tip",
-        "r",
-        "tip position as a new goal",
-    ),
-    (
-        Action::MoietyFromTip,
-        "moiety_from_tip",
-        "R",
-        "tip position as the moiety's position",
-    ),
+    (Action::SelectMoiety, "select_moiety", "s", "select moiety (under cursor, or next)"),
+    (Action::GoalFromTip, "goal_from_tip", "r", "tip position as a new goal"),
+    (Action::MoietyFromTip, "moiety_from_tip", "R", "tip position as the moiety's position"),
     (Action::EpsilonDown, "epsilon_down", "e", "lower ε by 0.05"),
     (Action::EpsilonUp, "epsilon_up", "E", "raise ε by 0.05"),
-    (
-        Action::Abort,
-        "abort",
-        "x",
-        "abort: safe state (asks first)",
-    ),
+    (Action::Abort, "abort", "x", "abort: safe state (asks first)"),
     (Action::Confirm, "confirm", "y", "yes (to a question)"),
     (Action::Quit, "quit", "q", "quit (asks first while running)"),
     (Action::Help, "help", "?", "this help"),
     (Action::ZoomIn, "zoom_in", "+ =", "zoom in"),
     (Action::ZoomOut, "zoom_out", "-", "zoom out"),
-    (
-        Action::Centre,
-        "centre",
-        "c",
-        "centre on the moiety / fit all",
-    ),
+    (Action::Centre, "centre", "c", "centre on the moiety / fit all"),
     (Action::NextPage, "next_page", "Tab", "next page"),
     (Action::PrevPage, "prev_page", "BackTab", "previous page"),
     (Action::Page1, "page_main", "1", "page: main"),
@@ -220,10 +155,7 @@ impl Key {
     pub fn parse(text: &str) -> Result<Self, String> {
         let mut mods = KeyModifiers::NONE;
         let mut rest = text;
-        while let Some((prefix, tail)) = rest
-            .split_once('-')
-            .filter(|(p, t)| !p.is_empty() && !t.is_empty())
-        {
+        while let Some((prefix, tail)) = rest.split_once('-').filter(|(p, t)| !p.is_empty() && !t.is_empty()) {
             mods |= match prefix.to_ascii_lowercase().as_str() {
                 "ctrl" => KeyModifiers::CONTROL,
                 "alt" => KeyModifiers::ALT,
@@ -270,10 +202,7 @@ fn parse_code(s: &str) -> Option<KeyCode> {
     {
         return Some(KeyCode::F(n));
     }
-    NAMED
-        .iter()
-        .find(|(name, _)| name.eq_ignore_ascii_case(s))
-        .map(|(_, c)| *c)
+    NAMED.iter().find(|(name, _)| name.eq_ignore_ascii_case(s)).map(|(_, c)| *c)
 }
 
 impl fmt::Display for Key {
@@ -379,18 +308,12 @@ impl Bindings {
 
     /// The first key of an action as text, or `-` when unbound.
     pub fn label(&self, action: Action) -> String {
-        self.keys(action)
-            .first()
-            .map_or_else(|| "-".into(), Key::to_string)
+        self.keys(action).first().map_or_else(|| "-".into(), Key::to_string)
     }
 
     /// All keys of an action joined with `/`.
     pub fn labels(&self, action: Action) -> String {
         let all: Vec<String> = self.keys(action).iter().map(Key::to_string).collect();
-        if all.is_empty() {
-            "(unbound)".into()
-        } else {
-            all.join("/")
-        }
+        if all.is_empty() { "(unbound)".into() } else { all.join("/") }
     }
 }

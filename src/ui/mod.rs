@@ -26,11 +26,7 @@ use tokio::sync::mpsc;
 /// the terminal is restored on every way out. After `ExitReason::Hangup` the session goes on.
 pub async fn run_tui(mut handle: SessionHandle, settings: &Settings) -> anyhow::Result<ExitReason> {
     let bindings = keys::Bindings::from_config(&settings.keys)?;
-    let mut app = App::new(
-        handle.snapshots.borrow_and_update().clone(),
-        settings,
-        bindings,
-    );
+    let mut app = App::new(handle.snapshots.borrow_and_update().clone(), settings, bindings);
     let opts = LoopOptions {
         max_fps: settings.ui.max_fps,
         on_hangup: settings.ui.on_hangup,

@@ -85,9 +85,7 @@ where
     B::Error: Send + Sync + 'static,
 {
     terminal.backend_mut().begin_sync()?;
-    terminal
-        .draw(|f| view::draw(f, app))
-        .context("drawing the screen")?;
+    terminal.draw(|f| view::draw(f, app)).context("drawing the screen")?;
     terminal.backend_mut().end_sync()?;
     Ok(())
 }
@@ -96,20 +94,12 @@ where
 type Ack = (&'static str, Result<(), String>);
 
 /// Sends a command without blocking the UI; its acknowledgement comes back on `acks`.
-fn send(
-    session: &SessionHandle,
-    app: &mut App,
-    acks: &mpsc::UnboundedSender<Ack>,
-    command: Command,
-) {
+fn send(session: &SessionHandle, app: &mut App, acks: &mpsc::UnboundedSender<Ack>, command: Command) {
     tracing::info!(target: "mamstm::ui", "command: {command:?}");
     let name = command.name();
     let (ack, rx) = oneshot::channel();
-    let forward = move |rx: oneshot::Receiver<Result<(), String>>,
-                        acks: mpsc::UnboundedSender<Ack>| async move {
-        let r = rx
-            .await
-            .unwrap_or_else(|_| Err("the session has ended".into()));
+    let forward = move |rx: oneshot::Receiver<Result<(), String>>, acks: mpsc::UnboundedSender<Ack>| async move {
+        let r = rx.await.unwrap_or_else(|_| Err("the session has ended".into()));
         let _ = acks.send((name, r));
     };
     match session.commands.try_send(Request { command, ack }) {
@@ -125,9 +115,7 @@ fn send(
                 }
             });
         }
-        Err(mpsc::error::TrySendError::Closed(_)) => {
-            app.message = Some(format!("{name}: the session has ended"))
-        }
+        Err(mpsc::error::TrySendError::Closed(_)) => app.message = Some(format!("{name}: the session has ended")),
     }
 }
 

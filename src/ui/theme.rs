@@ -26,11 +26,7 @@ impl Theme {
 
     /// A foreground colour, or plain under NO_COLOR.
     pub fn fg(&self, c: Color) -> Style {
-        if self.color {
-            Style::new().fg(c)
-        } else {
-            Style::new()
-        }
+        if self.color { Style::new().fg(c) } else { Style::new() }
     }
 
     /// Colour for map shapes (canvas needs a colour; Reset under NO_COLOR).
@@ -40,11 +36,7 @@ impl Theme {
 
     /// Block titles and labels.
     pub fn label(&self) -> Style {
-        if self.color {
-            Style::new().fg(Color::Gray)
-        } else {
-            Style::new()
-        }
+        if self.color { Style::new().fg(Color::Gray) } else { Style::new() }
     }
 
     /// Emphasis (values that matter now).

@@ -39,22 +39,16 @@ pub struct DetectArgs {
 /// Runs the subcommand.
 pub fn run(args: &DetectArgs) -> anyhow::Result<()> {
     let scan = formats::read(&args.file)?;
-    let dir = if args.backward {
-        Direction::Backward
-    } else {
-        Direction::Forward
-    };
-    let channel = scan
-        .channel(args.channel.as_deref(), dir)
-        .with_context(|| {
-            format!(
-                "{}: no {:?} channel '{}' (channels: {})",
-                args.file.display(),
-                dir,
-                args.channel.as_deref().unwrap_or("Z"),
-                scan.channel_names().join(", ")
-            )
-        })?;
+    let dir = if args.backward { Direction::Backward } else { Direction::Forward };
+    let channel = scan.channel(args.channel.as_deref(), dir).with_context(|| {
+        format!(
+            "{}: no {:?} channel '{}' (channels: {})",
+            args.file.display(),
+            dir,
+            args.channel.as_deref().unwrap_or("Z"),
+            scan.channel_names().join(", ")
+        )
+    })?;
     let img = &channel.image;
     let params = DetectParams {
         polarity: args.polarity,
@@ -76,11 +70,7 @@ pub fn run(args: &DetectArgs) -> anyhow::Result<()> {
 }
 
 /// The `--json` object; x_nm, y_nm are frame coordinates, lab_* instrument coordinates.
-fn json(
-    file: &std::path::Path,
-    img: &crate::image::ScanImage,
-    found: &[Detection],
-) -> serde_json::Value {
+fn json(file: &std::path::Path, img: &crate::image::ScanImage, found: &[Detection]) -> serde_json::Value {
     let dets: Vec<serde_json::Value> = found
         .iter()
         .map(|d| {
@@ -110,27 +100,13 @@ fn print_table(file: &std::path::Path, img: &crate::image::ScanImage, found: &[D
         f.size_nm.1,
         f.pixel_nm().0
     );
-    println!(
-        "{} adsorbate(s); frame x, y from the lower-left corner; instrument x, y",
-        found.len()
-    );
+    println!("{} adsorbate(s); frame x, y from the lower-left corner; instrument x, y", found.len());
     println!(
         "{:>3} {:>9} {:>9} {:>11} {:>11} {:>10} {:>8} {:>7} {:>5} {:>5}",
-        "#",
-        "x nm",
-        "y nm",
-        "instr x nm",
-        "instr y nm",
-        "height",
-        "size nm",
-        "θ deg",
-        "edge",
-        "conf"
+        "#", "x nm", "y nm", "instr x nm", "instr y nm", "height", "size nm", "θ deg", "edge", "conf"
     );
     for (i, d) in found.iter().enumerate() {
-        let theta = d
-            .orientation_deg
-            .map_or("-".to_string(), |t| format!("{t:.1}"));
+        let theta = d.orientation_deg.map_or("-".to_string(), |t| format!("{t:.1}"));
         println!(
             "{:>3} {:>9.3} {:>9.3} {:>11.3} {:>11.3} {:>10.3e} {:>8.3} {:>7} {:>5} {:>5.2}",
             i,

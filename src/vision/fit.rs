@@ -32,21 +32,11 @@ fn model(q: &[f64; NP], x: f64, y: f64) -> f64 {
 }
 
 fn cost(q: &[f64; NP], data: &Samples) -> f64 {
-    data.iter()
-        .map(|&(x, y, z)| (model(q, x, y) - z).powi(2))
-        .sum()
+    data.iter().map(|&(x, y, z)| (model(q, x, y) - z).powi(2)).sum()
 }
 
 /// Fits from an initial guess (centre, axis angle, half separation, σ along, σ across, amplitude).
-pub fn fit_lobes(
-    data: &Samples,
-    centre: (f64, f64),
-    theta: f64,
-    sep: f64,
-    sl: f64,
-    sw: f64,
-    amp: f64,
-) -> Option<Lobes> {
+pub fn fit_lobes(data: &Samples, centre: (f64, f64), theta: f64, sep: f64, sl: f64, sw: f64, amp: f64) -> Option<Lobes> {
     let mut q = [centre.0, centre.1, theta, sep, sl, sw, amp, amp, 0.0];
     let mut c0 = cost(&q, data);
     let mut lambda = 1e-3;

@@ -17,10 +17,7 @@ pub fn robust_sigma(v: &[f64], exclude: Option<&[bool]>) -> f64 {
 }
 
 fn included<'a>(v: &'a [f64], exclude: Option<&'a [bool]>) -> impl Iterator<Item = f64> + 'a {
-    v.iter()
-        .enumerate()
-        .filter(move |(i, _)| exclude.is_none_or(|e| !e[*i]))
-        .map(|(_, &x)| x)
+    v.iter().enumerate().filter(move |(i, _)| exclude.is_none_or(|e| !e[*i])).map(|(_, &x)| x)
 }
 
 /// Subtracts a plane and then each row's median, both fitted on the pixels not excluded.
@@ -53,8 +50,7 @@ fn fit_plane(z: &[f64], nx: usize, keep: &impl Fn(usize) -> bool) -> [f64; 3] {
             }
         }
     }
-    super::fit::solve(&mut m.iter().map(|r| r.to_vec()).collect::<Vec<_>>(), &rhs)
-        .map_or([0.0; 3], |s| [s[0], s[1], s[2]])
+    super::fit::solve(&mut m.iter().map(|r| r.to_vec()).collect::<Vec<_>>(), &rhs).map_or([0.0; 3], |s| [s[0], s[1], s[2]])
 }
 
 /// Separable Gaussian blur with σ in pixels (x, y); edges use the nearest pixel.
@@ -64,9 +60,7 @@ pub fn smooth(v: &[f64], nx: usize, ny: usize, sigma_px: (f64, f64)) -> Vec<f64>
             return src.to_vec();
         }
         let r = (3.0 * sigma).ceil() as isize;
-        let k: Vec<f64> = (-r..=r)
-            .map(|d| (-0.5 * (d as f64 / sigma).powi(2)).exp())
-            .collect();
+        let k: Vec<f64> = (-r..=r).map(|d| (-0.5 * (d as f64 / sigma).powi(2)).exp()).collect();
         let norm: f64 = k.iter().sum();
         let (n, m) = if along_x { (nx, ny) } else { (ny, nx) };
         let mut out = vec![0.0; src.len()];
@@ -76,18 +70,10 @@ pub fn smooth(v: &[f64], nx: usize, ny: usize, sigma_px: (f64, f64)) -> Vec<f64>
                     .zip(&k)
                     .map(|(d, w)| {
                         let j = (i as isize + d).clamp(0, n as isize - 1) as usize;
-                        w * src[if along_x {
-                            line * nx + j
-                        } else {
-                            j * nx + line
-                        }]
+                        w * src[if along_x { line * nx + j } else { j * nx + line }]
                     })
                     .sum();
-                out[if along_x {
-                    line * nx + i
-                } else {
-                    i * nx + line
-                }] = acc / norm;
+                out[if along_x { line * nx + i } else { i * nx + line }] = acc / norm;
             }
         }
         out
@@ -103,9 +89,7 @@ mod tests {
     fn removes_plane_and_line_offsets() {
         let (nx, ny) = (20, 10);
         let z: Vec<f64> = (0..nx * ny)
-            .map(|i| {
-                1.0 + 0.3 * (i % nx) as f64 - 0.2 * (i / nx) as f64 + [0.5, -0.4][(i / nx) % 2]
-            })
+            .map(|i| 1.0 + 0.3 * (i % nx) as f64 - 0.2 * (i / nx) as f64 + [0.5, -0.4][(i / nx) % 2])
             .collect();
         let out = level(&z, nx, ny, None);
         assert!(out.iter().all(|v| v.abs() < 1e-9), "{:?}", &out[..5]);

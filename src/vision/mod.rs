@@ -93,18 +93,8 @@ pub fn detect_all(img: &ScanImage, p: &DetectParams) -> Vec<Detection> {
 }
 
 /// The moiety nearest `expected` (lab nm) within `search_radius_nm`, with orientation read when !isotropic.
-pub fn find_moiety(
-    img: &ScanImage,
-    expected: (f64, f64),
-    search_radius_nm: f64,
-    isotropic: bool,
-    p: &DetectParams,
-) -> Option<Detection> {
-    let shape = if isotropic {
-        Shape::Round
-    } else {
-        Shape::Elongated
-    };
+pub fn find_moiety(img: &ScanImage, expected: (f64, f64), search_radius_nm: f64, isotropic: bool, p: &DetectParams) -> Option<Detection> {
+    let shape = if isotropic { Shape::Round } else { Shape::Elongated };
     let dist = |d: &Detection| (d.x_nm - expected.0).hypot(d.y_nm - expected.1);
     detect_with(img, p, shape)
         .into_iter()
@@ -141,18 +131,9 @@ fn detect_with(img: &ScanImage, p: &DetectParams, shape: Shape) -> Vec<Detection
 /// Levels twice: the second time without the pixels of features found in the first pass.
 fn prepare(img: &ScanImage, p: &DetectParams) -> Prepared {
     let (nx, ny) = (img.width(), img.height());
-    let finite: Vec<f64> = img
-        .data
-        .iter()
-        .map(|&x| x as f64)
-        .filter(|x| x.is_finite())
-        .collect();
+    let finite: Vec<f64> = img.data.iter().map(|&x| x as f64).filter(|x| x.is_finite()).collect();
     let fill = level::median(finite);
-    let z: Vec<f64> = img
-        .data
-        .iter()
-        .map(|&x| if x.is_finite() { x as f64 } else { fill })
-        .collect();
+    let z: Vec<f64> = img.data.iter().map(|&x| if x.is_finite() { x as f64 } else { fill }).collect();
     let (px, py) = img.frame.pixel_nm();
     let blur = |v: &[f64]| level::smooth(v, nx, ny, (p.smooth_nm / px, p.smooth_nm / py));
     let first = blur(&level::level(&z, nx, ny, None));
@@ -190,13 +171,7 @@ fn polarity_and_mask(v: &[f64], exclude: Option<&[bool]>, p: &DetectParams) -> (
     (sign, v.iter().map(|x| sign * x > thr).collect())
 }
 
-fn measure(
-    img: &ScanImage,
-    prep: &Prepared,
-    comp: &[usize],
-    p: &DetectParams,
-    shape: Shape,
-) -> Option<Detection> {
+fn measure(img: &ScanImage, prep: &Prepared, comp: &[usize], p: &DetectParams, shape: Shape) -> Option<Detection> {
     let (nx, ny) = (img.width(), img.height());
     let (px, py) = img.frame.pixel_nm();
     let size_nm = 2.0 * (comp.len() as f64 * px * py / std::f64::consts::PI).sqrt();
@@ -240,13 +215,7 @@ fn measure(
 
 /// Centre and head direction (frame radians) of an elongated feature from the two-lobe fit;
 /// falls back to moments, with the head on the side of the brightest pixel, if the fit fails.
-fn orient(
-    img: &ScanImage,
-    prep: &Prepared,
-    comp: &[usize],
-    m: &Moments,
-    peak: f64,
-) -> ((f64, f64), Option<f64>) {
+fn orient(img: &ScanImage, prep: &Prepared, comp: &[usize], m: &Moments, peak: f64) -> ((f64, f64), Option<f64>) {
     let (nx, ny) = (img.width(), img.height());
     let region = segment::dilate(&mask_of(comp, nx * ny), nx, ny, 3);
     let samples: Vec<(f64, f64, f64)> = (0..nx * ny)
@@ -257,20 +226,10 @@ fn orient(
         })
         .collect();
     let (l1, l2, axis) = m.axes();
-    let fitted = fit::fit_lobes(
-        &samples,
-        m.centre,
-        axis,
-        0.7 * l1.sqrt(),
-        0.6 * l1.sqrt(),
-        l2.sqrt(),
-        peak,
-    );
+    let fitted = fit::fit_lobes(&samples, m.centre, axis, 0.7 * l1.sqrt(), 0.6 * l1.sqrt(), l2.sqrt(), peak);
     let moved = |c: (f64, f64)| (c.0 - m.centre.0).hypot(c.1 - m.centre.1);
     match fitted {
-        Some(f) if moved(f.centre) < 2.0 * l1.sqrt() + 0.1 && f.amps.0 > 0.0 => {
-            (f.centre, Some(f.theta))
-        }
+        Some(f) if moved(f.centre) < 2.0 * l1.sqrt() + 0.1 && f.amps.0 > 0.0 => (f.centre, Some(f.theta)),
         _ => {
             let &top = comp
                 .iter()
@@ -278,14 +237,7 @@ fn orient(
                 .expect("components are non-empty");
             let (tx, ty) = img.frame.pixel_centre(top % nx, top / nx);
             let ahead = (tx - m.centre.0) * axis.cos() + (ty - m.centre.1) * axis.sin() >= 0.0;
-            (
-                m.centre,
-                Some(if ahead {
-                    axis
-                } else {
-                    axis + std::f64::consts::PI
-                }),
-            )
+            (m.centre, Some(if ahead { axis } else { axis + std::f64::consts::PI }))
         }
     }
 }
@@ -334,11 +286,7 @@ impl Moments {
         let [a, b, c] = self.cov;
         let mean = 0.5 * (a + c);
         let r = (0.25 * (a - c).powi(2) + b * b).sqrt();
-        (
-            (mean + r).max(1e-12),
-            (mean - r).max(1e-12),
-            0.5 * (2.0 * b).atan2(a - c),
-        )
+        ((mean + r).max(1e-12), (mean - r).max(1e-12), 0.5 * (2.0 * b).atan2(a - c))
     }
 
     /// Ratio of principal-axis lengths (≥ 1).

@@ -23,14 +23,9 @@ pub fn write_png(img: &ScanImage, detections: &[Detection], path: &Path) -> anyh
             rgb[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&[g, g, g]);
         }
     }
-    let canvas = Canvas {
-        rgb: &mut rgb,
-        w,
-        h,
-    };
+    let canvas = Canvas { rgb: &mut rgb, w, h };
     mark(canvas, img, detections, scale as f64);
-    let file =
-        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w as u32, h as u32);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
@@ -42,20 +37,14 @@ pub fn write_png(img: &ScanImage, detections: &[Detection], path: &Path) -> anyh
 
 /// Plane- and line-levelled values stretched between the 0.5 % and 99.5 % quantiles.
 fn greyscale(img: &ScanImage) -> Vec<u8> {
-    let z: Vec<f64> = img
-        .data
-        .iter()
-        .map(|&v| if v.is_finite() { v as f64 } else { 0.0 })
-        .collect();
+    let z: Vec<f64> = img.data.iter().map(|&v| if v.is_finite() { v as f64 } else { 0.0 }).collect();
     let v = super::level::level(&z, img.width(), img.height(), None);
     let mut sorted = v.clone();
     sorted.sort_by(f64::total_cmp);
     let q = |f: f64| sorted[((sorted.len() - 1) as f64 * f) as usize];
     let (lo, hi) = (q(0.005), q(0.995));
     let span = (hi - lo).max(1e-30);
-    v.iter()
-        .map(|&x| (((x - lo) / span).clamp(0.0, 1.0) * 255.0) as u8)
-        .collect()
+    v.iter().map(|&x| (((x - lo) / span).clamp(0.0, 1.0) * 255.0) as u8).collect()
 }
 
 struct Canvas<'a> {

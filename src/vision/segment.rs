@@ -30,10 +30,7 @@ pub fn neighbours(i: usize, nx: usize, ny: usize, r: usize) -> impl Iterator<Ite
     let r = r as isize;
     (-r..=r)
         .flat_map(move |dy| (-r..=r).map(move |dx| (c + dx, row + dy)))
-        .filter_map(move |(x, y)| {
-            (x >= 0 && y >= 0 && (x as usize) < nx && (y as usize) < ny)
-                .then_some(y as usize * nx + x as usize)
-        })
+        .filter_map(move |(x, y)| (x >= 0 && y >= 0 && (x as usize) < nx && (y as usize) < ny).then_some(y as usize * nx + x as usize))
 }
 
 /// The mask grown by `r` pixels.
@@ -49,8 +46,7 @@ pub fn dilate(mask: &[bool], nx: usize, ny: usize, r: usize) -> Vec<bool> {
 
 /// True when a pixel of the component lies on the frame border.
 pub fn touches_border(comp: &[usize], nx: usize, ny: usize) -> bool {
-    comp.iter()
-        .any(|&i| i % nx == 0 || i % nx == nx - 1 || i / nx == 0 || i / nx == ny - 1)
+    comp.iter().any(|&i| i % nx == 0 || i % nx == nx - 1 || i / nx == 0 || i / nx == ny - 1)
 }
 
 #[cfg(test)]

@@ -38,13 +38,7 @@ fn errors(n: usize, angle_deg: f64, seed: u64) -> (Vec<f64>, Vec<f64>, usize) {
             theta_deg: rng.random_range(-180.0..180.0),
         };
         let img = render(&frame, &[moiety(pose)], &[], &Noise::default(), &mut rng);
-        match find_moiety(
-            &img,
-            (x + 0.3, y - 0.2),
-            1.0,
-            false,
-            &DetectParams::default(),
-        ) {
+        match find_moiety(&img, (x + 0.3, y - 0.2), 1.0, false, &DetectParams::default()) {
             Some(d) => {
                 pos.push((d.x_nm - x).hypot(d.y_nm - y));
                 ori.push(wrap_deg(d.orientation_deg.expect("oriented") - pose.theta_deg).abs());
@@ -81,10 +75,7 @@ fn rotated_frame_keeps_lab_orientation() {
     let (pos, ori, missed) = errors(60, 35.0, 11);
     let (mp, mo) = (median(pos), median(ori));
     eprintln!("rotated frame: median position error {mp:.4} nm, orientation {mo:.3}°");
-    assert!(
-        missed == 0 && mp <= 0.05 && mo <= 3.0,
-        "{mp} nm {mo}° missed {missed}"
-    );
+    assert!(missed == 0 && mp <= 0.05 && mo <= 3.0, "{mp} nm {mo}° missed {missed}");
 }
 
 #[test]
@@ -94,10 +85,7 @@ fn empty_frame_has_no_detection() {
         let frame = ScanFrame::square((0.0, 0.0), 6.0, 64);
         let img = render(&frame, &[], &[], &Noise::default(), &mut rng);
         assert_eq!(detect_all(&img, &DetectParams::default()), vec![]);
-        assert_eq!(
-            find_moiety(&img, (0.0, 0.0), 3.0, false, &DetectParams::default()),
-            None
-        );
+        assert_eq!(find_moiety(&img, (0.0, 0.0), 3.0, false, &DetectParams::default()), None);
     }
 }
 
@@ -118,10 +106,7 @@ fn moiety_cut_by_the_edge_is_flagged() {
     let img = render(&frame, &[edge, inside], &[], &Noise::default(), &mut rng);
     let found = detect_all(&img, &DetectParams::default());
     assert_eq!(found.len(), 2, "{found:?}");
-    let at_edge = found
-        .iter()
-        .find(|d| d.x_nm > 2.0)
-        .expect("edge moiety found");
+    let at_edge = found.iter().find(|d| d.x_nm > 2.0).expect("edge moiety found");
     assert!(at_edge.edge && at_edge.confidence < 0.6, "{at_edge:?}");
     assert!(found.iter().any(|d| d.x_nm < 0.0 && !d.edge));
 }
@@ -140,15 +125,8 @@ fn adatom_is_round_and_references_are_found() {
         width_nm: 0.8,
         isotropic: true,
     };
-    let img = render(
-        &frame,
-        &[adatom],
-        &[(-1.5, 1.5)],
-        &Noise::default(),
-        &mut rng,
-    );
-    let d =
-        find_moiety(&img, (0.5, -0.5), 1.0, true, &DetectParams::default()).expect("adatom found");
+    let img = render(&frame, &[adatom], &[(-1.5, 1.5)], &Noise::default(), &mut rng);
+    let d = find_moiety(&img, (0.5, -0.5), 1.0, true, &DetectParams::default()).expect("adatom found");
     assert!(d.orientation_deg.is_none());
     assert!((d.x_nm - 0.7).hypot(d.y_nm + 0.4) < 0.05, "{d:?}");
     let all = detect_all(&img, &DetectParams::default());
@@ -176,12 +154,6 @@ fn depressions_are_found_with_auto_polarity() {
     );
     img.data.iter_mut().for_each(|v| *v = -*v);
     let d = find_moiety(&img, (0.0, 0.0), 1.0, false, &DetectParams::default()).expect("found");
-    assert!(
-        d.height < 0.0 && (d.x_nm - 0.2).hypot(d.y_nm - 0.3) < 0.05,
-        "{d:?}"
-    );
-    assert!(
-        wrap_deg(d.orientation_deg.unwrap() - 45.0).abs() < 5.0,
-        "{d:?}"
-    );
+    assert!(d.height < 0.0 && (d.x_nm - 0.2).hypot(d.y_nm - 0.3) < 0.05, "{d:?}");
+    assert!(wrap_deg(d.orientation_deg.unwrap() - 45.0).abs() < 5.0, "{d:?}");
 }

@@ -16,11 +16,7 @@ use tokio::sync::mpsc;
 
 /// An app over the demo snapshot, with colours on regardless of NO_COLOR.
 pub fn demo_app() -> App {
-    let mut app = App::new(
-        Arc::new(fake::demo_snapshot()),
-        &Settings::default(),
-        Bindings::default(),
-    );
+    let mut app = App::new(Arc::new(fake::demo_snapshot()), &Settings::default(), Bindings::default());
     app.theme = Theme::new(true);
     app
 }
@@ -50,10 +46,7 @@ pub fn mask_elapsed(s: &str) -> String {
     while let Some(i) = rest.find("elapsed ") {
         let (head, tail) = rest.split_at(i + "elapsed ".len());
         out.push_str(head);
-        let n = tail
-            .char_indices()
-            .take_while(|(_, c)| c.is_ascii_digit() || *c == ':')
-            .count();
+        let n = tail.char_indices().take_while(|(_, c)| c.is_ascii_digit() || *c == ':').count();
         out.push_str(if n > 0 { "hh:mm:ss" } else { "" });
         rest = &tail[n..];
     }
@@ -87,11 +80,7 @@ pub struct Driven {
 /// each one before the next; the input ends after the last key (unless the UI quit first).
 pub async fn drive(snapshot: Snapshot, size: (u16, u16), keys: Vec<KeyEvent>) -> Driven {
     let (mut handle, fake) = fake::spawn(snapshot);
-    let mut app = App::new(
-        handle.snapshots.borrow().clone(),
-        &Settings::default(),
-        Bindings::default(),
-    );
+    let mut app = App::new(handle.snapshots.borrow().clone(), &Settings::default(), Bindings::default());
     app.theme = Theme::new(true);
     let mut term = Terminal::new(TestBackend::new(size.0, size.1)).unwrap();
     let (tx, mut rx) = mpsc::channel(16);
@@ -108,9 +97,7 @@ pub async fn drive(snapshot: Snapshot, size: (u16, u16), keys: Vec<KeyEvent>) ->
         max_fps: 240,
         on_hangup: OnHangup::Continue,
     };
-    let reason = run_loop(&mut term, &mut app, &mut rx, &mut handle, opts)
-        .await
-        .unwrap();
+    let reason = run_loop(&mut term, &mut app, &mut rx, &mut handle, opts).await.unwrap();
     feeder.abort();
     let received = fake.received.lock().unwrap().clone();
     let buffer = term.backend().buffer().clone();

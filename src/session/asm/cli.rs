@@ -40,18 +40,9 @@ pub struct MaskArgs {
 
 /// A simulated instrument with one moiety placed so that the shuttle is centred on the origin,
 /// its orientation fixed by the seed; the plan looks for it there.
-pub fn simulated(
-    input: &Input,
-    settings: &Settings,
-    plan: &mut MaskPlan,
-    seed: u64,
-) -> (Guarded<SimInstrument>, SimHandle) {
+pub fn simulated(input: &Input, settings: &Settings, plan: &mut MaskPlan, seed: u64) -> (Guarded<SimInstrument>, SimHandle) {
     let m = &input.raw.moiety;
-    let theta_deg = if m.isotropic {
-        plan.axis_deg
-    } else {
-        wrap_deg(37.0 * seed as f64)
-    };
+    let theta_deg = if m.isotropic { plan.axis_deg } else { wrap_deg(37.0 * seed as f64) };
     let u = super::geometry::unit(theta_deg);
     let half = plan.d_lat_nm / 2.0;
     let pose = Pose {
@@ -104,35 +95,21 @@ pub fn run(args: &MaskArgs) -> anyhow::Result<()> {
         drags: Vec::new(),
     };
     let t0 = Instant::now();
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_time()
-        .build()?;
+    let rt = tokio::runtime::Builder::new_current_thread().enable_time().build()?;
     let result = rt.block_on(measure_mask(&mut inst, &plan, &mut hooks));
     let wall_s = t0.elapsed().as_secs_f64();
     let doc = match &result {
         Ok(d) => d,
         Err(e) => e.partial().context(e.to_string())?,
     };
-    output::write_all(&out, doc, &hooks.drags)
-        .with_context(|| format!("writing {}", out.display()))?;
+    output::write_all(&out, doc, &hooks.drags).with_context(|| format!("writing {}", out.display()))?;
     print!("{}", output::table(doc));
-    summary(
-        doc,
-        &input,
-        &out,
-        wall_s,
-        handle.world().clock_s,
-        hooks.drags.len(),
-    );
+    summary(doc, &input, &out, wall_s, handle.world().clock_s, hooks.drags.len());
     result.map(|_| ()).map_err(anyhow::Error::from)
 }
 
 fn summary(doc: &MaskFileDoc, input: &Input, out: &Path, wall_s: f64, sim_s: f64, drags: usize) {
-    let moved = doc
-        .pairs
-        .iter()
-        .filter(|p| p.verdict == Verdict::Moved)
-        .count();
+    let moved = doc.pairs.iter().filter(|p| p.verdict == Verdict::Moved).count();
     println!(
         "moved pairs: {moved} of {}  ->  |A| = {moved} x {} = {}",
         doc.pairs.len(),
@@ -153,11 +130,7 @@ fn summary(doc: &MaskFileDoc, input: &Input, out: &Path, wall_s: f64, sim_s: f64
 fn new_run_dir(runs: &Path) -> anyhow::Result<PathBuf> {
     let stamp = utc_stamp(SystemTime::now().duration_since(UNIX_EPOCH)?.as_secs());
     for k in 0..100 {
-        let name = if k == 0 {
-            format!("{stamp}-mask")
-        } else {
-            format!("{stamp}-mask-{k}")
-        };
+        let name = if k == 0 { format!("{stamp}-mask") } else { format!("{stamp}-mask-{k}") };
         let dir = runs.join(name);
         if !dir.exists() {
             std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -179,12 +152,7 @@ pub fn utc_stamp(secs: u64) -> String {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z",
-        rem / 3600,
-        rem % 3600 / 60,
-        rem % 60
-    )
+    format!("{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
 }
 
 #[cfg(test)]

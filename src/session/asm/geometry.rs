@@ -52,11 +52,7 @@ impl FixedPoints {
 /// lies closest to `target`.
 pub fn drag_direction_deg(p: Xy, phi_deg: f64, d_lat_nm: f64, target: Xy) -> f64 {
     let miss = |theta: f64| dist(along(p, unit(phi_deg + theta), d_lat_nm), target);
-    if miss(0.0) <= miss(180.0) {
-        phi_deg
-    } else {
-        phi_deg + 180.0
-    }
+    if miss(0.0) <= miss(180.0) { phi_deg } else { phi_deg + 180.0 }
 }
 
 /// The tip path: from `lat_offset_nm` behind the moiety, through its centre, to d_lat beyond it.

@@ -16,12 +16,7 @@ pub fn sweep_order(v_mv: &[f64], z_nm: &[f64]) -> Vec<BiasRow> {
     vs.sort_by(|a, b| a.abs().total_cmp(&b.abs()).then(a.total_cmp(b)));
     let mut zs = z_nm.to_vec();
     zs.sort_by(f64::total_cmp);
-    vs.into_iter()
-        .map(|v_mv| BiasRow {
-            v_mv,
-            z_nm: zs.clone(),
-        })
-        .collect()
+    vs.into_iter().map(|v_mv| BiasRow { v_mv, z_nm: zs.clone() }).collect()
 }
 
 #[cfg(test)]

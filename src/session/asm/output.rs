@@ -45,13 +45,9 @@ pub fn mask_csv(doc: &MaskFileDoc) -> String {
 
 /// One row per drag, in order.
 pub fn drags_csv(drags: &[DragRecord]) -> String {
-    let mut s = String::from(
-        "v_mV,z_nm,repeat,phi_deg,from_x_nm,from_y_nm,start_x_nm,start_y_nm,end_x_nm,end_y_nm,to_x_nm,to_y_nm,outcome\n",
-    );
+    let mut s = String::from("v_mV,z_nm,repeat,phi_deg,from_x_nm,from_y_nm,start_x_nm,start_y_nm,end_x_nm,end_y_nm,to_x_nm,to_y_nm,outcome\n");
     for d in drags {
-        let (tx, ty) = d
-            .to_nm
-            .map_or((String::new(), String::new()), |p| (f4(p.0), f4(p.1)));
+        let (tx, ty) = d.to_nm.map_or((String::new(), String::new()), |p| (f4(p.0), f4(p.1)));
         let _ = writeln!(
             s,
             "{},{},{},{:.2},{},{},{},{},{},{},{tx},{ty},{}",
@@ -128,9 +124,6 @@ pub fn view(doc: &MaskFileDoc) -> crate::session::snapshot::MaskView {
             .find(|p| p.v_mV == v && p.z_nm == z)
             .map_or(MaskCell::Excluded, |p| MaskCell::Measured(p.verdict))
     };
-    let cells = z_nm
-        .iter()
-        .map(|&z| v_mv.iter().map(|&v| cell(v, z)).collect())
-        .collect();
+    let cells = z_nm.iter().map(|&z| v_mv.iter().map(|&v| cell(v, z)).collect()).collect();
     MaskView { v_mv, z_nm, cells }
 }

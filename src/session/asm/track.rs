@@ -37,10 +37,7 @@ impl Look {
         let [x0, y0, x1, y1] = self.area_nm;
         let side = side.min(x1 - x0).min(y1 - y0);
         let h = side / 2.0;
-        let c = (
-            centre.0.clamp(x0 + h, x1 - h),
-            centre.1.clamp(y0 + h, y1 - h),
-        );
+        let c = (centre.0.clamp(x0 + h, x1 - h), centre.1.clamp(y0 + h, y1 - h));
         let px = ((side / self.pixel_nm).ceil() as usize).clamp(16, 1024);
         ScanFrame::square(c, side, px)
     }
@@ -48,12 +45,7 @@ impl Look {
     /// Scans `frame` and returns the first hit of `guesses` (expected point, search radius nm),
     /// tried in order on the same image: the likeliest place first, so that another adsorbate
     /// nearer a later guess is not mistaken for the moiety.
-    pub async fn once<I: Instrument>(
-        &self,
-        inst: &mut Guarded<I>,
-        frame: ScanFrame,
-        guesses: &[(Xy, f64)],
-    ) -> InstrumentResult<Option<Sighting>> {
+    pub async fn once<I: Instrument>(&self, inst: &mut Guarded<I>, frame: ScanFrame, guesses: &[(Xy, f64)]) -> InstrumentResult<Option<Sighting>> {
         inst.set_frame(frame).await?;
         let img = inst.scan(Channel::Topography).await?;
         Ok(guesses.iter().find_map(|&(at, r)| {

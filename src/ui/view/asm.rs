@@ -60,15 +60,8 @@ pub fn draw(f: &mut Frame, area: Rect, app: &App) {
     }
     lines.push(Line::raw(""));
     lines.extend(legend(app, inner_w));
-    let title = format!(
-        " Action space mask ({} v × {} z) ",
-        m.v_mv.len(),
-        m.z_nm.len()
-    );
-    f.render_widget(
-        Paragraph::new(lines).block(Block::bordered().title(title).border_style(t.label())),
-        area,
-    );
+    let title = format!(" Action space mask ({} v × {} z) ", m.v_mv.len(), m.z_nm.len());
+    f.render_widget(Paragraph::new(lines).block(Block::bordered().title(title).border_style(t.label())), area);
 }
 
 /// The legend, wrapped to `width`.
@@ -82,10 +75,7 @@ fn legend(app: &App, width: usize) -> Vec<Line<'static>> {
             lines.push(Line::from(std::mem::take(&mut cur)));
             used = 0;
         }
-        cur.push(Span::styled(
-            format!("{} ", mask_glyph(cell)),
-            app.theme.mask_cell(cell),
-        ));
+        cur.push(Span::styled(format!("{} ", mask_glyph(cell)), app.theme.mask_cell(cell)));
         cur.push(Span::raw(format!("{name}  ")));
         used += w;
     }

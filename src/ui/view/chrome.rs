@@ -25,10 +25,7 @@ fn hint(app: &App, spans: &mut Vec<Span<'static>>, action: Action, what: &str) {
 pub fn draw_status_bar(f: &mut Frame, area: Rect, app: &App) {
     let (status, style) = status_text(app);
     let mut spans = vec![
-        Span::styled(
-            format!(" {status} "),
-            style.add_modifier(Modifier::REVERSED),
-        ),
+        Span::styled(format!(" {status} "), style.add_modifier(Modifier::REVERSED)),
         Span::raw(" "),
     ];
     if let Some(m) = &app.message {
@@ -101,15 +98,11 @@ pub fn draw_help(f: &mut Frame, area: Rect, app: &App) {
     let w = if two { area.width.min(158) } else { 70 };
     let rect = centred(area, w, rows_per_col + 3);
     f.render_widget(Clear, rect);
-    let block = Block::bordered()
-        .title(" Keys (any key closes) ")
-        .border_style(app.theme.fg(Color::Cyan));
+    let block = Block::bordered().title(" Keys (any key closes) ").border_style(app.theme.fg(Color::Cyan));
     let inner = block.inner(rect);
     f.render_widget(block, rect);
     let cols: Vec<Rect> = if two {
-        Layout::horizontal([Constraint::Fill(1); 2])
-            .split(inner)
-            .to_vec()
+        Layout::horizontal([Constraint::Fill(1); 2]).split(inner).to_vec()
     } else {
         vec![inner]
     };
@@ -120,10 +113,7 @@ pub fn draw_help(f: &mut Frame, area: Rect, app: &App) {
                 Span::raw(a.description()),
             ])
         });
-        f.render_widget(
-            Table::new(rows, [Constraint::Length(15), Constraint::Fill(1)]),
-            *col,
-        );
+        f.render_widget(Table::new(rows, [Constraint::Length(15), Constraint::Fill(1)]), *col);
     }
 }
 
@@ -141,11 +131,9 @@ pub fn draw_question(f: &mut Frame, area: Rect, app: &App, q: Question) {
         Line::raw(""),
         Line::raw(format!("{yes} = yes, any other key = no")),
     ];
-    let p = Paragraph::new(body).wrap(Wrap { trim: true }).block(
-        Block::bordered()
-            .title(" Confirm ")
-            .border_style(app.theme.alert()),
-    );
+    let p = Paragraph::new(body)
+        .wrap(Wrap { trim: true })
+        .block(Block::bordered().title(" Confirm ").border_style(app.theme.alert()));
     f.render_widget(p, rect);
 }
 

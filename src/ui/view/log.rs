@@ -10,19 +10,10 @@ use ratatui::widgets::{Block, Paragraph};
 pub fn draw(f: &mut Frame, area: Rect, app: &App) {
     let rows = area.height.saturating_sub(2) as usize;
     let skip = app.log.len().saturating_sub(rows);
-    let lines: Vec<Line> = app
-        .log
-        .iter()
-        .skip(skip)
-        .map(|l| Line::raw(l.as_str()))
-        .collect();
+    let lines: Vec<Line> = app.log.iter().skip(skip).map(|l| Line::raw(l.as_str())).collect();
     let title = format!(" Events ({}) ", app.log.len());
     f.render_widget(
-        Paragraph::new(lines).block(
-            Block::bordered()
-                .title(title)
-                .border_style(app.theme.label()),
-        ),
+        Paragraph::new(lines).block(Block::bordered().title(title).border_style(app.theme.label())),
         area,
     );
 }

@@ -60,12 +60,7 @@ fn centre_and_span(app: &App) -> ((f64, f64), f64) {
     let ((fx, fy), fit_half) = fit(s);
     let (centre, half) = match app.view.focus {
         Focus::Fit => ((fx, fy), fit_half),
-        Focus::Moiety => (
-            s.moieties
-                .get(s.active)
-                .map_or((fx, fy), |m| (m.pose.x, m.pose.y)),
-            MOIETY_HALF_SPAN_NM,
-        ),
+        Focus::Moiety => (s.moieties.get(s.active).map_or((fx, fy), |m| (m.pose.x, m.pose.y)), MOIETY_HALF_SPAN_NM),
         Focus::Point(x, y) => ((x, y), fit_half),
     };
     (centre, half / app.view.zoom)
@@ -111,8 +106,7 @@ pub fn nice(x: f64) -> f64 {
 fn frame_corners(f: &crate::image::ScanFrame) -> [(f64, f64); 4] {
     let (s, c) = f.angle_deg.to_radians().sin_cos();
     let (hw, hh) = (f.size_nm.0 / 2.0, f.size_nm.1 / 2.0);
-    [(-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)]
-        .map(|(x, y)| (f.centre_nm.0 + c * x - s * y, f.centre_nm.1 + s * x + c * y))
+    [(-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)].map(|(x, y)| (f.centre_nm.0 + c * x - s * y, f.centre_nm.1 + s * x + c * y))
 }
 
 fn marker(m: Marker) -> symbols::Marker {
@@ -130,19 +124,14 @@ fn title(app: &App) -> String {
         Focus::Point(..) => "panned",
     };
     match app.cursor {
-        Some((x, y)) => format!(
-            " Goal edit: cursor ({x:.2}, {y:.2}) nm, step {} nm ",
-            cursor_step(app)
-        ),
+        Some((x, y)) => format!(" Goal edit: cursor ({x:.2}, {y:.2}) nm, step {} nm ", cursor_step(app)),
         None => format!(" Surface (nm) · {focus} · zoom ×{:.2} ", app.view.zoom),
     }
 }
 
 /// Draws the map into `area`.
 pub fn draw(f: &mut Frame, area: Rect, app: &App) {
-    let block = Block::bordered()
-        .title(title(app))
-        .border_style(app.theme.label());
+    let block = Block::bordered().title(title(app)).border_style(app.theme.label());
     let inner = block.inner(area);
     let b = bounds(app, inner.width, inner.height);
     let canvas = Canvas::default()
@@ -174,23 +163,13 @@ fn paint(ctx: &mut Context, app: &App, b: Bounds) {
     for (i, m) in s.moieties.iter().enumerate() {
         paint_goals(ctx, app, i);
         for w in m.path.windows(2) {
-            ctx.draw(&Line::new(
-                w[0].0,
-                w[0].1,
-                w[1].0,
-                w[1].1,
-                t.paint(Color::Cyan),
-            ));
+            ctx.draw(&Line::new(w[0].0, w[0].1, w[1].0, w[1].1, t.paint(Color::Cyan)));
         }
     }
     ctx.layer();
     for (i, m) in s.moieties.iter().enumerate() {
         let active = i == s.active;
-        let color = t.paint(if active {
-            Color::LightYellow
-        } else {
-            Color::White
-        });
+        let color = t.paint(if active { Color::LightYellow } else { Color::White });
         let r = if active { half * 0.04 } else { half * 0.03 };
         ctx.draw(&Circle {
             x: m.pose.x,
@@ -199,19 +178,9 @@ fn paint(ctx: &mut Context, app: &App, b: Bounds) {
             color,
         });
         if active {
-            paint_arrow(
-                ctx,
-                (m.pose.x, m.pose.y),
-                m.pose.theta_deg,
-                half * 0.15,
-                color,
-            );
+            paint_arrow(ctx, (m.pose.x, m.pose.y), m.pose.theta_deg, half * 0.15, color);
         } else {
-            ctx.print(
-                m.pose.x + r,
-                m.pose.y + r,
-                TextLine::styled(format!("m{i}"), t.label()),
-            );
+            ctx.print(m.pose.x + r, m.pose.y + r, TextLine::styled(format!("m{i}"), t.label()));
         }
     }
     paint_cursor(ctx, app, half);
@@ -247,11 +216,7 @@ fn paint_goals(ctx: &mut Context, app: &App, i: usize) {
             radius: s.radius_nm.max(1e-3),
             color,
         });
-        let label = if active {
-            format!("{}", k + 1)
-        } else {
-            format!("{i}.{}", k + 1)
-        };
+        let label = if active { format!("{}", k + 1) } else { format!("{i}.{}", k + 1) };
         ctx.print(g.0, g.1, TextLine::styled(label, t.fg(color)));
     }
 }
@@ -266,13 +231,7 @@ fn paint_arrow(ctx: &mut Context, from: (f64, f64), theta_deg: f64, len: f64, co
     ctx.draw(&Line::new(from.0, from.1, tip.0, tip.1, color));
     for side in [150.0, -150.0] {
         let (hx, hy) = dir(theta_deg + side);
-        ctx.draw(&Line::new(
-            tip.0,
-            tip.1,
-            tip.0 + hx * len * 0.35,
-            tip.1 + hy * len * 0.35,
-            color,
-        ));
+        ctx.draw(&Line::new(tip.0, tip.1, tip.0 + hx * len * 0.35, tip.1 + hy * len * 0.35, color));
     }
 }
 
@@ -283,11 +242,7 @@ fn paint_tip(ctx: &mut Context, app: &App) {
         ctx.draw(&Line::new(a.0, a.1, z.0, z.1, red));
     }
     if let Some((x, y)) = s.tip_nm {
-        ctx.print(
-            x,
-            y,
-            TextLine::styled("×tip", app.theme.fg(Color::LightRed)),
-        );
+        ctx.print(x, y, TextLine::styled("×tip", app.theme.fg(Color::LightRed)));
     }
 }
 
@@ -316,9 +271,5 @@ fn paint_scale_bar(ctx: &mut Context, app: &App, b: Bounds) {
     } else {
         format!("{len} nm")
     };
-    ctx.print(
-        x0,
-        y0 + (b.y[1] - b.y[0]) * 0.04,
-        TextLine::styled(label, app.theme.label()),
-    );
+    ctx.print(x0, y0 + (b.y[1] - b.y[0]) * 0.04, TextLine::styled(label, app.theme.label()));
 }

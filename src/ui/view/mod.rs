@@ -45,12 +45,7 @@ pub fn draw(f: &mut Frame, app: &App) {
 }
 
 fn side(f: &mut Frame, area: Rect, app: &App, rest: impl FnOnce(&mut Frame, Rect)) {
-    let [s, a, r] = Layout::vertical([
-        Constraint::Length(STATE_HEIGHT),
-        Constraint::Length(ACTION_HEIGHT),
-        Constraint::Fill(1),
-    ])
-    .areas(area);
+    let [s, a, r] = Layout::vertical([Constraint::Length(STATE_HEIGHT), Constraint::Length(ACTION_HEIGHT), Constraint::Fill(1)]).areas(area);
     panels::draw_state(f, s, app);
     panels::draw_action(f, a, app);
     if r.height > 2 {
@@ -60,16 +55,11 @@ fn side(f: &mut Frame, area: Rect, app: &App, rest: impl FnOnce(&mut Frame, Rect
 
 fn draw_full(f: &mut Frame, area: Rect, app: &App) {
     let [top, bottom] = Layout::vertical([Constraint::Fill(1), Constraint::Length(16)]).areas(area);
-    let [map_area, side_area] =
-        Layout::horizontal([Constraint::Fill(1), Constraint::Length(SIDE_W)]).areas(top);
+    let [map_area, side_area] = Layout::horizontal([Constraint::Fill(1), Constraint::Length(SIDE_W)]).areas(top);
     map::draw(f, map_area, app);
     side(f, side_area, app, |f, r| rewards::draw_per_goal(f, r, app));
-    let [asm_area, rew, log_area] = Layout::horizontal([
-        Constraint::Length(asm::wanted_width(app)),
-        Constraint::Fill(1),
-        Constraint::Fill(1),
-    ])
-    .areas(bottom);
+    let [asm_area, rew, log_area] =
+        Layout::horizontal([Constraint::Length(asm::wanted_width(app)), Constraint::Fill(1), Constraint::Fill(1)]).areas(bottom);
     asm::draw(f, asm_area, app);
     rewards::draw_rewards(f, rew, app);
     log::draw(f, log_area, app);
@@ -80,11 +70,8 @@ fn draw_compact(f: &mut Frame, area: Rect, app: &App) {
     chrome::draw_tabs(f, tabs, app);
     match app.page {
         Page::Main => {
-            let [top, strip] =
-                Layout::vertical([Constraint::Fill(1), Constraint::Length(3)]).areas(page);
-            let [map_area, side_area] =
-                Layout::horizontal([Constraint::Fill(1), Constraint::Length(SIDE_W - 6)])
-                    .areas(top);
+            let [top, strip] = Layout::vertical([Constraint::Fill(1), Constraint::Length(3)]).areas(page);
+            let [map_area, side_area] = Layout::horizontal([Constraint::Fill(1), Constraint::Length(SIDE_W - 6)]).areas(top);
             map::draw(f, map_area, app);
             side(f, side_area, app, |f, r| log::draw(f, r, app));
             rewards::draw_strip(f, strip, app);

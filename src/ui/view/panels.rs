@@ -37,17 +37,10 @@ pub fn status_text(app: &App) -> (String, Style) {
     match &app.snapshot.status {
         RunStatus::Running => ("running".into(), t.fg(Color::Green)),
         RunStatus::Starting => ("starting".into(), t.fg(Color::Green)),
-        RunStatus::Paused => (
-            "paused".into(),
-            t.fg(Color::Yellow)
-                .add_modifier(ratatui::style::Modifier::BOLD),
-        ),
+        RunStatus::Paused => ("paused".into(), t.fg(Color::Yellow).add_modifier(ratatui::style::Modifier::BOLD)),
         RunStatus::WaitingForUser(why) => (format!("waiting for the user: {why}"), t.alert()),
         RunStatus::Aborted => ("aborted: instrument in the safe state".into(), t.alert()),
-        RunStatus::Finished => (
-            "finished: instrument in the safe state".into(),
-            t.fg(Color::Green),
-        ),
+        RunStatus::Finished => ("finished: instrument in the safe state".into(), t.fg(Color::Green)),
         RunStatus::Failed(e) => (format!("failed: {e}"), t.alert()),
     }
 }
@@ -81,51 +74,20 @@ pub fn draw_state(f: &mut Frame, area: Rect, app: &App) {
         kv(
             app,
             &[
-                (
-                    "moiety",
-                    format!("{} ({} in all)", s.active, s.moieties.len()),
-                ),
+                ("moiety", format!("{} ({} in all)", s.active, s.moieties.len())),
                 ("goal", goal_text(app)),
             ],
         ),
+        kv(app, &[("mode", s.mode.name().into()), ("ε", format!("{:.2}", s.epsilon))]),
         kv(
             app,
-            &[
-                ("mode", s.mode.name().into()),
-                ("ε", format!("{:.2}", s.epsilon)),
-            ],
+            &[("manipulations", c.manipulations.to_string()), ("refused", c.refusals.to_string())],
         ),
-        kv(
-            app,
-            &[
-                ("manipulations", c.manipulations.to_string()),
-                ("refused", c.refusals.to_string()),
-            ],
-        ),
-        kv(
-            app,
-            &[(
-                "learned",
-                format!("{} of {} actions", c.distinct_actions, c.n_actions),
-            )],
-        ),
-        kv(
-            app,
-            &[
-                ("goals reached", c.goals_reached.to_string()),
-                ("elapsed", hms(s.elapsed_s)),
-            ],
-        ),
-        Line::from(vec![
-            Span::styled("status ", app.theme.label()),
-            Span::styled(status, style),
-        ]),
+        kv(app, &[("learned", format!("{} of {} actions", c.distinct_actions, c.n_actions))]),
+        kv(app, &[("goals reached", c.goals_reached.to_string()), ("elapsed", hms(s.elapsed_s))]),
+        Line::from(vec![Span::styled("status ", app.theme.label()), Span::styled(status, style)]),
     ];
-    let p = Paragraph::new(lines).block(
-        Block::bordered()
-            .title(" State ")
-            .border_style(app.theme.label()),
-    );
+    let p = Paragraph::new(lines).block(Block::bordered().title(" State ").border_style(app.theme.label()));
     f.render_widget(p, area);
 }
 
@@ -134,31 +96,12 @@ pub fn draw_action(f: &mut Frame, area: Rect, app: &App) {
     let s = &app.snapshot;
     let mut lines = match &s.action {
         Some(a) => vec![
+            kv(app, &[("v", format!("{:.0} mV", a.v_mv)), ("z", format!("{:.3} nm", a.z_nm))]),
+            kv(app, &[("x", format!("{:+.2} nm", a.x_nm)), ("y", format!("{:+.2} nm", a.y_nm))]),
             kv(
                 app,
                 &[
-                    ("v", format!("{:.0} mV", a.v_mv)),
-                    ("z", format!("{:.3} nm", a.z_nm)),
-                ],
-            ),
-            kv(
-                app,
-                &[
-                    ("x", format!("{:+.2} nm", a.x_nm)),
-                    ("y", format!("{:+.2} nm", a.y_nm)),
-                ],
-            ),
-            kv(
-                app,
-                &[
-                    (
-                        "choice",
-                        if a.explore {
-                            "explore".into()
-                        } else {
-                            "exploit".into()
-                        },
-                    ),
+                    ("choice", if a.explore { "explore".into() } else { "exploit".into() }),
                     ("Q", format!("{:+.3}", a.q)),
                 ],
             ),
@@ -166,15 +109,11 @@ pub fn draw_action(f: &mut Frame, area: Rect, app: &App) {
         None => vec![Line::styled("no action yet", app.theme.label())],
     };
     let reward = s.last_reward.map_or("-".into(), |r| format!("{r:+.3}"));
-    let moved = s.last_displacement_nm.map_or("-".into(), |(dx, dy)| {
-        format!("({dx:+.2}, {dy:+.2}) nm, |Δ| {:.2}", dx.hypot(dy))
-    });
+    let moved = s
+        .last_displacement_nm
+        .map_or("-".into(), |(dx, dy)| format!("({dx:+.2}, {dy:+.2}) nm, |Δ| {:.2}", dx.hypot(dy)));
     lines.push(kv(app, &[("reward", reward)]));
     lines.push(kv(app, &[("moved", moved)]));
-    let p = Paragraph::new(lines).block(
-        Block::bordered()
-            .title(" Chosen action ")
-            .border_style(app.theme.label()),
-    );
+    let p = Paragraph::new(lines).block(Block::bordered().title(" Chosen action ").border_style(app.theme.label()));
     f.render_widget(p, area);
 }
