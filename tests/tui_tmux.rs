@@ -140,3 +140,68 @@ fn hangup_restores_and_ends_the_ui_with_the_session_going_on() {
     );
     let _ = std::fs::remove_file(log);
 }
+
+/// The real `mamstm` binary on the simulator: the keys a person would press, what they would see.
+#[test]
+fn real_binary_in_tmux_pause_mode_abort_quit() {
+    if Command::new("tmux").arg("-V").output().is_err() {
+        eprintln!("SKIPPED: tmux is not installed");
+        return;
+    }
+    let root = env!("CARGO_MANIFEST_DIR");
+    let dir = std::env::temp_dir().join(format!("mamstm-tmux-real-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let tmux = Tmux {
+        socket: format!("mamstm-real-{}", std::process::id()),
+    };
+    let shell = "env -i PATH=/usr/bin:/bin TERM=xterm-256color PS1='READY$ ' bash --norc --noprofile";
+    assert!(
+        tmux.run(&[
+            "new-session",
+            "-d",
+            "-s",
+            "t",
+            "-x",
+            "100",
+            "-y",
+            "30",
+            "-c",
+            dir.to_str().unwrap(),
+            shell
+        ])
+        .status
+        .success()
+    );
+    tmux.wait_for("READY$", 5);
+    let cmd = format!(
+        "{} run --input {root}/input.json --config {root}/config/mamstm.toml; echo EXIT=$?",
+        env!("CARGO_BIN_EXE_mamstm")
+    );
+    tmux.keys(&[&cmd, "Enter"]);
+
+    let screen = tmux.wait_for("status running", 15);
+    assert!(screen.contains("Surface (nm)") && screen.contains("mode vertical"), "{screen}");
+    tmux.wait_for("manipulations 3", 15);
+    tmux.keys(&["p"]);
+    tmux.wait_for("status paused", 5);
+    tmux.keys(&["m"]);
+    tmux.wait_for("mode lateral", 5);
+    tmux.keys(&["p"]);
+    tmux.wait_for("status running", 5);
+    tmux.keys(&["x"]);
+    tmux.wait_for("Abort the run?", 5);
+    tmux.keys(&["y"]);
+    tmux.wait_for("instrument in the safe state", 10);
+    tmux.keys(&["q"]);
+    let pane = tmux.wait_for("EXIT=", 10);
+    assert!(pane.contains("EXIT=0"), "{pane}");
+
+    let alt = tmux.run(&["display-message", "-p", "-t", "t", "#{alternate_on}"]);
+    assert_eq!(String::from_utf8_lossy(&alt.stdout).trim(), "0", "left the alternate screen");
+    tmux.keys(&["echo MODES=$(stty -a | tr ' ' '\\n' | grep -c -x -e icanon -e echo)", "Enter"]);
+    let pane = tmux.wait_for("\nMODES=", 5);
+    assert!(pane.contains("\nMODES=2"), "canonical mode and echo back on:\n{pane}");
+    let log = std::fs::read_to_string(dir.join("runs/mamstm.log")).unwrap_or_default();
+    assert!(log.contains("aborted: instrument in the safe state"), "log file:\n{log}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -469,9 +469,15 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         self.moieties.iter().any(|m| m.goal_index < m.goals.len())
     }
 
+    /// A square frame around `centre`, shifted (and shrunk if need be) to stay inside the
+    /// allowed area, so that re-imaging near the area's edge is not refused.
     fn scan_frame(&self, centre: (f64, f64), scale: f64) -> ScanFrame {
         let s = &self.cfg.settings.instrument.sim;
-        ScanFrame::square(centre, s.frame_nm * scale, s.pixels)
+        let [x0, y0, x1, y1] = self.cfg.settings.safety.area_nm;
+        let side = (s.frame_nm * scale).min(x1 - x0).min(y1 - y0);
+        let h = side / 2.0;
+        let c = (centre.0.clamp(x0 + h, x1 - h), centre.1.clamp(y0 + h, y1 - h));
+        ScanFrame::square(c, side, s.pixels)
     }
 
     /// Scans a frame around a position; instrument errors stop the session.
@@ -618,7 +624,12 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             }
             Err(e) => return Err(self.instrument_failed(e).await),
         }
-        let after = match self.find((before.x, before.y)).await {
+        // A drag may carry the moiety to its end point: look there too before calling it lost.
+        let mut looked = self.find((before.x, before.y)).await;
+        if let (Ok(None), Some((_, end))) = (&looked, self.snap.drag_nm) {
+            looked = self.find(end).await;
+        }
+        let after = match looked {
             Ok(Some((pose, c))) => {
                 self.moieties[mi].confidence = c;
                 pose
