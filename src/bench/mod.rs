@@ -1,8 +1,23 @@
 //! Benchmarks: the learning curve of the paper's Fig 12 and the micro-benchmark of one update.
 
 pub mod micro;
+pub mod oracle;
+pub mod output;
+pub mod pool;
+pub mod progress;
+pub mod protocol;
+pub mod report;
+pub mod stats;
+pub mod svg;
+pub mod world;
 
+use crate::config::input::Input;
+use crate::sim::ResponseModel;
 use clap::Args;
+use protocol::Protocol;
+use report::Report;
+use std::path::PathBuf;
+use std::time::Instant;
 
 /// `mamstm bench`.
 #[derive(Debug, Args)]
@@ -13,9 +28,126 @@ pub struct BenchArgs {
     /// Time one virtual-goal update at the configured size instead of the learning curve.
     #[arg(long)]
     pub micro: bool,
-    /// Seed of the first run.
+    /// Seed of the first run; further seeds follow it (seed, seed + 1, …).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Seeds to run, in parallel on the available cores.
+    #[arg(long, default_value_t = 1)]
+    pub seeds: usize,
+    /// Threads for the seeds (default: the available cores); each holds one Q-table.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Stop at 1000 new distinct actions.
+    #[arg(long)]
+    pub quick: bool,
+    /// Stop after this many new distinct actions.
+    #[arg(long, default_value_t = 4000)]
+    pub max_actions: usize,
+    /// Validate every this many new distinct actions.
+    #[arg(long, default_value_t = 100)]
+    pub every: usize,
+    /// Validation runs per point.
+    #[arg(long, default_value_t = 10)]
+    pub runs: usize,
+    /// Manipulations after which a validation run stops (and counts as this many).
+    #[arg(long, default_value_t = 1000)]
+    pub cap: usize,
+    /// Side of the square, nm.
+    #[arg(long, default_value_t = 10.0)]
+    pub side: f64,
+    /// Output directory.
+    #[arg(long, default_value = "bench-out")]
+    pub out: PathBuf,
+    /// Run the oracle yardstick (the default).
+    #[arg(long, overrides_with = "no_oracle")]
+    pub oracle: bool,
+    /// Skip the oracle yardstick.
+    #[arg(long)]
+    pub no_oracle: bool,
+}
+
+impl BenchArgs {
+    /// The protocol these options select.
+    pub fn protocol(&self) -> Protocol {
+        Protocol {
+            side_nm: self.side,
+            every: self.every,
+            max_actions: if self.quick {
+                self.max_actions.min(1000)
+            } else {
+                self.max_actions
+            },
+            runs: self.runs,
+            cap: self.cap,
+        }
+    }
+}
+
+/// What a learning-curve bench runs.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// The protocol of each seed.
+    pub protocol: Protocol,
+    /// The seeds.
+    pub seeds: Vec<u64>,
+    /// Threads for the seeds.
+    pub threads: usize,
+    /// Whether the oracle runs (on the first seed's validation streams).
+    pub oracle: bool,
+    /// No progress bar.
+    pub quiet: bool,
+}
+
+/// Checks that the protocol can finish on this input.
+pub fn check(input: &Input, p: &Protocol) -> anyhow::Result<()> {
+    anyhow::ensure!(p.every > 0, "--every must be at least 1");
+    anyhow::ensure!(p.runs > 0, "--runs must be at least 1");
+    anyhow::ensure!(p.cap > 0, "--cap must be at least 1");
+    anyhow::ensure!(
+        p.side_nm.is_finite() && p.side_nm > 0.0,
+        "--side must be > 0"
+    );
+    anyhow::ensure!(
+        p.max_actions <= input.actions.len(),
+        "--max-actions {} exceeds |A| = {}",
+        p.max_actions,
+        input.actions.len()
+    );
+    Ok(())
+}
+
+/// Runs the learning-curve bench (vertical mode, as in the paper).
+pub fn bench(input: &Input, cfg: &Config) -> anyhow::Result<Report> {
+    check(input, &cfg.protocol)?;
+    let model = ResponseModel::new(input.raw.simulation.clone(), input.raw.moiety.isotropic);
+    let p = &cfg.protocol;
+    let units = cfg.seeds.len() * p.points().len() + cfg.oracle as usize;
+    let bar = progress::Progress::new(units, cfg.quiet);
+    let t0 = Instant::now();
+    let curves = pool::run_seeds(input, &model, p, &cfg.seeds, cfg.threads, &|| bar.tick());
+    let oracle = cfg.oracle.then(|| {
+        let world = world::World {
+            model: &model,
+            actions: &input.actions,
+        };
+        let square = world::Square::new(p.side_nm, input.raw.goal.radius_nm);
+        let runs = oracle::validate(&world, &square, p, cfg.seeds[0]);
+        bar.tick();
+        runs
+    });
+    let wall_s = t0.elapsed().as_secs_f64();
+    bar.finish(&format!(
+        "bench: {} seed(s) × {} points in {wall_s:.2} s",
+        cfg.seeds.len(),
+        p.points().len()
+    ));
+    Ok(Report {
+        protocol: p.clone(),
+        curves,
+        oracle,
+        wall_s,
+        threads: cfg.threads.min(cfg.seeds.len()),
+    })
 }
 
 /// Runs the selected benchmark.
@@ -26,5 +158,20 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         println!("{r}");
         return Ok(());
     }
-    anyhow::bail!("the learning-curve benchmark is not built yet")
+    anyhow::ensure!(args.seeds > 0, "--seeds must be at least 1");
+    let cfg = Config {
+        protocol: args.protocol(),
+        seeds: (0..args.seeds as u64).map(|k| args.seed + k).collect(),
+        threads: args.threads.unwrap_or_else(pool::cores).max(1),
+        oracle: !args.no_oracle,
+        quiet: false,
+    };
+    let report = bench(&input, &cfg)?;
+    output::write_all(&args.out, &report)?;
+    println!("{}", report::describe(&report.summary()));
+    println!(
+        "wrote {}/{{curve.csv, runs.csv, summary.json, curve.svg}}",
+        args.out.display()
+    );
+    Ok(())
 }

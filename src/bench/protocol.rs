@@ -1,0 +1,178 @@
+//! The learning-curve protocol of one seed (paper sections 2.2–3.1, Fig 12): train along the
+//! square, and every `every` new distinct actions freeze the agent and time `runs` greedy squares.
+
+use super::world::{Square, World, goal_vec};
+use crate::config::input::{Input, Mode};
+use crate::learn::Agent;
+use crate::sim::ResponseModel;
+use crate::sim::rng::{Purpose, stream};
+use rand::Rng;
+use std::time::Instant;
+
+/// What the protocol does; the defaults are the paper's.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Protocol {
+    /// Side of the square, nm.
+    pub side_nm: f64,
+    /// Validate every this many new distinct actions.
+    pub every: usize,
+    /// Stop after this many new distinct actions.
+    pub max_actions: usize,
+    /// Validation runs per point.
+    pub runs: usize,
+    /// A validation run stops after this many manipulations and counts as this many.
+    pub cap: usize,
+}
+
+impl Default for Protocol {
+    fn default() -> Self {
+        Self {
+            side_nm: 10.0,
+            every: 100,
+            max_actions: 4000,
+            runs: 10,
+            cap: 1000,
+        }
+    }
+}
+
+impl Protocol {
+    /// The validation points: 0, every, 2·every, …, max_actions.
+    pub fn points(&self) -> Vec<usize> {
+        (0..=self.max_actions / self.every)
+            .map(|k| k * self.every)
+            .collect()
+    }
+}
+
+/// One validation point: the manipulations each run needed (capped runs at the cap).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Point {
+    /// New distinct actions learned before this point.
+    pub new_actions: usize,
+    /// Manipulations per run.
+    pub runs: Vec<usize>,
+}
+
+/// The learning curve of one seed and what its training cost.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SeedCurve {
+    /// The seed.
+    pub seed: u64,
+    /// One entry per validation point.
+    pub points: Vec<Point>,
+    /// Training manipulations made.
+    pub train_manipulations: usize,
+    /// Seconds spent in the training loop (choice, simulator, learning).
+    pub train_s: f64,
+    /// Seconds spent in `Agent::learn` alone.
+    pub learn_s: f64,
+    /// Seconds spent validating.
+    pub validate_s: f64,
+}
+
+/// Greedy action of a frozen agent with ties broken by `rng`, leaving the agent untouched.
+pub fn greedy_with(agent: &Agent, s: usize, rng: &mut impl Rng, ties: &mut Vec<usize>) -> usize {
+    agent.q.argmax_all(s, ties);
+    ties[rng.random_range(0..ties.len())]
+}
+
+/// Runs the validation point of a frozen agent: run k uses the stream Validation(k) of the seed,
+/// the same at every point, so that points differ by the agent only.
+pub fn validate(
+    agent: &Agent,
+    world: &World,
+    square: &Square,
+    p: &Protocol,
+    seed: u64,
+) -> Vec<usize> {
+    let mut ties = Vec::new();
+    (0..p.runs)
+        .map(|k| {
+            let mut rng = stream(seed, Purpose::Validation(k as u32));
+            world.run_square(square, p.cap, &mut rng, |g, rng| {
+                greedy_with(agent, agent.state_of(g.0, g.1), rng, &mut ties)
+            })
+        })
+        .collect()
+}
+
+/// The trainer: the agent and the moiety it moves continuously around the square.
+struct Trainer {
+    agent: Agent,
+    pose: crate::sim::Pose,
+    goal: usize,
+    rng: rand_chacha::ChaCha8Rng,
+    manipulations: usize,
+    learn_s: f64,
+}
+
+impl Trainer {
+    /// One ε-greedy manipulation and its learning update; the next goal when this one is reached.
+    fn step(&mut self, world: &World, square: &Square) {
+        let goal = square.goals[self.goal];
+        let g = goal_vec(&self.pose, goal);
+        let s = self.agent.state_of(g.0, g.1);
+        let a = self.agent.choose(s).action;
+        let after = world.pulse(self.pose, a, &mut self.rng);
+        let t = World::transition(&self.pose, &after, s, a, g);
+        let t0 = Instant::now();
+        self.agent.learn(&t);
+        self.learn_s += t0.elapsed().as_secs_f64();
+        self.pose = after;
+        self.manipulations += 1;
+        if square.reached(&self.pose, goal) {
+            self.goal = (self.goal + 1) % square.goals.len();
+        }
+    }
+}
+
+/// Runs the whole protocol for one seed; `tick` is called after each validation point.
+pub fn run_seed(
+    input: &Input,
+    model: &ResponseModel,
+    p: &Protocol,
+    seed: u64,
+    tick: &(dyn Fn() + Sync),
+) -> SeedCurve {
+    let world = World {
+        model,
+        actions: &input.actions,
+    };
+    let square = Square::new(p.side_nm, input.raw.goal.radius_nm);
+    let mut agent = Agent::new(input, Mode::Vertical, seed);
+    agent.q.prefault();
+    let mut tr = Trainer {
+        agent,
+        pose: square.start_pose(),
+        goal: 0,
+        rng: stream(seed, Purpose::Simulator),
+        manipulations: 0,
+        learn_s: 0.0,
+    };
+    let (mut train_s, mut validate_s) = (0.0, 0.0);
+    let mut points = Vec::new();
+    for target in p.points() {
+        let t0 = Instant::now();
+        while tr.agent.distinct_actions() < target {
+            tr.step(&world, &square);
+        }
+        let t1 = Instant::now();
+        let runs = validate(&tr.agent, &world, &square, p, seed);
+        validate_s += t1.elapsed().as_secs_f64();
+        train_s += (t1 - t0).as_secs_f64();
+        points.push(Point {
+            new_actions: target,
+            runs,
+        });
+        tick();
+    }
+    SeedCurve {
+        seed,
+        points,
+        train_manipulations: tr.manipulations,
+        train_s,
+        learn_s: tr.learn_s,
+        validate_s,
+    }
+}

@@ -1,0 +1,184 @@
+//! A finished bench: the curves, the oracle's runs, timings, and the summary figures.
+
+use super::protocol::{Protocol, SeedCurve};
+use super::stats::{self, Row, RunStats};
+
+/// The paper's reported relative improvements (section 3.1): +59 %, then another +38 %.
+pub const PAPER_FIRST: f64 = 0.59;
+/// See [`PAPER_FIRST`].
+pub const PAPER_SECOND: f64 = 0.38;
+/// The point of the paper's first phase.
+pub const FIRST_PHASE: usize = 400;
+
+/// Everything a bench produced.
+#[derive(Debug, Clone)]
+pub struct Report {
+    /// The protocol that ran.
+    pub protocol: Protocol,
+    /// One curve per seed, in seed order.
+    pub curves: Vec<SeedCurve>,
+    /// The oracle's validation runs, if it ran.
+    pub oracle: Option<Vec<usize>>,
+    /// Wall time of the whole bench, s.
+    pub wall_s: f64,
+    /// Threads used for the seeds.
+    pub threads: usize,
+}
+
+/// One figure of the summary: a point's mean with its capped runs beside it.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Figure {
+    /// New distinct actions at this point.
+    pub new_actions: usize,
+    /// Mean manipulations per square over all runs (capped runs at the cap).
+    pub mean: f64,
+    /// Capped runs.
+    pub capped: usize,
+    /// Runs.
+    pub runs: usize,
+}
+
+/// The oracle's figures.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct OracleFigures {
+    /// Its runs.
+    pub stats: RunStats,
+    /// Learned mean / oracle mean at the first-phase point.
+    pub ratio_first: f64,
+    /// Learned mean / oracle mean at the last point.
+    pub ratio_last: f64,
+}
+
+/// summary.json.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Summary {
+    /// Seeds run.
+    pub seeds: usize,
+    /// Validation runs per point and seed.
+    pub runs_per_point: usize,
+    /// Manipulation cap of a validation run.
+    pub cap: usize,
+    /// M₀: the untrained agent.
+    pub m0: Figure,
+    /// M at 400 new actions (or the last point before).
+    pub m_first: Figure,
+    /// M at the last point (4000 new actions by default).
+    pub m_last: Figure,
+    /// (M₀ − M_first) / M₀.
+    pub improvement_first: f64,
+    /// (M_first − M_last) / M₀.
+    pub improvement_second: f64,
+    /// The paper's two figures, for comparison.
+    pub paper_first: f64,
+    /// See `paper_first`.
+    pub paper_second: f64,
+    /// The oracle yardstick, when it ran.
+    pub oracle: Option<OracleFigures>,
+    /// Wall time of the bench, s.
+    pub wall_s: f64,
+    /// Threads used.
+    pub threads: usize,
+    /// Training manipulations over all seeds.
+    pub train_manipulations: usize,
+    /// Training manipulations per second of one thread (choice, simulator and update).
+    pub manipulations_per_s: f64,
+    /// Mean µs per learning update (virtual-goal sweep) over all seeds.
+    pub us_per_update: f64,
+    /// Seconds of validation over all seeds.
+    pub validate_s: f64,
+}
+
+fn figure(r: &Row) -> Figure {
+    Figure {
+        new_actions: r.new_actions,
+        mean: r.all.mean,
+        capped: r.all.capped,
+        runs: r.all.runs,
+    }
+}
+
+impl Report {
+    /// The rows of curve.csv.
+    pub fn rows(&self) -> Vec<Row> {
+        stats::aggregate(&self.curves, self.protocol.cap)
+    }
+
+    /// The oracle's statistics, if it ran.
+    pub fn oracle_stats(&self) -> Option<RunStats> {
+        self.oracle
+            .as_ref()
+            .map(|o| RunStats::of(o, self.protocol.cap))
+    }
+
+    /// The summary figures.
+    pub fn summary(&self) -> Summary {
+        let rows = self.rows();
+        let (r0, rl) = (&rows[0], &rows[rows.len() - 1]);
+        let rf = stats::at(&rows, FIRST_PHASE).unwrap_or(r0);
+        let m0 = r0.all.mean;
+        let sum = |f: fn(&SeedCurve) -> f64| self.curves.iter().map(f).sum::<f64>();
+        let manips = self.curves.iter().map(|c| c.train_manipulations).sum();
+        Summary {
+            seeds: self.curves.len(),
+            runs_per_point: self.protocol.runs,
+            cap: self.protocol.cap,
+            m0: figure(r0),
+            m_first: figure(rf),
+            m_last: figure(rl),
+            improvement_first: stats::relative(m0, m0, rf.all.mean),
+            improvement_second: stats::relative(m0, rf.all.mean, rl.all.mean),
+            paper_first: PAPER_FIRST,
+            paper_second: PAPER_SECOND,
+            oracle: self.oracle_stats().map(|o| OracleFigures {
+                stats: o,
+                ratio_first: rf.all.mean / o.mean,
+                ratio_last: rl.all.mean / o.mean,
+            }),
+            wall_s: self.wall_s,
+            threads: self.threads,
+            train_manipulations: manips,
+            manipulations_per_s: manips as f64 / sum(|c| c.train_s),
+            us_per_update: 1e6 * sum(|c| c.learn_s) / manips as f64,
+            validate_s: sum(|c| c.validate_s),
+        }
+    }
+}
+
+/// The summary as lines for the terminal.
+pub fn describe(s: &Summary) -> String {
+    let f = |x: &Figure| format!("{:.1} ({} of {} capped)", x.mean, x.capped, x.runs);
+    let mut out = format!(
+        "M0 = {}\nM{} = {}\nM{} = {}\nrelative improvement: {:+.1} % to {} new actions (paper +59 %), {:+.1} % more to {} (paper +38 %)\n",
+        f(&s.m0),
+        s.m_first.new_actions,
+        f(&s.m_first),
+        s.m_last.new_actions,
+        f(&s.m_last),
+        100.0 * s.improvement_first,
+        s.m_first.new_actions,
+        100.0 * s.improvement_second,
+        s.m_last.new_actions,
+    );
+    if let Some(o) = &s.oracle {
+        out += &format!(
+            "oracle: {:.1} per square ({} of {} capped); learned / oracle = {:.2} at {}, {:.2} at {}\n",
+            o.stats.mean,
+            o.stats.capped,
+            o.stats.runs,
+            o.ratio_first,
+            s.m_first.new_actions,
+            o.ratio_last,
+            s.m_last.new_actions
+        );
+    }
+    out += &format!(
+        "wall {:.2} s on {} threads; {} training manipulations, {:.0} per s per thread; {:.1} µs per update; validation {:.2} s",
+        s.wall_s,
+        s.threads,
+        s.train_manipulations,
+        s.manipulations_per_s,
+        s.us_per_update,
+        s.validate_s
+    );
+    out
+}

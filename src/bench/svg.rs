@@ -1,0 +1,244 @@
+//! curve.svg, written by hand: the learning curve on a log axis with its error band, the oracle
+//! line, the cap and a legend. Plain SVG text with a generic font family: no font files, no
+//! system libraries, no extra crates.
+
+use super::stats::Row;
+use std::fmt::Write as _;
+
+const W: f64 = 720.0;
+const H: f64 = 460.0;
+const LEFT: f64 = 78.0;
+const RIGHT: f64 = 20.0;
+const TOP: f64 = 20.0;
+const BOTTOM: f64 = 58.0;
+const BLUE: &str = "#1f5fa8";
+const RED: &str = "#c0392b";
+
+/// Maps data to pixels: linear x, log10 y.
+struct Axes {
+    x_max: f64,
+    y_lo: f64,
+    y_hi: f64,
+}
+
+impl Axes {
+    fn px(&self, x: f64) -> f64 {
+        LEFT + (W - LEFT - RIGHT) * x / self.x_max
+    }
+
+    fn py(&self, y: f64) -> f64 {
+        let t = (y.max(self.y_lo).log10() - self.y_lo.log10())
+            / (self.y_hi.log10() - self.y_lo.log10());
+        H - BOTTOM - (H - TOP - BOTTOM) * t
+    }
+
+    /// 1-2-5 ticks inside the y range.
+    fn y_ticks(&self) -> Vec<f64> {
+        let (lo, hi) = (
+            self.y_lo.log10().floor() as i32,
+            self.y_hi.log10().ceil() as i32,
+        );
+        (lo..=hi)
+            .flat_map(|e| [1.0, 2.0, 5.0].map(|m| m * 10f64.powi(e)))
+            .filter(|v| (self.y_lo..=self.y_hi).contains(v))
+            .collect()
+    }
+
+    /// A round x step giving at most ten intervals.
+    fn x_step(&self) -> f64 {
+        let raw = self.x_max / 10.0;
+        let mag = 10f64.powf(raw.log10().floor());
+        [1.0, 2.0, 5.0, 10.0]
+            .iter()
+            .map(|m| m * mag)
+            .find(|s| *s >= raw)
+            .unwrap_or(mag * 10.0)
+    }
+}
+
+/// The axes that hold the curve, its band, the oracle and the cap.
+fn axes(rows: &[Row], oracle: Option<f64>, cap: usize) -> Axes {
+    let lows = rows.iter().map(|r| r.all.mean - r.band()).chain(oracle);
+    let low = lows
+        .chain(rows.iter().map(|r| r.all.mean))
+        .filter(|v| *v > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let high = rows
+        .iter()
+        .map(|r| r.all.mean + r.band())
+        .fold(cap as f64, f64::max);
+    Axes {
+        x_max: rows.last().map_or(1, |r| r.new_actions.max(1)) as f64,
+        y_lo: if low.is_finite() { low / 1.3 } else { 1.0 },
+        y_hi: high * 1.3,
+    }
+}
+
+/// The plot as an SVG document.
+pub fn plot(rows: &[Row], oracle: Option<f64>, cap: usize) -> String {
+    let ax = axes(rows, oracle, cap);
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<?xml version="1.0" encoding="UTF-8"?>
+<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="Helvetica, Arial, sans-serif" font-size="13">
+<rect width="{W}" height="{H}" fill="white"/>"#
+    );
+    grid_and_ticks(&mut s, &ax);
+    band(&mut s, &ax, rows);
+    hline(
+        &mut s,
+        &ax,
+        cap as f64,
+        "#888",
+        "2 3",
+        &format!("cap {cap}"),
+    );
+    if let Some(o) = oracle {
+        hline(&mut s, &ax, o, RED, "7 4", "");
+    }
+    curve(&mut s, &ax, rows);
+    frame_and_labels(&mut s);
+    legend(&mut s, rows, oracle);
+    s += "</svg>\n";
+    s
+}
+
+fn grid_and_ticks(s: &mut String, ax: &Axes) {
+    let (x0, x1, y0, y1) = (LEFT, W - RIGHT, TOP, H - BOTTOM);
+    for v in ax.y_ticks() {
+        let y = ax.py(v);
+        let _ = writeln!(
+            s,
+            r##"<line x1="{x0}" y1="{y:.1}" x2="{x1}" y2="{y:.1}" stroke="#e4e4e4"/><text x="{:.1}" y="{:.1}" text-anchor="end">{v}</text>"##,
+            x0 - 6.0,
+            y + 4.5
+        );
+    }
+    let step = ax.x_step();
+    let mut v = 0.0;
+    while v <= ax.x_max + 1e-9 {
+        let x = ax.px(v);
+        let _ = writeln!(
+            s,
+            r##"<line x1="{x:.1}" y1="{y0}" x2="{x:.1}" y2="{y1}" stroke="#e4e4e4"/><text x="{x:.1}" y="{:.1}" text-anchor="middle">{v}</text>"##,
+            y1 + 18.0
+        );
+        v += step;
+    }
+}
+
+fn band(s: &mut String, ax: &Axes, rows: &[Row]) {
+    let upper = rows
+        .iter()
+        .map(|r| (ax.px(r.new_actions as f64), ax.py(r.all.mean + r.band())));
+    let lower = rows
+        .iter()
+        .rev()
+        .map(|r| (ax.px(r.new_actions as f64), ax.py(r.all.mean - r.band())));
+    let pts: Vec<String> = upper
+        .chain(lower)
+        .map(|(x, y)| format!("{x:.1},{y:.1}"))
+        .collect();
+    let _ = writeln!(
+        s,
+        r#"<polygon class="band" points="{}" fill="{BLUE}" fill-opacity="0.2" stroke="none"/>"#,
+        pts.join(" ")
+    );
+}
+
+fn curve(s: &mut String, ax: &Axes, rows: &[Row]) {
+    let pts: Vec<String> = rows
+        .iter()
+        .map(|r| {
+            format!(
+                "{:.1},{:.1}",
+                ax.px(r.new_actions as f64),
+                ax.py(r.all.mean)
+            )
+        })
+        .collect();
+    let _ = writeln!(
+        s,
+        r#"<polyline class="mean" points="{}" fill="none" stroke="{BLUE}" stroke-width="2"/>"#,
+        pts.join(" ")
+    );
+    for p in &pts {
+        let (x, y) = p.split_once(',').unwrap_or(("0", "0"));
+        let _ = writeln!(s, r#"<circle cx="{x}" cy="{y}" r="2.5" fill="{BLUE}"/>"#);
+    }
+}
+
+fn hline(s: &mut String, ax: &Axes, v: f64, colour: &str, dash: &str, label: &str) {
+    let y = ax.py(v);
+    let _ = writeln!(
+        s,
+        r#"<line x1="{LEFT}" y1="{y:.1}" x2="{}" y2="{y:.1}" stroke="{colour}" stroke-width="1.5" stroke-dasharray="{dash}"/>"#,
+        W - RIGHT
+    );
+    if !label.is_empty() {
+        let _ = writeln!(
+            s,
+            r#"<text x="{:.1}" y="{:.1}" fill="{colour}" font-size="11">{label}</text>"#,
+            LEFT + 6.0,
+            y - 4.0
+        );
+    }
+}
+
+fn frame_and_labels(s: &mut String) {
+    let (pw, ph) = (W - LEFT - RIGHT, H - TOP - BOTTOM);
+    let (cx, cy) = (LEFT + pw / 2.0, TOP + ph / 2.0);
+    let _ = writeln!(
+        s,
+        r#"<rect x="{LEFT}" y="{TOP}" width="{pw}" height="{ph}" fill="none" stroke="black"/>
+<text x="{cx}" y="{:.1}" text-anchor="middle">new distinct actions learned</text>
+<text x="20" y="{cy}" text-anchor="middle" transform="rotate(-90 20 {cy})">manipulations per square (log scale)</text>"#,
+        H - 16.0
+    );
+}
+
+fn legend(s: &mut String, rows: &[Row], oracle: Option<f64>) {
+    let (seeds, runs) = rows.first().map_or((0, 0), |r| (r.seeds, r.all.runs));
+    let spread = if seeds > 1 {
+        "± 1 s.d. over seeds"
+    } else {
+        "± 1 s.d. over runs"
+    };
+    let mut items = vec![
+        (
+            format!(r#"<line x1="0" y1="0" x2="24" y2="0" stroke="{BLUE}" stroke-width="2"/>"#),
+            format!("learned agent, mean of {runs} runs ({seeds} seeds)"),
+        ),
+        (
+            format!(
+                r#"<rect x="0" y="-6" width="24" height="12" fill="{BLUE}" fill-opacity="0.2"/>"#
+            ),
+            spread.to_string(),
+        ),
+    ];
+    if let Some(o) = oracle {
+        items.push((
+            format!(r#"<line x1="0" y1="0" x2="24" y2="0" stroke="{RED}" stroke-width="1.5" stroke-dasharray="7 4"/>"#),
+            format!("oracle planner (knows the model): {o:.1}"),
+        ));
+    }
+    let (x, y0) = (W - RIGHT - 330.0, TOP + 14.0);
+    let _ = writeln!(
+        s,
+        r##"<g class="legend"><rect x="{:.1}" y="{:.1}" width="322" height="{:.1}" fill="white" fill-opacity="0.9" stroke="#aaa"/>"##,
+        x - 8.0,
+        y0 - 12.0,
+        20.0 * items.len() as f64 + 6.0
+    );
+    for (k, (mark, text)) in items.iter().enumerate() {
+        let y = y0 + 20.0 * k as f64;
+        let _ = writeln!(
+            s,
+            r#"<g transform="translate({x:.1} {y:.1})">{mark}</g><text x="{:.1}" y="{:.1}">{text}</text>"#,
+            x + 32.0,
+            y + 4.5
+        );
+    }
+    s.push_str("</g>\n");
+}
