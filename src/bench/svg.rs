@@ -92,14 +92,15 @@ pub fn plot(rows: &[Row], oracle: Option<f64>, cap: usize) -> String {
         cap as f64,
         "#888",
         "2 3",
-        &format!("cap {cap}"),
+        &format!("cap {cap}: runs that hit it count as {cap}"),
     );
     if let Some(o) = oracle {
         hline(&mut s, &ax, o, RED, "7 4", "");
     }
     curve(&mut s, &ax, rows);
     frame_and_labels(&mut s);
-    legend(&mut s, rows, oracle);
+    // Below the cap line, where the curve has left after the first points.
+    legend(&mut s, rows, oracle, ax.py(cap as f64) + 26.0);
     s += "</svg>\n";
     s
 }
@@ -198,7 +199,7 @@ fn frame_and_labels(s: &mut String) {
     );
 }
 
-fn legend(s: &mut String, rows: &[Row], oracle: Option<f64>) {
+fn legend(s: &mut String, rows: &[Row], oracle: Option<f64>, y0: f64) {
     let (seeds, runs) = rows.first().map_or((0, 0), |r| (r.seeds, r.all.runs));
     let spread = if seeds > 1 {
         "± 1 s.d. over seeds"
@@ -208,7 +209,10 @@ fn legend(s: &mut String, rows: &[Row], oracle: Option<f64>) {
     let mut items = vec![
         (
             format!(r#"<line x1="0" y1="0" x2="24" y2="0" stroke="{BLUE}" stroke-width="2"/>"#),
-            format!("learned agent, mean of {runs} runs ({seeds} seeds)"),
+            format!(
+                "learned agent, mean of {runs} runs ({seeds} seed{})",
+                if seeds == 1 { "" } else { "s" }
+            ),
         ),
         (
             format!(
@@ -223,7 +227,7 @@ fn legend(s: &mut String, rows: &[Row], oracle: Option<f64>) {
             format!("oracle planner (knows the model): {o:.1}"),
         ));
     }
-    let (x, y0) = (W - RIGHT - 330.0, TOP + 14.0);
+    let x = W - RIGHT - 330.0;
     let _ = writeln!(
         s,
         r##"<g class="legend"><rect x="{:.1}" y="{:.1}" width="322" height="{:.1}" fill="white" fill-opacity="0.9" stroke="#aaa"/>"##,
