@@ -119,21 +119,24 @@ pub fn check(input: &Input, p: &Protocol) -> anyhow::Result<()> {
 /// Runs the learning-curve bench (vertical mode, as in the paper).
 pub fn bench(input: &Input, cfg: &Config) -> anyhow::Result<Report> {
     check(input, &cfg.protocol)?;
+    anyhow::ensure!(!cfg.seeds.is_empty(), "at least one seed");
     let model = ResponseModel::new(input.raw.simulation.clone(), input.raw.moiety.isotropic);
     let p = &cfg.protocol;
     let units = cfg.seeds.len() * p.points().len() + cfg.oracle as usize;
     let bar = progress::Progress::new(units, cfg.quiet);
     let t0 = Instant::now();
-    let curves = pool::run_seeds(input, &model, p, &cfg.seeds, cfg.threads, &|| bar.tick());
-    let oracle = cfg.oracle.then(|| {
-        let world = world::World {
-            model: &model,
-            actions: &input.actions,
-        };
-        let square = world::Square::new(p.side_nm, input.raw.goal.radius_nm);
-        let runs = oracle::validate(&world, &square, p, cfg.seeds[0]);
-        bar.tick();
-        runs
+    // The oracle runs beside the seeds: with fewer seeds than cores it uses an idle core.
+    let (curves, oracle) = std::thread::scope(|sc| {
+        let oracle = cfg.oracle.then(|| {
+            sc.spawn(|| {
+                let runs = run_oracle(input, &model, p, cfg.seeds[0]);
+                bar.tick();
+                runs
+            })
+        });
+        let curves = pool::run_seeds(input, &model, p, &cfg.seeds, cfg.threads, &|| bar.tick());
+        let oracle = oracle.map(|h| h.join().expect("the oracle thread ran"));
+        (curves, oracle)
     });
     let wall_s = t0.elapsed().as_secs_f64();
     bar.finish(&format!(
@@ -148,6 +151,16 @@ pub fn bench(input: &Input, cfg: &Config) -> anyhow::Result<Report> {
         wall_s,
         threads: cfg.threads.min(cfg.seeds.len()),
     })
+}
+
+/// The oracle's validation runs on the streams of `seed`.
+fn run_oracle(input: &Input, model: &ResponseModel, p: &Protocol, seed: u64) -> Vec<usize> {
+    let world = world::World {
+        model,
+        actions: &input.actions,
+    };
+    let square = world::Square::new(p.side_nm, input.raw.goal.radius_nm);
+    oracle::validate(&world, &square, p, seed)
 }
 
 /// Runs the selected benchmark.
