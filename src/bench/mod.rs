@@ -34,7 +34,7 @@ pub struct BenchArgs {
     /// Seeds to run, in parallel on the available cores.
     #[arg(long, default_value_t = 1)]
     pub seeds: usize,
-    /// Threads for the seeds (default: the available cores); each holds one Q-table.
+    /// Threads for the seeds (default and at most: the available cores); each holds one Q-table.
     #[arg(long)]
     pub threads: Option<usize>,
     /// Stop at 1000 new distinct actions.
@@ -175,7 +175,8 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     let cfg = Config {
         protocol: args.protocol(),
         seeds: (0..args.seeds as u64).map(|k| args.seed + k).collect(),
-        threads: args.threads.unwrap_or_else(pool::cores).max(1),
+        // At most one Q-table per core: more threads would only add memory.
+        threads: args.threads.unwrap_or(usize::MAX).clamp(1, pool::cores()),
         oracle: !args.no_oracle,
         quiet: false,
     };
