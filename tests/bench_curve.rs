@@ -65,26 +65,11 @@ fn points_follow_the_protocol_and_training_is_counted() {
     let at: Vec<usize> = c.points.iter().map(|p| p.new_actions).collect();
     assert_eq!(at, vec![0, 100, 200, 300, 400]);
     assert!(c.points.iter().all(|p| p.runs.len() == 6));
-    assert!(
-        c.points
-            .iter()
-            .flatten_runs()
-            .all(|&m| (1..=400).contains(&m))
-    );
+    let mut runs = c.points.iter().flat_map(|p| &p.runs);
+    assert!(runs.all(|&m| (1..=400).contains(&m)));
     // 400 distinct actions need at least 400 manipulations.
     assert!(c.train_manipulations >= 400);
     assert!(c.learn_s > 0.0 && c.learn_s <= c.train_s);
-}
-
-/// Flattens the runs of a sequence of points.
-trait FlattenRuns<'a> {
-    fn flatten_runs(self) -> impl Iterator<Item = &'a usize>;
-}
-
-impl<'a, I: Iterator<Item = &'a mamstm::bench::protocol::Point>> FlattenRuns<'a> for I {
-    fn flatten_runs(self) -> impl Iterator<Item = &'a usize> {
-        self.flat_map(|p| p.runs.iter())
-    }
 }
 
 #[test]
