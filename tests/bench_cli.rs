@@ -8,12 +8,7 @@ use std::process::Command;
 fn write_input(dir: &Path) -> PathBuf {
     let mut f = InputFile::default();
     f.state_space.phi_step_deg = 10.0;
-    f.mask = MaskFile::Pairs(vec![
-        [-800.0, 0.5],
-        [-600.0, 0.3],
-        [600.0, 0.3],
-        [800.0, 0.5],
-    ]);
+    f.mask = MaskFile::Pairs(vec![[-800.0, 0.5], [-600.0, 0.3], [600.0, 0.3], [800.0, 0.5]]);
     let path = dir.join("input.json");
     std::fs::write(&path, serde_json::to_string_pretty(&f).unwrap()).unwrap();
     path
@@ -26,26 +21,13 @@ fn bench(dir: &Path, seed: u64, seeds: usize, extra: &[&str]) -> String {
         .current_dir(dir)
         .args(["bench", "--input"])
         .arg(&input)
-        .args([
-            "--out",
-            "out",
-            "--side",
-            "4",
-            "--max-actions",
-            "300",
-            "--every",
-            "100",
-        ])
+        .args(["--out", "out", "--side", "4", "--max-actions", "300", "--every", "100"])
         .args(["--runs", "4", "--cap", "300", "--threads", "2"])
         .args(["--seed", &seed.to_string(), "--seeds", &seeds.to_string()])
         .args(extra)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     // stderr is not a terminal here: only the final line.
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(err.lines().count(), 1, "{err}");
@@ -55,11 +37,7 @@ fn bench(dir: &Path, seed: u64, seeds: usize, extra: &[&str]) -> String {
 
 #[test]
 fn same_seed_gives_identical_curve_and_runs() {
-    let (a, b, c) = (
-        tempfile::tempdir().unwrap(),
-        tempfile::tempdir().unwrap(),
-        tempfile::tempdir().unwrap(),
-    );
+    let (a, b, c) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     bench(a.path(), 9, 2, &[]);
     bench(b.path(), 9, 2, &[]);
     bench(c.path(), 10, 2, &[]);
@@ -74,26 +52,15 @@ fn same_seed_gives_identical_curve_and_runs() {
 fn outputs_exist_and_parse() {
     let dir = tempfile::tempdir().unwrap();
     let stdout = bench(dir.path(), 2, 3, &[]);
-    assert!(
-        stdout.contains("M0 = ") && stdout.contains("oracle: "),
-        "{stdout}"
-    );
+    assert!(stdout.contains("M0 = ") && stdout.contains("oracle: "), "{stdout}");
     let out = dir.path().join("out");
 
     let csv = std::fs::read_to_string(out.join("curve.csv")).unwrap();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    assert_eq!(
-        &header[..6],
-        &["new_actions", "mean", "std", "min", "max", "capped"]
-    );
-    let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-        .collect();
-    assert_eq!(
-        rows.iter().map(|r| r[0]).collect::<Vec<_>>(),
-        [0.0, 100.0, 200.0, 300.0]
-    );
+    assert_eq!(&header[..6], &["new_actions", "mean", "std", "min", "max", "capped"]);
+    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    assert_eq!(rows.iter().map(|r| r[0]).collect::<Vec<_>>(), [0.0, 100.0, 200.0, 300.0]);
     for r in &rows {
         assert_eq!(r.len(), header.len());
         assert!(r[3] <= r[1] && r[1] <= r[4], "min <= mean <= max: {r:?}");
@@ -101,8 +68,7 @@ fn outputs_exist_and_parse() {
         assert_eq!((r[6], r[7]), (12.0, 3.0));
     }
 
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     for key in [
         "m0",
         "m_first",
@@ -125,9 +91,8 @@ fn outputs_exist_and_parse() {
     let root = doc.root_element();
     assert_eq!(root.tag_name().name(), "svg");
     let has = |tag: &str, class: Option<&str>| {
-        root.descendants().any(|n| {
-            n.tag_name().name() == tag && class.is_none_or(|c| n.attribute("class") == Some(c))
-        })
+        root.descendants()
+            .any(|n| n.tag_name().name() == tag && class.is_none_or(|c| n.attribute("class") == Some(c)))
     };
     assert!(has("polyline", Some("mean")));
     assert!(has("polygon", Some("band")));

@@ -11,12 +11,7 @@ use std::path::Path;
 fn small() -> Input {
     let mut f = InputFile::default();
     f.state_space.phi_step_deg = 10.0;
-    f.mask = MaskFile::Pairs(vec![
-        [-800.0, 0.5],
-        [-600.0, 0.3],
-        [600.0, 0.3],
-        [800.0, 0.5],
-    ]);
+    f.mask = MaskFile::Pairs(vec![[-800.0, 0.5], [-600.0, 0.3], [600.0, 0.3], [800.0, 0.5]]);
     f.validate(Path::new(".")).unwrap()
 }
 
@@ -83,11 +78,7 @@ fn seeds_in_parallel_equal_seeds_alone() {
     assert_eq!(rows[0].seeds, 3);
     assert_eq!(rows[0].all.runs, 18);
     let last = rows.last().unwrap();
-    let all: Vec<usize> = together
-        .curves
-        .iter()
-        .flat_map(|c| c.points.last().unwrap().runs.clone())
-        .collect();
+    let all: Vec<usize> = together.curves.iter().flat_map(|c| c.points.last().unwrap().runs.clone()).collect();
     assert!((last.all.mean - mean(&all)).abs() < 1e-9);
     assert_eq!(last.all.max, *all.iter().max().unwrap());
     assert!(last.std_seeds > 0.0);
@@ -99,14 +90,7 @@ fn summary_uses_our_definitions() {
     let r = bench(&input, &config(vec![4], false)).unwrap();
     let s = r.summary();
     let (m0, mf, ml) = (s.m0.mean, s.m_first.mean, s.m_last.mean);
-    assert_eq!(
-        (
-            s.m0.new_actions,
-            s.m_first.new_actions,
-            s.m_last.new_actions
-        ),
-        (0, 400, 400)
-    );
+    assert_eq!((s.m0.new_actions, s.m_first.new_actions, s.m_last.new_actions), (0, 400, 400));
     assert!((s.improvement_first - (m0 - mf) / m0).abs() < 1e-12);
     assert!((s.improvement_second - (mf - ml) / m0).abs() < 1e-12);
     assert!(s.oracle.is_none());

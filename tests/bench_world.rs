@@ -35,10 +35,7 @@ fn transition_predicts_the_goal_vector_seen_from_the_new_pose() {
         turned += (t.rot_deg != 0.0) as usize;
         pose = after;
     }
-    assert!(
-        moved > 100 && turned > 100,
-        "moved {moved}, turned {turned}"
-    );
+    assert!(moved > 100 && turned > 100, "moved {moved}, turned {turned}");
 }
 
 #[test]

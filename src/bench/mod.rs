@@ -72,11 +72,7 @@ impl BenchArgs {
         Protocol {
             side_nm: self.side,
             every: self.every,
-            max_actions: if self.quick {
-                self.max_actions.min(1000)
-            } else {
-                self.max_actions
-            },
+            max_actions: if self.quick { self.max_actions.min(1000) } else { self.max_actions },
             runs: self.runs,
             cap: self.cap,
         }
@@ -103,10 +99,7 @@ pub fn check(input: &Input, p: &Protocol) -> anyhow::Result<()> {
     anyhow::ensure!(p.every > 0, "--every must be at least 1");
     anyhow::ensure!(p.runs > 0, "--runs must be at least 1");
     anyhow::ensure!(p.cap > 0, "--cap must be at least 1");
-    anyhow::ensure!(
-        p.side_nm.is_finite() && p.side_nm > 0.0,
-        "--side must be > 0"
-    );
+    anyhow::ensure!(p.side_nm.is_finite() && p.side_nm > 0.0, "--side must be > 0");
     anyhow::ensure!(
         p.max_actions <= input.actions.len(),
         "--max-actions {} exceeds |A| = {}",
@@ -183,9 +176,6 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     let report = bench(&input, &cfg)?;
     output::write_all(&args.out, &report)?;
     println!("{}", report::describe(&report.summary()));
-    println!(
-        "wrote {}/{{curve.csv, runs.csv, summary.json, curve.svg}}",
-        args.out.display()
-    );
+    println!("wrote {}/{{curve.csv, runs.csv, summary.json, curve.svg}}", args.out.display());
     Ok(())
 }

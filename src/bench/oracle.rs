@@ -52,12 +52,7 @@ impl Oracle {
     /// Expected distance to the goal after action a, for goal vector g (moiety frame).
     fn expected(&self, a: usize, g: (f64, f64), d: f64) -> f64 {
         let (cx, cy) = (g.0 - self.mu[a].0, g.1 - self.mu[a].1);
-        let moved: f64 = self
-            .noise
-            .iter()
-            .map(|&(nx, ny)| (cx - nx).hypot(cy - ny))
-            .sum::<f64>()
-            / self.samples as f64;
+        let moved: f64 = self.noise.iter().map(|&(nx, ny)| (cx - nx).hypot(cy - ny)).sum::<f64>() / self.samples as f64;
         (1.0 - self.p[a]) * d + self.p[a] * moved
     }
 

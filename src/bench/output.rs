@@ -44,18 +44,11 @@ pub fn write_all(dir: &Path, report: &Report) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir)?;
     let rows = report.rows();
     let summary = report.summary();
-    let svg = super::svg::plot(
-        &rows,
-        report.oracle_stats().map(|o| o.mean),
-        report.protocol.cap,
-    );
+    let svg = super::svg::plot(&rows, report.oracle_stats().map(|o| o.mean), report.protocol.cap);
     let files = [
         ("curve.csv", curve_csv(&rows)),
         ("runs.csv", runs_csv(report)),
-        (
-            "summary.json",
-            serde_json::to_string_pretty(&summary)? + "\n",
-        ),
+        ("summary.json", serde_json::to_string_pretty(&summary)? + "\n"),
         ("curve.svg", svg),
     ];
     for (name, text) in files {

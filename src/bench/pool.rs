@@ -8,14 +8,7 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The curves of `seeds` in seed order, computed on at most `threads` threads.
-pub fn run_seeds(
-    input: &Input,
-    model: &ResponseModel,
-    p: &Protocol,
-    seeds: &[u64],
-    threads: usize,
-    tick: &(dyn Fn() + Sync),
-) -> Vec<SeedCurve> {
+pub fn run_seeds(input: &Input, model: &ResponseModel, p: &Protocol, seeds: &[u64], threads: usize, tick: &(dyn Fn() + Sync)) -> Vec<SeedCurve> {
     let next = AtomicUsize::new(0);
     let out: Mutex<Vec<Option<SeedCurve>>> = Mutex::new(vec![None; seeds.len()]);
     let workers = threads.clamp(1, seeds.len().max(1));

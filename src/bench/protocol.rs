@@ -39,9 +39,7 @@ impl Default for Protocol {
 impl Protocol {
     /// The validation points: 0, every, 2·every, …, max_actions.
     pub fn points(&self) -> Vec<usize> {
-        (0..=self.max_actions / self.every)
-            .map(|k| k * self.every)
-            .collect()
+        (0..=self.max_actions / self.every).map(|k| k * self.every).collect()
     }
 }
 
@@ -79,13 +77,7 @@ pub fn greedy_with(agent: &Agent, s: usize, rng: &mut impl Rng, ties: &mut Vec<u
 
 /// Runs the validation point of a frozen agent: run k uses the stream Validation(k) of the seed,
 /// the same at every point, so that points differ by the agent only.
-pub fn validate(
-    agent: &Agent,
-    world: &World,
-    square: &Square,
-    p: &Protocol,
-    seed: u64,
-) -> Vec<usize> {
+pub fn validate(agent: &Agent, world: &World, square: &Square, p: &Protocol, seed: u64) -> Vec<usize> {
     let mut ties = Vec::new();
     (0..p.runs)
         .map(|k| {
@@ -128,13 +120,7 @@ impl Trainer {
 }
 
 /// Runs the whole protocol for one seed; `tick` is called after each validation point.
-pub fn run_seed(
-    input: &Input,
-    model: &ResponseModel,
-    p: &Protocol,
-    seed: u64,
-    tick: &(dyn Fn() + Sync),
-) -> SeedCurve {
+pub fn run_seed(input: &Input, model: &ResponseModel, p: &Protocol, seed: u64, tick: &(dyn Fn() + Sync)) -> SeedCurve {
     let world = World {
         model,
         actions: &input.actions,
@@ -161,10 +147,7 @@ pub fn run_seed(
         let runs = validate(&tr.agent, &world, &square, p, seed);
         validate_s += t1.elapsed().as_secs_f64();
         train_s += (t1 - t0).as_secs_f64();
-        points.push(Point {
-            new_actions: target,
-            runs,
-        });
+        points.push(Point { new_actions: target, runs });
         tick();
     }
     SeedCurve {

@@ -105,9 +105,7 @@ impl Report {
 
     /// The oracle's statistics, if it ran.
     pub fn oracle_stats(&self) -> Option<RunStats> {
-        self.oracle
-            .as_ref()
-            .map(|o| RunStats::of(o, self.protocol.cap))
+        self.oracle.as_ref().map(|o| RunStats::of(o, self.protocol.cap))
     }
 
     /// The summary figures.
@@ -162,23 +160,12 @@ pub fn describe(s: &Summary) -> String {
     if let Some(o) = &s.oracle {
         out += &format!(
             "oracle: {:.1} per square ({} of {} capped); learned / oracle = {:.2} at {}, {:.2} at {}\n",
-            o.stats.mean,
-            o.stats.capped,
-            o.stats.runs,
-            o.ratio_first,
-            s.m_first.new_actions,
-            o.ratio_last,
-            s.m_last.new_actions
+            o.stats.mean, o.stats.capped, o.stats.runs, o.ratio_first, s.m_first.new_actions, o.ratio_last, s.m_last.new_actions
         );
     }
     out += &format!(
         "wall {:.2} s on {} threads; {} training manipulations, {:.0} per s per thread; {:.1} µs per update; validation {:.2} s",
-        s.wall_s,
-        s.threads,
-        s.train_manipulations,
-        s.manipulations_per_s,
-        s.us_per_update,
-        s.validate_s
+        s.wall_s, s.threads, s.train_manipulations, s.manipulations_per_s, s.us_per_update, s.validate_s
     );
     out
 }

@@ -62,11 +62,7 @@ pub struct Row {
 impl Row {
     /// The half-width of the plotted error band: over seeds when there are several, else over runs.
     pub fn band(&self) -> f64 {
-        if self.seeds > 1 {
-            self.std_seeds
-        } else {
-            self.all.std
-        }
+        if self.seeds > 1 { self.std_seeds } else { self.all.std }
     }
 }
 
@@ -77,14 +73,8 @@ pub fn aggregate(curves: &[SeedCurve], cap: usize) -> Vec<Row> {
     };
     (0..first.points.len())
         .map(|i| {
-            let all: Vec<usize> = curves
-                .iter()
-                .flat_map(|c| c.points[i].runs.iter().copied())
-                .collect();
-            let means: Vec<f64> = curves
-                .iter()
-                .map(|c| RunStats::of(&c.points[i].runs, cap).mean)
-                .collect();
+            let all: Vec<usize> = curves.iter().flat_map(|c| c.points[i].runs.iter().copied()).collect();
+            let means: Vec<f64> = curves.iter().map(|c| RunStats::of(&c.points[i].runs, cap).mean).collect();
             Row {
                 new_actions: first.points[i].new_actions,
                 all: RunStats::of(&all, cap),

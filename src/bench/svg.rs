@@ -27,17 +27,13 @@ impl Axes {
     }
 
     fn py(&self, y: f64) -> f64 {
-        let t = (y.max(self.y_lo).log10() - self.y_lo.log10())
-            / (self.y_hi.log10() - self.y_lo.log10());
+        let t = (y.max(self.y_lo).log10() - self.y_lo.log10()) / (self.y_hi.log10() - self.y_lo.log10());
         H - BOTTOM - (H - TOP - BOTTOM) * t
     }
 
     /// 1-2-5 ticks inside the y range.
     fn y_ticks(&self) -> Vec<f64> {
-        let (lo, hi) = (
-            self.y_lo.log10().floor() as i32,
-            self.y_hi.log10().ceil() as i32,
-        );
+        let (lo, hi) = (self.y_lo.log10().floor() as i32, self.y_hi.log10().ceil() as i32);
         (lo..=hi)
             .flat_map(|e| [1.0, 2.0, 5.0].map(|m| m * 10f64.powi(e)))
             .filter(|v| (self.y_lo..=self.y_hi).contains(v))
@@ -48,11 +44,7 @@ impl Axes {
     fn x_step(&self) -> f64 {
         let raw = self.x_max / 10.0;
         let mag = 10f64.powf(raw.log10().floor());
-        [1.0, 2.0, 5.0, 10.0]
-            .iter()
-            .map(|m| m * mag)
-            .find(|s| *s >= raw)
-            .unwrap_or(mag * 10.0)
+        [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(mag * 10.0)
     }
 }
 
@@ -63,10 +55,7 @@ fn axes(rows: &[Row], oracle: Option<f64>, cap: usize) -> Axes {
         .chain(rows.iter().map(|r| r.all.mean))
         .filter(|v| *v > 0.0)
         .fold(f64::INFINITY, f64::min);
-    let high = rows
-        .iter()
-        .map(|r| r.all.mean + r.band())
-        .fold(cap as f64, f64::max);
+    let high = rows.iter().map(|r| r.all.mean + r.band()).fold(cap as f64, f64::max);
     Axes {
         x_max: rows.last().map_or(1, |r| r.new_actions.max(1)) as f64,
         y_lo: if low.is_finite() { low / 1.3 } else { 1.0 },
@@ -130,17 +119,9 @@ fn grid_and_ticks(s: &mut String, ax: &Axes) {
 }
 
 fn band(s: &mut String, ax: &Axes, rows: &[Row]) {
-    let upper = rows
-        .iter()
-        .map(|r| (ax.px(r.new_actions as f64), ax.py(r.all.mean + r.band())));
-    let lower = rows
-        .iter()
-        .rev()
-        .map(|r| (ax.px(r.new_actions as f64), ax.py(r.all.mean - r.band())));
-    let pts: Vec<String> = upper
-        .chain(lower)
-        .map(|(x, y)| format!("{x:.1},{y:.1}"))
-        .collect();
+    let upper = rows.iter().map(|r| (ax.px(r.new_actions as f64), ax.py(r.all.mean + r.band())));
+    let lower = rows.iter().rev().map(|r| (ax.px(r.new_actions as f64), ax.py(r.all.mean - r.band())));
+    let pts: Vec<String> = upper.chain(lower).map(|(x, y)| format!("{x:.1},{y:.1}")).collect();
     let _ = writeln!(
         s,
         r#"<polygon class="band" points="{}" fill="{BLUE}" fill-opacity="0.2" stroke="none"/>"#,
@@ -151,13 +132,7 @@ fn band(s: &mut String, ax: &Axes, rows: &[Row]) {
 fn curve(s: &mut String, ax: &Axes, rows: &[Row]) {
     let pts: Vec<String> = rows
         .iter()
-        .map(|r| {
-            format!(
-                "{:.1},{:.1}",
-                ax.px(r.new_actions as f64),
-                ax.py(r.all.mean)
-            )
-        })
+        .map(|r| format!("{:.1},{:.1}", ax.px(r.new_actions as f64), ax.py(r.all.mean)))
         .collect();
     let _ = writeln!(
         s,
@@ -201,23 +176,14 @@ fn frame_and_labels(s: &mut String) {
 
 fn legend(s: &mut String, rows: &[Row], oracle: Option<f64>, y0: f64) {
     let (seeds, runs) = rows.first().map_or((0, 0), |r| (r.seeds, r.all.runs));
-    let spread = if seeds > 1 {
-        "± 1 s.d. over seeds"
-    } else {
-        "± 1 s.d. over runs"
-    };
+    let spread = if seeds > 1 { "± 1 s.d. over seeds" } else { "± 1 s.d. over runs" };
     let mut items = vec![
         (
             format!(r#"<line x1="0" y1="0" x2="24" y2="0" stroke="{BLUE}" stroke-width="2"/>"#),
-            format!(
-                "learned agent, mean of {runs} runs ({seeds} seed{})",
-                if seeds == 1 { "" } else { "s" }
-            ),
+            format!("learned agent, mean of {runs} runs ({seeds} seed{})", if seeds == 1 { "" } else { "s" }),
         ),
         (
-            format!(
-                r#"<rect x="0" y="-6" width="24" height="12" fill="{BLUE}" fill-opacity="0.2"/>"#
-            ),
+            format!(r#"<rect x="0" y="-6" width="24" height="12" fill="{BLUE}" fill-opacity="0.2"/>"#),
             spread.to_string(),
         ),
     ];

@@ -61,18 +61,11 @@ impl World<'_> {
     /// Pulses action `a` at the moiety in `pose`: the new pose.
     pub fn pulse(&self, pose: Pose, a: usize, rng: &mut impl Rng) -> Pose {
         let act = self.actions.action(a);
-        self.model
-            .pulse(pose, act.v_mv, act.z_nm, act.x_nm, act.y_nm, rng)
+        self.model.pulse(pose, act.v_mv, act.z_nm, act.x_nm, act.y_nm, rng)
     }
 
     /// The transition from `before` to `after` for state `s`, action `a` and goal vector `g`.
-    pub fn transition(
-        before: &Pose,
-        after: &Pose,
-        state: usize,
-        action: usize,
-        g: (f64, f64),
-    ) -> Transition {
+    pub fn transition(before: &Pose, after: &Pose, state: usize, action: usize, g: (f64, f64)) -> Transition {
         Transition {
             state,
             action,
@@ -84,13 +77,7 @@ impl World<'_> {
 
     /// Runs the square once from the start with `policy(g, rng) -> action`: the manipulations
     /// needed, or `cap` when it is not done after `cap` manipulations.
-    pub fn run_square<R: Rng>(
-        &self,
-        square: &Square,
-        cap: usize,
-        rng: &mut R,
-        mut policy: impl FnMut((f64, f64), &mut R) -> usize,
-    ) -> usize {
+    pub fn run_square<R: Rng>(&self, square: &Square, cap: usize, rng: &mut R, mut policy: impl FnMut((f64, f64), &mut R) -> usize) -> usize {
         let mut pose = square.start_pose();
         let mut n = 0;
         for &goal in &square.goals {
