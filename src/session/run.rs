@@ -207,7 +207,15 @@ enum Attempt {
 
 impl<I: Instrument, O: Observer> Session<I, O> {
     async fn run(mut self) -> Outcome {
-        let outcome = self.main().await;
+        // A panic in the loop must still leave the instrument safe: catch it, then go on below.
+        let outcome = match (CatchUnwind {
+            inner: Box::pin(self.main()),
+        })
+        .await
+        {
+            Ok(o) => o,
+            Err(msg) => Outcome::Failed(format!("internal error (panic): {msg}")),
+        };
         // Whatever happened, the instrument ends in the safe state.
         if let Err(e) = self.inst.safe_state().await {
             self.emit(Event::Error(format!("could not reach the safe state: {e}"))).await;
@@ -810,6 +818,31 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             s.mask = mask_view(&self.cfg.input);
         }
         let _ = self.snapshots.send(Arc::new(s.clone()));
+    }
+}
+
+/// Polls a future, turning a panic into an error (what `FutureExt::catch_unwind` does, without
+/// the dependency).
+struct CatchUnwind<F> {
+    inner: std::pin::Pin<Box<F>>,
+}
+
+impl<F: std::future::Future> std::future::Future for CatchUnwind<F> {
+    type Output = Result<F::Output, String>;
+
+    fn poll(mut self: std::pin::Pin<&mut Self>, cx: &mut std::task::Context<'_>) -> std::task::Poll<Self::Output> {
+        let inner = &mut self.inner;
+        match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| inner.as_mut().poll(cx))) {
+            Ok(std::task::Poll::Ready(v)) => std::task::Poll::Ready(Ok(v)),
+            Ok(std::task::Poll::Pending) => std::task::Poll::Pending,
+            Err(p) => {
+                let msg = p
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| p.downcast_ref::<String>().cloned());
+                std::task::Poll::Ready(Err(msg.unwrap_or_else(|| "unknown".into())))
+            }
+        }
     }
 }
 

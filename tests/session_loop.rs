@@ -1,0 +1,254 @@
+//! The session loop on the simulated instrument, end to end through rendered images and the
+//! detector: goals, commands, aborts, safety refusals, lost moieties, panics.
+
+use mamstm::config::input::{Input, Mode};
+use mamstm::config::settings::Settings;
+use mamstm::instrument::safety::Guarded;
+use mamstm::instrument::sim::{SimCall, SimHandle, SimInstrument};
+use mamstm::launch::sim_instrument;
+use mamstm::learn::Agent;
+use mamstm::session::record::StepRecord;
+use mamstm::session::run::{MoietyPlan, NoObserver, Observer, Outcome, SessionConfig, spawn};
+use mamstm::session::{Command, Event, RunStatus, SessionHandle};
+use std::time::{Duration, Instant};
+
+fn config(goals: Vec<(f64, f64)>) -> SessionConfig {
+    SessionConfig {
+        input: Input::paper(),
+        settings: Settings::default(),
+        moieties: vec![MoietyPlan {
+            position_nm: (0.0, 0.0),
+            goals,
+        }],
+        cyclic: false,
+        laps: 1,
+        max_steps: Some(3000),
+        min_interval: Duration::ZERO,
+        seed: 7,
+        load_q: vec![],
+        adsorbates: vec![],
+        lost_tries: 1,
+    }
+}
+
+fn instrument(cfg: &SessionConfig) -> (Guarded<SimInstrument>, SimHandle) {
+    let inst = sim_instrument(&cfg.input, &cfg.settings, &cfg.moieties, cfg.seed, false);
+    let h = inst.handle();
+    (Guarded::new(inst, cfg.settings.safety.clone(), Duration::from_secs(5)), h)
+}
+
+fn pulses(h: &SimHandle) -> usize {
+    h.log().iter().filter(|c| matches!(c, SimCall::Pulse(_))).count()
+}
+
+/// Waits until the snapshot satisfies `f`.
+async fn until(handle: &mut SessionHandle, secs: u64, what: &str, f: impl Fn(&mamstm::session::Snapshot) -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    loop {
+        if f(&handle.snapshots.borrow_and_update()) {
+            return;
+        }
+        let left = deadline.saturating_duration_since(Instant::now());
+        assert!(
+            !left.is_zero(),
+            "timed out waiting for {what}; status {:?}",
+            handle.snapshots.borrow().status
+        );
+        let _ = tokio::time::timeout(left, handle.snapshots.changed()).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_short_trajectory_reaches_every_goal_through_images() {
+    let cfg = config(vec![(2.0, 0.0), (2.0, 2.0)]);
+    let radius = cfg.input.raw.goal.radius_nm;
+    let (inst, h) = instrument(&cfg);
+    let (mut handle, task) = spawn(inst, cfg, NoObserver);
+    let snap = handle.wait_final().await;
+    assert_eq!(task.await.unwrap(), Outcome::Finished);
+    assert_eq!(snap.counters.goals_reached, 2);
+    // Ground truth, not the session's own belief: the simulated moiety is at the last goal.
+    let m = h.world().moieties[0].pose;
+    let err = (m.x - 2.0).hypot(m.y - 2.0);
+    assert!(err < radius + 0.05, "moiety at ({:.3}, {:.3}), {err:.3} nm from the goal", m.x, m.y);
+    assert!(h.world().is_safe());
+    assert!(matches!(h.log().last(), Some(SimCall::SafeState)));
+    let scans = h.log().iter().filter(|c| matches!(c, SimCall::Scan(_))).count();
+    assert!(scans > pulses(&h), "every manipulation is followed by a scan");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn pause_stops_after_the_manipulation_in_flight_and_resume_goes_on() {
+    let mut cfg = config(vec![(8.0, 8.0)]);
+    cfg.min_interval = Duration::from_millis(5);
+    let (inst, h) = instrument(&cfg);
+    let (mut handle, task) = spawn(inst, cfg, NoObserver);
+    let c = handle.commander();
+    until(&mut handle, 10, "a few manipulations", |s| s.counters.manipulations >= 3).await;
+    c.send(Command::Pause).await.unwrap();
+    until(&mut handle, 5, "paused", |s| s.status == RunStatus::Paused).await;
+    let n = pulses(&h);
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert_eq!(pulses(&h), n, "no pulse while paused");
+    c.send(Command::Resume).await.unwrap();
+    until(&mut handle, 10, "more manipulations", |s| s.counters.manipulations as usize > n + 2).await;
+    c.send(Command::Abort).await.unwrap();
+    assert_eq!(task.await.unwrap(), Outcome::Aborted);
+    assert!(h.world().is_safe());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn goals_can_be_added_moved_and_deleted() {
+    let mut cfg = config(vec![(8.0, 8.0)]);
+    cfg.min_interval = Duration::from_millis(5);
+    let (inst, _h) = instrument(&cfg);
+    let (mut handle, task) = spawn(inst, cfg, NoObserver);
+    let c = handle.commander();
+    c.send(Command::AddGoal((-5.0, 3.0))).await.unwrap();
+    until(&mut handle, 5, "two goals", |s| s.moieties[0].goals.len() == 2).await;
+    c.send(Command::MoveGoal {
+        index: 1,
+        to_nm: (-4.0, 3.0),
+    })
+    .await
+    .unwrap();
+    until(&mut handle, 5, "moved goal", |s| s.moieties[0].goals[1] == (-4.0, 3.0)).await;
+    let e = c.send(Command::AddGoal((500.0, 0.0))).await.unwrap_err();
+    assert!(e.contains("outside safety.area_nm"), "{e}");
+    c.send(Command::DeleteLastGoal).await.unwrap();
+    until(&mut handle, 5, "one goal", |s| s.moieties[0].goals.len() == 1).await;
+    let e = c.send(Command::SetEpsilon(1.5)).await.unwrap_err();
+    assert!(e.contains("0 … 1"), "{e}");
+    c.send(Command::SetEpsilon(0.1)).await.unwrap();
+    until(&mut handle, 5, "epsilon", |s| s.epsilon == 0.1).await;
+    c.send(Command::Abort).await.unwrap();
+    assert_eq!(task.await.unwrap(), Outcome::Aborted);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn switching_mode_makes_the_next_manipulations_drags() {
+    let mut cfg = config(vec![(8.0, 8.0)]);
+    cfg.min_interval = Duration::from_millis(5);
+    let (inst, h) = instrument(&cfg);
+    let (mut handle, task) = spawn(inst, cfg, NoObserver);
+    let c = handle.commander();
+    until(&mut handle, 10, "a manipulation", |s| s.counters.manipulations >= 1).await;
+    assert!(!h.log().iter().any(|c| matches!(c, SimCall::Drag(_))));
+    c.send(Command::SetMode(Mode::Lateral)).await.unwrap();
+    until(&mut handle, 5, "lateral", |s| s.mode == Mode::Lateral).await;
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !h.log().iter().any(|c| matches!(c, SimCall::Drag(_))) {
+        assert!(Instant::now() < deadline, "no drag after the mode switch");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    c.send(Command::Abort).await.unwrap();
+    assert_eq!(task.await.unwrap(), Outcome::Aborted);
+    assert!(h.world().is_safe());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn abort_mid_drag_reaches_the_safe_state_within_100_ms() {
+    let mut cfg = config(vec![(3.0, 0.0)]);
+    cfg.input.raw.mode = Mode::Lateral;
+    cfg.input.raw.lateral.speed_nm_s = 2.0;
+    let mut inst = sim_instrument(&cfg.input, &cfg.settings, &cfg.moieties, cfg.seed, false);
+    let h = inst.handle();
+    inst.set_time_scale(1.0); // drags take their real time (seconds)
+    let guarded = Guarded::new(inst, cfg.settings.safety.clone(), Duration::from_secs(30));
+    let (handle, task) = spawn(guarded, cfg, NoObserver);
+    let c = handle.commander();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !matches!(h.log().last(), Some(SimCall::Approach(_))) || !h.log().iter().any(|c| matches!(c, SimCall::Drag(_))) {
+        assert!(Instant::now() < deadline, "no drag started");
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(100)).await; // well inside the drag
+    assert!(!h.world().is_safe(), "mid-drag: feedback off, tip approached");
+    let t0 = Instant::now();
+    c.send(Command::Abort).await.unwrap();
+    while !h.world().is_safe() {
+        assert!(t0.elapsed() < Duration::from_millis(100), "not safe within 100 ms");
+        tokio::time::sleep(Duration::from_millis(1)).await;
+    }
+    let took = t0.elapsed();
+    eprintln!("abort mid-drag → safe state in {took:?}");
+    assert_eq!(task.await.unwrap(), Outcome::Aborted);
+    let log = h.log();
+    let drag = log.iter().rposition(|c| matches!(c, SimCall::Drag(_))).unwrap();
+    assert!(!log[drag..].contains(&SimCall::DragDone), "the drag was cut short");
+    assert!(log[drag..].contains(&SimCall::SafeState));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn actions_outside_the_envelope_are_refused_and_never_sent() {
+    let mut cfg = config(vec![(4.0, 0.0)]);
+    // The tip may not go below y = -0.3 nm: many tip positions around the moiety are refused.
+    cfg.settings.safety.area_nm = [-20.0, -0.3, 20.0, 20.0];
+    cfg.max_steps = Some(40);
+    let (inst, h) = instrument(&cfg);
+    let (mut handle, task) = spawn(inst, cfg, NoObserver);
+    let mut refusals = 0;
+    let outcome = loop {
+        tokio::select! {
+            e = handle.events.recv() => match e {
+                Some(Event::SafetyRefusal(why)) => { assert!(why.contains("safety.area_nm"), "{why}"); refusals += 1; }
+                Some(_) => {}
+                None => break task.await.unwrap(),
+            },
+        }
+    };
+    assert!(matches!(outcome, Outcome::StepLimit | Outcome::Finished), "{outcome:?}");
+    assert!(refusals > 0, "some actions must have been refused");
+    for c in h.log() {
+        if let SimCall::MoveTip(p) = c {
+            assert!(p.1 >= -0.3, "a refused tip position reached the instrument: {p:?}");
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_vanished_moiety_waits_for_the_user_in_the_safe_state() {
+    let mut cfg = config(vec![(8.0, 8.0)]);
+    cfg.min_interval = Duration::from_millis(20);
+    let (inst, h) = instrument(&cfg);
+    let (mut handle, task) = spawn(inst, cfg, NoObserver);
+    until(&mut handle, 10, "a manipulation", |s| s.counters.manipulations >= 1).await;
+    h.world().moieties[0].on_surface = false; // gone: as if picked up by the tip
+    until(&mut handle, 10, "waiting", |s| matches!(s.status, RunStatus::WaitingForUser(_))).await;
+    assert!(h.world().is_safe());
+    let n = pulses(&h);
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    assert_eq!(pulses(&h), n, "no manipulation while waiting");
+    handle.commander().send(Command::Abort).await.unwrap();
+    assert_eq!(task.await.unwrap(), Outcome::Aborted);
+}
+
+/// An observer that panics at the second step.
+struct Panicky(u32);
+
+impl Observer for Panicky {
+    fn step(&mut self, _: &StepRecord, _: &Agent) -> Result<(), String> {
+        self.0 += 1;
+        assert!(self.0 < 2, "injected failure");
+        Ok(())
+    }
+    fn event(&mut self, _: &Event) -> Result<(), String> {
+        Ok(())
+    }
+    fn finish(&mut self, _: &[&Agent], _: &Outcome) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_panic_in_the_session_still_reaches_the_safe_state() {
+    let cfg = config(vec![(8.0, 8.0)]);
+    let (inst, h) = instrument(&cfg);
+    let (_handle, task) = spawn(inst, cfg, Panicky(0));
+    match task.await.unwrap() {
+        Outcome::Failed(m) => assert!(m.contains("panic") && m.contains("injected failure"), "{m}"),
+        o => panic!("expected a failure, got {o:?}"),
+    }
+    assert!(h.world().is_safe());
+    assert!(matches!(h.log().last(), Some(SimCall::SafeState)));
+}
