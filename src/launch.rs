@@ -129,6 +129,7 @@ pub fn session_config(args: &RunArgs, input: &Input, settings: &Settings, tui: b
         load_q: args.load_q.iter().map(|p| (input.raw.mode, p.clone())).collect(),
         adsorbates: vec![],
         lost_tries: 2,
+        interactive: tui,
     })
 }
 

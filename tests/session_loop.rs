@@ -28,6 +28,7 @@ fn config(goals: Vec<(f64, f64)>) -> SessionConfig {
         load_q: vec![],
         adsorbates: vec![],
         lost_tries: 1,
+        interactive: true,
     }
 }
 

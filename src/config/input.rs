@@ -432,6 +432,12 @@ impl InputFile {
         }
         if matches!(self.mask, MaskFile::Pairs(ref p) if *p == benchmark_mask()) {
             warnings.push("mask: the paper's benchmark mask (35 pairs) is our assumption; the paper does not list its pairs".into());
+            if self.mode == Mode::Lateral {
+                warnings.push(
+                    "mode = lateral with the vertical benchmark mask: measure the mask first (`mamstm mask`), large approaches pick the moiety up"
+                        .into(),
+                );
+            }
         }
         Ok(Input {
             raw: self,

@@ -54,6 +54,9 @@ pub struct SessionConfig {
     pub adsorbates: Vec<(f64, f64)>,
     /// Re-imaging tries with a larger frame before a moiety counts as lost.
     pub lost_tries: u32,
+    /// Whether someone can answer a wait for the user (a TUI); without one (headless), a lost
+    /// moiety or a full disk ends the run in the safe state instead of waiting forever.
+    pub interactive: bool,
 }
 
 /// How a session ended.
@@ -334,6 +337,9 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             }
             if !matches!(self.status, RunStatus::Paused | RunStatus::WaitingForUser(_)) {
                 return None;
+            }
+            if let (RunStatus::WaitingForUser(why), false) = (&self.status, self.cfg.interactive) {
+                return Some(Outcome::Failed(format!("stopped: {why} (no user to wait for)")));
             }
             self.publish();
             match self.commands.recv().await {
