@@ -47,6 +47,9 @@ pub async fn follow(mut handle: SessionHandle, format: Format, mut steps: tokio:
             break;
         }
     }
+    while let Ok(r) = steps.try_recv() {
+        print_step(&mut out, &r, format);
+    }
     let _ = out.flush();
 }
 

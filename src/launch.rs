@@ -9,7 +9,7 @@ use crate::instrument::sim::{SimInstrument, SimMoiety};
 use crate::learn::Agent;
 use crate::session::Event;
 use crate::session::record::StepRecord;
-use crate::session::run::{MoietyPlan, Observer, Outcome, SessionConfig, spawn};
+use crate::session::run::{MoietyPlan, Observer, Outcome, ReferencePlan, SessionConfig, spawn};
 use crate::sim::model::{Pose, ResponseModel};
 use anyhow::{Context, bail};
 use clap::Args;
@@ -50,6 +50,23 @@ pub struct RunArgs {
     /// Simulated instrument timing (scan lines, drag speed) in real time.
     #[arg(long)]
     pub realtime: bool,
+    /// An overview scan (.sxm or .dat): its adsorbates are shown on the map as building blocks.
+    #[arg(long, value_name = "FILE")]
+    pub overview: Option<PathBuf>,
+}
+
+/// The adsorbates of an overview scan, lab nm (instrument coordinates of the scan frame).
+pub fn overview_adsorbates(path: &std::path::Path) -> anyhow::Result<Vec<(f64, f64)>> {
+    let scan = crate::formats::read(path)?;
+    let ch = scan.channel(None, crate::formats::Direction::Forward).with_context(|| {
+        format!(
+            "{}: no topography channel (channels: {})",
+            path.display(),
+            scan.channel_names().join(", ")
+        )
+    })?;
+    let found = crate::vision::detect_all(&ch.image, &crate::vision::DetectParams::default());
+    Ok(found.iter().map(|d| (d.x_nm, d.y_nm)).collect())
 }
 
 /// One moiety of a goals file.
@@ -68,6 +85,10 @@ struct GoalsFile {
     goals_nm: Vec<[f64; 2]>,
     #[serde(default)]
     moiety: Vec<GoalsMoiety>,
+    /// A fixed adsorbate the goals are anchored to (drift correction).
+    reference_nm: Option<[f64; 2]>,
+    /// Re-detect the reference every this many manipulations.
+    reference_every: Option<u32>,
 }
 
 /// The paper's demonstration trajectory: a 10 nm square from the origin, back to the start.
@@ -75,8 +96,8 @@ pub fn square_goals() -> Vec<(f64, f64)> {
     vec![(10.0, 0.0), (10.0, 10.0), (0.0, 10.0), (0.0, 0.0)]
 }
 
-/// Reads a goals file into moiety plans (default start at the origin).
-pub fn load_goals(path: &std::path::Path) -> Result<Vec<MoietyPlan>, ConfigError> {
+/// Reads a goals file into moiety plans (default start at the origin) and an optional reference.
+pub fn load_goals(path: &std::path::Path) -> Result<(Vec<MoietyPlan>, Option<ReferencePlan>), ConfigError> {
     let f: GoalsFile = parse_toml(&read_file(path)?).map_err(|e| e.in_file(path))?;
     let to = |v: &[[f64; 2]]| v.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>();
     let mut plans: Vec<MoietyPlan> = f
@@ -99,17 +120,28 @@ pub fn load_goals(path: &std::path::Path) -> Result<Vec<MoietyPlan>, ConfigError
     if plans.is_empty() || plans.iter().any(|p| p.goals.is_empty()) {
         return Err(ConfigError::message("goals_nm", "at least one goal [x, y] for each moiety").in_file(path));
     }
-    Ok(plans)
+    let every = f.reference_every.unwrap_or(10);
+    if every == 0 {
+        return Err(ConfigError::field("reference_every", 0, ">= 1").in_file(path));
+    }
+    let reference = f.reference_nm.map(|p| ReferencePlan {
+        position_nm: (p[0], p[1]),
+        every,
+    });
+    Ok((plans, reference))
 }
 
 /// Builds the session configuration from the arguments.
 pub fn session_config(args: &RunArgs, input: &Input, settings: &Settings, tui: bool) -> anyhow::Result<SessionConfig> {
-    let moieties = match &args.goals {
+    let (moieties, reference) = match &args.goals {
         Some(p) => load_goals(p)?,
-        None => vec![MoietyPlan {
-            position_nm: (0.0, 0.0),
-            goals: square_goals(),
-        }],
+        None => (
+            vec![MoietyPlan {
+                position_nm: (0.0, 0.0),
+                goals: square_goals(),
+            }],
+            None,
+        ),
     };
     let laps = args.laps.unwrap_or(if tui { 0 } else { 1 });
     let interval = if args.fast || (!tui && args.headless) {
@@ -127,8 +159,12 @@ pub fn session_config(args: &RunArgs, input: &Input, settings: &Settings, tui: b
         min_interval: Duration::from_millis(interval),
         seed: args.seed.unwrap_or(input.raw.q_learning.seed),
         load_q: args.load_q.iter().map(|p| (input.raw.mode, p.clone())).collect(),
-        adsorbates: vec![],
+        adsorbates: match &args.overview {
+            Some(p) => overview_adsorbates(p)?,
+            None => vec![],
+        },
         lost_tries: 2,
+        reference,
         interactive: tui,
     })
 }

@@ -28,6 +28,7 @@ fn config(goals: Vec<(f64, f64)>) -> SessionConfig {
         load_q: vec![],
         adsorbates: vec![],
         lost_tries: 1,
+        reference: None,
         interactive: true,
     }
 }
@@ -252,4 +253,45 @@ async fn a_panic_in_the_session_still_reaches_the_safe_state() {
     }
     assert!(h.world().is_safe());
     assert!(matches!(h.log().last(), Some(SimCall::SafeState)));
+}
+
+/// Final distance (surface coordinates, ground truth) between the moiety and where the goal
+/// was put on the surface, with thermal drift on, with or without a reference adsorbate.
+async fn drift_error(anchored: bool) -> (f64, f64) {
+    let mut cfg = config(vec![(3.0, 0.0)]);
+    cfg.settings.instrument.sim.drift_nm_per_min = [1.5, 0.5];
+    cfg.settings.instrument.sim.references_nm = vec![[-4.0, 4.0]];
+    cfg.reference = anchored.then_some(mamstm::session::run::ReferencePlan {
+        position_nm: (-4.0, 4.0),
+        every: 1,
+    });
+    cfg.max_steps = Some(1500);
+    let (inst, h) = instrument(&cfg);
+    let (mut handle, task) = spawn(inst, cfg, NoObserver);
+    handle.wait_final().await;
+    assert_eq!(task.await.unwrap(), Outcome::Finished);
+    let w = h.world();
+    let p = w.moieties[0].pose; // surface coordinates
+    let drift = w.drift_offset();
+    ((p.x - 3.0).hypot(p.y), drift.0.hypot(drift.1))
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn goals_anchored_to_a_reference_follow_the_drift() {
+    let (anchored, drift) = drift_error(true).await;
+    let (free, _) = drift_error(false).await;
+    eprintln!("drift {drift:.2} nm: anchored goal missed by {anchored:.3} nm, unanchored by {free:.3} nm");
+    assert!(drift > 1.0, "the test needs real drift ({drift:.2} nm)");
+    assert!(anchored < 0.4, "anchored goal missed by {anchored:.3} nm");
+    assert!(free > anchored + 0.5, "without the reference the goal drifts away ({free:.3} nm)");
+}
+
+#[test]
+fn an_overview_scan_gives_the_building_blocks_for_the_map() {
+    let scans = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/scans");
+    assert!(scans.is_dir(), "the shared scans are missing: expected {}", scans.display());
+    let found = mamstm::launch::overview_adsorbates(&scans.join("createc_scan_molecular_30nm_pos.dat")).unwrap();
+    assert_eq!(found.len(), 4, "{found:?}");
+    let none = mamstm::launch::overview_adsorbates(&scans.join("sxm_moire_10nm.sxm")).unwrap();
+    assert!(none.is_empty(), "{none:?}");
 }

@@ -61,6 +61,7 @@ async fn run(mode: Mode, goals: Vec<(f64, f64)>) {
         load_q: vec![],
         adsorbates: vec![],
         lost_tries: 2,
+        reference: None,
         interactive: false,
     };
     let (mut handle, task) = spawn(Guarded::new(inst, settings.safety.clone(), timeout), cfg, NoObserver);

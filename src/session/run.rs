@@ -29,6 +29,15 @@ pub struct MoietyPlan {
     pub goals: Vec<(f64, f64)>,
 }
 
+/// A fixed reference adsorbate that goals are anchored to (the paper's "reference atom").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReferencePlan {
+    /// Its position (lab nm) when the goals were set.
+    pub position_nm: (f64, f64),
+    /// Re-detect it every this many manipulations.
+    pub every: u32,
+}
+
 /// Everything a session needs besides the instrument.
 #[derive(Debug, Clone)]
 pub struct SessionConfig {
@@ -54,6 +63,8 @@ pub struct SessionConfig {
     pub adsorbates: Vec<(f64, f64)>,
     /// Re-imaging tries with a larger frame before a moiety counts as lost.
     pub lost_tries: u32,
+    /// Goals move with this adsorbate (thermal drift between tip and surface).
+    pub reference: Option<ReferencePlan>,
     /// Whether someone can answer a wait for the user (a TUI); without one (headless), a lost
     /// moiety or a full disk ends the run in the safe state instead of waiting forever.
     pub interactive: bool,
@@ -128,6 +139,8 @@ struct Session<I: Instrument, O: Observer> {
     events: mpsc::Sender<Event>,
     started: Instant,
     detect: DetectParams,
+    /// Last known reference position (lab nm).
+    reference: Option<(f64, f64)>,
 }
 
 /// Capacity of the command and event channels.
@@ -181,6 +194,7 @@ pub fn spawn<I: Instrument + 'static, O: Observer + 'static>(
         events: etx,
         started: Instant::now(),
         detect: DetectParams::default(),
+        reference: cfg.reference.map(|r| r.position_nm),
         cfg,
     };
     let task = tokio::spawn(s.run());
@@ -233,7 +247,8 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             Outcome::Failed(e) => RunStatus::Failed(e.clone()),
         };
         let final_event = match &outcome {
-            Outcome::Finished | Outcome::StepLimit => Event::Finished,
+            Outcome::Finished => Event::Finished,
+            Outcome::StepLimit => Event::Info("stopped at the manipulation limit: instrument in the safe state".into()),
             Outcome::Aborted => Event::Aborted,
             Outcome::Failed(e) => Event::Error(e.clone()),
         };
@@ -282,6 +297,11 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                 Ok(Attempt::Done(rec)) => {
                     n_steps += 1;
                     refused.clear();
+                    if let Some(r) = self.cfg.reference.filter(|r| r.every > 0 && n_steps % r.every as u64 == 0) {
+                        if let Err(e) = self.follow_reference(r).await {
+                            return self.instrument_failed(e).await;
+                        }
+                    }
                     if let Err(e) = self.record(*rec).await {
                         self.status = RunStatus::WaitingForUser(format!("journal: {e}"));
                         self.emit(Event::Error(format!("journal: {e}; paused in the safe state"))).await;
@@ -548,6 +568,29 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         }
     }
 
+    /// Re-detects the reference adsorbate and moves every goal by how far it drifted.
+    async fn follow_reference(&mut self, _plan: ReferencePlan) -> Result<(), InstrumentError> {
+        let Some(old) = self.reference else { return Ok(()) };
+        let img = self.image(old, 1.0).await?;
+        let radius = self.cfg.settings.instrument.sim.frame_nm * 0.4;
+        let Some(d) = find_moiety(&img, old, radius, true, &self.detect) else {
+            self.emit(Event::Info(format!(
+                "reference adsorbate not found near ({:.2}, {:.2}) nm; goals not corrected",
+                old.0, old.1
+            )))
+            .await;
+            return Ok(());
+        };
+        let (dx, dy) = (d.x_nm - old.0, d.y_nm - old.1);
+        self.reference = Some((d.x_nm, d.y_nm));
+        for m in &mut self.moieties {
+            m.goals.iter_mut().for_each(|g| *g = (g.0 + dx, g.1 + dy));
+        }
+        self.emit(Event::Info(format!("drift: reference moved by ({dx:+.3}, {dy:+.3}) nm; goals follow")))
+            .await;
+        Ok(())
+    }
+
     async fn instrument_failed(&mut self, e: InstrumentError) -> Outcome {
         let msg = if e.is_connection_lost() {
             format!("{e} — THE INSTRUMENT CANNOT BE MADE SAFE FROM HERE: check it now")
@@ -805,7 +848,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         s.epsilon = self.epsilon;
         s.radius_nm = self.cfg.input.raw.goal.radius_nm;
         s.active = self.active;
-        s.adsorbates = self.cfg.adsorbates.clone();
+        s.adsorbates = self.cfg.adsorbates.iter().copied().chain(self.reference).collect();
         s.counters.distinct_actions = distinct;
         s.counters.n_actions = n_actions;
         s.elapsed_s = self.started.elapsed().as_secs_f64();
