@@ -262,11 +262,11 @@ async fn drive<I: crate::instrument::Instrument + 'static>(
     let (handle, mut task) = spawn(inst, cfg, Forward(tx));
     if args.headless {
         let format = if args.json {
-            crate::headless::Format::Json
+            crate::ui::headless::Format::Json
         } else {
-            crate::headless::Format::Text
+            crate::ui::headless::Format::Text
         };
-        crate::headless::follow(handle, format, rx).await;
+        crate::ui::headless::follow(handle, format, rx).await;
     } else {
         drop(rx);
         let commander = handle.commander();

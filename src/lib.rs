@@ -8,7 +8,6 @@ pub mod bench;
 pub mod cli;
 pub mod config;
 pub mod formats;
-pub mod headless;
 pub mod image;
 pub mod instrument;
 pub mod launch;

@@ -5,6 +5,7 @@
 
 pub mod app;
 pub mod fake;
+pub mod headless;
 pub mod keys;
 pub mod logging;
 pub mod run;
