@@ -295,3 +295,37 @@ fn an_overview_scan_gives_the_building_blocks_for_the_map() {
     let none = mamstm::launch::overview_adsorbates(&scans.join("sxm_moire_10nm.sxm")).unwrap();
     assert!(none.is_empty(), "{none:?}");
 }
+
+#[test]
+fn the_asm_table_shows_a_measured_mask() {
+    use mamstm::session::mask_file::Verdict;
+    use mamstm::session::snapshot::MaskCell;
+    let dir = tempfile::tempdir().unwrap();
+    let root = env!("CARGO_MANIFEST_DIR");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mamstm"))
+        .args([
+            "mask",
+            "--input",
+            &format!("{root}/input.json"),
+            "--config",
+            &format!("{root}/config/mamstm.toml"),
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let mut json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(format!("{root}/input.json")).unwrap()).unwrap();
+    json["mask"] = serde_json::json!("mask.json");
+    let input_path = dir.path().join("input.json");
+    std::fs::write(&input_path, json.to_string()).unwrap();
+    let input = Input::load(&input_path).unwrap();
+    let view = mamstm::session::run::mask_view(&input);
+    let cells: Vec<MaskCell> = view.cells.iter().flatten().copied().collect();
+    assert_eq!(cells.len(), 17 * 11);
+    for v in [Verdict::Moved, Verdict::Unchanged, Verdict::PickedUp] {
+        assert!(cells.contains(&MaskCell::Measured(v)), "no {v:?} cell");
+    }
+    let moved = cells.iter().filter(|c| **c == MaskCell::Measured(Verdict::Moved)).count();
+    assert_eq!(input.actions.len(), moved * 121, "the training uses the moved pairs only");
+}

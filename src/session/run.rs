@@ -903,15 +903,24 @@ enum Op {
     Drag(DragSpec),
 }
 
-/// The (v, z) grid with the mask's pairs marked allowed, the rest excluded.
+/// The (v, z) grid for the ASM table: the verdicts of a measured mask file when input.json's
+/// `mask` points to one, else the mask's pairs allowed and the rest excluded.
 pub fn mask_view(input: &Input) -> MaskView {
     let a = &input.actions;
+    let measured = measured_verdicts(input);
     let cells = (0..a.z.len)
         .map(|zi| {
             (0..a.v.len)
                 .map(|vi| {
                     let p = crate::learn::space::VzPair { v: vi, z: zi };
-                    if a.mask.allows(p) { MaskCell::Allowed } else { MaskCell::Excluded }
+                    let verdict = measured
+                        .iter()
+                        .find(|(v, z, _)| a.v.index_of(*v) == Some(vi) && a.z.index_of(*z) == Some(zi));
+                    match verdict {
+                        Some((_, _, v)) => MaskCell::Measured(*v),
+                        None if a.mask.allows(p) => MaskCell::Allowed,
+                        None => MaskCell::Excluded,
+                    }
                 })
                 .collect()
         })
@@ -921,6 +930,24 @@ pub fn mask_view(input: &Input) -> MaskView {
         z_nm: a.z.values(),
         cells,
     }
+}
+
+/// (v mV, z nm, verdict) of every pair in the mask file input.json points to, if any.
+fn measured_verdicts(input: &Input) -> Vec<(f64, f64, crate::session::mask_file::Verdict)> {
+    let crate::config::input::MaskFile::Path(p) = &input.raw.mask else {
+        return vec![];
+    };
+    if p == "all" {
+        return vec![];
+    }
+    let base = input.path.as_deref().and_then(|p| p.parent()).unwrap_or(std::path::Path::new("."));
+    let Ok(text) = std::fs::read_to_string(base.join(p)) else {
+        return vec![];
+    };
+    let Ok(doc) = serde_json::from_str::<crate::session::mask_file::MaskFileDoc>(&text) else {
+        return vec![];
+    };
+    doc.pairs.iter().map(|r| (r.v_mV, r.z_nm, r.verdict)).collect()
 }
 
 impl SessionHandle {
