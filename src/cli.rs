@@ -89,6 +89,14 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
         "safety:  |v| <= {} mV, z <= {} nm, I <= {} pA",
         settings.safety.max_bias_mV, settings.safety.max_approach_nm, settings.safety.i_max_pA
     );
+    let i = &settings.instrument;
+    match i.kind {
+        crate::config::settings::InstrumentKind::Sim => println!("instrument: simulator (I_max early stop simulated)"),
+        crate::config::settings::InstrumentKind::Nanonis => println!(
+            "instrument: Nanonis at {}:{} (control {}); I_max {} pA honoured by a software watch of Current.Get every {} ms (Bias.Pulse has no threshold)",
+            i.nanonis.host, i.nanonis.port, i.nanonis.control_port, input.raw.vertical.i_max_pA, i.nanonis.poll_ms
+        ),
+    }
     for w in &input.warnings {
         println!("warning: {w}");
     }

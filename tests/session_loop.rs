@@ -329,3 +329,42 @@ fn the_asm_table_shows_a_measured_mask() {
     let moved = cells.iter().filter(|c| **c == MaskCell::Measured(Verdict::Moved)).count();
     assert_eq!(input.actions.len(), moved * 121, "the training uses the moved pairs only");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn several_moieties_are_moved_one_after_the_other_sharing_one_table() {
+    let mut cfg = config(vec![(1.5, 0.0)]);
+    cfg.moieties.push(MoietyPlan {
+        position_nm: (-6.0, -6.0),
+        goals: vec![(-6.0, -4.5)],
+    });
+    let (inst, h) = instrument(&cfg);
+    assert_eq!(h.world().moieties.len(), 2);
+    let (mut handle, task) = spawn(inst, cfg, NoObserver);
+    let snap = handle.wait_final().await;
+    assert_eq!(task.await.unwrap(), Outcome::Finished);
+    assert_eq!(snap.counters.goals_reached, 2);
+    let w = h.world();
+    let (a, b) = (w.moieties[0].pose, w.moieties[1].pose);
+    assert!((a.x - 1.5).hypot(a.y) < 0.35, "first at ({:.2}, {:.2})", a.x, a.y);
+    assert!((b.x + 6.0).hypot(b.y + 4.5) < 0.35, "second at ({:.2}, {:.2})", b.x, b.y);
+    assert_eq!(snap.moieties.iter().map(|m| m.reached).sum::<usize>(), 2);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn select_moiety_switches_the_one_moved_and_rejects_a_bad_index() {
+    let mut cfg = config(vec![(8.0, 8.0)]);
+    cfg.moieties.push(MoietyPlan {
+        position_nm: (-6.0, -6.0),
+        goals: vec![(-8.0, -8.0)],
+    });
+    cfg.min_interval = Duration::from_millis(5);
+    let (inst, _h) = instrument(&cfg);
+    let (mut handle, task) = spawn(inst, cfg, NoObserver);
+    let c = handle.commander();
+    c.send(Command::SelectMoiety(1)).await.unwrap();
+    until(&mut handle, 5, "moiety 1 active", |s| s.active == 1).await;
+    let e = c.send(Command::SelectMoiety(5)).await.unwrap_err();
+    assert!(e.contains("does not exist"), "{e}");
+    c.send(Command::Abort).await.unwrap();
+    assert_eq!(task.await.unwrap(), Outcome::Aborted);
+}
