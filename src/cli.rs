@@ -75,7 +75,7 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     println!("mode:    {}", input.raw.mode.name());
     println!("|S|:     {} = {} d × {} φ", input.states.len(), input.states.d.len, input.states.phi.len);
     println!(
-        "|A|:     {} = {} (v, z) pairs of {} × {} positions (unmasked {})",
+        "|A|:     {} = {} of {} (v, z) pairs × {} positions (unmasked {})",
         a.len(),
         a.mask.pairs.len(),
         a.v.len * a.z.len,

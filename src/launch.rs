@@ -143,6 +143,10 @@ pub fn session_config(args: &RunArgs, input: &Input, settings: &Settings, tui: b
             None,
         ),
     };
+    if let Some(q) = &args.load_q {
+        let expect = crate::learn::agent::table_header(&input.states, &input.actions, input.raw.mode);
+        crate::learn::qtable::QTable::check_file(q, &expect).map_err(|e| anyhow::anyhow!("--load-q: Q-table {e}"))?;
+    }
     let laps = args.laps.unwrap_or(if tui { 0 } else { 1 });
     let interval = if args.fast || (!tui && args.headless) {
         0

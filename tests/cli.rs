@@ -154,7 +154,6 @@ fn check_help_explains_its_flags() {
 // check --explain
 
 #[test]
-#[ignore = "docs/input.md does not exist yet: create it with `mamstm check --explain > docs/input.md`, then un-ignore"]
 fn explain_equals_docs_input_md() {
     let out = mamstm(&["check", "--explain"]);
     assert_eq!(out.code, Some(0), "{}", out.stderr);
@@ -257,11 +256,16 @@ fn headless_step_limit_prints_the_steps_and_exits_3() {
 }
 
 #[test]
-#[ignore = "bug: a run stopped by --max-steps ends with `-- all goals reached: instrument in the safe state` (session/run.rs maps Outcome::StepLimit to Event::Finished)"]
 fn headless_step_limit_does_not_claim_all_goals_reached() {
     let out = headless(&["--max-steps", "5"]);
     assert_eq!(out.code, Some(3));
     assert!(!out.stdout.contains("all goals reached"), "{}", out.stdout);
+    assert!(
+        out.stdout
+            .ends_with("-- stopped at the manipulation limit: instrument in the safe state\n"),
+        "{}",
+        out.stdout
+    );
 }
 
 #[test]
@@ -331,13 +335,10 @@ fn goals_file_with_an_unknown_key() {
     let out = headless(&["--max-steps", "5", "--goals", &s(&goals)]);
     assert_eq!(out.code, Some(1));
     assert_eq!(out.stdout, "");
-    assert_eq!(
-        out.stderr,
-        format!(
-            "error: {}: goals: unknown field `goals`, expected `goals_nm` or `moiety`\n",
-            goals.display()
-        )
-    );
+    // The list of known keys grows; the line names the file, the key and the key meant.
+    let prefix = format!("error: {}: goals: unknown field `goals`, expected ", goals.display());
+    assert!(out.stderr.starts_with(&prefix), "{}", out.stderr);
+    assert!(out.stderr.contains("`goals_nm`") && out.stderr.lines().count() == 1, "{}", out.stderr);
 }
 
 #[test]
@@ -380,7 +381,6 @@ fn load_q_of_a_missing_file_is_an_error() {
 }
 
 #[test]
-#[ignore = "bug: a missing --load-q file is reported as `-- error: …` on stdout with an empty stderr, unlike every other file error"]
 fn load_q_of_a_missing_file_is_reported_on_stderr() {
     let dir = tempfile::tempdir().unwrap();
     let q = dir.path().join("q.bin");

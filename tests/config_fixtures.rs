@@ -255,7 +255,7 @@ fn unknown_nested_key() {
 fn string_for_a_number() {
     assert_input_error(
         "wrong_type.json",
-        "state_space.d_max_nm: invalid type: string \"5.0\", expected f64 at line 2 column 36",
+        "state_space.d_max_nm: invalid type: string \"5.0\", expected a number at line 2 column 36",
     );
 }
 
@@ -275,7 +275,6 @@ fn trailing_comma_gives_line_and_column() {
 }
 
 #[test]
-#[ignore = "bug: a JSON syntax error prints the key path `goal.?` (serde_path_to_error's unknown-segment marker)"]
 fn trailing_comma_key_path_has_no_question_mark() {
     let (line, file) = input_error("trailing_comma.json");
     assert!(!line.contains(".?") && !line.contains(" ?:"), "{line}");
@@ -368,14 +367,18 @@ fn duplicate_mask_pair() {
 
 #[test]
 fn mask_path_that_does_not_exist() {
-    assert_input_error(
-        "mask_path_missing.json",
-        "mask: cannot read the mask file: No such file or directory (os error 2)",
+    let (line, _) = input_error("mask_path_missing.json");
+    let mask = fixture("input/no-such-mask.json");
+    assert_eq!(
+        line,
+        format!(
+            "error: {}: mask: cannot read the mask file: No such file or directory (os error 2)",
+            mask.display()
+        )
     );
 }
 
 #[test]
-#[ignore = "bug: a missing mask file is not named: Input::load's in_file(input.json) overwrites the mask path"]
 fn mask_path_that_does_not_exist_names_it() {
     let (line, _) = input_error("mask_path_missing.json");
     let mask = fixture("input/no-such-mask.json");
@@ -384,11 +387,15 @@ fn mask_path_that_does_not_exist_names_it() {
 
 #[test]
 fn mask_file_that_is_not_a_mask() {
-    assert_input_error("mask_path_not_a_mask.json", "mask: schema `mamstm.run/1`, expected `mamstm.mask/1`");
+    let (line, _) = input_error("mask_path_not_a_mask.json");
+    let mask = fixture("input/masks/not_a_mask.json");
+    assert_eq!(
+        line,
+        format!("error: {}: mask: schema `mamstm.run/1`, expected `mamstm.mask/1`", mask.display())
+    );
 }
 
 #[test]
-#[ignore = "bug: a mask file with the wrong schema is not named: Input::load's in_file(input.json) overwrites the mask path"]
 fn mask_file_that_is_not_a_mask_names_it() {
     let (line, _) = input_error("mask_path_not_a_mask.json");
     let mask = fixture("input/masks/not_a_mask.json");
@@ -432,7 +439,7 @@ fn mask_pair_beyond_the_approach_limit_of_another_config() {
 fn config_unknown_section() {
     assert_config_error(
         "unknown_section.toml",
-        "display: unknown field `display`, expected one of `instrument`, `safety`, `keys`, `ui`, `journal`",
+        "display: unknown field `display`, expected one of `instrument`, `safety`, `keys`, `ui`, `journal` at line 4, column 2 (`[display]`)",
     );
 }
 
@@ -440,7 +447,7 @@ fn config_unknown_section() {
 fn config_unknown_key() {
     assert_config_error(
         "unknown_key.toml",
-        "ui.max_fsp: unknown field `max_fsp`, expected one of `marker`, `min_interval_ms`, `max_fps`, `on_hangup`",
+        "ui.max_fsp: unknown field `max_fsp`, expected one of `marker`, `min_interval_ms`, `max_fps`, `on_hangup` at line 3, column 1 (`max_fsp = 30`)",
     );
 }
 
@@ -461,7 +468,7 @@ fn config_inverted_area() {
 fn config_unknown_instrument() {
     assert_config_error(
         "instrument_kind.toml",
-        "instrument.kind: unknown variant `createc`, expected `sim` or `nanonis`",
+        "instrument.kind: unknown variant `createc`, expected `sim` or `nanonis` at line 2, column 8 (`kind = \"createc\"`)",
     );
 }
 
@@ -469,7 +476,7 @@ fn config_unknown_instrument() {
 fn config_unknown_marker() {
     assert_config_error(
         "marker_unknown.toml",
-        "ui.marker: unknown variant `fancy`, expected one of `braille`, `half-block`, `dot`",
+        "ui.marker: unknown variant `fancy`, expected one of `braille`, `half-block`, `dot` at line 2, column 10 (`marker = \"fancy\"`)",
     );
 }
 
@@ -511,11 +518,13 @@ fn config_nanonis_port_zero() {
 
 #[test]
 fn config_syntax_error_names_the_file() {
-    assert_config_error("syntax_error.toml", "extra `=`, expected nothing");
+    assert_config_error(
+        "syntax_error.toml",
+        "extra `=`, expected nothing at line 3, column 19 (`max_approach_nm = = 0.6`)",
+    );
 }
 
 #[test]
-#[ignore = "bug: a TOML syntax error loses its line and column (config::one_line keeps only the last line of the toml error)"]
 fn config_syntax_error_gives_line_and_column() {
     let path = fixture("config/syntax_error.toml");
     let line = check_error(&fixture("input/valid.json"), &path);

@@ -244,8 +244,8 @@ pub fn markdown() -> String {
             k.key,
             k.unit,
             default_of(k.key),
-            k.range,
-            k.meaning,
+            k.range.replace('|', "\\|"),
+            k.meaning.replace('|', "\\|"),
             k.source
         );
     }

@@ -44,9 +44,10 @@ impl ConfigError {
         }
     }
 
-    /// Attaches the file name.
+    /// Attaches the file name, unless a file is named already (an included file, such as the
+    /// mask file input.json points to, is the more precise place).
     pub fn in_file(mut self, file: &Path) -> Self {
-        self.file = Some(file.display().to_string());
+        self.file.get_or_insert_with(|| file.display().to_string());
         self
     }
 }
@@ -70,11 +71,21 @@ impl std::error::Error for ConfigError {}
 pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, ConfigError> {
     let de = &mut serde_json::Deserializer::from_str(text);
     serde_path_to_error::deserialize(de).map_err(|e| {
+        // A syntax error's path ends in `?` (the segment being parsed is unknown): keep the part
+        // that is known.
         let key = e.path().to_string();
-        let inner = e.inner();
-        let msg = format!("{inner}");
-        ConfigError::message(if key == "." { "" } else { &key }, msg)
+        let key = key.trim_end_matches('?').trim_end_matches('.');
+        ConfigError::message(if key == "." { "" } else { key }, plain(&e.inner().to_string()))
     })
+}
+
+/// serde's type names in words a user reads.
+fn plain(msg: &str) -> String {
+    msg.replace("expected f64", "expected a number")
+        .replace("expected u64", "expected a whole number ≥ 0")
+        .replace("expected u32", "expected a whole number ≥ 0")
+        .replace("expected u16", "expected a whole number 0 … 65535")
+        .replace("expected usize", "expected a whole number ≥ 0")
 }
 
 /// Parses TOML text with serde, turning the error into a [`ConfigError`] with the key path.
@@ -82,23 +93,28 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, Confi
     let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::message("", one_line(&e.to_string())))?;
     serde_path_to_error::deserialize(de).map_err(|e| {
         let key = e.path().to_string();
-        let msg = one_line(&e.inner().to_string());
+        let msg = plain(&one_line(&e.inner().to_string()));
         ConfigError::message(if key == "." { "" } else { &key }, msg)
     })
 }
 
-/// TOML errors span several lines with a source excerpt; keep the first meaningful one.
+/// TOML errors span several lines (location, source excerpt, caret, message): one line of
+/// message, location and excerpt.
 fn one_line(s: &str) -> String {
     let lines: Vec<&str> = s.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
-    let excerpt = lines
+    let location = lines
         .iter()
-        .find(|l| l.starts_with('|') && l.len() > 1 && !l.trim_start_matches('|').trim().chars().all(|c| c == '^'));
-    match (lines.last(), excerpt) {
-        (Some(last), Some(ex)) if lines.len() > 1 => {
-            format!("{last} (at `{}`)", ex.trim_start_matches('|').trim())
-        }
-        (Some(last), _) => (*last).to_string(),
-        _ => s.to_string(),
+        .find_map(|l| l.strip_prefix("TOML parse error "))
+        .map(|l| l.trim_end_matches(':'));
+    let excerpt = lines.iter().find_map(|l| {
+        let (n, rest) = l.split_once('|')?;
+        (!n.trim().is_empty() && n.trim().chars().all(|c| c.is_ascii_digit())).then(|| rest.trim())
+    });
+    let message = lines.last().copied().unwrap_or(s);
+    match (location, excerpt) {
+        (Some(loc), Some(ex)) => format!("{message} {loc} (`{ex}`)"),
+        (Some(loc), None) => format!("{message} {loc}"),
+        _ => message.to_string(),
     }
 }
 

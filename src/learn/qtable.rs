@@ -338,6 +338,29 @@ impl QTable {
         crate::util::atomic_write(path, &buf)
     }
 
+    /// Checks a table file's header against `expect` without reading the values (fast: for
+    /// refusing a wrong `--load-q` before a run starts).
+    pub fn check_file(path: &Path, expect: &TableHeader) -> Result<(), String> {
+        let mut f = std::fs::File::open(path).map_err(|e| format!("{}: cannot open: {e}", path.display()))?;
+        let bad = |m: &str| format!("{}: not a valid Q-table file: {m}", path.display());
+        let mut head = [0u8; 16];
+        f.read_exact(&mut head).map_err(|_| bad("truncated header"))?;
+        if &head[..8] != MAGIC {
+            return Err(bad("wrong magic (expected MAMSTMQT)"));
+        }
+        let hlen = u32::from_le_bytes(head[12..16].try_into().unwrap()) as usize;
+        if hlen > 1 << 20 {
+            return Err(bad("header too large"));
+        }
+        let mut json = vec![0u8; hlen];
+        f.read_exact(&mut json).map_err(|_| bad("truncated header"))?;
+        let header: TableHeader = serde_json::from_slice(&json).map_err(|e| bad(&format!("header: {e}")))?;
+        match header.differs_from(expect) {
+            Some(diff) => Err(format!("{}: made for another space: {diff}", path.display())),
+            None => Ok(()),
+        }
+    }
+
     /// Reads a table, refusing one whose header differs from `expect` (naming what differs).
     pub fn load(path: &Path, expect: &TableHeader) -> Result<Self, String> {
         let mut f = std::fs::File::open(path).map_err(|e| format!("{}: cannot open: {e}", path.display()))?;
