@@ -368,3 +368,39 @@ async fn select_moiety_switches_the_one_moved_and_rejects_a_bad_index() {
     c.send(Command::Abort).await.unwrap();
     assert_eq!(task.await.unwrap(), Outcome::Aborted);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_adsorbate_can_be_taken_as_a_new_moiety_and_given_goals() {
+    use mamstm::instrument::sim::SimMoiety;
+    use mamstm::sim::model::Pose;
+    let mut cfg = config(vec![(1.0, 0.0)]);
+    cfg.min_interval = Duration::from_millis(5);
+    cfg.max_steps = Some(4000);
+    let (inst, h) = instrument(&cfg);
+    // A second molecule on the surface that the plan does not know (as if from an overview).
+    h.world().moieties.push(SimMoiety {
+        pose: Pose {
+            x: -6.0,
+            y: -6.0,
+            theta_deg: 30.0,
+        },
+        length_nm: 1.5,
+        width_nm: 1.0,
+        isotropic: false,
+        on_surface: true,
+    });
+    let (mut handle, task) = spawn(inst, cfg, NoObserver);
+    let c = handle.commander();
+    c.send(Command::Pause).await.unwrap();
+    let e = c.send(Command::AddMoiety((12.0, -12.0))).await.unwrap_err();
+    assert!(e.contains("no moiety found"), "{e}");
+    c.send(Command::AddMoiety((-5.8, -6.1))).await.unwrap();
+    c.send(Command::AddGoal((-6.0, -4.5))).await.unwrap();
+    until(&mut handle, 5, "new moiety active", |s| s.moieties.len() == 2 && s.active == 1).await;
+    c.send(Command::Resume).await.unwrap();
+    let snap = handle.wait_final().await;
+    assert_eq!(task.await.unwrap(), Outcome::Finished);
+    assert_eq!(snap.counters.goals_reached, 2);
+    let b = h.world().moieties[1].pose;
+    assert!((b.x + 6.0).hypot(b.y + 4.5) < 0.35, "new moiety at ({:.2}, {:.2})", b.x, b.y);
+}

@@ -140,3 +140,13 @@ async fn tab_cycles_pages_and_help_opens() {
     let d = drive(demo_snapshot(), SMALL, vec![ch('?')]).await;
     assert!(d.screen.contains("Keys (any key closes)"), "{}", d.screen);
 }
+
+#[tokio::test]
+async fn select_under_the_cursor_takes_an_overview_adsorbate_as_a_new_moiety() {
+    let mut s = demo_snapshot();
+    // An adsorbate where goal edit puts the cursor (on the current goal).
+    let at = s.moieties[s.active].goals[s.moieties[s.active].goal_index];
+    s.adsorbates = vec![at];
+    let d = drive(s, SMALL, vec![ch('g'), ch('s')]).await;
+    assert_eq!(d.received, vec![Command::AddMoiety(at)]);
+}

@@ -25,6 +25,9 @@ pub enum Command {
     },
     /// Make moiety `index` the one moved next.
     SelectMoiety(usize),
+    /// Take the adsorbate near this position (lab nm; e.g. from the overview) as a new moiety to
+    /// move: it is imaged and detected there, becomes the active one, and gets the goals added next.
+    AddMoiety((f64, f64)),
     /// Read the instrument's tip position as a new goal (the paper's "Read Position").
     GoalFromTip,
     /// Read the instrument's tip position as the active moiety's position.
@@ -46,6 +49,7 @@ impl Command {
             Command::DeleteLastGoal => "delete last goal",
             Command::MoveGoal { .. } => "move goal",
             Command::SelectMoiety(_) => "select moiety",
+            Command::AddMoiety(_) => "add moiety",
             Command::GoalFromTip => "goal from tip",
             Command::MoietyFromTip => "moiety from tip",
             Command::SetMode(_) => "set mode",

@@ -425,6 +425,24 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                 }
                 self.active = *i;
             }
+            Command::AddMoiety(p) => {
+                self.check_goal(*p)?;
+                let found = self.find(*p).await.map_err(|e| e.to_string())?;
+                let Some((pose, confidence)) = found else {
+                    return Err(format!("no moiety found near ({:.2}, {:.2}) nm", p.0, p.1));
+                };
+                let path = VecDeque::from([(pose.x, pose.y)]);
+                self.moieties.push(Moiety {
+                    pose,
+                    confidence,
+                    goals: vec![],
+                    goal_index: 0,
+                    reached: 0,
+                    path,
+                    since_goal: 0,
+                });
+                self.active = self.moieties.len() - 1;
+            }
             Command::GoalFromTip => {
                 let p = self.inst.tip_position().await.map_err(|e| e.to_string())?;
                 self.check_goal(p)?;

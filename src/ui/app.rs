@@ -354,6 +354,13 @@ impl App {
         if n == 0 {
             return Outcome::default();
         }
+        if let Some(at) = self.cursor.and_then(|(cx, cy)| adsorbate_under(&self.snapshot, cx, cy)) {
+            // An adsorbate (overview) nearer the cursor than any moiety: move that one next.
+            return Outcome {
+                commands: vec![Command::AddMoiety(at)],
+                quit: false,
+            };
+        }
         let next = match self.cursor {
             Some((cx, cy)) => nearest(&self.snapshot, cx, cy),
             None => (self.snapshot.active + 1) % n,
@@ -379,6 +386,14 @@ impl App {
 }
 
 /// Index of the moiety nearest a point.
+/// The adsorbate nearest (x, y) when it is nearer than every moiety.
+fn adsorbate_under(s: &Snapshot, x: f64, y: f64) -> Option<(f64, f64)> {
+    let d = |p: (f64, f64)| (p.0 - x).hypot(p.1 - y);
+    let best = s.adsorbates.iter().copied().min_by(|a, b| d(*a).total_cmp(&d(*b)))?;
+    let moiety = s.moieties.iter().map(|m| d((m.pose.x, m.pose.y))).fold(f64::INFINITY, f64::min);
+    (d(best) < moiety).then_some(best)
+}
+
 fn nearest(s: &Snapshot, x: f64, y: f64) -> usize {
     let d2 = |i: usize| {
         let p = &s.moieties[i].pose;

@@ -92,6 +92,15 @@ fn apply(s: &mut Snapshot, c: &Command) -> Result<Option<Event>, String> {
             Event::Info(format!("moiety {i} selected"))
         }
         Command::SelectMoiety(_) => return Err("no such moiety".into()),
+        Command::AddMoiety(p) => {
+            let mut new = m.clone();
+            (new.pose.x, new.pose.y) = *p;
+            new.goals.clear();
+            new.goal_index = 0;
+            s.moieties.push(new);
+            s.active = s.moieties.len() - 1;
+            Event::Info(format!("moiety {} added", s.active))
+        }
         Command::GoalFromTip => {
             m.goals.push(tip.ok_or("tip position unknown")?);
             Event::Info("goal from the tip position".into())
