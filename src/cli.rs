@@ -41,6 +41,8 @@ pub enum Command {
     SimServer(crate::instrument::nanonis::server::SimServerArgs),
     /// Measure the Action Space Mask: sweep (v, z) with back-and-forth lateral manipulations.
     Mask(crate::session::asm::MaskArgs),
+    /// List run directories: state (finished, aborted, crashed, running), manipulations, goals, last activity.
+    Runs(crate::runs::RunsArgs),
 }
 
 /// `mamstm check`.
@@ -113,6 +115,7 @@ pub fn main() -> ExitCode {
         Some(Command::Detect(a)) => crate::vision::cli::run(&a),
         Some(Command::SimServer(a)) => crate::instrument::nanonis::server::run(a),
         Some(Command::Mask(a)) => crate::session::asm::cli::run(&a),
+        Some(Command::Runs(a)) => crate::runs::run(&a),
         None => match Cli::parse_from(["mamstm", "run"]).command {
             Some(Command::Run(a)) => return exit(crate::launch::run(&a)),
             _ => unreachable!("`run` parses as Run"),

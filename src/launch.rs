@@ -8,6 +8,7 @@ use crate::instrument::safety::Guarded;
 use crate::instrument::sim::{SimInstrument, SimMoiety};
 use crate::learn::Agent;
 use crate::session::Event;
+use crate::session::journal::{Both, Journal};
 use crate::session::record::StepRecord;
 use crate::session::run::{MoietyPlan, Observer, Outcome, SessionConfig, spawn};
 use crate::sim::model::{Pose, ResponseModel};
@@ -50,6 +51,12 @@ pub struct RunArgs {
     /// Simulated instrument timing (scan lines, drag speed) in real time.
     #[arg(long)]
     pub realtime: bool,
+    /// Where run directories go (default: config [journal] runs_dir).
+    #[arg(long, value_name = "DIR")]
+    pub runs_dir: Option<PathBuf>,
+    /// Continue the run in this directory: its last checkpoint plus its journal (see docs/journal.md).
+    #[arg(long, value_name = "RUN_DIR")]
+    pub resume: Option<PathBuf>,
 }
 
 /// One moiety of a goals file.
@@ -129,6 +136,7 @@ pub fn session_config(args: &RunArgs, input: &Input, settings: &Settings, tui: b
         load_q: args.load_q.iter().map(|p| (input.raw.mode, p.clone())).collect(),
         adsorbates: vec![],
         lost_tries: 2,
+        resume: None,
     })
 }
 
@@ -171,19 +179,47 @@ impl Observer for Forward {
     }
 }
 
+// journal: the run directory (new, or the one resumed) is opened before the instrument is touched.
+/// Loads the files and opens the run's journal: a new run directory, or the one `--resume` names.
+fn open_run(args: &RunArgs, tui: bool) -> anyhow::Result<(Input, Settings, SessionConfig, Journal)> {
+    if let Some(dir) = &args.resume {
+        let (input, settings, cfg, run) = crate::session::resume::prepare(args, dir, tui)?;
+        let r = cfg.resume.as_ref().expect("prepare sets it");
+        eprintln!(
+            "resuming {}: {} manipulations, {} goals reached, {} records replayed after the checkpoint",
+            run.path.display(),
+            r.manipulations,
+            r.goals_reached,
+            r.replayed
+        );
+        r.notes.iter().for_each(|n| eprintln!("resume: {n}"));
+        let journal = Journal::reopen(run, &cfg).map_err(anyhow::Error::msg)?;
+        return Ok((input, settings, cfg, journal));
+    }
+    let (input, mut settings) = crate::cli::load(&args.common)?;
+    if let Some(d) = &args.runs_dir {
+        settings.journal.runs_dir = d.display().to_string();
+    }
+    let cfg = session_config(args, &input, &settings, tui)?;
+    let journal = Journal::create(std::path::Path::new(&settings.journal.runs_dir), &cfg).map_err(anyhow::Error::msg)?;
+    eprintln!("run directory: {}", journal.dir().path.display());
+    Ok((input, settings, cfg, journal))
+}
+
 /// Runs `mamstm run`; the exit code tells how it ended (0 all goals reached or the user quit).
 pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
-    let (input, settings) = crate::cli::load(&args.common)?;
     let tui = !args.headless;
     if tui {
         use std::io::IsTerminal;
         if !std::io::stdout().is_terminal() {
             bail!("stdout is not a terminal: the TUI needs one. Use `mamstm run --headless` (add --json for JSON lines)");
         }
+    }
+    let (input, settings, cfg, journal) = open_run(args, tui)?;
+    if tui {
         let log = PathBuf::from(&settings.journal.runs_dir).join("mamstm.log");
         crate::ui::logging::init_file_log(&log).with_context(|| format!("log file {}", log.display()))?;
     }
-    let cfg = session_config(args, &input, &settings, tui)?;
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -194,14 +230,14 @@ pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
         match settings.instrument.kind {
             InstrumentKind::Sim => {
                 let inst = sim_instrument(&input, &settings, &cfg.moieties, cfg.seed, args.realtime);
-                drive(Guarded::new(inst, settings.safety.clone(), timeout), cfg, &settings, args).await
+                drive(Guarded::new(inst, settings.safety.clone(), timeout), cfg, journal, &settings, args).await
             }
             InstrumentKind::Nanonis => {
                 let n = &settings.instrument.nanonis;
                 let inst = crate::instrument::nanonis::driver::NanonisInstrument::connect(n, timeout)
                     .await
                     .with_context(|| format!("cannot connect to Nanonis at {}:{} (control port {})", n.host, n.port, n.control_port))?;
-                drive(Guarded::new(inst, settings.safety.clone(), timeout), cfg, &settings, args).await
+                drive(Guarded::new(inst, settings.safety.clone(), timeout), cfg, journal, &settings, args).await
             }
         }
     })?;
@@ -218,11 +254,12 @@ pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
 async fn drive<I: crate::instrument::Instrument + 'static>(
     inst: Guarded<I>,
     cfg: SessionConfig,
+    journal: Journal,
     settings: &Settings,
     args: &RunArgs,
 ) -> anyhow::Result<Outcome> {
     let (tx, rx) = tokio::sync::mpsc::channel(1024);
-    let (handle, mut task) = spawn(inst, cfg, Forward(tx));
+    let (handle, mut task) = spawn(inst, cfg, Both(journal, Forward(tx)));
     if args.headless {
         let format = if args.json {
             crate::headless::Format::Json

@@ -13,6 +13,7 @@ pub mod image;
 pub mod instrument;
 pub mod launch;
 pub mod learn;
+pub mod runs;
 pub mod session;
 pub mod signals;
 pub mod sim;

@@ -6,8 +6,10 @@ pub mod asm;
 pub mod command;
 pub mod event;
 pub mod geometry;
+pub mod journal;
 pub mod mask_file;
 pub mod record;
+pub mod resume;
 pub mod run;
 pub mod snapshot;
 

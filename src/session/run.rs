@@ -54,6 +54,9 @@ pub struct SessionConfig {
     pub adsorbates: Vec<(f64, f64)>,
     /// Re-imaging tries with a larger frame before a moiety counts as lost.
     pub lost_tries: u32,
+    // resume: the journalled state of a resumed run, applied before the first manipulation.
+    /// State restored from a run directory (`mamstm run --resume`).
+    pub resume: Option<super::resume::ResumeState>,
 }
 
 /// How a session ended.
@@ -238,6 +241,10 @@ impl<I: Instrument, O: Observer> Session<I, O> {
 
     /// The loop proper; returns how it ended.
     async fn main(&mut self) -> Outcome {
+        // resume: tables, goals, mode, ε and counters of the run being continued.
+        if let Some(r) = self.cfg.resume.take() {
+            self.restore(r);
+        }
         for k in &self.cfg.load_q.clone() {
             if let Err(e) = self.agent_mut_for(k.0).load_table(&k.1) {
                 return Outcome::Failed(e);
@@ -288,6 +295,23 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                 return o;
             }
         }
+    }
+
+    // resume: applies a resume state (see src/session/resume.rs).
+    fn restore(&mut self, r: super::resume::ResumeState) {
+        (self.mode, self.epsilon) = (r.mode, r.epsilon);
+        for mut a in r.agents {
+            a.params.epsilon = r.epsilon;
+            let k = a.mode as usize;
+            self.agents[k] = Some(a);
+        }
+        for (m, s) in self.moieties.iter_mut().zip(r.moieties) {
+            if let Some(s) = s {
+                (m.goal_index, m.reached, m.since_goal, m.pose) = (s.goal_index, s.reached, s.since_goal, s.pose);
+            }
+        }
+        self.snap.counters.manipulations = r.manipulations;
+        self.snap.counters.goals_reached = r.goals_reached as _;
     }
 
     /// The agent of a mode (created on first use: each mode keeps its own Q-table).

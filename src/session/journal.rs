@@ -1,0 +1,303 @@
+//! The run journal: an [`Observer`] that writes every step record to `journal.jsonl` (fsync'd
+//! before the next manipulation starts), events to `events.jsonl`, Q-table checkpoints and
+//! `status.json` into the run directory. See docs/journal.md.
+
+pub mod checkpoint;
+pub mod layout;
+pub mod lines;
+pub mod plan;
+pub mod status;
+
+use self::checkpoint::Checkpoint;
+use self::layout::{CONFIG, EVENTS, INPUT, JOURNAL, RunDir, now_s};
+use self::lines::{LineLog, Sink};
+use self::status::Status;
+use super::event::Event;
+use super::record::StepRecord;
+use super::run::{Observer, Outcome, SessionConfig};
+use crate::config::input::Mode;
+use crate::learn::Agent;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// Schema of event lines.
+pub const EVENT_SCHEMA: u32 = 1;
+
+/// Two observers in turn: the journal, then the front-end's.
+pub struct Both<A, B>(pub A, pub B);
+
+impl<A: Observer, B: Observer> Observer for Both<A, B> {
+    fn step(&mut self, record: &StepRecord, agent: &Agent) -> Result<(), String> {
+        let a = self.0.step(record, agent);
+        self.1.step(record, agent).and(a)
+    }
+    fn event(&mut self, event: &Event) -> Result<(), String> {
+        let a = self.0.event(event);
+        self.1.event(event).and(a)
+    }
+    fn finish(&mut self, agents: &[&Agent], outcome: &Outcome) -> Result<(), String> {
+        let a = self.0.finish(agents, outcome);
+        self.1.finish(agents, outcome).and(a)
+    }
+}
+
+/// Durations of journal appends (write + fdatasync).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct AppendStats {
+    /// Appends done.
+    pub count: u64,
+    /// Their total time.
+    pub total: Duration,
+    /// The slowest.
+    pub max: Duration,
+}
+
+impl AppendStats {
+    fn add(&mut self, d: Duration) {
+        self.count += 1;
+        self.total += d;
+        self.max = self.max.max(d);
+    }
+
+    /// A one-line summary.
+    pub fn describe(&self) -> String {
+        let mean = if self.count == 0 {
+            0.0
+        } else {
+            self.total.as_secs_f64() * 1e3 / self.count as f64
+        };
+        format!(
+            "journal: {} records appended, fsync'd write {mean:.3} ms mean, {:.3} ms max",
+            self.count,
+            self.max.as_secs_f64() * 1e3
+        )
+    }
+}
+
+/// The journal of one run directory.
+pub struct Journal {
+    dir: RunDir,
+    steps: LineLog,
+    events: LineLog,
+    /// Records not yet on disk (a failed append is retried before the next record).
+    pending: Vec<(usize, u64, String)>,
+    every: u64,
+    status: Status,
+    cp: Checkpoint,
+    /// Last journalled record n per mode.
+    learnt: [u64; 2],
+    /// Record n the checkpoint covers per mode.
+    saved: [u64; 2],
+    /// The agent learnt since its checkpoint.
+    dirty: [bool; 2],
+    stats: AppendStats,
+}
+
+impl std::fmt::Debug for Journal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Journal").field("dir", &self.dir).field("status", &self.status).finish()
+    }
+}
+
+fn io_err(path: &Path, e: std::io::Error) -> String {
+    format!("{}: {e}", path.display())
+}
+
+impl Journal {
+    /// Creates a new run directory under `runs_dir` with copies of the input, config and plan.
+    pub fn create(runs_dir: &Path, cfg: &SessionConfig) -> Result<Self, String> {
+        let dir = RunDir::create(runs_dir)?;
+        let input = match &cfg.input.path {
+            Some(p) => std::fs::read(p).map_err(|e| io_err(p, e))?,
+            None => serde_json::to_vec_pretty(&cfg.input.raw).map_err(|e| e.to_string())?,
+        };
+        let wr = |name: &str, b: &[u8]| crate::util::atomic_write(&dir.file(name), b).map_err(|e| io_err(&dir.file(name), e));
+        wr(INPUT, &input)?;
+        wr(CONFIG, toml::to_string(&cfg.settings).map_err(|e| e.to_string())?.as_bytes())?;
+        plan::write(&dir, &plan::Plan::of(cfg)).map_err(|e| io_err(&dir.file(layout::PLAN), e))?;
+        let j = Self::open(dir, cfg, Status::running(now_s()), Checkpoint::default())?;
+        j.write_status()?;
+        Ok(j)
+    }
+
+    /// Reopens a run directory to continue it: cuts torn tails, then appends.
+    pub fn reopen(dir: RunDir, cfg: &SessionConfig) -> Result<Self, String> {
+        let r = cfg.resume.as_ref().ok_or("reopen without a resume state")?;
+        for name in [JOURNAL, EVENTS] {
+            let p = dir.file(name);
+            let l = lines::read_lines(&p)?;
+            if l.torn_bytes > 0 {
+                lines::cut(&p, l.good_len).map_err(|e| io_err(&p, e))?;
+            }
+        }
+        let old = status::read(&dir)?;
+        let mut st = Status::running(now_s());
+        if let Some(o) = &old {
+            st.started_s = o.started_s;
+            st.segments = o.segments + 1;
+        }
+        st.manipulations = r.manipulations;
+        st.goals_reached = r.goals_reached;
+        let config_name = format!("config-segment-{}.toml", st.segments);
+        let toml = toml::to_string(&cfg.settings).map_err(|e| e.to_string())?;
+        crate::util::atomic_write(&dir.file(&config_name), toml.as_bytes()).map_err(|e| io_err(&dir.file(&config_name), e))?;
+        let cp = checkpoint::read(&dir)?;
+        let mut j = Self::open(dir, cfg, st, cp)?;
+        j.learnt = r.last_n;
+        for m in [Mode::Vertical, Mode::Lateral] {
+            j.saved[m as usize] = j.cp.table(m.name()).map_or(0, |t| t.through_n);
+            j.dirty[m as usize] = j.learnt[m as usize] > j.saved[m as usize];
+        }
+        j.write_status()?;
+        for n in &r.notes {
+            j.event(&Event::Info(format!("resume: {n}")))?;
+        }
+        Ok(j)
+    }
+
+    fn open(dir: RunDir, cfg: &SessionConfig, status: Status, cp: Checkpoint) -> Result<Self, String> {
+        let open = |name: &str| LineLog::open(&dir.file(name)).map_err(|e| io_err(&dir.file(name), e));
+        Ok(Self {
+            steps: open(JOURNAL)?,
+            events: open(EVENTS)?,
+            pending: Vec::new(),
+            every: cfg.settings.journal.checkpoint_every,
+            status,
+            cp,
+            learnt: [0; 2],
+            saved: [0; 2],
+            dirty: [false; 2],
+            stats: AppendStats::default(),
+            dir,
+        })
+    }
+
+    /// The run directory.
+    pub fn dir(&self) -> &RunDir {
+        &self.dir
+    }
+
+    /// Append timings so far.
+    pub fn stats(&self) -> AppendStats {
+        self.stats
+    }
+
+    /// Replaces the journal's writer (fault tests inject a failing disk here).
+    pub fn inject_step_sink(&mut self, sink: Box<dyn Sink>, len: u64) {
+        self.steps = LineLog::with_sink(self.steps.path(), sink, len);
+    }
+
+    /// Writes pending records, oldest first; stops at the first failure.
+    fn flush(&mut self) -> Result<(), String> {
+        while let Some((k, n, line)) = self.pending.first() {
+            let t0 = Instant::now();
+            self.steps
+                .append(line)
+                .map_err(|e| format!("{}: {e} (record kept in memory, written after Resume)", self.steps.path().display()))?;
+            self.stats.add(t0.elapsed());
+            self.learnt[*k] = *n;
+            self.pending.remove(0);
+        }
+        Ok(())
+    }
+
+    fn checkpoint(&mut self, agent: &Agent) -> Result<(), String> {
+        let k = agent.mode as usize;
+        let n = self.learnt[k];
+        checkpoint::save(&self.dir, &mut self.cp, agent, n).map_err(|e| format!("checkpoint: {}", io_err(&self.dir.path, e)))?;
+        self.saved[k] = n;
+        self.dirty[k] = false;
+        Ok(())
+    }
+
+    fn write_status(&self) -> Result<(), String> {
+        status::write(&self.dir, &self.status).map_err(|e| io_err(&self.dir.file(layout::STATUS), e))
+    }
+
+    fn touch(&mut self) -> Result<(), String> {
+        self.status.last_activity_s = now_s();
+        self.write_status()
+    }
+}
+
+/// An event as a JSON line (None for per-step events: the journal has them).
+fn event_line(e: &Event, after_n: u64) -> Option<String> {
+    use serde_json::json;
+    let (kind, extra) = match e {
+        Event::StepDone { .. } => return None,
+        Event::GoalReached { moiety, goal, manipulations } => {
+            ("goal_reached", json!({"moiety": moiety, "goal": goal, "manipulations": manipulations}))
+        }
+        Event::MoietyLost { moiety } => ("moiety_lost", json!({"moiety": moiety})),
+        Event::PickedUp { moiety } => ("picked_up", json!({"moiety": moiety})),
+        Event::SafetyRefusal(_) => ("refusal", json!({})),
+        Event::ModeSwitched(m) => ("mode_switched", json!({"mode": m.name()})),
+        Event::Paused => ("paused", json!({})),
+        Event::Resumed => ("resumed", json!({})),
+        Event::Aborted => ("aborted", json!({})),
+        Event::Finished => ("finished", json!({})),
+        Event::Error(_) => ("error", json!({})),
+        Event::Info(_) => ("info", json!({})),
+    };
+    let mut v = json!({"schema": EVENT_SCHEMA, "time_s": now_s(), "after_n": after_n, "kind": kind, "text": e.describe()});
+    if let (Some(o), serde_json::Value::Object(x)) = (v.as_object_mut(), extra) {
+        o.extend(x);
+    }
+    Some(v.to_string())
+}
+
+fn outcome_state(o: &Outcome) -> (&'static str, Option<String>) {
+    match o {
+        Outcome::Finished => ("finished", None),
+        Outcome::StepLimit => ("step_limit", None),
+        Outcome::Aborted => ("aborted", None),
+        Outcome::Failed(e) => ("failed", Some(e.clone())),
+    }
+}
+
+impl Observer for Journal {
+    fn step(&mut self, record: &StepRecord, agent: &Agent) -> Result<(), String> {
+        let k = agent.mode as usize;
+        let line = serde_json::to_string(record).map_err(|e| e.to_string())?;
+        self.pending.push((k, record.n, line));
+        self.dirty[k] = true;
+        self.status.manipulations = record.n;
+        self.flush()?;
+        if self.every > 0 && self.learnt[k] - self.saved[k] >= self.every {
+            self.checkpoint(agent)?;
+            self.touch()?;
+        }
+        Ok(())
+    }
+
+    fn event(&mut self, event: &Event) -> Result<(), String> {
+        let Some(line) = event_line(event, self.status.manipulations) else {
+            return Ok(());
+        };
+        if matches!(event, Event::GoalReached { .. }) {
+            self.status.goals_reached += 1;
+        }
+        self.events.append(&line).map_err(|e| io_err(self.events.path(), e))?;
+        self.touch()
+    }
+
+    fn finish(&mut self, agents: &[&Agent], outcome: &Outcome) -> Result<(), String> {
+        let mut first_err = self.flush().err();
+        for a in agents {
+            if self.dirty[a.mode as usize]
+                && let Err(e) = self.checkpoint(a)
+            {
+                first_err.get_or_insert(e);
+            }
+        }
+        let summary = self.stats.describe();
+        let _ = self.event(&Event::Info(summary));
+        let (state, message) = outcome_state(outcome);
+        self.status.state = state.into();
+        self.status.message = message;
+        if let Err(e) = self.touch() {
+            first_err.get_or_insert(e);
+        }
+        first_err.map_or(Ok(()), Err)
+    }
+}

@@ -1,0 +1,83 @@
+//! Q-table checkpoints: `q-<mode>-<n>.bin` written atomically, then `checkpoint.json` (atomic too)
+//! naming the files and the last record each covers, then older tables removed. A crash at any
+//! point leaves a checkpoint.json whose tables exist and match the record count it states.
+
+use super::layout::{CHECKPOINT, RunDir};
+use crate::learn::Agent;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Schema of checkpoint.json.
+pub const CHECKPOINT_SCHEMA: u32 = 1;
+
+/// One mode's table in the checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TableRef {
+    /// `vertical` or `lateral`.
+    pub mode: String,
+    /// File name in the run directory.
+    pub file: String,
+    /// Records with n up to this are learnt into the table.
+    pub through_n: u64,
+    /// How long writing it took, ms (for the docs' figures).
+    pub write_ms: f64,
+}
+
+/// `checkpoint.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// Schema version.
+    pub schema: u32,
+    /// One entry per mode that has a table.
+    pub tables: Vec<TableRef>,
+}
+
+impl Default for Checkpoint {
+    fn default() -> Self {
+        Self {
+            schema: CHECKPOINT_SCHEMA,
+            tables: Vec::new(),
+        }
+    }
+}
+
+impl Checkpoint {
+    /// The entry of a mode.
+    pub fn table(&self, mode: &str) -> Option<&TableRef> {
+        self.tables.iter().find(|t| t.mode == mode)
+    }
+}
+
+/// Reads checkpoint.json (default when absent).
+pub fn read(dir: &RunDir) -> Result<Checkpoint, String> {
+    let p = dir.file(CHECKPOINT);
+    match std::fs::read(&p) {
+        Ok(b) => serde_json::from_slice(&b).map_err(|e| format!("{}: {e}", p.display())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Checkpoint::default()),
+        Err(e) => Err(format!("{}: {e}", p.display())),
+    }
+}
+
+/// Saves an agent's table as covering records up to `through_n` and points checkpoint.json at it.
+pub fn save(dir: &RunDir, cp: &mut Checkpoint, agent: &Agent, through_n: u64) -> std::io::Result<()> {
+    let t0 = Instant::now();
+    let mode = agent.mode.name().to_string();
+    let file = format!("q-{mode}-{through_n:09}.bin");
+    agent.save_table(&dir.file(&file))?;
+    let entry = TableRef {
+        mode: mode.clone(),
+        file: file.clone(),
+        through_n,
+        write_ms: t0.elapsed().as_secs_f64() * 1e3,
+    };
+    let old = cp.table(&mode).map(|t| t.file.clone());
+    cp.tables.retain(|t| t.mode != mode);
+    cp.tables.push(entry);
+    let json = serde_json::to_vec_pretty(cp).map_err(std::io::Error::other)?;
+    crate::util::atomic_write(&dir.file(CHECKPOINT), &json)?;
+    // Only now is the old table unreferenced.
+    if let Some(o) = old.filter(|o| *o != file) {
+        let _ = std::fs::remove_file(dir.file(&o));
+    }
+    Ok(())
+}

@@ -1,0 +1,158 @@
+//! Append-only JSON-lines files: every append is one `write` of a whole line followed by
+//! `fdatasync`; a failed append is cut back so the file only ever holds complete lines plus, after
+//! a kill mid-write, at most one torn tail that readers detect and drop.
+
+use std::fs::{File, OpenOptions};
+use std::io::{self, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+/// Where a line log writes: a file, or an injected writer in fault tests.
+pub trait Sink: Send {
+    /// Appends bytes at the end and makes them durable.
+    fn append(&mut self, bytes: &[u8]) -> io::Result<()>;
+    /// Current size in bytes.
+    fn size(&mut self) -> io::Result<u64>;
+    /// Cuts the file back to `len` bytes.
+    fn truncate(&mut self, len: u64) -> io::Result<()>;
+}
+
+impl Sink for File {
+    fn append(&mut self, bytes: &[u8]) -> io::Result<()> {
+        self.write_all(bytes)?;
+        // Data only: the size change is metadata fdatasync still flushes (it is needed to read the data back).
+        self.sync_data()
+    }
+    fn size(&mut self) -> io::Result<u64> {
+        Ok(self.metadata()?.len())
+    }
+    fn truncate(&mut self, len: u64) -> io::Result<()> {
+        self.set_len(len)?;
+        self.sync_data()
+    }
+}
+
+/// An append-only file of lines.
+pub struct LineLog {
+    path: PathBuf,
+    sink: Box<dyn Sink>,
+    /// Bytes known to be complete lines.
+    len: u64,
+}
+
+impl std::fmt::Debug for LineLog {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LineLog").field("path", &self.path).field("len", &self.len).finish()
+    }
+}
+
+/// Opens `path` for appending, creating it; the caller has cut any torn tail first.
+pub fn open_append(path: &Path) -> io::Result<File> {
+    OpenOptions::new().create(true).append(true).open(path)
+}
+
+impl LineLog {
+    /// Opens (or creates) a log whose content is all complete lines.
+    pub fn open(path: &Path) -> io::Result<Self> {
+        let mut f = open_append(path)?;
+        let len = f.size()?;
+        Ok(Self::with_sink(path, Box::new(f), len))
+    }
+
+    /// A log on an injected writer that already holds `len` bytes of complete lines.
+    pub fn with_sink(path: &Path, sink: Box<dyn Sink>, len: u64) -> Self {
+        Self {
+            path: path.to_path_buf(),
+            sink,
+            len,
+        }
+    }
+
+    /// The file's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Appends one line (without its newline) durably; on failure the file is cut back to its
+    /// last complete line so that nothing already written is damaged by a partial write.
+    pub fn append(&mut self, line: &str) -> io::Result<()> {
+        self.repair()?;
+        let mut buf = Vec::with_capacity(line.len() + 1);
+        buf.extend_from_slice(line.as_bytes());
+        buf.push(b'\n');
+        match self.sink.append(&buf) {
+            Ok(()) => {
+                self.len += buf.len() as u64;
+                Ok(())
+            }
+            Err(e) => {
+                let _ = self.repair();
+                Err(e)
+            }
+        }
+    }
+
+    /// Cuts a partial line left by a failed append (a no-op when there is none).
+    fn repair(&mut self) -> io::Result<()> {
+        if self.sink.size()? != self.len {
+            self.sink.truncate(self.len)?;
+        }
+        Ok(())
+    }
+}
+
+/// The complete lines of a file and what follows the last one.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Lines {
+    /// Complete lines, without newlines.
+    pub lines: Vec<String>,
+    /// Bytes of complete lines.
+    pub good_len: u64,
+    /// Bytes after the last newline: a line torn by a kill mid-write.
+    pub torn_bytes: u64,
+}
+
+/// Reads a lines file (absent = empty); invalid UTF-8 is an error naming the line.
+pub fn read_lines(path: &Path) -> Result<Lines, String> {
+    let mut bytes = Vec::new();
+    match File::open(path) {
+        Ok(mut f) => f.read_to_end(&mut bytes).map_err(|e| format!("{}: cannot read: {e}", path.display()))?,
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(Lines::default()),
+        Err(e) => return Err(format!("{}: cannot open: {e}", path.display())),
+    };
+    let good = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    // Every complete line ends with a newline: split what precedes the last one.
+    let body = if good == 0 { &[][..] } else { &bytes[..good - 1] };
+    let lines = if good == 0 {
+        Vec::new()
+    } else {
+        body.split(|&b| b == b'\n')
+            .enumerate()
+            .map(|(i, l)| String::from_utf8(l.to_vec()).map_err(|_| format!("{} line {}: not UTF-8", path.display(), i + 1)))
+            .collect::<Result<Vec<_>, _>>()?
+    };
+    Ok(Lines {
+        lines,
+        good_len: good as u64,
+        torn_bytes: (bytes.len() - good) as u64,
+    })
+}
+
+/// Cuts a file to `len` bytes durably (drops a torn tail before appending).
+pub fn cut(path: &Path, len: u64) -> io::Result<()> {
+    let f = OpenOptions::new().write(true).open(path)?;
+    f.set_len(len)?;
+    f.sync_data()
+}
+
+/// The last complete line of a file, read from its end (cheap on long journals).
+pub fn last_line(path: &Path) -> Option<String> {
+    let mut f = File::open(path).ok()?;
+    let size = f.metadata().ok()?.len();
+    let from = size.saturating_sub(64 * 1024);
+    f.seek(SeekFrom::Start(from)).ok()?;
+    let mut tail = Vec::new();
+    f.read_to_end(&mut tail).ok()?;
+    let end = tail.iter().rposition(|&b| b == b'\n')?;
+    let start = tail[..end].iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    String::from_utf8(tail[start..end].to_vec()).ok()
+}

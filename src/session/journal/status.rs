@@ -1,0 +1,96 @@
+//! `status.json`: what a run is doing, for `mamstm runs` and for refusing a second resume.
+
+use super::layout::{RunDir, STATUS};
+use serde::{Deserialize, Serialize};
+
+/// Schema of status files.
+pub const STATUS_SCHEMA: u32 = 1;
+
+/// A run's state as last written by its process.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Status {
+    /// Schema version.
+    pub schema: u32,
+    /// `running`, `finished`, `step_limit`, `aborted` or `failed`.
+    pub state: String,
+    /// Process id of the (last) process that ran it.
+    pub pid: u32,
+    /// Creation time, Unix s.
+    pub started_s: f64,
+    /// Last time anything was written, Unix s.
+    pub last_activity_s: f64,
+    /// Manipulations journalled (the last record's n).
+    pub manipulations: u64,
+    /// Goals reached.
+    pub goals_reached: u64,
+    /// Processes that ran it (1 + resumes).
+    pub segments: u32,
+    /// Why it stopped, when it failed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub message: Option<String>,
+}
+
+impl Status {
+    /// A new running status for this process.
+    pub fn running(now: f64) -> Self {
+        Self {
+            schema: STATUS_SCHEMA,
+            state: "running".into(),
+            pid: std::process::id(),
+            started_s: now,
+            last_activity_s: now,
+            manipulations: 0,
+            goals_reached: 0,
+            segments: 1,
+            message: None,
+        }
+    }
+
+    /// The state shown to people: `crashed` when it says running but its process is gone.
+    pub fn effective_state(&self) -> &str {
+        if self.state == "running" && !pid_alive(self.pid) {
+            "crashed"
+        } else {
+            &self.state
+        }
+    }
+}
+
+/// Writes the status atomically.
+pub fn write(dir: &RunDir, s: &Status) -> std::io::Result<()> {
+    let json = serde_json::to_vec_pretty(s).map_err(std::io::Error::other)?;
+    crate::util::atomic_write(&dir.file(STATUS), &json)
+}
+
+/// Reads the status (None when absent).
+pub fn read(dir: &RunDir) -> Result<Option<Status>, String> {
+    let p = dir.file(STATUS);
+    match std::fs::read(&p) {
+        Ok(b) => serde_json::from_slice(&b).map(Some).map_err(|e| format!("{}: {e}", p.display())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(format!("{}: {e}", p.display())),
+    }
+}
+
+/// Whether a mamstm process with this pid is alive (a reused pid of another program is not).
+pub fn pid_alive(pid: u32) -> bool {
+    if pid == std::process::id() {
+        return true;
+    }
+    #[cfg(target_os = "linux")]
+    {
+        match std::fs::read(format!("/proc/{pid}/cmdline")) {
+            Ok(c) => c.split(|&b| b == 0).next().is_some_and(|a| String::from_utf8_lossy(a).contains("mamstm")),
+            Err(_) => false,
+        }
+    }
+    #[cfg(all(unix, not(target_os = "linux")))]
+    {
+        // SAFETY: kill with signal 0 only checks that the process exists.
+        unsafe { libc::kill(pid as libc::pid_t, 0) == 0 }
+    }
+    #[cfg(not(unix))]
+    {
+        false
+    }
+}
