@@ -130,6 +130,7 @@ impl Journal {
                 lines::cut(&p, l.good_len).map_err(|e| io_err(&p, e))?;
             }
         }
+        remove_stale_temporaries(&dir);
         let old = status::read(&dir)?;
         let mut st = Status::running(now_s());
         if let Some(o) = &old {
@@ -217,6 +218,17 @@ impl Journal {
     fn touch(&mut self) -> Result<(), String> {
         self.status.last_activity_s = now_s();
         self.write_status()
+    }
+}
+
+/// Removes temporaries of atomic writes interrupted by a kill (a checkpoint table can be large).
+fn remove_stale_temporaries(dir: &RunDir) {
+    let Ok(entries) = std::fs::read_dir(&dir.path) else { return };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with('.') && name.contains(".tmp-") {
+            let _ = std::fs::remove_file(e.path());
+        }
     }
 }
 

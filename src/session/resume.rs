@@ -113,8 +113,14 @@ pub fn transition(r: &StepRecord) -> Transition {
 }
 
 /// An agent of `mode` from its checkpoint plus the later records; (agent, replayed, mismatches).
-fn rebuild(dir: &RunDir, input: &Input, mode: Mode, seed: u64, recs: &[StepRecord]) -> Result<(Agent, usize, usize), String> {
-    let cp = checkpoint::read(dir)?;
+fn rebuild(
+    dir: &RunDir,
+    cp: &checkpoint::Checkpoint,
+    input: &Input,
+    mode: Mode,
+    seed: u64,
+    recs: &[StepRecord],
+) -> Result<(Agent, usize, usize), String> {
     let mut a = Agent::new(input, mode, seed);
     let through = match cp.table(mode.name()) {
         Some(t) => {
@@ -141,8 +147,9 @@ fn rebuild(dir: &RunDir, input: &Input, mode: Mode, seed: u64, recs: &[StepRecor
     Ok((a, replayed, mismatches))
 }
 
-/// A moiety's state from its records (None when it has none).
-fn moiety_state(recs: &[&StepRecord], n_goals: usize) -> Option<MoietyResume> {
+/// A moiety's state from its records (None when it has none); a goal reached by the last record
+/// counts as reached, as the loop would have counted it before the next manipulation.
+fn moiety_state(recs: &[&StepRecord], n_goals: usize, radius_nm: f64, cyclic: bool) -> Option<MoietyResume> {
     let last = recs.last()?;
     let (mut reached, mut prev, mut since) = (0usize, 0usize, 0u32);
     for r in recs {
@@ -154,6 +161,15 @@ fn moiety_state(recs: &[&StepRecord], n_goals: usize) -> Option<MoietyResume> {
         }
         prev = r.goal_index;
         since += 1;
+    }
+    let (g, a) = (last.goal_nm, &last.after);
+    if (g.0 - a.x_nm).hypot(g.1 - a.y_nm) < radius_nm {
+        reached += 1;
+        since = 0;
+        prev += 1;
+        if cyclic && prev >= n_goals {
+            prev = 0;
+        }
     }
     Some(MoietyResume {
         goal_index: prev.min(n_goals),
@@ -185,7 +201,7 @@ pub fn load(dir: &RunDir, input: &Input, plan: &plan::Plan) -> Result<ResumeStat
         last_n[m as usize] = used.unwrap_or(0);
         // A fresh stream of draws per segment: the seed moves on with the record count.
         let seed = plan.seed.wrapping_add(m as u64).wrapping_add(n.wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        let (a, r, mm) = rebuild(dir, input, m, seed, &recs)?;
+        let (a, r, mm) = rebuild(dir, &cp, input, m, seed, &recs)?;
         agents.push(a);
         replayed += r;
         mismatches += mm;
@@ -199,7 +215,7 @@ pub fn load(dir: &RunDir, input: &Input, plan: &plan::Plan) -> Result<ResumeStat
     let moieties: Vec<Option<MoietyResume>> = (0..plan.moieties.len())
         .map(|i| {
             let mine: Vec<&StepRecord> = recs.iter().filter(|r| r.moiety == i).collect();
-            moiety_state(&mine, plan.moieties[i].goals.len() * laps)
+            moiety_state(&mine, plan.moieties[i].goals.len() * laps, input.raw.goal.radius_nm, plan.cyclic)
         })
         .collect();
     if let Some(r) = recs.iter().find(|r| r.moiety >= plan.moieties.len()) {
