@@ -247,3 +247,32 @@ fn malformed_line_is_an_error_naming_it() {
     assert_eq!(o.status.code(), Some(1));
     assert!(err(&o).contains("journal.jsonl line 2"), "{}", err(&o));
 }
+
+#[test]
+fn resume_of_a_run_whose_process_is_alive_is_refused() {
+    let t = tempfile::tempdir().unwrap();
+    let run = short_run(t.path());
+    // A live mamstm process stands in for the run's own.
+    let mut live = bin()
+        .args(["sim-server", "--port", "0", "--ports", "1"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(live.stdout.take().unwrap()), &mut line).unwrap();
+    let p = run.join("status.json");
+    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&p).unwrap()).unwrap();
+    v["state"] = "running".into();
+    v["pid"] = live.id().into();
+    std::fs::write(&p, v.to_string()).unwrap();
+    let o = resume(t.path(), &run, &["--max-steps", "1"]);
+    live.kill().unwrap();
+    live.wait().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(err(&o).contains(&format!("the run is still running (pid {})", live.id())), "{}", err(&o));
+    // Its process gone, the same status reads as crashed and resume works.
+    let listed = String::from_utf8_lossy(&mamstm(t.path(), &["runs", "--runs-dir", "runs"]).stdout).into_owned();
+    assert!(listed.contains("crashed"), "{listed}");
+    assert_eq!(resume(t.path(), &run, &["--max-steps", "1"]).status.code(), Some(3));
+    assert_eq!(records(&run).len(), 4);
+}

@@ -156,3 +156,56 @@ pub fn last_line(path: &Path) -> Option<String> {
     let start = tail[..end].iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
     String::from_utf8(tail[start..end].to_vec()).ok()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A file that accepts half of the next append and then reports a full disk.
+    struct HalfThenFull(std::fs::File, bool);
+
+    impl Sink for HalfThenFull {
+        fn append(&mut self, bytes: &[u8]) -> io::Result<()> {
+            if self.1 {
+                self.1 = false;
+                self.0.write_all(&bytes[..bytes.len() / 2])?;
+                return Err(io::Error::from_raw_os_error(28));
+            }
+            self.0.append(bytes)
+        }
+        fn size(&mut self) -> io::Result<u64> {
+            self.0.size()
+        }
+        fn truncate(&mut self, len: u64) -> io::Result<()> {
+            Sink::truncate(&mut self.0, len)
+        }
+    }
+
+    #[test]
+    fn torn_tail_is_separated_from_complete_lines() {
+        let t = tempfile::tempdir().unwrap();
+        let p = t.path().join("j.jsonl");
+        std::fs::write(&p, b"{\"a\":1}\n{\"a\":2}\n{\"a\"").unwrap();
+        let l = read_lines(&p).unwrap();
+        assert_eq!(l.lines, vec!["{\"a\":1}", "{\"a\":2}"]);
+        assert_eq!((l.good_len, l.torn_bytes), (16, 4));
+        cut(&p, l.good_len).unwrap();
+        assert_eq!(read_lines(&p).unwrap().torn_bytes, 0);
+        assert_eq!(last_line(&p).as_deref(), Some("{\"a\":2}"));
+        assert_eq!(read_lines(&t.path().join("absent")).unwrap(), Lines::default());
+    }
+
+    #[test]
+    fn failed_append_leaves_only_complete_lines() {
+        let t = tempfile::tempdir().unwrap();
+        let p = t.path().join("j.jsonl");
+        let mut log = LineLog::open(&p).unwrap();
+        log.append("one").unwrap();
+        let f = open_append(&p).unwrap();
+        let mut log = LineLog::with_sink(&p, Box::new(HalfThenFull(f, true)), 4);
+        assert!(log.append("two-two-two").is_err());
+        assert_eq!(std::fs::read(&p).unwrap(), b"one\n");
+        log.append("three").unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"one\nthree\n");
+    }
+}
