@@ -46,7 +46,9 @@ fn paper_size_checkpoint_write_and_reload() {
     let mut agent = Agent::new(&input, Mode::Vertical, 1);
     agent.q.set(17, 5, 0.25);
     let t = tempfile::tempdir().unwrap();
-    let dir = RunDir { path: t.path().to_path_buf() };
+    let dir = RunDir {
+        path: t.path().to_path_buf(),
+    };
     let mut cp = Checkpoint::default();
     checkpoint::save(&dir, &mut cp, &agent, 100).unwrap();
     let entry = cp.table("vertical").unwrap().clone();
