@@ -173,6 +173,8 @@ fn resume_after_step_limit_finish_and_abort_continues_counting() {
     let t = tempfile::tempdir().unwrap();
     let run = short_run(t.path());
     assert_eq!(status_state(&run), "step_limit");
+    let o = resume(t.path(), &run, &["--laps", "2"]);
+    assert!(err(&o).contains("--laps cannot be combined with --resume"), "{}", err(&o));
     let o = resume(t.path(), &run, &["--max-steps", "2"]);
     assert_eq!(o.status.code(), Some(3), "{}", err(&o));
     assert_eq!(records(&run).len(), 5);

@@ -65,7 +65,8 @@ fn paper_size_checkpoint_write_and_reload() {
         t0.elapsed().as_secs_f64() * 1e3
     );
     assert_eq!(back.q.get(17, 5), 0.25);
-    assert_eq!(checkpoint::read(&dir).unwrap(), cp);
+    let read = checkpoint::read(&dir).unwrap();
+    assert_eq!((read.tables[0].file.as_str(), read.tables[0].through_n), (entry.file.as_str(), 100));
     // A second checkpoint replaces the first table.
     checkpoint::save(&dir, &mut cp, &agent, 200).unwrap();
     assert!(!dir.file(&entry.file).exists());

@@ -275,6 +275,15 @@ pub fn space_changes(stored: &Input, current: &Input) -> Vec<String> {
 /// with its resume state, and the run directory; refuses a run still running or a changed space.
 pub fn prepare(args: &crate::launch::RunArgs, path: &Path, tui: bool) -> anyhow::Result<(Input, Settings, SessionConfig, RunDir)> {
     let dir = RunDir::open(path).map_err(anyhow::Error::msg)?;
+    let plan_flags = [
+        ("--goals", args.goals.is_some()),
+        ("--load-q", args.load_q.is_some()),
+        ("--laps", args.laps.is_some()),
+        ("--seed", args.seed.is_some()),
+    ];
+    if let Some((flag, _)) = plan_flags.iter().find(|f| f.1) {
+        anyhow::bail!("{flag} cannot be combined with --resume: the run continues with its own plan.json, tables and seed");
+    }
     if let Some(s) = status::read(&dir).map_err(anyhow::Error::msg)?
         && s.state == "running"
         && s.pid != std::process::id()

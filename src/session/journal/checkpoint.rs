@@ -68,7 +68,7 @@ pub fn save(dir: &RunDir, cp: &mut Checkpoint, agent: &Agent, through_n: u64) ->
         mode: mode.clone(),
         file: file.clone(),
         through_n,
-        write_ms: t0.elapsed().as_secs_f64() * 1e3,
+        write_ms: (t0.elapsed().as_secs_f64() * 1e4).round() / 10.0,
     };
     let old = cp.table(&mode).map(|t| t.file.clone());
     cp.tables.retain(|t| t.mode != mode);
