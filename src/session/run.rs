@@ -244,6 +244,10 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         // resume: tables, goals, mode, ε and counters of the run being continued.
         if let Some(r) = self.cfg.resume.take() {
             self.restore(r);
+            // resume: the previous process may have died mid-manipulation (feedback off, tip approached).
+            if let Err(e) = self.inst.safe_state().await {
+                return self.instrument_failed(e).await;
+            }
         }
         for k in &self.cfg.load_q.clone() {
             if let Err(e) = self.agent_mut_for(k.0).load_table(&k.1) {
