@@ -234,9 +234,18 @@ pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
             }
             InstrumentKind::Nanonis => {
                 let n = &settings.instrument.nanonis;
-                let inst = crate::instrument::nanonis::driver::NanonisInstrument::connect(n, timeout)
-                    .await
-                    .with_context(|| format!("cannot connect to Nanonis at {}:{} (control port {})", n.host, n.port, n.control_port))?;
+                let inst = match crate::instrument::nanonis::driver::NanonisInstrument::connect(n, timeout).await {
+                    Ok(i) => i,
+                    Err(e) => {
+                        let e = anyhow::Error::from(e).context(format!(
+                            "cannot connect to Nanonis at {}:{} (control port {})",
+                            n.host, n.port, n.control_port
+                        ));
+                        // journal: the run directory says why the run never started.
+                        journal.failed_before_start(&format!("{e:#}"));
+                        return Err(e);
+                    }
+                };
                 drive(Guarded::new(inst, settings.safety.clone(), timeout), cfg, journal, &settings, args).await
             }
         }

@@ -278,3 +278,22 @@ fn resume_of_a_run_whose_process_is_alive_is_refused() {
     assert_eq!(resume(t.path(), &run, &["--max-steps", "1"]).status.code(), Some(3));
     assert_eq!(records(&run).len(), 4);
 }
+
+#[test]
+fn unreachable_instrument_marks_the_run_failed() {
+    let t = tempfile::tempdir().unwrap();
+    small_input(t.path());
+    let cfg = config(
+        t.path(),
+        "[instrument]\nkind = \"nanonis\"\ntimeout_ms = 500\n[instrument.nanonis]\nport = 9\ncontrol_port = 10\n",
+    );
+    let o = mamstm(
+        t.path(),
+        &["run", "--headless", "--fast", "--config", cfg.to_str().unwrap(), "--runs-dir", "runs"],
+    );
+    assert_eq!(o.status.code(), Some(1));
+    assert!(err(&o).contains("cannot connect"), "{}", err(&o));
+    let run = only_run(&t.path().join("runs"));
+    assert_eq!(status_state(&run), "failed");
+    assert!(std::fs::read_to_string(run.join("events.jsonl")).unwrap().contains("cannot connect"));
+}

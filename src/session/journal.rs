@@ -183,6 +183,14 @@ impl Journal {
         self.stats
     }
 
+    /// Marks the run failed when the session never started (e.g. the instrument is unreachable).
+    pub fn failed_before_start(mut self, why: &str) {
+        self.status.state = "failed".into();
+        self.status.message = Some(why.into());
+        let _ = self.event(&Event::Error(why.into()));
+        let _ = self.touch();
+    }
+
     /// Replaces the journal's writer (fault tests inject a failing disk here).
     pub fn inject_step_sink(&mut self, sink: Box<dyn Sink>, len: u64) {
         self.steps = LineLog::with_sink(self.steps.path(), sink, len);
