@@ -137,9 +137,13 @@ async fn disk_full_mid_run_pauses_safely_and_keeps_every_record() {
     assert_consecutive(&records(&run));
     // Space freed: resume; the kept record is written before the next one.
     commander.send(Command::Resume).await.unwrap();
-    while records(&run).len() < 6 {
-        tokio::time::sleep(Duration::from_millis(10)).await;
-    }
+    tokio::time::timeout(Duration::from_secs(30), async {
+        while records(&run).len() < 6 {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    })
+    .await
+    .expect("no progress in 30 s after Resume");
     commander.send(Command::Abort).await.unwrap();
     task.await.unwrap();
     let recs = records(&run);
@@ -185,7 +189,12 @@ fn resume_after_step_limit_finish_and_abort_continues_counting() {
         .stdout(std::process::Stdio::null())
         .spawn()
         .unwrap();
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
     while records(&run).len() < 8 {
+        if std::time::Instant::now() > deadline {
+            child.kill().unwrap();
+            panic!("no progress in 30 s");
+        }
         std::thread::sleep(Duration::from_millis(5));
     }
     std::process::Command::new("kill")
@@ -296,4 +305,29 @@ fn unreachable_instrument_marks_the_run_failed() {
     let run = only_run(&t.path().join("runs"));
     assert_eq!(status_state(&run), "failed");
     assert!(std::fs::read_to_string(run.join("events.jsonl")).unwrap().contains("cannot connect"));
+}
+
+#[test]
+fn resume_drops_unreferenced_tables_and_applies_a_late_mode_switch() {
+    let t = tempfile::tempdir().unwrap();
+    let run = short_run(t.path());
+    // As if a kill came between writing a table and pointing checkpoint.json at it.
+    std::fs::write(run.join("q-vertical-000000099.bin"), b"stale").unwrap();
+    let o = resume(t.path(), &run, &["--max-steps", "1"]);
+    assert_eq!(o.status.code(), Some(3), "{}", err(&o));
+    assert!(!run.join("q-vertical-000000099.bin").exists());
+    assert!(run.join("q-vertical-000000004.bin").exists());
+    // A switch to lateral after the last record applies to the next manipulation.
+    let mut f = std::fs::OpenOptions::new().append(true).open(run.join("events.jsonl")).unwrap();
+    writeln!(
+        f,
+        r#"{{"schema":1,"time_s":1.0,"after_n":4,"kind":"mode_switched","mode":"lateral","text":"mode: lateral"}}"#
+    )
+    .unwrap();
+    let d = mamstm::session::journal::layout::RunDir::open(&run).unwrap();
+    let input = Input::load(&run.join("input.json")).unwrap();
+    let plan = mamstm::session::journal::plan::read(&d).unwrap();
+    let st = mamstm::session::resume::load(&d, &input, &plan).unwrap();
+    assert_eq!(st.mode, mamstm::config::input::Mode::Lateral);
+    assert_eq!((st.manipulations, st.replayed, st.mismatches), (4, 0, 0));
 }

@@ -143,6 +143,7 @@ impl Journal {
         let toml = toml::to_string(&cfg.settings).map_err(|e| e.to_string())?;
         crate::util::atomic_write(&dir.file(&config_name), toml.as_bytes()).map_err(|e| io_err(&dir.file(&config_name), e))?;
         let cp = checkpoint::read(&dir)?;
+        remove_unreferenced_tables(&dir, &cp);
         let mut j = Self::open(dir, cfg, st, cp)?;
         j.learnt = r.last_n;
         for m in [Mode::Vertical, Mode::Lateral] {
@@ -235,6 +236,17 @@ fn remove_stale_temporaries(dir: &RunDir) {
     for e in entries.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
         if name.starts_with('.') && name.contains(".tmp-") {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
+/// Removes tables a kill left behind between writing them and pointing checkpoint.json at them.
+fn remove_unreferenced_tables(dir: &RunDir, cp: &Checkpoint) {
+    let Ok(entries) = std::fs::read_dir(&dir.path) else { return };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with("q-") && name.ends_with(".bin") && !cp.tables.iter().any(|t| t.file == name) {
             let _ = std::fs::remove_file(e.path());
         }
     }

@@ -183,6 +183,17 @@ fn moiety_state(recs: &[&StepRecord], n_goals: usize, radius_nm: f64, cyclic: bo
     })
 }
 
+/// A mode switch made after the last record (it applies from the next manipulation).
+fn switched_after(dir: &RunDir, n: u64) -> Option<Mode> {
+    let l = lines::read_lines(&dir.file(super::journal::layout::EVENTS)).ok()?;
+    l.lines
+        .iter()
+        .rev()
+        .filter_map(|line| serde_json::from_str::<serde_json::Value>(line).ok())
+        .filter(|v| v["kind"] == "mode_switched" && v["after_n"].as_u64() == Some(n))
+        .find_map(|v| v["mode"].as_str().and_then(mode_of))
+}
+
 /// Rebuilds the state of a run (read-only: torn tails are cut when the journal reopens).
 pub fn load(dir: &RunDir, input: &Input, plan: &plan::Plan) -> Result<ResumeState, String> {
     let mut notes = Vec::new();
@@ -222,11 +233,14 @@ pub fn load(dir: &RunDir, input: &Input, plan: &plan::Plan) -> Result<ResumeStat
         return Err(format!("{JOURNAL} line {}: moiety {} is not in the plan", r.n, r.moiety));
     }
     let last = recs.last();
+    let mode = switched_after(dir, n)
+        .or_else(|| last.and_then(|r| mode_of(&r.mode)))
+        .unwrap_or(input.raw.mode);
     Ok(ResumeState {
         goals_reached: moieties.iter().flatten().map(|m| m.reached as u64).sum(),
         agents,
         moieties,
-        mode: last.and_then(|r| mode_of(&r.mode)).unwrap_or(input.raw.mode),
+        mode,
         epsilon: last.map_or(input.raw.q_learning.epsilon, |r| r.epsilon),
         manipulations: n,
         last_n,
