@@ -9,8 +9,11 @@ const W: f64 = 640.0;
 const H: f64 = 300.0;
 const PAD: f64 = 50.0;
 
+/// A labelled, coloured curve of (d_{t+1}, r) points.
+type Curve<'a> = (&'a str, &'a str, Vec<(f64, f64)>);
+
 /// One panel: curves r(d_{t+1}) with labels.
-fn panel(out: &mut String, x0: f64, title: &str, curves: &[(&str, &str, Vec<(f64, f64)>)]) {
+fn panel(out: &mut String, x0: f64, title: &str, curves: &[Curve]) {
     let (pw, ph) = (W / 2.0 - PAD - 10.0, H - 2.0 * PAD);
     let (ymin, ymax) = (-1.5, 2.0);
     let sx = |d: f64| x0 + PAD + d / 5.0 * pw;

@@ -29,6 +29,7 @@ fn config(goals: Vec<(f64, f64)>) -> SessionConfig {
         adsorbates: vec![],
         lost_tries: 1,
         reference: None,
+        resume: None,
         interactive: true,
     }
 }

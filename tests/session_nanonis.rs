@@ -62,6 +62,7 @@ async fn run(mode: Mode, goals: Vec<(f64, f64)>) {
         adsorbates: vec![],
         lost_tries: 2,
         reference: None,
+        resume: None,
         interactive: false,
     };
     let (mut handle, task) = spawn(Guarded::new(inst, settings.safety.clone(), timeout), cfg, NoObserver);
