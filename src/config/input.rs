@@ -3,7 +3,7 @@
 //! turns the raw file into [`Input`], whose grids are known to be consistent.
 
 use super::grid::{Closure, Grid, to_units};
-use super::{ConfigError, parse_json, read_file};
+use super::{ConfigError, parse_json, positive, read_file};
 use crate::learn::space::{ActionSpace, Mask, StateSpace, VzPair};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -317,14 +317,6 @@ fn check_range(key: &str, v: f64, lo: f64, hi: f64, allowed: &str) -> Result<(),
         Ok(())
     } else {
         Err(ConfigError::field(key, v, allowed))
-    }
-}
-
-fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(ConfigError::field(key, v, "> 0"))
     }
 }
 

@@ -67,6 +67,15 @@ impl fmt::Display for ConfigError {
 
 impl std::error::Error for ConfigError {}
 
+/// Fails unless `v` is finite and > 0, naming the key.
+pub fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::field(key, v, "> 0"))
+    }
+}
+
 /// Parses text with serde, turning the error into a [`ConfigError`] with the key path.
 pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, ConfigError> {
     let de = &mut serde_json::Deserializer::from_str(text);

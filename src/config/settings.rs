@@ -1,6 +1,6 @@
 //! `config/mamstm.toml`: the instrument, safety limits, key bindings, UI and journal settings.
 
-use super::{ConfigError, parse_toml, read_file};
+use super::{ConfigError, parse_toml, positive, read_file};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -265,14 +265,6 @@ pub struct Settings {
     pub ui: UiSettings,
     /// Journal.
     pub journal: JournalSettings,
-}
-
-fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(ConfigError::field(key, v, "> 0"))
-    }
 }
 
 impl Settings {

@@ -75,28 +75,20 @@ impl Default for SimulationFile {
     }
 }
 
-fn pos(key: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(ConfigError::field(key, v, "> 0"))
-    }
-}
-
 impl SimulationFile {
     /// Checks every constant.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        pos("simulation.sigma_fix_nm", self.sigma_fix_nm)?;
+        crate::config::positive("simulation.sigma_fix_nm", self.sigma_fix_nm)?;
         if self.fixed_points_nm.is_empty() {
             return Err(ConfigError::message("simulation.fixed_points_nm", "at least one [x, y] point"));
         }
         if !(self.sigma_noise_nm.is_finite() && self.sigma_noise_nm >= 0.0) {
             return Err(ConfigError::field("simulation.sigma_noise_nm", self.sigma_noise_nm, ">= 0"));
         }
-        pos("simulation.rot_sigma_nm", self.rot_sigma_nm)?;
+        crate::config::positive("simulation.rot_sigma_nm", self.rot_sigma_nm)?;
         let l = &self.lateral;
-        pos("simulation.lateral.v_move_width_mV", l.v_move_width_mV)?;
-        pos("simulation.lateral.z_pickup_width_nm", l.z_pickup_width_nm)?;
+        crate::config::positive("simulation.lateral.v_move_width_mV", l.v_move_width_mV)?;
+        crate::config::positive("simulation.lateral.z_pickup_width_nm", l.z_pickup_width_nm)?;
         if !(0.0..=1.0).contains(&l.drop_probability) {
             return Err(ConfigError::field(
                 "simulation.lateral.drop_probability",

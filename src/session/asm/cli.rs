@@ -128,7 +128,7 @@ fn summary(doc: &MaskFileDoc, input: &Input, out: &Path, wall_s: f64, sim_s: f64
 
 /// A new `<runs>/<UTC yyyymmddThhmmssZ>-mask` directory (suffixed if taken).
 fn new_run_dir(runs: &Path) -> anyhow::Result<PathBuf> {
-    let stamp = utc_stamp(SystemTime::now().duration_since(UNIX_EPOCH)?.as_secs());
+    let stamp = crate::session::journal::layout::utc_stamp(SystemTime::now().duration_since(UNIX_EPOCH)?.as_secs_f64());
     for k in 0..100 {
         let name = if k == 0 { format!("{stamp}-mask") } else { format!("{stamp}-mask-{k}") };
         let dir = runs.join(name);
@@ -140,26 +140,5 @@ fn new_run_dir(runs: &Path) -> anyhow::Result<PathBuf> {
     anyhow::bail!("cannot find a free run directory under {}", runs.display())
 }
 
-/// `yyyymmddThhmmssZ` for Unix seconds (civil-from-days, proleptic Gregorian).
-pub fn utc_stamp(secs: u64) -> String {
-    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!("{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
-}
-
 #[cfg(test)]
-mod tests {
-    #[test]
-    fn utc_stamp_of_known_instants() {
-        assert_eq!(super::utc_stamp(0), "19700101T000000Z");
-        assert_eq!(super::utc_stamp(1_709_251_199), "20240229T235959Z");
-    }
-}
+mod tests {}

@@ -30,7 +30,7 @@ impl RunDir {
     pub fn create(runs_dir: &Path) -> Result<Self, String> {
         let bad = |p: &Path, e: std::io::Error| format!("run directory {}: not writable: {e}", p.display());
         std::fs::create_dir_all(runs_dir).map_err(|e| bad(runs_dir, e))?;
-        let path = runs_dir.join(format!("{}-{:04x}", utc_stamp(now_s()), rand::random::<u16>()));
+        let path = runs_dir.join(format!("{}-{:04x}", utc_stamp(now_s()), run_id()));
         std::fs::create_dir(&path).map_err(|e| bad(&path, e))?;
         let probe = path.join(".probe");
         std::fs::write(&probe, b"").map_err(|e| bad(&path, e))?;
@@ -80,6 +80,16 @@ fn civil(secs: f64) -> (i64, u32, u32, u32, u32, u32) {
     let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
     let y = yoe + era * 400 + i64::from(m <= 2);
     (y, m, d, (rem / 3600) as u32, (rem % 3600 / 60) as u32, (rem % 60) as u32)
+}
+
+/// A short id that tells apart runs started in the same second (from the clock's nanoseconds and
+/// the process id; no random draw, so seeded runs stay replayable).
+fn run_id() -> u16 {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    let h = crate::learn::qtable::fnv1a(&[nanos.to_le_bytes(), std::process::id().to_le_bytes()].concat());
+    (h ^ (h >> 16) ^ (h >> 32) ^ (h >> 48)) as u16
 }
 
 /// A UTC timestamp for directory names: `20250131T235959Z`.
