@@ -302,10 +302,19 @@ fn resuming_without_a_moiety_fails_with_what_was_measured() {
 }
 
 #[test]
-fn instrument_flag_with_a_nanonis_config_says_the_driver_is_missing() {
+fn instrument_flag_with_an_unreachable_nanonis_is_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = dir.path().join("mamstm.toml");
-    std::fs::write(&cfg, "[instrument]\nkind = \"nanonis\"\n").unwrap();
+    // A port nothing listens on.
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    std::fs::write(
+        &cfg,
+        format!(
+            "[instrument]\nkind = \"nanonis\"\ntimeout_ms = 500\n[instrument.nanonis]\nport = {port}\ncontrol_port = {}\n",
+            port + 1
+        ),
+    )
+    .unwrap();
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_mamstm"))
         .args(["mask", "--instrument", "--input", "input.json", "--config"])
         .arg(&cfg)
@@ -315,8 +324,65 @@ fn instrument_flag_with_a_nanonis_config_says_the_driver_is_missing() {
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
-    assert!(stderr.contains("no Nanonis driver"), "{stderr}");
+    assert!(stderr.contains("cannot connect to Nanonis"), "{stderr}");
     assert!(!dir.path().join("run").exists());
+}
+
+#[test]
+fn instrument_flag_sweeps_over_the_nanonis_protocol() {
+    let dir = tempfile::tempdir().unwrap();
+    let bin = env!("CARGO_BIN_EXE_mamstm");
+    let free = |p: u16| std::net::TcpListener::bind(("127.0.0.1", p)).is_ok();
+    let port = (0..200u16)
+        .map(|k| 52000 + (std::process::id() % 1000) as u16 * 2 + k * 7)
+        .find(|&p| free(p) && free(p + 1))
+        .expect("a free port pair");
+    let mut server = std::process::Command::new(bin)
+        .args(["sim-server", "--ports", "2", "--port", &port.to_string()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(std::time::Instant::now() < deadline, "sim-server did not start on {port}");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let cfg = dir.path().join("mamstm.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[instrument]\nkind = \"nanonis\"\n[instrument.nanonis]\nport = {port}\ncontrol_port = {}\nmove_speed_nm_s = 500.0\n",
+            port + 1
+        ),
+    )
+    .unwrap();
+    // A small (v, z) grid without the pick-up region, dragged fast: six pairs.
+    let mut json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string("input.json").unwrap()).unwrap();
+    json["action_space"]["v_step_mV"] = 800.0.into();
+    json["action_space"]["z_min_nm"] = 0.1.into();
+    json["action_space"]["z_max_nm"] = 0.3.into();
+    json["action_space"]["z_step_nm"] = 0.2.into();
+    json["mask"] = "all".into();
+    json["lateral"]["speed_nm_s"] = 10.0.into();
+    let input = dir.path().join("input.json");
+    std::fs::write(&input, json.to_string()).unwrap();
+    let out = std::process::Command::new(bin)
+        .args(["mask", "--instrument", "--input"])
+        .arg(&input)
+        .arg("--config")
+        .arg(&cfg)
+        .arg("--out")
+        .arg(dir.path().join("run"))
+        .output()
+        .unwrap();
+    let _ = server.kill();
+    let _ = server.wait();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let pairs = mamstm::session::mask_file::moved_pairs(&dir.path().join("run/mask.json")).unwrap();
+    assert!(pairs.contains(&[800.0, 0.1]) && pairs.contains(&[-800.0, 0.3]), "moved pairs {pairs:?}");
+    assert!(!pairs.iter().any(|p| p[0] == 0.0), "0 mV never moves the moiety: {pairs:?}");
 }
 
 #[test]

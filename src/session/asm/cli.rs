@@ -69,46 +69,133 @@ pub fn simulated(input: &Input, settings: &Settings, plan: &mut MaskPlan, seed: 
 /// Runs the subcommand.
 pub fn run(args: &MaskArgs) -> anyhow::Result<()> {
     let (input, settings) = crate::cli::load(&args.common)?;
-    if args.instrument && settings.instrument.kind == InstrumentKind::Nanonis {
-        anyhow::bail!(
-            "--instrument: the configured instrument is a Nanonis controller, but this build of mamstm has no Nanonis driver; run without --instrument to measure the mask on the simulator"
-        );
-    }
     let mut plan = MaskPlan::from_input(&input, &settings, args.d_lat);
     plan.moved_fraction = args.moved_fraction;
     plan.repeats = args.repeats;
-    let (mut inst, handle) = simulated(&input, &settings, &mut plan, args.seed);
     let out = match &args.out {
         Some(d) => d.clone(),
         None => new_run_dir(Path::new(&settings.journal.runs_dir))?,
     };
-    eprintln!(
-        "mask: {} (v, z) pairs x {} repeat(s), d_lat = {} nm, on {}",
-        plan.pairs(),
-        plan.repeats,
-        plan.d_lat_nm,
-        crate::instrument::Instrument::describe(&inst)
-    );
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    if args.instrument && settings.instrument.kind == InstrumentKind::Nanonis {
+        let n = &settings.instrument.nanonis;
+        let timeout = Duration::from_millis(settings.instrument.timeout_ms);
+        let driver = rt
+            .block_on(crate::instrument::nanonis::NanonisInstrument::connect(n, timeout))
+            .with_context(|| format!("cannot connect to Nanonis at {}:{} (control port {})", n.host, n.port, n.control_port))?;
+        let mut inst = Guarded::new(driver, settings.safety.clone(), timeout);
+        // The moiety is where the user put the tip with the instrument's own software ("Read Position").
+        if plan.start_nm.is_none() {
+            plan.start_nm = Some(rt.block_on(crate::instrument::Instrument::tip_position(&mut inst))?);
+        }
+        let mut hooks = Interactive {
+            inner: Headless {
+                sim: None,
+                verbose: true,
+                drags: Vec::new(),
+            },
+        };
+        return sweep(&rt, &mut inst, &plan, &mut hooks, &input, &out, None);
+    }
+    let (mut inst, handle) = simulated(&input, &settings, &mut plan, args.seed);
     let mut hooks = Headless {
         sim: Some((handle.clone(), 0)),
         verbose: true,
         drags: Vec::new(),
     };
+    sweep(&rt, &mut inst, &plan, &mut hooks, &input, &out, Some(&handle))
+}
+
+/// Runs the sweep, writes what was measured (also when it stopped early), prints the summary.
+fn sweep<I: crate::instrument::Instrument, H: super::MaskHooks + DragLog>(
+    rt: &tokio::runtime::Runtime,
+    inst: &mut Guarded<I>,
+    plan: &MaskPlan,
+    hooks: &mut H,
+    input: &Input,
+    out: &Path,
+    sim: Option<&SimHandle>,
+) -> anyhow::Result<()> {
+    eprintln!(
+        "mask: {} (v, z) pairs x {} repeat(s), d_lat = {} nm, on {}",
+        plan.pairs(),
+        plan.repeats,
+        plan.d_lat_nm,
+        crate::instrument::Instrument::describe(inst)
+    );
     let t0 = Instant::now();
-    let rt = tokio::runtime::Builder::new_current_thread().enable_time().build()?;
-    let result = rt.block_on(measure_mask(&mut inst, &plan, &mut hooks));
+    let result = rt.block_on(measure_mask(inst, plan, hooks));
     let wall_s = t0.elapsed().as_secs_f64();
     let doc = match &result {
         Ok(d) => d,
         Err(e) => e.partial().context(e.to_string())?,
     };
-    output::write_all(&out, doc, &hooks.drags).with_context(|| format!("writing {}", out.display()))?;
+    output::write_all(out, doc, hooks.drags()).with_context(|| format!("writing {}", out.display()))?;
     print!("{}", output::table(doc));
-    summary(doc, &input, &out, wall_s, handle.world().clock_s, hooks.drags.len());
+    summary(doc, input, out, wall_s, sim.map(|h| h.world().clock_s), hooks.drags().len());
     result.map(|_| ()).map_err(anyhow::Error::from)
 }
 
-fn summary(doc: &MaskFileDoc, input: &Input, out: &Path, wall_s: f64, sim_s: f64, drags: usize) {
+/// Hooks that keep the drags for drags.csv.
+trait DragLog {
+    /// Every drag so far.
+    fn drags(&self) -> &[super::DragRecord];
+}
+
+impl DragLog for Headless {
+    fn drags(&self) -> &[super::DragRecord] {
+        &self.drags
+    }
+}
+
+/// On a real instrument: after a pick-up, ask the user at the terminal to re-prepare the moiety
+/// and resume (or stop); without a terminal, stop and keep what was measured.
+struct Interactive {
+    inner: Headless,
+}
+
+impl DragLog for Interactive {
+    fn drags(&self) -> &[super::DragRecord] {
+        &self.inner.drags
+    }
+}
+
+impl super::MaskHooks for Interactive {
+    fn on_drag(&mut self, d: &super::DragRecord) {
+        self.inner.on_drag(d);
+    }
+
+    fn on_pair(&mut self, p: &crate::session::mask_file::PairRecord, at: super::hooks::Progress) -> std::ops::ControlFlow<()> {
+        self.inner.on_pair(p, at)
+    }
+
+    fn on_pickup(&mut self, p: &super::hooks::Pickup) -> impl std::future::Future<Output = super::hooks::PickupAction> + Send {
+        use std::io::{BufRead, IsTerminal, Write};
+        let action = if std::io::stdin().is_terminal() {
+            eprint!(
+                "picked up at v = {} mV, z = {} nm. Re-prepare a moiety near ({:.2}, {:.2}) nm, then press Enter to resume (q + Enter stops): ",
+                p.v_mv, p.z_nm, p.fixed.start.0, p.fixed.start.1
+            );
+            let _ = std::io::stderr().flush();
+            let mut line = String::new();
+            let _ = std::io::stdin().lock().read_line(&mut line);
+            if line.trim().eq_ignore_ascii_case("q") || line.is_empty() {
+                super::hooks::PickupAction::Stop
+            } else {
+                super::hooks::PickupAction::Resume
+            }
+        } else {
+            eprintln!(
+                "picked up at v = {} mV, z = {} nm: stopping the sweep (no terminal to ask)",
+                p.v_mv, p.z_nm
+            );
+            super::hooks::PickupAction::Stop
+        };
+        async move { action }
+    }
+}
+
+fn summary(doc: &MaskFileDoc, input: &Input, out: &Path, wall_s: f64, sim_s: Option<f64>, drags: usize) {
     let moved = doc.pairs.iter().filter(|p| p.verdict == Verdict::Moved).count();
     println!(
         "moved pairs: {moved} of {}  ->  |A| = {moved} x {} = {}",
@@ -116,7 +203,10 @@ fn summary(doc: &MaskFileDoc, input: &Input, out: &Path, wall_s: f64, sim_s: f64
         input.actions.n_pos(),
         moved * input.actions.n_pos()
     );
-    println!("drags: {drags}; wall time {wall_s:.1} s; simulated instrument time {sim_s:.0} s");
+    match sim_s {
+        Some(t) => println!("drags: {drags}; wall time {wall_s:.1} s; simulated instrument time {t:.0} s"),
+        None => println!("drags: {drags}; wall time {wall_s:.1} s"),
+    }
     if let Some(why) = &doc.stopped {
         println!("stopped: {why}");
     }
