@@ -242,11 +242,16 @@ impl Backend {
         }
         let Some(m) = self.motion else { return };
         let dist = (m.to.0 - m.from.0).hypot(m.to.1 - m.from.1);
-        let f = if dist > 0.0 {
+        let mut f = if dist > 0.0 {
             (m.start.elapsed().as_secs_f64() * m.speed_nm_s / dist).min(1.0)
         } else {
             1.0
         };
+        // Within 0.02 nm the move counts as done (a controller settles; the driver calls a move
+        // arrived at 0.01 nm), so a drag is complete — trace recorded — when the driver sees it arrive.
+        if dist * (1.0 - f) <= 0.02 {
+            f = 1.0;
+        }
         let at = (m.from.0 + f * (m.to.0 - m.from.0), m.from.1 + f * (m.to.1 - m.from.1));
         self.world.world().tip = at;
         if f >= 1.0 {
