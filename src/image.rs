@@ -80,9 +80,49 @@ impl ScanImage {
     }
 }
 
+/// A compact file form of an image: one JSON header line (frame, channel, unit), then the
+/// values as little-endian f32, row 0 at the bottom. Read back with [`decode_f32`].
+pub fn encode_f32(img: &ScanImage) -> Vec<u8> {
+    let header = serde_json::json!({"schema": "mamstm.image/1", "frame": img.frame, "channel": img.channel, "unit": img.unit});
+    let mut out = header.to_string().into_bytes();
+    out.push(b'\n');
+    out.extend(img.data.iter().flat_map(|v| v.to_le_bytes()));
+    out
+}
+
+/// Reads [`encode_f32`]'s form; `None` when the bytes are not such a file.
+pub fn decode_f32(bytes: &[u8]) -> Option<ScanImage> {
+    let nl = bytes.iter().position(|&b| b == b'\n')?;
+    let h: serde_json::Value = serde_json::from_slice(&bytes[..nl]).ok()?;
+    let frame: ScanFrame = serde_json::from_value(h.get("frame")?.clone()).ok()?;
+    let data: Vec<f32> = bytes[nl + 1..]
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
+    (data.len() == frame.pixels.0 * frame.pixels.1).then(|| ScanImage {
+        frame,
+        channel: h["channel"].as_str().unwrap_or("").into(),
+        unit: h["unit"].as_str().unwrap_or("").into(),
+        data,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn image_file_round_trip() {
+        let frame = ScanFrame::square((1.0, -2.0), 6.0, 4);
+        let img = ScanImage {
+            frame,
+            channel: "Z".into(),
+            unit: "nm".into(),
+            data: (0..16).map(|k| k as f32 * 0.25).collect(),
+        };
+        assert_eq!(decode_f32(&encode_f32(&img)), Some(img.clone()));
+        assert_eq!(decode_f32(&encode_f32(&img)[..50]), None);
+    }
 
     #[test]
     fn frame_round_trip_with_rotation() {

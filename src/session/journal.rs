@@ -39,6 +39,10 @@ impl<A: Observer, B: Observer> Observer for Both<A, B> {
         let a = self.0.finish(agents, outcome);
         self.1.finish(agents, outcome).and(a)
     }
+    fn scan(&mut self, image: &crate::image::ScanImage, n: u64) -> Result<(), String> {
+        let a = self.0.scan(image, n);
+        self.1.scan(image, n).and(a)
+    }
 }
 
 /// Durations of journal appends (write + fdatasync).
@@ -82,6 +86,10 @@ pub struct Journal {
     /// Records not yet on disk (a failed append is retried before the next record).
     pending: Vec<(usize, u64, String)>,
     every: u64,
+    /// Save every scan under `images/` (`[journal] save_images`).
+    save_images: bool,
+    /// Scans saved since the last manipulation (numbers the files).
+    scans_since: (u64, u32),
     status: Status,
     cp: Checkpoint,
     /// Last journalled record n per mode.
@@ -164,6 +172,8 @@ impl Journal {
             events: open(EVENTS)?,
             pending: Vec::new(),
             every: cfg.settings.journal.checkpoint_every,
+            save_images: cfg.settings.journal.save_images,
+            scans_since: (u64::MAX, 0),
             status,
             cp,
             learnt: [0; 2],
@@ -311,6 +321,17 @@ impl Observer for Journal {
         }
         self.events.append(&line).map_err(|e| io_err(self.events.path(), e))?;
         self.touch()
+    }
+
+    fn scan(&mut self, image: &crate::image::ScanImage, n: u64) -> Result<(), String> {
+        if !self.save_images {
+            return Ok(());
+        }
+        let k = if self.scans_since.0 == n { self.scans_since.1 + 1 } else { 0 };
+        self.scans_since = (n, k);
+        let path = self.dir.file("images").join(format!("m{n:06}-{k}.f32"));
+        std::fs::create_dir_all(path.parent().expect("has a parent")).map_err(|e| io_err(&path, e))?;
+        crate::util::atomic_write(&path, &crate::image::encode_f32(image)).map_err(|e| io_err(&path, e))
     }
 
     fn finish(&mut self, agents: &[&Agent], outcome: &Outcome) -> Result<(), String> {

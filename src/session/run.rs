@@ -94,6 +94,10 @@ pub trait Observer: Send {
     fn event(&mut self, event: &Event) -> Result<(), String>;
     /// The session ends: final checkpoints.
     fn finish(&mut self, agents: &[&Agent], outcome: &Outcome) -> Result<(), String>;
+    /// A scan was taken; `n` manipulations are done so far. Default: keep nothing.
+    fn scan(&mut self, _image: &ScanImage, _n: u64) -> Result<(), String> {
+        Ok(())
+    }
 }
 
 /// An observer that keeps nothing.
@@ -566,6 +570,9 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         let frame = self.scan_frame(centre, scale);
         self.inst.set_frame(frame).await?;
         let img = self.inst.scan(Channel::Topography).await?;
+        if let Err(e) = self.observer.scan(&img, self.snap.counters.manipulations) {
+            tracing::warn!("journal: scan image not saved: {e}");
+        }
         self.snap.frame = Some(frame);
         self.snap.image = Some(Arc::new(img.clone()));
         Ok(img)
