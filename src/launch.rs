@@ -177,6 +177,7 @@ pub fn session_config(args: &RunArgs, input: &Input, settings: &Settings, tui: b
         lost_tries: 2,
         resume: None,
         reference,
+        sim: None,
         interactive: tui,
     })
 }
@@ -256,7 +257,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
             bail!("stdout is not a terminal: the TUI needs one. Use `mamstm run --headless` (add --json for JSON lines)");
         }
     }
-    let (input, settings, cfg, journal) = open_run(args, tui)?;
+    let (input, settings, mut cfg, journal) = open_run(args, tui)?;
     if tui {
         let log = PathBuf::from(&settings.journal.runs_dir).join("mamstm.log");
         crate::ui::logging::init_file_log(&log).with_context(|| format!("log file {}", log.display()))?;
@@ -271,6 +272,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
         match settings.instrument.kind {
             InstrumentKind::Sim => {
                 let inst = sim_instrument(&input, &settings, &cfg.moieties, cfg.seed, args.realtime);
+                cfg.sim = Some(inst.handle());
                 drive(Guarded::new(inst, settings.safety.clone(), timeout), cfg, journal, &settings, args).await
             }
             InstrumentKind::Nanonis => {

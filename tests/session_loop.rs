@@ -30,6 +30,7 @@ fn config(goals: Vec<(f64, f64)>) -> SessionConfig {
         lost_tries: 1,
         reference: None,
         resume: None,
+        sim: None,
         interactive: true,
     }
 }
@@ -404,4 +405,97 @@ async fn an_adsorbate_can_be_taken_as_a_new_moiety_and_given_goals() {
     assert_eq!(snap.counters.goals_reached, 2);
     let b = h.world().moieties[1].pose;
     assert!((b.x + 6.0).hypot(b.y + 4.5) < 0.35, "new moiety at ({:.2}, {:.2})", b.x, b.y);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_asm_sweep_runs_inside_the_session_and_fills_the_table() {
+    use mamstm::session::mask_file::Verdict;
+    use mamstm::session::snapshot::MaskCell;
+    let runs = tempfile::tempdir().unwrap();
+    let mut cfg = config(vec![(8.0, 8.0)]);
+    cfg.settings.journal.runs_dir = runs.path().display().to_string();
+    let (inst, h) = instrument(&cfg);
+    cfg.sim = Some(h.clone());
+    let (mut handle, task) = spawn(inst, cfg, NoObserver);
+    let c = handle.commander();
+    c.send(Command::Pause).await.unwrap();
+    c.send(Command::MeasureMask).await.unwrap();
+    let snap = handle.snapshots.borrow_and_update().clone();
+    let cells: Vec<MaskCell> = snap.mask.cells.iter().flatten().copied().collect();
+    for v in [Verdict::Moved, Verdict::Unchanged, Verdict::PickedUp] {
+        assert!(cells.contains(&MaskCell::Measured(v)), "no {v:?} in the table");
+    }
+    assert_eq!(snap.status, RunStatus::Paused, "back to where it was, moiety found again");
+    let dir = std::fs::read_dir(runs.path()).unwrap().next().unwrap().unwrap().path();
+    assert!(mamstm::session::mask_file::moved_pairs(&dir.join("mask.json")).unwrap().len() > 10);
+    let drags = h.log().iter().filter(|c| matches!(c, SimCall::Drag(_))).count();
+    assert!(drags > 100, "{drags} drags");
+    c.send(Command::Abort).await.unwrap();
+    assert_eq!(task.await.unwrap(), Outcome::Aborted);
+    assert!(h.world().is_safe());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn abort_during_the_asm_sweep_ends_the_run_safely() {
+    let runs = tempfile::tempdir().unwrap();
+    let mut cfg = config(vec![(8.0, 8.0)]);
+    cfg.settings.journal.runs_dir = runs.path().display().to_string();
+    let (inst, h) = instrument(&cfg);
+    cfg.sim = Some(h.clone());
+    let (mut handle, task) = spawn(inst, cfg, NoObserver);
+    let c = handle.commander();
+    c.send(Command::Pause).await.unwrap();
+    c.try_send(Command::MeasureMask).unwrap();
+    until(
+        &mut handle,
+        10,
+        "sweep running",
+        |s| matches!(&s.status, RunStatus::WaitingForUser(w) if w.contains("Action Space Mask")),
+    )
+    .await;
+    c.send(Command::Abort).await.unwrap();
+    assert_eq!(task.await.unwrap(), Outcome::Aborted);
+    assert!(h.world().is_safe());
+    let drags = h.log().iter().filter(|c| matches!(c, SimCall::Drag(_))).count();
+    assert!(drags < 150, "the sweep stopped early ({drags} drags)");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn on_a_real_instrument_an_asm_pickup_waits_for_the_user_to_re_prepare() {
+    let runs = tempfile::tempdir().unwrap();
+    let mut cfg = config(vec![(8.0, 8.0)]);
+    cfg.settings.journal.runs_dir = runs.path().display().to_string();
+    let (inst, h) = instrument(&cfg);
+    // No simulator handle for the session: it must ask the user, as on a microscope.
+    let (mut handle, task) = spawn(inst, cfg, NoObserver);
+    let c = handle.commander();
+    c.send(Command::Pause).await.unwrap();
+    c.try_send(Command::MeasureMask).unwrap();
+    until(
+        &mut handle,
+        20,
+        "pick-up question",
+        |s| matches!(&s.status, RunStatus::WaitingForUser(w) if w.contains("re-prepare")),
+    )
+    .await;
+    assert!(!h.world().moieties[0].on_surface, "the simulated moiety is on the tip");
+    // The user re-prepares: a moiety back on the surface, then resume.
+    let snap = handle.snapshots.borrow().clone();
+    let p = snap.moieties[0].pose;
+    h.redeposit(
+        0,
+        mamstm::sim::model::Pose {
+            x: p.x,
+            y: p.y,
+            theta_deg: p.theta_deg,
+        },
+    );
+    c.send(Command::Resume).await.unwrap();
+    until(&mut handle, 30, "sweep done", |s| {
+        s.status == RunStatus::Paused || matches!(&s.status, RunStatus::WaitingForUser(w) if w.contains("re-prepare"))
+    })
+    .await;
+    c.send(Command::Abort).await.unwrap();
+    assert_eq!(task.await.unwrap(), Outcome::Aborted);
+    assert!(h.world().is_safe());
 }

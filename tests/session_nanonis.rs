@@ -63,6 +63,7 @@ async fn run(mode: Mode, goals: Vec<(f64, f64)>) {
         lost_tries: 2,
         reference: None,
         resume: None,
+        sim: None,
         interactive: false,
     };
     let (mut handle, task) = spawn(Guarded::new(inst, settings.safety.clone(), timeout), cfg, NoObserver);

@@ -36,6 +36,9 @@ pub enum Command {
     SetMode(Mode),
     /// Set the exploration probability ε (0 … 1).
     SetEpsilon(f64),
+    /// Measure the Action Space Mask around the active moiety (paper section 1.4); the run
+    /// waits meanwhile and the ASM table fills; mask.json is written for the next run.
+    MeasureMask,
 }
 
 impl Command {
@@ -54,6 +57,7 @@ impl Command {
             Command::MoietyFromTip => "moiety from tip",
             Command::SetMode(_) => "set mode",
             Command::SetEpsilon(_) => "set epsilon",
+            Command::MeasureMask => "measure mask",
         }
     }
 }

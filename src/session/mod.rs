@@ -3,6 +3,7 @@
 //! plus a bounded stream of [`Event`]s; they never touch the agent or the instrument.
 
 pub mod asm;
+pub mod asm_run;
 pub mod command;
 pub mod event;
 pub mod geometry;

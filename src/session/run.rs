@@ -65,6 +65,9 @@ pub struct SessionConfig {
     pub lost_tries: u32,
     /// Goals move with this adsorbate (thermal drift between tip and surface).
     pub reference: Option<ReferencePlan>,
+    /// The simulated world, when the instrument is the simulator (the ASM re-deposits a
+    /// picked-up moiety there instead of asking the user).
+    pub sim: Option<crate::instrument::sim::SimHandle>,
     /// Whether someone can answer a wait for the user (a TUI); without one (headless), a lost
     /// moiety or a full disk ends the run in the safe state instead of waiting forever.
     pub interactive: bool,
@@ -148,6 +151,8 @@ struct Session<I: Instrument, O: Observer> {
     detect: DetectParams,
     /// Last known reference position (lab nm).
     reference: Option<(f64, f64)>,
+    /// An Abort was taken by a long command (the ASM sweep): end the session.
+    abort_requested: bool,
 }
 
 /// Capacity of the command and event channels.
@@ -202,6 +207,7 @@ pub fn spawn<I: Instrument + 'static, O: Observer + 'static>(
         started: Instant::now(),
         detect: DetectParams::default(),
         reference: cfg.reference.map(|r| r.position_nm),
+        abort_requested: false,
         cfg,
     };
     let task = tokio::spawn(s.run());
@@ -410,7 +416,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     /// Applies one command and acknowledges it.
     async fn apply(&mut self, r: Request) -> Option<Outcome> {
         let result = self.apply_inner(&r.command).await;
-        let abort = matches!(r.command, Command::Abort) && result.is_ok();
+        let abort = (matches!(r.command, Command::Abort) && result.is_ok()) || self.abort_requested;
         let _ = r.ack.send(result);
         self.publish();
         abort.then_some(Outcome::Aborted)
@@ -492,6 +498,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                     self.emit(Event::ModeSwitched(*m)).await;
                 }
             }
+            Command::MeasureMask => self.measure_mask().await?,
             Command::SetEpsilon(e) => {
                 if !(0.0..=1.0).contains(e) {
                     return Err(format!("epsilon = {e}: allowed 0 … 1"));
@@ -503,6 +510,57 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             }
         }
         Ok(())
+    }
+
+    /// Runs the ASM sweep around the active moiety, writes mask.json, and finds the moiety again.
+    async fn measure_mask(&mut self) -> Result<(), String> {
+        use crate::session::asm::{MaskPlan, measure_mask, output};
+        let pose = self.moieties[self.active].pose;
+        let mut plan = MaskPlan::from_input(&self.cfg.input, &self.cfg.settings, 5.0);
+        plan.start_nm = Some((pose.x, pose.y));
+        let before = self.status.clone();
+        let sim = self.cfg.sim.clone().map(|h| (h, self.active));
+        let mut hooks = crate::session::asm_run::SessionHooks {
+            snap: &mut self.snap,
+            snapshots: &self.snapshots,
+            commands: &mut self.commands,
+            deferred: &mut self.deferred,
+            events: &self.events,
+            sim,
+            drags: Vec::new(),
+            aborted: false,
+        };
+        let result = measure_mask(&mut self.inst, &plan, &mut hooks).await;
+        let (drags, aborted) = (std::mem::take(&mut hooks.drags), hooks.aborted);
+        self.status = before;
+        self.abort_requested |= aborted;
+        let doc = match &result {
+            Ok(d) => d,
+            Err(e) => e.partial().ok_or_else(|| format!("mask: {e}"))?,
+        };
+        let dir = crate::session::asm::cli::new_run_dir(std::path::Path::new(&self.cfg.settings.journal.runs_dir)).map_err(|e| e.to_string())?;
+        output::write_all(&dir, doc, &drags).map_err(|e| format!("{}: {e}", dir.display()))?;
+        let moved = doc
+            .pairs
+            .iter()
+            .filter(|p| p.verdict == crate::session::mask_file::Verdict::Moved)
+            .count();
+        let msg = format!(
+            "ASM: {moved} of {} pairs moved; wrote {}/mask.json — point input.json's \"mask\" to it for the next run",
+            doc.pairs.len(),
+            dir.display()
+        );
+        self.emit(Event::Info(msg)).await;
+        // The sweep shuttled the moiety: look for it where the last drag left it.
+        let last = drags.iter().rev().find_map(|d| d.to_nm).unwrap_or((pose.x, pose.y));
+        match self.find(last).await.map_err(|e| e.to_string())? {
+            Some((p, c)) => {
+                let m = &mut self.moieties[self.active];
+                (m.pose, m.confidence) = (p, c);
+            }
+            None => self.status = RunStatus::WaitingForUser("ASM done; the moiety was not found again: point at it (R) and resume".into()),
+        }
+        result.map(|_| ()).map_err(|e| format!("mask: {e}"))
     }
 
     fn check_goal(&self, p: (f64, f64)) -> Result<(), String> {

@@ -235,6 +235,13 @@ impl App {
             Action::MoietyFromTip => return cmd(Command::MoietyFromTip),
             Action::EpsilonDown => return self.epsilon(-EPSILON_STEP),
             Action::EpsilonUp => return self.epsilon(EPSILON_STEP),
+            Action::MeasureMask => {
+                self.page = Page::Asm;
+                return Outcome {
+                    commands: vec![Command::MeasureMask],
+                    quit: false,
+                };
+            }
             Action::Abort => self.ask(Question::Abort),
             Action::Confirm => {}
             Action::Quit => return self.quit(),

@@ -110,6 +110,7 @@ fn apply(s: &mut Snapshot, c: &Command) -> Result<Option<Event>, String> {
             (m.pose.x, m.pose.y) = (x, y);
             return Ok(None);
         }
+        Command::MeasureMask => Event::Info("ASM: measured (fake)".into()),
         Command::SetMode(mode) => {
             s.mode = *mode;
             Event::ModeSwitched(*mode)

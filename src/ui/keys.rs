@@ -46,6 +46,8 @@ pub enum Action {
     EpsilonDown,
     /// Raise ε by 0.05.
     EpsilonUp,
+    /// Measure the Action Space Mask around the active moiety.
+    MeasureMask,
     /// Abort the run (asks first).
     Abort,
     /// Answer yes to a question.
@@ -95,6 +97,7 @@ pub const ACTIONS: &[(Action, &str, &str, &str)] = &[
     (Action::MoietyFromTip, "moiety_from_tip", "R", "tip position as the moiety's position"),
     (Action::EpsilonDown, "epsilon_down", "e", "lower ε by 0.05"),
     (Action::EpsilonUp, "epsilon_up", "E", "raise ε by 0.05"),
+    (Action::MeasureMask, "measure_mask", "A", "measure the Action Space Mask (ASM page)"),
     (Action::Abort, "abort", "x", "abort: safe state (asks first)"),
     (Action::Confirm, "confirm", "y", "yes (to a question)"),
     (Action::Quit, "quit", "q", "quit (asks first while running)"),

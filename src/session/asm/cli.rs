@@ -217,7 +217,7 @@ fn summary(doc: &MaskFileDoc, input: &Input, out: &Path, wall_s: f64, sim_s: Opt
 }
 
 /// A new `<runs>/<UTC yyyymmddThhmmssZ>-mask` directory (suffixed if taken).
-fn new_run_dir(runs: &Path) -> anyhow::Result<PathBuf> {
+pub fn new_run_dir(runs: &Path) -> anyhow::Result<PathBuf> {
     let stamp = crate::session::journal::layout::utc_stamp(SystemTime::now().duration_since(UNIX_EPOCH)?.as_secs_f64());
     for k in 0..100 {
         let name = if k == 0 { format!("{stamp}-mask") } else { format!("{stamp}-mask-{k}") };
