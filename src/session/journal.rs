@@ -43,6 +43,10 @@ impl<A: Observer, B: Observer> Observer for Both<A, B> {
         let a = self.0.scan(image, n);
         self.1.scan(image, n).and(a)
     }
+    fn goals(&mut self, moieties: &[crate::session::run::MoietyPlan], cyclic: bool) -> Result<(), String> {
+        let a = self.0.goals(moieties, cyclic);
+        self.1.goals(moieties, cyclic).and(a)
+    }
 }
 
 /// Durations of journal appends (write + fdatasync).
@@ -321,6 +325,23 @@ impl Observer for Journal {
         }
         self.events.append(&line).map_err(|e| io_err(self.events.path(), e))?;
         self.touch()
+    }
+
+    fn goals(&mut self, moieties: &[crate::session::run::MoietyPlan], cyclic: bool) -> Result<(), String> {
+        // The session's lists are whole (laps already expanded): store them as one lap, so a
+        // resume continues with the goals as edited, at the same indices.
+        let mut p = plan::read(&self.dir)?;
+        p.moieties = moieties
+            .iter()
+            .map(|m| plan::PlanMoiety {
+                position_nm: m.position_nm,
+                goals: m.goals.clone(),
+            })
+            .collect();
+        if !cyclic {
+            p.laps = 1;
+        }
+        plan::write(&self.dir, &p).map_err(|e| io_err(&self.dir.file("plan.json"), e))
     }
 
     fn scan(&mut self, image: &crate::image::ScanImage, n: u64) -> Result<(), String> {

@@ -97,6 +97,11 @@ pub trait Observer: Send {
     fn event(&mut self, event: &Event) -> Result<(), String>;
     /// The session ends: final checkpoints.
     fn finish(&mut self, agents: &[&Agent], outcome: &Outcome) -> Result<(), String>;
+    /// The goals changed (a goal added, moved or deleted, a moiety added): the moieties with
+    /// their current position and whole goal lists. Default: keep nothing.
+    fn goals(&mut self, _moieties: &[MoietyPlan], _cyclic: bool) -> Result<(), String> {
+        Ok(())
+    }
     /// A scan was taken; `n` manipulations are done so far. Default: keep nothing.
     fn scan(&mut self, _image: &ScanImage, _n: u64) -> Result<(), String> {
         Ok(())
@@ -416,6 +421,23 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     /// Applies one command and acknowledges it.
     async fn apply(&mut self, r: Request) -> Option<Outcome> {
         let result = self.apply_inner(&r.command).await;
+        let edits_goals = matches!(
+            r.command,
+            Command::AddGoal(_) | Command::DeleteLastGoal | Command::MoveGoal { .. } | Command::GoalFromTip | Command::AddMoiety(_)
+        );
+        if edits_goals && result.is_ok() {
+            let plans: Vec<MoietyPlan> = self
+                .moieties
+                .iter()
+                .map(|m| MoietyPlan {
+                    position_nm: (m.pose.x, m.pose.y),
+                    goals: m.goals.clone(),
+                })
+                .collect();
+            if let Err(e) = self.observer.goals(&plans, self.cfg.cyclic) {
+                tracing::error!("journal: goals not saved: {e}");
+            }
+        }
         let abort = (matches!(r.command, Command::Abort) && result.is_ok()) || self.abort_requested;
         let _ = r.ack.send(result);
         self.publish();
