@@ -178,6 +178,7 @@ pub fn session_config(args: &RunArgs, input: &Input, settings: &Settings, tui: b
         resume: None,
         reference,
         sim: None,
+        run_dir: None,
         interactive: tui,
     })
 }
@@ -225,7 +226,7 @@ impl Observer for Forward {
 /// Loads the files and opens the run's journal: a new run directory, or the one `--resume` names.
 fn open_run(args: &RunArgs, tui: bool) -> anyhow::Result<(Input, Settings, SessionConfig, Journal)> {
     if let Some(dir) = &args.resume {
-        let (input, settings, cfg, run) = crate::session::resume::prepare(args, dir, tui)?;
+        let (input, settings, mut cfg, run) = crate::session::resume::prepare(args, dir, tui)?;
         let r = cfg.resume.as_ref().expect("prepare sets it");
         eprintln!(
             "resuming {}: {} manipulations, {} goals reached, {} records replayed after the checkpoint",
@@ -236,6 +237,7 @@ fn open_run(args: &RunArgs, tui: bool) -> anyhow::Result<(Input, Settings, Sessi
         );
         r.notes.iter().for_each(|n| eprintln!("resume: {n}"));
         let journal = Journal::reopen(run, &cfg).map_err(anyhow::Error::msg)?;
+        cfg.run_dir = Some(journal.dir().path.clone());
         return Ok((input, settings, cfg, journal));
     }
     let (input, mut settings) = crate::cli::load(&args.common)?;
@@ -243,7 +245,9 @@ fn open_run(args: &RunArgs, tui: bool) -> anyhow::Result<(Input, Settings, Sessi
         settings.journal.runs_dir = d.display().to_string();
     }
     let cfg = session_config(args, &input, &settings, tui)?;
+    let mut cfg = cfg;
     let journal = Journal::create(std::path::Path::new(&settings.journal.runs_dir), &cfg).map_err(anyhow::Error::msg)?;
+    cfg.run_dir = Some(journal.dir().path.clone());
     eprintln!("run directory: {}", journal.dir().path.display());
     Ok((input, settings, cfg, journal))
 }

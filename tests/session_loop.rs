@@ -31,6 +31,7 @@ fn config(goals: Vec<(f64, f64)>) -> SessionConfig {
         reference: None,
         resume: None,
         sim: None,
+        run_dir: None,
         interactive: true,
     }
 }

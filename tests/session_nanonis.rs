@@ -64,6 +64,7 @@ async fn run(mode: Mode, goals: Vec<(f64, f64)>) {
         reference: None,
         resume: None,
         sim: None,
+        run_dir: None,
         interactive: false,
     };
     let (mut handle, task) = spawn(Guarded::new(inst, settings.safety.clone(), timeout), cfg, NoObserver);

@@ -68,6 +68,8 @@ pub struct SessionConfig {
     /// The simulated world, when the instrument is the simulator (the ASM re-deposits a
     /// picked-up moiety there instead of asking the user).
     pub sim: Option<crate::instrument::sim::SimHandle>,
+    /// The run's journal directory, if journalled (a measured ASM mask is written there).
+    pub run_dir: Option<std::path::PathBuf>,
     /// Whether someone can answer a wait for the user (a TUI); without one (headless), a lost
     /// moiety or a full disk ends the run in the safe state instead of waiting forever.
     pub interactive: bool,
@@ -560,7 +562,10 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             Ok(d) => d,
             Err(e) => e.partial().ok_or_else(|| format!("mask: {e}"))?,
         };
-        let dir = crate::session::asm::cli::new_run_dir(std::path::Path::new(&self.cfg.settings.journal.runs_dir)).map_err(|e| e.to_string())?;
+        let dir = match &self.cfg.run_dir {
+            Some(run) => run.join("mask"),
+            None => crate::session::asm::cli::new_run_dir(std::path::Path::new(&self.cfg.settings.journal.runs_dir)).map_err(|e| e.to_string())?,
+        };
         output::write_all(&dir, doc, &drags).map_err(|e| format!("{}: {e}", dir.display()))?;
         let moved = doc
             .pairs
@@ -986,6 +991,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         s.counters.distinct_actions = distinct;
         s.counters.n_actions = n_actions;
         s.elapsed_s = self.started.elapsed().as_secs_f64();
+        s.run_dir = self.cfg.run_dir.as_ref().map(|d| d.display().to_string());
         s.moieties = self
             .moieties
             .iter()
