@@ -441,8 +441,9 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             }
         }
         let abort = (matches!(r.command, Command::Abort) && result.is_ok()) || self.abort_requested;
-        let _ = r.ack.send(result);
+        // Publish first: a front-end that sees the acknowledgement also sees its effect.
         self.publish();
+        let _ = r.ack.send(result);
         abort.then_some(Outcome::Aborted)
     }
 
