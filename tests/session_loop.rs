@@ -408,18 +408,25 @@ async fn an_adsorbate_can_be_taken_as_a_new_moiety_and_given_goals() {
     assert!((b.x + 6.0).hypot(b.y + 4.5) < 0.35, "new moiety at ({:.2}, {:.2})", b.x, b.y);
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_asm_sweep_runs_inside_the_session_and_fills_the_table() {
-    use mamstm::session::mask_file::Verdict;
-    use mamstm::session::snapshot::MaskCell;
+/// A paused session whose mask measurements go to a temporary runs directory; with `sim` the
+/// session may re-deposit a picked-up moiety itself.
+async fn paused_for_asm(sim: bool) -> (tempfile::TempDir, SimHandle, SessionHandle, tokio::task::JoinHandle<Outcome>) {
     let runs = tempfile::tempdir().unwrap();
     let mut cfg = config(vec![(8.0, 8.0)]);
     cfg.settings.journal.runs_dir = runs.path().display().to_string();
     let (inst, h) = instrument(&cfg);
-    cfg.sim = Some(h.clone());
-    let (mut handle, task) = spawn(inst, cfg, NoObserver);
+    cfg.sim = sim.then(|| h.clone());
+    let (handle, task) = spawn(inst, cfg, NoObserver);
+    handle.commander().send(Command::Pause).await.unwrap();
+    (runs, h, handle, task)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_asm_sweep_runs_inside_the_session_and_fills_the_table() {
+    use mamstm::session::mask_file::Verdict;
+    use mamstm::session::snapshot::MaskCell;
+    let (runs, h, mut handle, task) = paused_for_asm(true).await;
     let c = handle.commander();
-    c.send(Command::Pause).await.unwrap();
     c.send(Command::MeasureMask).await.unwrap();
     let snap = handle.snapshots.borrow_and_update().clone();
     let cells: Vec<MaskCell> = snap.mask.cells.iter().flatten().copied().collect();
@@ -438,14 +445,8 @@ async fn the_asm_sweep_runs_inside_the_session_and_fills_the_table() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn abort_during_the_asm_sweep_ends_the_run_safely() {
-    let runs = tempfile::tempdir().unwrap();
-    let mut cfg = config(vec![(8.0, 8.0)]);
-    cfg.settings.journal.runs_dir = runs.path().display().to_string();
-    let (inst, h) = instrument(&cfg);
-    cfg.sim = Some(h.clone());
-    let (mut handle, task) = spawn(inst, cfg, NoObserver);
+    let (_runs, h, mut handle, task) = paused_for_asm(true).await;
     let c = handle.commander();
-    c.send(Command::Pause).await.unwrap();
     c.try_send(Command::MeasureMask).unwrap();
     until(
         &mut handle,
@@ -463,14 +464,9 @@ async fn abort_during_the_asm_sweep_ends_the_run_safely() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn on_a_real_instrument_an_asm_pickup_waits_for_the_user_to_re_prepare() {
-    let runs = tempfile::tempdir().unwrap();
-    let mut cfg = config(vec![(8.0, 8.0)]);
-    cfg.settings.journal.runs_dir = runs.path().display().to_string();
-    let (inst, h) = instrument(&cfg);
     // No simulator handle for the session: it must ask the user, as on a microscope.
-    let (mut handle, task) = spawn(inst, cfg, NoObserver);
+    let (_runs, h, mut handle, task) = paused_for_asm(false).await;
     let c = handle.commander();
-    c.send(Command::Pause).await.unwrap();
     c.try_send(Command::MeasureMask).unwrap();
     until(
         &mut handle,
