@@ -59,16 +59,30 @@ fn demo_binary() -> Option<PathBuf> {
     bin.exists().then_some(bin)
 }
 
+/// Whether tmux runs here (says SKIPPED when not).
+fn tmux_available() -> bool {
+    let ok = Command::new("tmux").arg("-V").output().is_ok();
+    if !ok {
+        eprintln!("SKIPPED: tmux is not installed");
+    }
+    ok
+}
+
+/// The demo binary when tmux and the example are both there (says SKIPPED when not).
+fn demo_or_skip() -> Option<PathBuf> {
+    if !tmux_available() {
+        return None;
+    }
+    let bin = demo_binary();
+    if bin.is_none() {
+        eprintln!("SKIPPED: build the demo first: cargo build --release --example tui_demo");
+    }
+    bin
+}
+
 #[test]
 fn tui_in_tmux_pauses_quits_and_leaves_a_usable_shell() {
-    if Command::new("tmux").arg("-V").output().is_err() {
-        eprintln!("SKIPPED: tmux is not installed");
-        return;
-    }
-    let Some(bin) = demo_binary() else {
-        eprintln!("SKIPPED: build the demo first: cargo build --release --example tui_demo");
-        return;
-    };
+    let Some(bin) = demo_or_skip() else { return };
     let tmux = Tmux {
         socket: format!("mamstm-test-{}", std::process::id()),
     };
@@ -107,14 +121,7 @@ fn tui_in_tmux_pauses_quits_and_leaves_a_usable_shell() {
 
 #[test]
 fn hangup_restores_and_ends_the_ui_with_the_session_going_on() {
-    if Command::new("tmux").arg("-V").output().is_err() {
-        eprintln!("SKIPPED: tmux is not installed");
-        return;
-    }
-    let Some(bin) = demo_binary() else {
-        eprintln!("SKIPPED: build the demo first: cargo build --release --example tui_demo");
-        return;
-    };
+    let Some(bin) = demo_or_skip() else { return };
     let tmux = Tmux {
         socket: format!("mamstm-hup-{}", std::process::id()),
     };
@@ -144,8 +151,7 @@ fn hangup_restores_and_ends_the_ui_with_the_session_going_on() {
 /// The real `mamstm` binary on the simulator: the keys a person would press, what they would see.
 #[test]
 fn real_binary_in_tmux_pause_mode_abort_quit() {
-    if Command::new("tmux").arg("-V").output().is_err() {
-        eprintln!("SKIPPED: tmux is not installed");
+    if !tmux_available() {
         return;
     }
     let root = env!("CARGO_MANIFEST_DIR");
