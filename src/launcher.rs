@@ -103,6 +103,7 @@ impl SessionFlags {
             adsorbates: vec![],
             lost_tries: 2,
             resume: None,
+            species: vec![],
             reference: None,
             redeposit: None,
             run_dir: None,

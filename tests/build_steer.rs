@@ -118,6 +118,7 @@ async fn skip_and_replan_are_refused_outside_a_build() {
         run_dir: None,
         interactive: false,
         resume: None,
+        species: vec![],
     };
     let inst = Guarded::new(inst, settings.safety.clone(), Duration::from_secs(5));
     let (h, task) = spawn_directed(inst, cfg, NoObserver, None);

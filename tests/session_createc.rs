@@ -46,6 +46,7 @@ fn setup(mode: Mode, goals: &[(f64, f64)]) -> (mamstm::config::input::Input, Set
         lost_tries: 2,
         reference: None,
         resume: None,
+        species: vec![],
         redeposit: None,
         run_dir: None,
         interactive: false,

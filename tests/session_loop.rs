@@ -32,6 +32,7 @@ fn config(goals: Vec<(f64, f64)>) -> SessionConfig {
         lost_tries: 1,
         reference: None,
         resume: None,
+        species: vec![],
         redeposit: None,
         run_dir: None,
         interactive: true,

@@ -63,6 +63,7 @@ async fn run(mode: Mode, goals: Vec<(f64, f64)>) {
         lost_tries: 2,
         reference: None,
         resume: None,
+        species: vec![],
         redeposit: None,
         run_dir: None,
         interactive: false,

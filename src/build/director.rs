@@ -318,9 +318,9 @@ impl Director for BuildDirector {
         }
     }
 
-    fn next(&mut self, seen: &[Detection], last: Option<&MoveResult>) -> Directive {
+    fn next(&mut self, seen: &[(Detection, usize)], last: Option<&MoveResult>) -> Directive {
         let mut notes = Vec::new();
-        let mut pos: Vec<(f64, f64)> = seen.iter().map(|d| (d.x_nm, d.y_nm)).collect();
+        let mut pos: Vec<(f64, f64)> = seen.iter().map(|(d, _)| (d.x_nm, d.y_nm)).collect();
         self.follow_reference(&mut pos, &mut notes);
         let sites = self.structure.lab_sites(self.reference);
         if let Some(l) = last {
@@ -377,6 +377,7 @@ impl Director for BuildDirector {
                 position_nm: m.from_nm,
                 goals: m.path_nm.clone(),
             },
+            species: 0,
             notes,
         }
     }

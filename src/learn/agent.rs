@@ -142,6 +142,9 @@ pub struct Agent {
     pub q: QTable,
     /// The mode this agent learns.
     pub mode: Mode,
+    /// The species whose moves it learns (a mixed build has one agent per species and mode; 0
+    /// otherwise). Its checkpoint and journal records carry this index.
+    pub species: usize,
     /// Private: the sweep's terminal states follow from the radius (see `set_params`).
     params: Params,
     reward: Reward,
@@ -191,6 +194,7 @@ impl Agent {
             actions,
             params,
             mode,
+            species: 0,
             sweep,
         })
     }
@@ -409,6 +413,11 @@ impl Agent {
             let pair = t.action / self.actions.n_pos();
             (pair, (t.goal_vec_nm.0 + act.x_nm) as f32, (t.goal_vec_nm.1 + act.y_nm) as f32)
         })
+    }
+
+    /// The agent's slot among a session's agents: species × 2 + mode (journal and checkpoints).
+    pub fn slot(&self) -> usize {
+        self.species * 2 + self.mode as usize
     }
 
     /// The header a saved table of this agent carries.

@@ -28,6 +28,8 @@ pub enum Directive {
     Move {
         /// The block and its goals.
         plan: MoietyPlan,
+        /// The block's species (index into the session's species; 0 unless a mixed build).
+        species: usize,
         /// Lines worth logging (the plan, what changed since the last overview).
         notes: Vec<String>,
     },
@@ -44,8 +46,9 @@ pub enum Directive {
 pub trait Director: Send {
     /// The overview frame to image before each decision.
     fn overview(&self) -> ScanFrame;
-    /// The next move, from what the overview shows and how the last move ended.
-    fn next(&mut self, seen: &[Detection], last: Option<&MoveResult>) -> Directive;
+    /// The next move, from what the overview shows (every adsorbate with its species index) and
+    /// how the last move ended.
+    fn next(&mut self, seen: &[(Detection, usize)], last: Option<&MoveResult>) -> Directive;
     /// Most manipulations one move may take before it counts as failed.
     fn budget(&self) -> u32;
     /// The moving block is looked for only this close to where it is expected, nm: with other

@@ -100,12 +100,12 @@ pub struct Journal {
     scans_since: (u64, u32),
     status: Status,
     cp: Checkpoint,
-    /// Last journalled record n per mode.
-    learnt: [u64; 2],
-    /// Record n the checkpoint covers per mode.
-    saved: [u64; 2],
-    /// The agent learnt since its checkpoint.
-    dirty: [bool; 2],
+    /// Last journalled record n per agent slot (species × 2 + mode).
+    learnt: Vec<u64>,
+    /// Record n the checkpoint covers per agent slot.
+    saved: Vec<u64>,
+    /// The agent of the slot learnt since its checkpoint.
+    dirty: Vec<bool>,
     stats: AppendStats,
     /// A user can free space and resume (TUI); a headless run stops instead.
     interactive: bool,
@@ -137,6 +137,10 @@ impl Journal {
         let input = serde_json::to_vec_pretty(&cfg.input.resolved()).map_err(|e| e.to_string())?;
         let wr = |name: &str, b: &[u8]| crate::util::atomic_write(&dir.file(name), b).map_err(|e| io_err(&dir.file(name), e));
         wr(INPUT, &input)?;
+        for (k, sp) in cfg.species.iter().enumerate() {
+            let bytes = serde_json::to_vec_pretty(&sp.resolved()).map_err(|e| e.to_string())?;
+            wr(&layout::species_input(k + 1), &bytes)?;
+        }
         wr(CONFIG, toml::to_string(&cfg.settings).map_err(|e| e.to_string())?.as_bytes())?;
         plan::write(&dir, &plan::Plan::of(cfg)).map_err(|e| io_err(&dir.file(layout::PLAN), e))?;
         let j = Self::open(dir, cfg, Status::running(now_s()), Checkpoint::default())?;
@@ -170,10 +174,11 @@ impl Journal {
         let cp = checkpoint::read(&dir)?;
         remove_unreferenced_tables(&dir, &cp);
         let mut j = Self::open(dir, cfg, st, cp)?;
-        j.learnt = r.last_n;
-        for m in [Mode::Vertical, Mode::Lateral] {
-            j.saved[m as usize] = j.cp.table(m.name()).map_or(0, |t| t.through_n);
-            j.dirty[m as usize] = j.learnt[m as usize] > j.saved[m as usize];
+        for (k, &n) in r.last_n.iter().enumerate().take(j.learnt.len()) {
+            let m = if k % 2 == 0 { Mode::Vertical } else { Mode::Lateral };
+            j.learnt[k] = n;
+            j.saved[k] = j.cp.table_of(k / 2, m.name()).map_or(0, |t| t.through_n);
+            j.dirty[k] = j.learnt[k] > j.saved[k];
         }
         j.write_status()?;
         for n in &r.notes {
@@ -193,9 +198,9 @@ impl Journal {
             scans_since: (u64::MAX, 0),
             status,
             cp,
-            learnt: [0; 2],
-            saved: [0; 2],
-            dirty: [false; 2],
+            learnt: vec![0; slots(cfg)],
+            saved: vec![0; slots(cfg)],
+            dirty: vec![false; slots(cfg)],
             stats: AppendStats::default(),
             interactive: cfg.interactive,
             writer: background::Writer::default(),
@@ -235,8 +240,8 @@ impl Journal {
     fn collect(&mut self, written: Option<background::Written>) -> Result<(), String> {
         let Some(w) = written else { return Ok(()) };
         self.cp = w.result?;
-        self.saved[w.mode] = w.through_n;
-        self.dirty[w.mode] = self.learnt[w.mode] > w.through_n;
+        self.saved[w.slot] = w.through_n;
+        self.dirty[w.slot] = self.learnt[w.slot] > w.through_n;
         self.touch()
     }
 
@@ -265,7 +270,7 @@ impl Journal {
     }
 
     fn checkpoint(&mut self, agent: &Agent) -> Result<(), String> {
-        let k = agent.mode as usize;
+        let k = agent.slot();
         let n = self.learnt[k];
         checkpoint::save(&self.dir, &mut self.cp, agent, n).map_err(|e| format!("checkpoint: {}", io_err(&self.dir.path, e)))?;
         self.saved[k] = n;
@@ -281,6 +286,11 @@ impl Journal {
         self.status.last_activity_s = now_s();
         self.write_status()
     }
+}
+
+/// Agent slots of a session: two modes per species.
+fn slots(cfg: &SessionConfig) -> usize {
+    2 * (1 + cfg.species.len())
 }
 
 /// Removes temporaries of atomic writes interrupted by a kill (a checkpoint table can be large).
@@ -346,7 +356,10 @@ fn outcome_state(o: &Outcome) -> (&'static str, Option<String>) {
 
 impl Observer for Journal {
     fn step(&mut self, record: &StepRecord, agent: &Agent) -> Result<(), String> {
-        let k = agent.mode as usize;
+        let k = agent.slot();
+        if k >= self.learnt.len() {
+            return Err(format!("journal: agent slot {k} beyond the run's {} species", self.learnt.len() / 2));
+        }
         let line = serde_json::to_string(record).map_err(|e| e.to_string())?;
         self.pending.push((k, record.n, line));
         self.dirty[k] = true;
@@ -412,8 +425,8 @@ impl Observer for Journal {
         for a in agents {
             // A table that learnt a record the journal lacks would not match its through_n:
             // keep the last checkpoint, the journal replays onto it.
-            let unjournalled = self.pending.iter().any(|p| p.0 == a.mode as usize);
-            if self.dirty[a.mode as usize]
+            let unjournalled = self.pending.iter().any(|p| p.0 == a.slot());
+            if self.dirty.get(a.slot()).copied().unwrap_or(false)
                 && !unjournalled
                 && let Err(e) = self.checkpoint(a)
             {

@@ -67,4 +67,13 @@ pub struct StepRecord {
     pub q_before: f32,
     /// Q(s, a) after.
     pub q_after: f32,
+    /// Species of the moiety in a mixed build (index into the structure's species; the agent
+    /// that learnt it is this species' agent for `mode`). Absent, i.e. 0, otherwise.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub species: usize,
+}
+
+/// Leaves a zero species out of the record (single-species runs keep their format).
+fn is_zero(k: &usize) -> bool {
+    *k == 0
 }

@@ -69,12 +69,13 @@ fn rebuild(
     dir: &RunDir,
     cp: &checkpoint::Checkpoint,
     input: &Input,
-    mode: Mode,
+    (species, mode): (usize, Mode),
     seed: u64,
     recs: &[StepRecord],
 ) -> Result<(Agent, usize, usize), String> {
     let mut a = Agent::try_new(input, mode, seed)?;
-    let through = match cp.table(mode.name()) {
+    a.species = species;
+    let through = match cp.table_of(species, mode.name()) {
         Some(t) => {
             a.load_table(&dir.file(&t.file))?;
             match (&t.effects, a.kind()) {
@@ -83,7 +84,7 @@ fn rebuild(
                     return Err(format!(
                         "{}: the run's agent is \"model\" but its checkpoint holds no statistics file (e-{}-<n>.bin)",
                         dir.file(super::journal::layout::CHECKPOINT).display(),
-                        mode.name()
+                        checkpoint::file_stem(species, mode.name())
                     ));
                 }
                 _ => {}
@@ -93,7 +94,7 @@ fn rebuild(
         None => 0,
     };
     let (mut replayed, mut mismatches) = (0, 0);
-    for r in recs.iter().filter(|r| r.mode == mode.name()) {
+    for r in recs.iter().filter(|r| r.mode == mode.name() && r.species == species) {
         if r.action >= a.actions.len() || r.state >= a.states.len() {
             return Err(format!(
                 "{JOURNAL}: record {} has state {} / action {} outside the space",
@@ -159,27 +160,43 @@ fn switched_after(dir: &RunDir, n: u64) -> Option<Mode> {
 
 /// Rebuilds the state of a run (read-only: torn tails are cut when the journal reopens).
 pub fn load(dir: &RunDir, input: &Input, plan: &plan::Plan) -> Result<ResumeState, String> {
+    load_species(dir, input, &[], plan)
+}
+
+/// [`load`] for a mixed build: `species` are the inputs of species 1, 2, … (species 0 is
+/// `input`); each species gets its agents back from its own records and checkpoint tables.
+pub fn load_species(dir: &RunDir, input: &Input, species: &[Input], plan: &plan::Plan) -> Result<ResumeState, String> {
     let mut notes = Vec::new();
     let recs = read_records(dir, &mut notes)?;
     let n = recs.last().map_or(0, |r| r.n);
     if let Some(r) = recs.iter().find(|r| mode_of(&r.mode).is_none()) {
         return Err(format!("{JOURNAL} line {}: unknown mode {:?}", r.n, r.mode));
     }
-    let (mut agents, mut replayed, mut mismatches, mut last_n) = (Vec::new(), 0, 0, [0u64; 2]);
+    let inputs: Vec<&Input> = std::iter::once(input).chain(species).collect();
+    if let Some(r) = recs.iter().find(|r| r.species >= inputs.len()) {
+        return Err(format!("{JOURNAL} line {}: species {} is not in the run (it has {})", r.n, r.species, inputs.len()));
+    }
+    let (mut agents, mut replayed, mut mismatches, mut last_n) = (Vec::new(), 0, 0, vec![0u64; 2 * inputs.len()]);
     let cp = checkpoint::read(dir)?;
     journal_covers_checkpoint(&cp, n)?;
-    for m in [Mode::Vertical, Mode::Lateral] {
-        let used = recs.iter().rev().find(|r| r.mode == m.name()).map(|r| r.n);
-        if used.is_none() && cp.table(m.name()).is_none() {
-            continue;
+    if let Some(t) = cp.tables.iter().find(|t| t.species >= inputs.len()) {
+        return Err(format!("checkpoint.json: table {} is of species {}, not in the run", t.file, t.species));
+    }
+    for (s, inp) in inputs.iter().enumerate() {
+        for m in [Mode::Vertical, Mode::Lateral] {
+            let used = recs.iter().rev().find(|r| r.mode == m.name() && r.species == s).map(|r| r.n);
+            if used.is_none() && cp.table_of(s, m.name()).is_none() {
+                continue;
+            }
+            let slot = s * 2 + m as usize;
+            last_n[slot] = used.unwrap_or(0);
+            // A fresh stream of draws per segment: the seed moves on with the record count.
+            let seed = plan.seed.wrapping_add(slot as u64).wrapping_add(n.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            let (a, r, mm) = rebuild(dir, &cp, inp, (s, m), seed, &recs)?;
+            agents.push(a);
+            replayed += r;
+            mismatches += mm;
         }
-        last_n[m as usize] = used.unwrap_or(0);
-        // A fresh stream of draws per segment: the seed moves on with the record count.
-        let seed = plan.seed.wrapping_add(m as u64).wrapping_add(n.wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        let (a, r, mm) = rebuild(dir, &cp, input, m, seed, &recs)?;
-        agents.push(a);
-        replayed += r;
-        mismatches += mm;
     }
     if mismatches > 0 {
         notes.push(format!(
@@ -200,18 +217,37 @@ pub fn load(dir: &RunDir, input: &Input, plan: &plan::Plan) -> Result<ResumeStat
     let mode = switched_after(dir, n)
         .or_else(|| last.and_then(|r| mode_of(&r.mode)))
         .unwrap_or(input.raw.mode);
+    let epsilon = last.map_or(input.raw.q_learning.epsilon, |r| r.epsilon);
     Ok(ResumeState {
         goals_reached: moieties.iter().flatten().map(|m| m.reached as u64).sum(),
         agents,
         moieties,
         mode,
-        epsilon: last.map_or(input.raw.q_learning.epsilon, |r| r.epsilon),
+        epsilon,
+        species_modes: species_modes(&recs, &inputs, (mode, epsilon)),
         manipulations: n,
         last_n,
         replayed,
         mismatches,
         notes,
     })
+}
+
+/// Per species of a mixed build, the mode and ε it goes on with: its last record's (the very
+/// last record's species takes `last`, which includes a mode switch made after it), else its
+/// input's. Empty for a single species.
+fn species_modes(recs: &[StepRecord], inputs: &[&Input], last: (Mode, f64)) -> Vec<(Mode, f64)> {
+    if inputs.len() < 2 {
+        return Vec::new();
+    }
+    let final_species = recs.last().map(|r| r.species);
+    (0..inputs.len())
+        .map(|s| match recs.iter().rev().find(|r| r.species == s) {
+            _ if final_species == Some(s) => last,
+            Some(r) => (mode_of(&r.mode).unwrap_or(inputs[s].raw.mode), r.epsilon),
+            None => (inputs[s].raw.mode, inputs[s].raw.q_learning.epsilon),
+        })
+        .collect()
 }
 
 /// Refuses a journal shorter than the checkpoint (emptied, deleted or cut): replaying it would
@@ -266,8 +302,26 @@ pub fn space_changes(stored: &Input, current: &Input) -> Vec<String> {
 /// The run's stored input.json. Its mask file, if it names one, is read from the run directory's
 /// copy (`input-mask.json`), never from a path outside the directory.
 fn stored_input(dir: &RunDir) -> anyhow::Result<Input> {
+    stored_input_named(dir, INPUT)
+}
+
+/// The inputs of species 1, 2, … of a mixed build (`input-s<k>.json`, consecutive from 1).
+fn stored_species(dir: &RunDir) -> anyhow::Result<Vec<Input>> {
+    let mut out = Vec::new();
+    for k in 1..=super::journal::layout::MAX_SPECIES {
+        let name = super::journal::layout::species_input(k);
+        if !dir.file(&name).is_file() {
+            break;
+        }
+        out.push(stored_input_named(dir, &name)?);
+    }
+    Ok(out)
+}
+
+/// A stored input file of the run directory (see [`stored_input`]).
+fn stored_input_named(dir: &RunDir, name: &str) -> anyhow::Result<Input> {
     use crate::config::input::{InputFile, MaskFile};
-    let path = dir.file(INPUT);
+    let path = dir.file(name);
     let text = crate::config::read_file(&path)?;
     let raw: InputFile = crate::config::parse_json(&text).map_err(|e| e.in_file(&path))?;
     let original = raw.mask.clone();
@@ -308,6 +362,8 @@ fn stored_input(dir: &RunDir) -> anyhow::Result<Input> {
 pub struct Recovered {
     /// The run's own input.json (the learning space it was started with).
     pub input: Input,
+    /// A mixed build's species 1, 2, … inputs (`input-s<k>.json`); empty otherwise.
+    pub species: Vec<Input>,
     /// The current settings, with the runs directory pointing at the run's parent.
     pub settings: Settings,
     /// The moieties and their goals, each starting where it was last seen.
@@ -348,7 +404,12 @@ pub fn prepare(path: &Path, input_path: &Path, config: &Path) -> anyhow::Result<
     // The run stays where it is, whatever the runs directory setting says.
     settings.journal.runs_dir = path.parent().map_or(".".into(), |p| p.display().to_string());
     let plan = plan::read(&dir).map_err(anyhow::Error::msg)?;
-    let state = load(&dir, &input, &plan).map_err(anyhow::Error::msg)?;
+    let species = stored_species(&dir)?;
+    for (k, sp) in species.iter().enumerate() {
+        let name = super::journal::layout::species_input(k + 1);
+        settings.check_input(sp).map_err(|e| e.in_file(&dir.file(&name)))?;
+    }
+    let state = load_species(&dir, &input, &species, &plan).map_err(anyhow::Error::msg)?;
     let mut moieties = plan.moiety_plans();
     // Simulated surfaces are rebuilt with each moiety where it was last seen.
     for (p, m) in moieties.iter_mut().zip(&state.moieties) {
@@ -358,6 +419,7 @@ pub fn prepare(path: &Path, input_path: &Path, config: &Path) -> anyhow::Result<
     }
     Ok(Recovered {
         input,
+        species,
         settings,
         moieties,
         cyclic: plan.cyclic,

@@ -45,6 +45,9 @@ pub struct SessionConfig {
     // resume: the journalled state of a resumed run, applied before the first manipulation.
     /// State restored from a run directory (`mamstm run --resume`).
     pub resume: Option<ResumeState>,
+    /// Species 1, 2, … of a mixed build, each with its own input (geometry, spaces, mask, mode);
+    /// species 0 is `input`. Empty for every other session.
+    pub species: Vec<Input>,
 }
 
 /// How a session ended.
@@ -84,12 +87,15 @@ pub struct ResumeState {
     pub mode: Mode,
     /// ε of the last record.
     pub epsilon: f64,
+    /// A mixed build: per species, the mode and ε of its last record (or its input's); empty
+    /// otherwise (then `mode` and `epsilon` apply).
+    pub species_modes: Vec<(Mode, f64)>,
     /// Manipulations so far (the last record's n).
     pub manipulations: u64,
     /// Goals reached so far.
     pub goals_reached: u64,
-    /// Last record n per mode.
-    pub last_n: [u64; 2],
+    /// Last record n per agent slot (species × 2 + mode).
+    pub last_n: Vec<u64>,
     /// Records replayed on top of the checkpoints.
     pub replayed: usize,
     /// Replayed records whose Q(s, a) after differs from the journal's.

@@ -77,6 +77,7 @@ pub fn setup(input: Input, rel: &str, seed: u64, spare: usize) -> Setup {
         run_dir: None,
         interactive: false,
         resume: None,
+        species: vec![],
     };
     Setup {
         inst,

@@ -19,8 +19,8 @@ pub type Gate = Arc<dyn Fn() + Send + Sync>;
 pub struct Written {
     /// checkpoint.json as written (or why not).
     pub result: Result<Checkpoint, String>,
-    /// The mode index of the table.
-    pub mode: usize,
+    /// The agent slot of the table (species × 2 + mode).
+    pub slot: usize,
     /// The last record the table covers.
     pub through_n: u64,
 }
@@ -54,15 +54,15 @@ impl Writer {
         let (dir, mut cp, header, gate) = (dir.clone(), cp.clone(), agent.table_header(), self.gate.clone());
         // The model agent's statistics are small (~1.6 MB at paper size): encoded here, in step.
         let effects = agent.effects_bytes();
-        let mode = agent.mode as usize;
+        let (slot, species) = (agent.slot(), agent.species);
         let job = std::thread::Builder::new().name("checkpoint".into()).spawn(move || {
             if let Some(g) = gate {
                 g();
             }
-            let result = checkpoint::save_values(&dir, &mut cp, &header, &buf, effects.as_deref(), through_n)
+            let result = checkpoint::save_values(&dir, &mut cp, &header, species, &buf, effects.as_deref(), through_n)
                 .map(|()| cp)
                 .map_err(|e| format!("checkpoint: {}: {e}", dir.path.display()));
-            (Written { result, mode, through_n }, buf)
+            (Written { result, slot, through_n }, buf)
         })?;
         self.job = Some(job);
         Ok(())
@@ -85,7 +85,7 @@ impl Writer {
                 let result = Err("checkpoint: the writer thread panicked".into());
                 return Some(Written {
                     result,
-                    mode: 0,
+                    slot: 0,
                     through_n: 0,
                 });
             }

@@ -1,4 +1,5 @@
-//! Q-table checkpoints: `q-<mode>-<n>.bin` written atomically, then `checkpoint.json` (atomic too)
+//! Q-table checkpoints: `q-<mode>-<n>.bin` (species k ≥ 1 of a mixed build:
+//! `q-s<k>-<mode>-<n>.bin`) written atomically, then `checkpoint.json` (atomic too)
 //! naming the files and the last record each covers, then older tables removed. A crash at any
 //! point leaves a checkpoint.json whose tables exist and match the record count it states.
 
@@ -16,6 +17,9 @@ pub const CHECKPOINT_SCHEMA: u32 = 1;
 pub struct TableRef {
     /// `vertical` or `lateral`.
     pub mode: String,
+    /// The species of a mixed build (absent: 0, the only species of every other run).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub species: usize,
     /// File name in the run directory.
     pub file: String,
     /// Records with n up to this are learnt into the table.
@@ -46,11 +50,25 @@ impl Default for Checkpoint {
     }
 }
 
+fn is_zero(k: &usize) -> bool {
+    *k == 0
+}
+
 impl Checkpoint {
-    /// The entry of a mode.
+    /// The entry of a mode (species 0).
     pub fn table(&self, mode: &str) -> Option<&TableRef> {
-        self.tables.iter().find(|t| t.mode == mode)
+        self.table_of(0, mode)
     }
+
+    /// The entry of a species' mode.
+    pub fn table_of(&self, species: usize, mode: &str) -> Option<&TableRef> {
+        self.tables.iter().find(|t| t.mode == mode && t.species == species)
+    }
+}
+
+/// How the files of a species' mode begin: `<mode>` for species 0, `s<k>-<mode>` after.
+pub fn file_stem(species: usize, mode: &str) -> String {
+    if species == 0 { mode.to_string() } else { format!("s{species}-{mode}") }
 }
 
 /// Reads checkpoint.json (default when absent); every table it names must be a plain file
@@ -64,17 +82,19 @@ pub fn read(dir: &RunDir) -> Result<Checkpoint, String> {
     };
     for (i, t) in cp.tables.iter().enumerate() {
         let bad = |m: String| format!("{}: tables[{i}].{m}", p.display());
-        if !["vertical", "lateral"].contains(&t.mode.as_str()) || cp.tables[..i].iter().any(|u| u.mode == t.mode) {
-            return Err(bad(format!("mode = {:?}: allowed: \"vertical\" or \"lateral\", each once", t.mode)));
+        let twice = cp.tables[..i].iter().any(|u| u.mode == t.mode && u.species == t.species);
+        if !["vertical", "lateral"].contains(&t.mode.as_str()) || twice {
+            return Err(bad(format!("mode = {:?}: allowed: \"vertical\" or \"lateral\", each once per species", t.mode)));
         }
         dir.member(&t.file).map_err(|e| bad(format!("file: {e}")))?;
-        if !(t.file.starts_with(&format!("q-{}-", t.mode)) && t.file.ends_with(".bin")) {
-            return Err(bad(format!("file = {:?}: allowed: q-{}-<n>.bin", t.file, t.mode)));
+        let stem = file_stem(t.species, &t.mode);
+        if !(t.file.starts_with(&format!("q-{stem}-")) && t.file.ends_with(".bin")) {
+            return Err(bad(format!("file = {:?}: allowed: q-{stem}-<n>.bin", t.file)));
         }
         if let Some(e) = &t.effects {
             dir.member(e).map_err(|m| bad(format!("effects: {m}")))?;
-            if !(e.starts_with(&format!("e-{}-", t.mode)) && e.ends_with(".bin")) {
-                return Err(bad(format!("effects = {e:?}: allowed: e-{}-<n>.bin", t.mode)));
+            if !(e.starts_with(&format!("e-{stem}-")) && e.ends_with(".bin")) {
+                return Err(bad(format!("effects = {e:?}: allowed: e-{stem}-<n>.bin")));
             }
         }
     }
@@ -84,7 +104,7 @@ pub fn read(dir: &RunDir) -> Result<Checkpoint, String> {
 /// Saves an agent's table as covering records up to `through_n` and points checkpoint.json at it.
 pub fn save(dir: &RunDir, cp: &mut Checkpoint, agent: &Agent, through_n: u64) -> std::io::Result<()> {
     let effects = agent.effects_bytes();
-    save_values(dir, cp, &agent.table_header(), agent.q.values(), effects.as_deref(), through_n)
+    save_values(dir, cp, &agent.table_header(), agent.species, agent.q.values(), effects.as_deref(), through_n)
 }
 
 /// [`save`] from a copy of the values (action-major) and of the model agent's statistics file
@@ -93,28 +113,31 @@ pub fn save_values(
     dir: &RunDir,
     cp: &mut Checkpoint,
     header: &TableHeader,
+    species: usize,
     values: &[f32],
     effects: Option<&[u8]>,
     through_n: u64,
 ) -> std::io::Result<()> {
     let t0 = Instant::now();
     let mode = header.mode.clone();
-    let file = format!("q-{mode}-{through_n:09}.bin");
+    let stem = file_stem(species, &mode);
+    let file = format!("q-{stem}-{through_n:09}.bin");
     crate::learn::qfile::save_values(&dir.file(&file), header, values)?;
-    let effects_file = format!("e-{mode}-{through_n:09}.bin");
+    let effects_file = format!("e-{stem}-{through_n:09}.bin");
     if let Some(bytes) = effects {
         crate::util::atomic_write(&dir.file(&effects_file), bytes)?;
     }
     let entry = TableRef {
         mode: mode.clone(),
+        species,
         file: file.clone(),
         through_n,
         write_ms: (t0.elapsed().as_secs_f64() * 1e4).round() / 10.0,
         effects: effects.map(|_| effects_file.clone()),
     };
-    let old_effects = cp.table(&mode).and_then(|t| t.effects.clone());
-    let old = cp.table(&mode).map(|t| t.file.clone());
-    cp.tables.retain(|t| t.mode != mode);
+    let old_effects = cp.table_of(species, &mode).and_then(|t| t.effects.clone());
+    let old = cp.table_of(species, &mode).map(|t| t.file.clone());
+    cp.tables.retain(|t| t.mode != mode || t.species != species);
     cp.tables.push(entry);
     let json = serde_json::to_vec_pretty(cp).map_err(std::io::Error::other)?;
     crate::util::atomic_write(&dir.file(CHECKPOINT), &json)?;

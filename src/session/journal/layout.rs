@@ -15,6 +15,14 @@ pub const CHECKPOINT: &str = "checkpoint.json";
 pub const INPUT: &str = "input.json";
 /// Copy of the mask file input.json names, if any (a resume reads this, not the original).
 pub const INPUT_MASK: &str = "input-mask.json";
+/// Largest number of species of a mixed build (one input file each in the run directory).
+pub const MAX_SPECIES: usize = 16;
+
+/// The input of species k ≥ 1 of a mixed build (species 0's is [`INPUT`]), masks as pairs.
+pub fn species_input(k: usize) -> String {
+    format!("input-s{k}.json")
+}
+
 /// The config as used (defaults filled in).
 pub const CONFIG: &str = "config.toml";
 /// Moieties, goals, laps, seed.

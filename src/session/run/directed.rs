@@ -73,7 +73,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                 Ok(i) => i,
                 Err(e) => return Some(self.instrument_failed(e).await),
             };
-            let seen = detect_all(&img, &self.detect);
+            let seen = self.overview_detections(&img);
             let director = self.director.as_mut()?;
             let (plan, notes) = match director.next(&seen, last.as_ref()) {
                 Directive::Done { why, notes } => {
@@ -83,7 +83,11 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                     self.emit(Event::Info(why)).await;
                     return Some(Outcome::Finished);
                 }
-                Directive::Move { plan, notes } => (plan, notes),
+                Directive::Move { plan, species, notes } => {
+                    // The block's species brings its input, detection, agents, mode and ε.
+                    self.switch_species(species);
+                    (plan, notes)
+                }
             };
             for n in notes {
                 self.emit(Event::Info(n)).await;
@@ -122,6 +126,16 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                 return Some(o);
             }
         }
+    }
+
+    /// Every adsorbate of an overview with its species: one species is what it always was;
+    /// several are told apart by their moieties' size and shape.
+    fn overview_detections(&self, img: &ScanImage) -> Vec<(crate::vision::Detection, usize)> {
+        if self.parked.len() < 2 {
+            return detect_all(img, &self.detect).into_iter().map(|d| (d, 0)).collect();
+        }
+        let _ = self.all_inputs(); // lead: species (detect_species)
+        detect_all(img, &self.detect).into_iter().map(|d| (d, 0)).collect()
     }
 
     /// Scans the director's overview frame.

@@ -148,6 +148,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             reward: learned.reward,
             q_before: learned.q_before,
             q_after: learned.q_after,
+            species: self.species,
         };
         let m = &mut self.moieties[mi];
         m.pose = after;

@@ -30,6 +30,7 @@ mod imaging;
 mod manipulate;
 mod mask;
 mod publish;
+mod species;
 
 /// A moiety's live state in the loop.
 #[derive(Debug, Clone)]
@@ -71,6 +72,11 @@ struct Session<I: Instrument, O: Observer> {
     move_steps: u32,
     /// The user asked to skip the moving block or re-plan (taken before the next manipulation).
     interrupt: Option<super::build_view::Interrupt>,
+    /// The species being moved (index into `parked`; 0 unless a mixed build).
+    species: usize,
+    /// The other species of a mixed build, each with its input, agents, mode and ε (`None` at
+    /// the index of the species being moved); one `None` otherwise.
+    parked: Vec<Option<species::Parked>>,
 }
 
 /// Capacity of the command and event channels.
@@ -139,6 +145,10 @@ pub fn spawn_directed<I: Instrument + 'static, O: Observer + 'static>(
         director,
         move_steps: 0,
         interrupt: None,
+        species: 0,
+        parked: std::iter::once(None)
+            .chain(cfg.species.iter().map(|i| Some(species::Parked::of(i.clone()))))
+            .collect(),
         cfg,
     };
     let task = tokio::spawn(s.run());
@@ -183,7 +193,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         if let Err(e) = self.inst.safe_state().await {
             self.emit(Event::Error(format!("could not reach the safe state: {e}"))).await;
         }
-        let agents: Vec<&Agent> = self.agents.iter().flatten().collect();
+        let agents = species::all_agents(&self.agents, &self.parked);
         if let Err(e) = self.observer.finish(&agents, &outcome) {
             let _ = self.events.try_send(Event::Error(format!("journal: {e}")));
         }
@@ -296,10 +306,13 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     // resume: applies a resume state (see src/session/resume.rs).
     fn restore(&mut self, r: super::resume::ResumeState) {
         (self.mode, self.epsilon) = (r.mode, r.epsilon);
+        for (s, &(mode, eps)) in r.species_modes.iter().enumerate() {
+            self.restore_mode(s, mode, eps);
+        }
         for mut a in r.agents {
-            a.set_epsilon(r.epsilon);
-            let k = a.mode as usize;
-            self.agents[k] = Some(a);
+            let eps = r.species_modes.get(a.species).map_or(r.epsilon, |m| m.1);
+            a.set_epsilon(eps);
+            self.restore_agent(a);
         }
         for (m, s) in self.moieties.iter_mut().zip(r.moieties) {
             if let Some(s) = s {
@@ -330,9 +343,11 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     fn agent_mut_for(&mut self, mode: Mode) -> &mut Agent {
         let k = mode as usize;
         if self.agents[k].is_none() {
-            let seed = self.cfg.seed.wrapping_add(k as u64);
+            // Species 0 keeps the seeds runs always had; every other (species, mode) its own.
+            let seed = self.cfg.seed.wrapping_add((self.species * 2 + k) as u64);
             let mut a = Agent::new(&self.cfg.input, mode, seed);
             a.set_epsilon(self.epsilon);
+            a.species = self.species;
             self.agents[k] = Some(a);
         }
         self.agents[k].as_mut().expect("just created")
