@@ -6,7 +6,7 @@ mod tui_common;
 use mamstm::config::settings::Settings;
 use mamstm::session::Command;
 use mamstm::ui::App;
-use mamstm::ui::fake::{demo_build_snapshot, demo_snapshot};
+use mamstm::ui::fake::{demo_build_snapshot, demo_mixed_build_snapshot, demo_snapshot};
 use mamstm::ui::keys::{Action, Bindings};
 use mamstm::ui::theme::Theme;
 use ratatui::buffer::Buffer;
@@ -63,6 +63,20 @@ fn sites_are_coloured_by_state_and_progress_is_in_the_title() {
     assert!(find(&buf, "✗").is_some(), "the skipped block is marked:\n{screen}");
     assert!(find(&buf, "□").is_some(), "planned blocks are marked:\n{screen}");
     assert!(screen.contains("n skip") && screen.contains("b re-plan"), "status bar keys:\n{screen}");
+}
+
+#[test]
+fn a_mixed_build_names_each_sites_species_and_the_moving_one() {
+    let mut app = App::new(Arc::new(demo_mixed_build_snapshot()), &Settings::default(), Bindings::default());
+    app.theme = Theme::new(true);
+    let buf = render(&app, 160, 48);
+    let screen = text(&buf);
+    assert!(screen.contains("plan 3 · moving Ag"), "{screen}");
+    for label in ["●0 Ag", "●1 H2Pc", "○2 Ag", "○5 H2Pc"] {
+        assert!(find(&buf, label).is_some(), "{label} not on screen:\n{screen}");
+    }
+    // One species: no names (the single-species screens above stay as they were).
+    assert!(!text(&render(&build_app(Bindings::default()), 160, 48)).contains("H2Pc"));
 }
 
 #[test]

@@ -412,6 +412,7 @@ fn view_of(plan: &Plan, sites: &[Point], skipped: &[Point], n_plan: u32) -> Buil
             .map(|(i, &at_nm)| SiteView {
                 at_nm,
                 filled: filled.contains(&i),
+                species: 0,
             })
             .collect(),
         links: plan.moves.iter().map(|m| (m.from_nm, m.site)).collect(),
@@ -421,6 +422,8 @@ fn view_of(plan: &Plan, sites: &[Point], skipped: &[Point], n_plan: u32) -> Buil
         current_site: first.map(|m| m.site),
         skipped: skipped.to_vec(),
         plans: n_plan,
+        species: vec![],
+        moving_species: None,
     }
 }
 

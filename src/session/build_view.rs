@@ -13,6 +13,9 @@ pub struct SiteView {
     pub at_nm: Point,
     /// A block is on it, within the goal radius.
     pub filled: bool,
+    /// Its species (index into [`BuildView::species`]; 0 when there is one).
+    #[serde(default)]
+    pub species: usize,
 }
 
 /// The build's plan, as of the last overview.
@@ -30,6 +33,12 @@ pub struct BuildView {
     pub skipped: Vec<Point>,
     /// Plans made so far (1 after the first overview).
     pub plans: u32,
+    /// The species' names of a mixed build (empty for one species).
+    #[serde(default)]
+    pub species: Vec<String>,
+    /// The species of the block under way (a mixed build).
+    #[serde(default)]
+    pub moving_species: Option<usize>,
 }
 
 impl BuildView {
@@ -41,6 +50,11 @@ impl BuildView {
     /// `k of n sites`.
     pub fn progress(&self) -> String {
         format!("{} of {} sites", self.filled(), self.sites.len())
+    }
+
+    /// The name of a species of a mixed build (None for one species).
+    pub fn species_name(&self, k: usize) -> Option<&str> {
+        self.species.get(k).map(String::as_str).filter(|_| self.species.len() > 1)
     }
 }
 
@@ -78,11 +92,21 @@ mod tests {
 
     #[test]
     fn progress_counts_filled_sites() {
-        let s = |filled| SiteView { at_nm: (0.0, 0.0), filled };
+        let s = |filled| SiteView {
+            at_nm: (0.0, 0.0),
+            filled,
+            species: 0,
+        };
         let v = BuildView {
             sites: vec![s(true), s(false), s(true)],
             ..Default::default()
         };
         assert_eq!(v.progress(), "2 of 3 sites");
+        assert_eq!(v.species_name(0), None, "one species is not named");
+        let mixed = BuildView {
+            species: vec!["Ag".into(), "H2Pc".into()],
+            ..v
+        };
+        assert_eq!(mixed.species_name(1), Some("H2Pc"));
     }
 }

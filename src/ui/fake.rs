@@ -140,6 +140,7 @@ pub fn demo_build_snapshot() -> Snapshot {
             SiteView {
                 at_nm: (3.0 * a.cos(), 3.0 * a.sin()),
                 filled: k < 2,
+                species: 0,
             }
         })
         .collect();
@@ -157,8 +158,24 @@ pub fn demo_build_snapshot() -> Snapshot {
         skipped: vec![(-6.5, 5.0)],
         plans: 3,
         sites,
+        species: vec![],
+        moving_species: None,
     });
     s.frame = Some(ScanFrame::square((0.0, 0.0), 16.0, 128));
+    s
+}
+
+/// [`demo_build_snapshot`] as a mixed build: even sites take Ag adatoms, odd ones H2Pc
+/// molecules; the block under way is an adatom (to site 2).
+pub fn demo_mixed_build_snapshot() -> Snapshot {
+    let mut s = demo_build_snapshot();
+    if let Some(b) = &mut s.build {
+        for (k, site) in b.sites.iter_mut().enumerate() {
+            site.species = k % 2;
+        }
+        b.species = vec!["Ag".into(), "H2Pc".into()];
+        b.moving_species = Some(0);
+    }
     s
 }
 

@@ -32,12 +32,15 @@ fn title(app: &App) -> String {
             cursor_step(&app.snapshot, app.view)
         ),
         None => match &app.snapshot.build {
-            Some(b) => format!(
-                " Build: {} filled · plan {} · {focus} · zoom ×{:.2} ",
-                b.progress(),
-                b.plans,
-                app.view.zoom
-            ),
+            Some(b) => {
+                let moving = b.moving_species.and_then(|k| b.species_name(k)).map(|n| format!(" · moving {n}")).unwrap_or_default();
+                format!(
+                    " Build: {} filled · plan {}{moving} · {focus} · zoom ×{:.2} ",
+                    b.progress(),
+                    b.plans,
+                    app.view.zoom
+                )
+            }
             None => format!(" Surface (nm) · {focus} · zoom ×{:.2} ", app.view.zoom),
         },
     }

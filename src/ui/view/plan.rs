@@ -62,6 +62,11 @@ fn paint_sites(ctx: &mut Context, app: &App, b: &BuildView) {
             color: paint,
         });
         let mark = if s.filled { "●" } else { "○" };
-        ctx.print(s.at_nm.0, s.at_nm.1, TextLine::styled(format!("{mark}{i}"), app.theme.fg(colour)));
+        // A mixed build names each site's species: `○3 Ag`.
+        let label = match b.species_name(s.species) {
+            Some(name) => format!("{mark}{i} {name}"),
+            None => format!("{mark}{i}"),
+        };
+        ctx.print(s.at_nm.0, s.at_nm.1, TextLine::styled(label, app.theme.fg(colour)));
     }
 }
