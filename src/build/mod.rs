@@ -10,6 +10,7 @@ pub mod report;
 pub mod resume;
 pub mod route;
 pub mod scatter;
+pub mod species;
 pub mod structure;
 
 pub use structure::Structure;

@@ -387,7 +387,10 @@ pub fn prepare(path: &Path, input_path: &Path, config: &Path) -> anyhow::Result<
     // Before anything of the run is read: a second process is refused here.
     let dir = RunDir::lock(path).map_err(anyhow::Error::msg)?;
     let input = stored_input(&dir)?;
-    if input_path.exists() {
+    let species = stored_species(&dir)?;
+    // A mixed build's inputs come from its structure, species by species: its copies are what
+    // it goes on with, and the current input.json need not be any of them.
+    if input_path.exists() && species.is_empty() {
         let current = Input::load(input_path)?;
         let changes = space_changes(&input, &current);
         if !changes.is_empty() {
@@ -404,7 +407,6 @@ pub fn prepare(path: &Path, input_path: &Path, config: &Path) -> anyhow::Result<
     // The run stays where it is, whatever the runs directory setting says.
     settings.journal.runs_dir = path.parent().map_or(".".into(), |p| p.display().to_string());
     let plan = plan::read(&dir).map_err(anyhow::Error::msg)?;
-    let species = stored_species(&dir)?;
     for (k, sp) in species.iter().enumerate() {
         let name = super::journal::layout::species_input(k + 1);
         settings.check_input(sp).map_err(|e| e.in_file(&dir.file(&name)))?;
