@@ -204,7 +204,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
     let (input, settings, cfg, journal) = open_run(args, interactive)?;
     f.init_log(&settings, cfg.run_dir.as_deref())?;
     let sim_moieties = cfg.moieties.clone();
-    let (outcome, _) = crate::launcher::launch(crate::launcher::Launch {
+    let ended = crate::launcher::launch(crate::launcher::Launch {
         input: &input,
         settings: &settings,
         cfg,
@@ -214,10 +214,11 @@ pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
         sim_moieties,
         step_lines: true,
     })?;
-    Ok(match outcome {
+    Ok(match ended.outcome {
         Outcome::Finished => std::process::ExitCode::SUCCESS,
         Outcome::StepLimit => std::process::ExitCode::from(3),
-        Outcome::Aborted if interactive => std::process::ExitCode::SUCCESS,
+        // A user's abort in the TUI is a normal end; a signal's is 130, as headless.
+        Outcome::Aborted if interactive && !ended.signalled => std::process::ExitCode::SUCCESS,
         Outcome::Aborted => std::process::ExitCode::from(130),
         Outcome::Failed(_) => std::process::ExitCode::from(1),
     })

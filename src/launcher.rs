@@ -217,8 +217,17 @@ pub struct Launch<'a> {
     pub step_lines: bool,
 }
 
-/// How a session ended, and the manipulations it made.
-pub type Ended = (Outcome, u64);
+/// How a session ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ended {
+    /// The session's outcome.
+    pub outcome: Outcome,
+    /// Manipulations it made.
+    pub manipulations: u64,
+    /// A signal (SIGINT, SIGTERM; Windows' console events) ended the TUI: the exit code says so
+    /// (130), as a headless run's does, not as a user's quit.
+    pub signalled: bool,
+}
 
 /// Opens the instrument `instrument.kind` names, runs the session with the endpoint and the
 /// front-end (or as a detached host) until it ends.
@@ -293,8 +302,8 @@ async fn drive<I: crate::instrument::Instrument + 'static>(inst: Guarded<I>, l: 
         },
         None => None,
     };
-    let outcome = if host {
-        crate::host::detach::host(handle, task, run_dir.as_deref()).await
+    let ended = if host {
+        crate::host::detach::host(handle, task, run_dir.as_deref()).await.map(|o| (o, false))
     } else {
         let rx = if l.step_lines { rx } else { tokio::sync::mpsc::channel(1).1 };
         front_end(handle, rx, task, l.settings, l.flags).await
@@ -302,18 +311,23 @@ async fn drive<I: crate::instrument::Instrument + 'static>(inst: Guarded<I>, l: 
     if let Some(e) = endpoint {
         e.finish(Duration::from_secs(2)).await;
     }
-    let n = snaps.borrow().counters.manipulations;
-    Ok((outcome?, n))
+    let (outcome, signalled) = ended?;
+    Ok(Ended {
+        outcome,
+        manipulations: snaps.borrow().counters.manipulations,
+        signalled,
+    })
 }
 
-/// The in-process front-end (headless printer or TUI) until the session ends.
+/// The in-process front-end (headless printer or TUI) until the session ends; true when a
+/// signal ended the TUI.
 async fn front_end(
     handle: crate::session::SessionHandle,
     rx: tokio::sync::mpsc::Receiver<StepRecord>,
     mut task: tokio::task::JoinHandle<Outcome>,
     settings: &Settings,
     flags: &SessionFlags,
-) -> anyhow::Result<Outcome> {
+) -> anyhow::Result<(Outcome, bool)> {
     if flags.headless {
         let format = if flags.json {
             crate::ui::headless::Format::Json
@@ -321,20 +335,23 @@ async fn front_end(
             crate::ui::headless::Format::Text
         };
         crate::ui::headless::follow(handle, format, rx).await;
-    } else {
-        drop(rx);
-        let commander = handle.commander();
-        let reason = crate::ui::run_tui(handle, settings).await?;
-        tracing::info!("TUI ended: {reason:?}");
-        if reason == crate::ui::ExitReason::Hangup && settings.ui.on_hangup == crate::config::settings::OnHangup::Continue {
-            // The run goes on headless, journalled, to its end; a later signal still aborts it.
-            tokio::select! {
-                _ = crate::signals::termination() => { let _ = commander.send(crate::session::Command::Abort).await; }
-                r = &mut task => return r.map_err(|e| anyhow::anyhow!("session task: {e}")),
-            }
-        } else {
-            let _ = commander.send(crate::session::Command::Abort).await;
-        }
+        let o = task.await.map_err(|e| anyhow::anyhow!("session task: {e}"))?;
+        return Ok((o, false));
     }
-    task.await.map_err(|e| anyhow::anyhow!("session task: {e}"))
+    drop(rx);
+    let commander = handle.commander();
+    let reason = crate::ui::run_tui(handle, settings).await?;
+    tracing::info!("TUI ended: {reason:?}");
+    let signalled = reason == crate::ui::ExitReason::Terminated;
+    if reason == crate::ui::ExitReason::Hangup && settings.ui.on_hangup == crate::config::settings::OnHangup::Continue {
+        // The run goes on headless, journalled, to its end; a later signal still aborts it.
+        tokio::select! {
+            _ = crate::signals::termination() => { let _ = commander.send(crate::session::Command::Abort).await; }
+            r = &mut task => return r.map(|o| (o, false)).map_err(|e| anyhow::anyhow!("session task: {e}")),
+        }
+    } else {
+        let _ = commander.send(crate::session::Command::Abort).await;
+    }
+    let o = task.await.map_err(|e| anyhow::anyhow!("session task: {e}"))?;
+    Ok((o, signalled))
 }

@@ -401,8 +401,8 @@ mod tui {
         // SAFETY: kill(2) on the run's own process.
         assert_eq!(unsafe { libc::kill(pid, libc::SIGINT) }, 0);
         let pane = tmux.wait_for("EXIT=1", 20);
-        // The TUI exits 0 after an abort, as after SIGTERM or q (src/launch.rs).
-        assert!(pane.contains("EXIT=1000"), "exit code 0:\n{pane}");
+        // A signal's abort exits 130, as headless does (a user's q or x exits 0).
+        assert!(pane.contains("EXIT=1130"), "exit code 130:\n{pane}");
         let alt = tmux.run(&["display-message", "-p", "-t", "t", "#{alternate_on}"]);
         assert_eq!(String::from_utf8_lossy(&alt.stdout).trim(), "0", "left the alternate screen");
         assert_eq!(status_state(&run), "aborted");

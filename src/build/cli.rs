@@ -256,7 +256,7 @@ pub fn run(args: &BuildArgs) -> anyhow::Result<ExitCode> {
     };
     f.init_log(&o.settings, Some(&o.dir))?;
     let started = std::time::Instant::now();
-    let (outcome, manipulations) = launch(Launch {
+    let ended = launch(Launch {
         input: &o.input,
         settings: &o.settings,
         cfg: o.cfg,
@@ -268,12 +268,12 @@ pub fn run(args: &BuildArgs) -> anyhow::Result<ExitCode> {
         step_lines: false,
     })?;
     let mut r = o.report.lock().unwrap_or_else(|p| p.into_inner()).clone();
-    finish_report(&mut r, &outcome, manipulations, started.elapsed().as_secs_f64());
+    finish_report(&mut r, &ended.outcome, ended.manipulations, started.elapsed().as_secs_f64());
     write_outputs(args, &r, &o.frame, &o.dir)?;
-    Ok(match outcome {
+    Ok(match ended.outcome {
         Outcome::Finished | Outcome::StepLimit if r.complete => ExitCode::SUCCESS,
         Outcome::Finished | Outcome::StepLimit => ExitCode::from(3),
-        Outcome::Aborted if f.interactive() => ExitCode::from(3),
+        Outcome::Aborted if f.interactive() && !ended.signalled => ExitCode::from(3),
         Outcome::Aborted => ExitCode::from(130),
         Outcome::Failed(_) => ExitCode::from(1),
     })

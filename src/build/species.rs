@@ -66,9 +66,7 @@ pub fn load(
         };
         let (r, r0) = (input.raw.goal.radius_nm, run_input.raw.goal.radius_nm);
         if r != r0 {
-            bail!(
-                "inputs.{name}: goal.radius_nm = {r}: allowed: {r0}, the run's input's (one goal radius decides when a site is filled)"
-            );
+            bail!("inputs.{name}: goal.radius_nm = {r}: allowed: {r0}, the run's input's (one goal radius decides when a site is filled)");
         }
         inputs.push(input);
     }

@@ -174,7 +174,12 @@ pub fn load_species(dir: &RunDir, input: &Input, species: &[Input], plan: &plan:
     }
     let inputs: Vec<&Input> = std::iter::once(input).chain(species).collect();
     if let Some(r) = recs.iter().find(|r| r.species >= inputs.len()) {
-        return Err(format!("{JOURNAL} line {}: species {} is not in the run (it has {})", r.n, r.species, inputs.len()));
+        return Err(format!(
+            "{JOURNAL} line {}: species {} is not in the run (it has {})",
+            r.n,
+            r.species,
+            inputs.len()
+        ));
     }
     let (mut agents, mut replayed, mut mismatches, mut last_n) = (Vec::new(), 0, 0, vec![0u64; 2 * inputs.len()]);
     let cp = checkpoint::read(dir)?;

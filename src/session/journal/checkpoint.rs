@@ -84,7 +84,10 @@ pub fn read(dir: &RunDir) -> Result<Checkpoint, String> {
         let bad = |m: String| format!("{}: tables[{i}].{m}", p.display());
         let twice = cp.tables[..i].iter().any(|u| u.mode == t.mode && u.species == t.species);
         if !["vertical", "lateral"].contains(&t.mode.as_str()) || twice {
-            return Err(bad(format!("mode = {:?}: allowed: \"vertical\" or \"lateral\", each once per species", t.mode)));
+            return Err(bad(format!(
+                "mode = {:?}: allowed: \"vertical\" or \"lateral\", each once per species",
+                t.mode
+            )));
         }
         dir.member(&t.file).map_err(|e| bad(format!("file: {e}")))?;
         let stem = file_stem(t.species, &t.mode);
@@ -104,7 +107,15 @@ pub fn read(dir: &RunDir) -> Result<Checkpoint, String> {
 /// Saves an agent's table as covering records up to `through_n` and points checkpoint.json at it.
 pub fn save(dir: &RunDir, cp: &mut Checkpoint, agent: &Agent, through_n: u64) -> std::io::Result<()> {
     let effects = agent.effects_bytes();
-    save_values(dir, cp, &agent.table_header(), agent.species, agent.q.values(), effects.as_deref(), through_n)
+    save_values(
+        dir,
+        cp,
+        &agent.table_header(),
+        agent.species,
+        agent.q.values(),
+        effects.as_deref(),
+        through_n,
+    )
 }
 
 /// [`save`] from a copy of the values (action-major) and of the model agent's statistics file

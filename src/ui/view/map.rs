@@ -33,7 +33,11 @@ fn title(app: &App) -> String {
         ),
         None => match &app.snapshot.build {
             Some(b) => {
-                let moving = b.moving_species.and_then(|k| b.species_name(k)).map(|n| format!(" · moving {n}")).unwrap_or_default();
+                let moving = b
+                    .moving_species
+                    .and_then(|k| b.species_name(k))
+                    .map(|n| format!(" · moving {n}"))
+                    .unwrap_or_default();
                 format!(
                     " Build: {} filled · plan {}{moving} · {focus} · zoom ×{:.2} ",
                     b.progress(),
