@@ -1,9 +1,11 @@
 //! The structure file (`mamstm build STRUCTURE.toml`): target sites in nm, absolute or relative
-//! to a reference adsorbate, an optional species per site, a clearance and an optional order.
+//! to a reference adsorbate, an optional species per site (each with its own input.json), a
+//! clearance and an optional order.
 
 use crate::config::{ConfigError, parse_toml, read_file};
 use serde::Deserialize;
-use std::path::Path;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
 /// Largest clearance accepted, nm (beyond it no two moieties fit in one scan frame).
 pub const MAX_CLEARANCE_NM: f64 = 10.0;
@@ -20,6 +22,8 @@ struct StructureFile {
     reference_nm: Option<[f64; 2]>,
     /// Species of each site (same length as sites_nm).
     species: Option<Vec<String>>,
+    /// Species name → its input.json (relative to the structure file's directory).
+    inputs: Option<BTreeMap<String, String>>,
     /// No moiety passes within this distance of another moiety or a filled site, nm.
     clearance_nm: Option<f64>,
     /// The order in which sites are filled (a permutation of 0 … n−1).
@@ -33,8 +37,14 @@ pub struct Structure {
     pub sites_nm: Vec<(f64, f64)>,
     /// The reference adsorbate's lab position when the structure was set, nm.
     pub reference_nm: Option<(f64, f64)>,
-    /// Species per site (empty: one species everywhere).
+    /// Species per site as written (empty: one species everywhere).
     pub species: Vec<String>,
+    /// The distinct species, in order of first appearance (empty when none is named).
+    pub species_names: Vec<String>,
+    /// Per site, its species as an index into `species_names` (all 0 when none is named).
+    pub site_species: Vec<usize>,
+    /// Per species name, its input.json resolved against the file's directory (None: the run's).
+    pub inputs: Vec<Option<PathBuf>>,
     /// Clearance, nm.
     pub clearance_nm: f64,
     /// Fill order, when fixed by the file.
@@ -48,11 +58,18 @@ pub const DEFAULT_CLEARANCE_NM: f64 = 2.5;
 impl Structure {
     /// Reads and validates a structure file; errors name the file, the key and the range.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        Self::parse(&read_file(path)?).map_err(|e| e.in_file(path))
+        let base = path.parent().unwrap_or(Path::new(""));
+        Self::parse_in(&read_file(path)?, base).map_err(|e| e.in_file(path))
     }
 
-    /// Parses and validates structure TOML text.
+    /// Parses and validates structure TOML text; relative `inputs` stay relative to the current
+    /// directory.
     pub fn parse(text: &str) -> Result<Self, ConfigError> {
+        Self::parse_in(text, Path::new(""))
+    }
+
+    /// Parses and validates structure TOML text whose relative paths are relative to `base`.
+    fn parse_in(text: &str, base: &Path) -> Result<Self, ConfigError> {
         let f: StructureFile = parse_toml(text)?;
         let n = f.sites_nm.len();
         if n == 0 || n > MAX_SITES {
@@ -73,6 +90,8 @@ impl Structure {
         }
         check_spacing(&f.sites_nm, clearance)?;
         let species = check_species(f.species, n)?;
+        let (species_names, site_species) = label(&species, n);
+        let inputs = resolve_inputs(f.inputs, &species_names, base)?;
         if let Some(o) = &f.order {
             check_order(o, n)?;
         }
@@ -84,6 +103,9 @@ impl Structure {
             sites_nm: f.sites_nm.iter().map(|p| (p[0], p[1])).collect(),
             reference_nm: reference,
             species,
+            species_names,
+            site_species,
+            inputs,
             clearance_nm: clearance,
             order: f.order,
         })
@@ -117,7 +139,7 @@ fn check_spacing(sites: &[[f64; 2]], clearance: f64) -> Result<(), ConfigError> 
     Ok(())
 }
 
-/// One species per site; mixed species need one agent each, which a build does not do yet.
+/// One non-empty species name per site, when species are named at all.
 fn check_species(species: Option<Vec<String>>, n: usize) -> Result<Vec<String>, ConfigError> {
     let Some(s) = species else { return Ok(vec![]) };
     if s.len() != n {
@@ -130,17 +152,53 @@ fn check_species(species: Option<Vec<String>>, n: usize) -> Result<Vec<String>, 
     if let Some(i) = s.iter().position(|x| x.trim().is_empty()) {
         return Err(ConfigError::field(&format!("species[{i}]"), "\"\"", "a non-empty name"));
     }
-    if let Some(i) = s.iter().position(|x| *x != s[0]) {
-        return Err(ConfigError::field(
-            &format!("species[{i}]"),
-            format!("{:?}", s[i]),
-            &format!(
-                "{:?} as every other site (one species per build: mixed species are not supported yet)",
-                s[0]
-            ),
+    Ok(s)
+}
+
+/// The distinct names in order of first appearance, and each site's index into them.
+fn label(species: &[String], n: usize) -> (Vec<String>, Vec<usize>) {
+    let mut names: Vec<String> = Vec::new();
+    let mut per_site = Vec::with_capacity(n);
+    for s in species {
+        let k = names.iter().position(|x| x == s).unwrap_or_else(|| {
+            names.push(s.clone());
+            names.len() - 1
+        });
+        per_site.push(k);
+    }
+    per_site.resize(n, 0);
+    (names, per_site)
+}
+
+/// Every key of `inputs` must be a species of the file; paths resolve against `base`.
+fn resolve_inputs(inputs: Option<BTreeMap<String, String>>, names: &[String], base: &Path) -> Result<Vec<Option<PathBuf>>, ConfigError> {
+    let mut out = vec![None; names.len()];
+    let Some(map) = inputs else { return Ok(out) };
+    if names.is_empty() {
+        return Err(ConfigError::message(
+            "inputs",
+            "needs `species` (one name per site) to name the species the input files are for",
         ));
     }
-    Ok(s)
+    for (key, path) in map {
+        let Some(k) = names.iter().position(|x| *x == key) else {
+            let allowed: Vec<String> = names.iter().map(|x| format!("{x:?}")).collect();
+            return Err(ConfigError::field(
+                &format!("inputs.{key}"),
+                format!("{path:?}"),
+                &format!("a species of `species`: {}", allowed.join(", ")),
+            ));
+        };
+        if path.trim().is_empty() {
+            return Err(ConfigError::field(
+                &format!("inputs.{key}"),
+                "\"\"",
+                "the path of an input.json (relative to the structure file's directory, or absolute)",
+            ));
+        }
+        out[k] = Some(base.join(path));
+    }
+    Ok(out)
 }
 
 /// The order must name every site exactly once.
@@ -197,8 +255,51 @@ mod tests {
         assert!(err("sites_nm = [[0, 0], [5, 0]]\norder = [0, 0]").contains("order[1] = 0"));
         assert!(err("sites_nm = [[0, 0], [5, 0]]\norder = [1]").contains("order = 1 indices"));
         assert!(err("sites_nm = [[0, 0], [5, 0]]\nspecies = [\"Ag\"]").contains("species = 1 names"));
-        assert!(err("sites_nm = [[0, 0], [5, 0]]\nspecies = [\"Ag\", \"H2Pc\"]").contains("species[1]"));
+        assert!(err("sites_nm = [[0, 0], [5, 0]]\nspecies = [\"Ag\", \" \"]").contains("species[1] = \"\": allowed: a non-empty name"));
         assert!(err("sites_nm = [[0, 0]]\nsitez = 1").contains("unknown field"));
         assert!(err("sites_nm = [[0, \"a\"]]").contains("sites_nm"));
+    }
+
+    const MIXED: &str = "sites_nm = [[0, 0], [5, 0], [10, 0], [15, 0]]\nspecies = [\"H2Pc\", \"Ag\", \"H2Pc\", \"Cu\"]\n";
+
+    #[test]
+    fn mixed_species_are_labelled_in_order_of_first_appearance() {
+        let s = Structure::parse(MIXED).unwrap();
+        assert_eq!(s.species_names, ["H2Pc", "Ag", "Cu"]);
+        assert_eq!(s.site_species, [0, 1, 0, 2]);
+        assert_eq!(s.inputs, [None, None, None]);
+        assert_eq!(s.species.len(), 4, "the raw names are kept (build.jsonl and resume read them)");
+        let one = Structure::parse("sites_nm = [[0, 0], [5, 0]]").unwrap();
+        assert!(one.species_names.is_empty());
+        assert_eq!(one.site_species, [0, 0]);
+        assert!(one.inputs.is_empty());
+    }
+
+    #[test]
+    fn inputs_resolve_against_the_structure_files_directory() {
+        let dir = tempfile::tempdir().unwrap();
+        let abs = dir.path().join("elsewhere/cu.json");
+        let text = format!("{MIXED}[inputs]\nAg = \"adatom.json\"\nCu = {:?}\n", abs.to_str().unwrap());
+        let file = dir.path().join("s.toml");
+        std::fs::write(&file, &text).unwrap();
+        let s = Structure::load(&file).unwrap();
+        assert_eq!(s.inputs, [None, Some(dir.path().join("adatom.json")), Some(abs.clone())]);
+        // Without a file, relative paths stay relative (to the current directory).
+        let s = Structure::parse(&text).unwrap();
+        assert_eq!(s.inputs[1].as_deref(), Some(Path::new("adatom.json")));
+    }
+
+    #[test]
+    fn bad_inputs_name_the_key_and_what_is_allowed() {
+        let e = err(&format!("{MIXED}[inputs]\nAu = \"au.json\""));
+        assert_eq!(e, "inputs.Au = \"au.json\": allowed: a species of `species`: \"H2Pc\", \"Ag\", \"Cu\"");
+        let e = err(&format!("{MIXED}[inputs]\nAg = \" \""));
+        assert!(e.starts_with("inputs.Ag = \"\": allowed: the path of an input.json"), "{e}");
+        let e = err("sites_nm = [[0, 0]]\n[inputs]\nAg = \"adatom.json\"");
+        assert!(e.contains("inputs") && e.contains("needs `species`"), "{e}");
+        assert!(err(&format!("{MIXED}[inputs]\nAg = 3")).contains("inputs"));
+        for e in [err(&format!("{MIXED}[inputs]\nAu = \"au.json\"")), err("sites_nm = [[0, 0]]\n[inputs]")] {
+            assert_eq!(e.lines().count(), 1, "{e}");
+        }
     }
 }
