@@ -33,6 +33,27 @@ pub fn assign(blocks: &[(f64, f64)], sites: &[(f64, f64)]) -> Vec<Option<usize>>
     out
 }
 
+/// Per site, the block assigned to it when blocks only go to sites of their own species
+/// (Kuhn–Munkres on each species' sites and blocks apart), minimising each species' total travel
+/// and so the sum. Species are indices; a missing label counts as species 0.
+pub fn assign_by_species(blocks: &[(f64, f64)], block_species: &[usize], sites: &[(f64, f64)], site_species: &[usize]) -> Vec<Option<usize>> {
+    let of = |labels: &[usize], i: usize| labels.get(i).copied().unwrap_or(0);
+    let mut out = vec![None; sites.len()];
+    let mut kinds: Vec<usize> = (0..sites.len()).map(|s| of(site_species, s)).collect();
+    kinds.sort_unstable();
+    kinds.dedup();
+    for k in kinds {
+        let ss: Vec<usize> = (0..sites.len()).filter(|&s| of(site_species, s) == k).collect();
+        let bs: Vec<usize> = (0..blocks.len()).filter(|&b| of(block_species, b) == k).collect();
+        let pos = |idx: &[usize], pts: &[(f64, f64)]| idx.iter().map(|&i| pts[i]).collect::<Vec<_>>();
+        let a = assign(&pos(&bs, blocks), &pos(&ss, sites));
+        for (j, b) in a.into_iter().enumerate() {
+            out[ss[j]] = b.map(|b| bs[b]);
+        }
+    }
+    out
+}
+
 /// Total travel of an assignment, pm.
 pub fn total_pm(blocks: &[(f64, f64)], sites: &[(f64, f64)], a: &[Option<usize>]) -> i64 {
     a.iter().enumerate().filter_map(|(s, b)| b.map(|b| cost_pm(blocks[b], sites[s]))).sum()
@@ -87,6 +108,82 @@ mod tests {
             prop_assert_eq!(used.len(), blocks.len().min(sites.len()));
             prop_assert_eq!(total_pm(&blocks, &sites, &a), brute(&blocks, &sites));
         }
+    }
+
+    /// The least total over every species-respecting map with the most pairs possible,
+    /// searched site by site over all blocks at once (not species by species).
+    fn brute_mixed(blocks: &[(f64, f64)], bk: &[usize], sites: &[(f64, f64)], sk: &[usize]) -> i64 {
+        fn go(s: usize, a: &Args, used: &mut Vec<bool>, pairs: usize) -> Option<(usize, i64)> {
+            if s == a.sites.len() {
+                return Some((pairs, 0));
+            }
+            let mut best = go(s + 1, a, used, pairs); // site s left open
+            for b in 0..a.blocks.len() {
+                if !used[b] && a.bk[b] == a.sk[s] {
+                    used[b] = true;
+                    if let Some((n, c)) = go(s + 1, a, used, pairs + 1) {
+                        let c = c + cost_pm(a.blocks[b], a.sites[s]);
+                        if best.is_none_or(|(bn, bc)| n > bn || (n == bn && c < bc)) {
+                            best = Some((n, c));
+                        }
+                    }
+                    used[b] = false;
+                }
+            }
+            best
+        }
+        struct Args<'a> {
+            blocks: &'a [(f64, f64)],
+            bk: &'a [usize],
+            sites: &'a [(f64, f64)],
+            sk: &'a [usize],
+        }
+        let a = Args { blocks, bk, sites, sk };
+        go(0, &a, &mut vec![false; blocks.len()], 0).map_or(0, |(_, c)| c)
+    }
+
+    fn labelled(max: usize) -> impl Strategy<Value = Vec<((f64, f64), usize)>> {
+        prop::collection::vec(((-15.0..15.0f64, -15.0..15.0f64), 0..3usize), 1..=max)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+        /// Mixed species: only same-species pairs, as many as each species allows, and the least
+        /// total, equal to a brute force over all species-respecting maps.
+        #[test]
+        fn species_assignment_is_optimal(b in labelled(6), s in labelled(6)) {
+            let (blocks, bk): (Vec<_>, Vec<_>) = b.into_iter().unzip();
+            let (sites, sk): (Vec<_>, Vec<_>) = s.into_iter().unzip();
+            let a = assign_by_species(&blocks, &bk, &sites, &sk);
+            let mut used: Vec<usize> = a.iter().flatten().copied().collect();
+            let most: usize = (0..3).map(|k| bk.iter().filter(|&&x| x == k).count().min(sk.iter().filter(|&&x| x == k).count())).sum();
+            prop_assert_eq!(used.len(), most);
+            used.sort_unstable();
+            used.dedup();
+            prop_assert_eq!(used.len(), most);
+            for (site, blk) in a.iter().enumerate() {
+                if let Some(blk) = blk {
+                    prop_assert_eq!(bk[*blk], sk[site], "block {} of species {} on site {} of species {}", blk, bk[*blk], site, sk[site]);
+                }
+            }
+            prop_assert_eq!(total_pm(&blocks, &sites, &a), brute_mixed(&blocks, &bk, &sites, &sk));
+        }
+
+        /// One species (all labels 0, or none given) is exactly the plain assignment.
+        #[test]
+        fn one_species_is_the_plain_assignment(blocks in pts(6), sites in pts(6)) {
+            let plain = assign(&blocks, &sites);
+            prop_assert_eq!(&assign_by_species(&blocks, &vec![0; blocks.len()], &sites, &vec![0; sites.len()]), &plain);
+            prop_assert_eq!(&assign_by_species(&blocks, &[], &sites, &[]), &plain);
+        }
+    }
+
+    #[test]
+    fn a_nearer_block_of_another_species_is_not_taken() {
+        let blocks = [(0.1, 0.0), (4.0, 0.0)];
+        let a = assign_by_species(&blocks, &[1, 0], &[(0.0, 0.0)], &[0]);
+        assert_eq!(a, [Some(1)]);
+        assert_eq!(assign_by_species(&blocks, &[1, 1], &[(0.0, 0.0)], &[0]), [None]);
     }
 
     #[test]

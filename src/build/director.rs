@@ -4,7 +4,7 @@
 //! fails too often in a row is skipped. Every plan is journalled in `build.jsonl`.
 
 use super::plan::{Blocked, Move, Obstacle, Plan, PlanInput, plan};
-use super::report::{BuildReport, MoveReport};
+use super::report::{BuildReport, Labels, MoveReport};
 use super::route::min_clearance;
 use super::structure::Structure;
 use crate::image::ScanFrame;
@@ -331,6 +331,8 @@ impl Director for BuildDirector {
         let input = PlanInput {
             sites: &sites,
             blocks: &blocks,
+            site_species: &vec![0; sites.len()],   // lead: species
+            block_species: &vec![0; blocks.len()], // lead: species
             fixed: &fixed,
             radius_nm: self.p.radius_nm,
             clearance_nm: self.structure.clearance_nm,
@@ -342,7 +344,12 @@ impl Director for BuildDirector {
         let n_plan = {
             let mut r = self.report.lock().unwrap_or_else(|p| p.into_inner());
             r.plans += 1;
-            r.measure(&sites, &blocks.iter().chain(&skipped).copied().collect::<Vec<_>>(), self.p.radius_nm);
+            r.measure(
+                &sites,
+                &blocks.iter().chain(&skipped).copied().collect::<Vec<_>>(),
+                Labels::default(), // lead: species
+                self.p.radius_nm,
+            );
             r.manipulations = r.moves.iter().map(|m| m.manipulations as u64).sum();
             r.time_s = self.started.elapsed().as_secs_f64();
             r.plans

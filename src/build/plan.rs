@@ -1,8 +1,8 @@
 //! The plan of a build as a pure function of what is on the surface: which sites are filled
-//! already, which block goes to which open site (least total travel), in which order, by which
-//! route, or why no safe plan exists.
+//! already, which block goes to which open site of its species (least total travel), in which
+//! order, by which route, or why no safe plan exists.
 
-use super::assign::assign;
+use super::assign::assign_by_species;
 use super::route::{NoRoute, path, too_near};
 use serde::Serialize;
 
@@ -13,6 +13,12 @@ pub struct PlanInput<'a> {
     pub sites: &'a [(f64, f64)],
     /// Building blocks detected, lab nm.
     pub blocks: &'a [(f64, f64)],
+    /// Species of each site (index into the structure's species; same length as `sites`; an
+    /// empty slice labels everything 0).
+    pub site_species: &'a [usize],
+    /// Species of each block (same length as `blocks`); a block only fills or goes to a site of
+    /// its species.
+    pub block_species: &'a [usize],
     /// Adsorbates that stay put and must be avoided (the reference, skipped blocks), lab nm.
     pub fixed: &'a [(f64, f64)],
     /// A block within this distance of a site fills it, nm.
@@ -85,7 +91,9 @@ pub fn plan(p: &PlanInput) -> Plan {
     let open: Vec<usize> = (0..p.sites.len()).filter(|s| filled.iter().all(|f| f.0 != *s)).collect();
     let fb: Vec<(f64, f64)> = free.iter().map(|&b| p.blocks[b]).collect();
     let os: Vec<(f64, f64)> = open.iter().map(|&s| p.sites[s]).collect();
-    let a = assign(&fb, &os);
+    let fk: Vec<usize> = free.iter().map(|&b| block_kind(p, b)).collect();
+    let ok: Vec<usize> = open.iter().map(|&s| site_kind(p, s)).collect();
+    let a = assign_by_species(&fb, &fk, &os, &ok);
     let pairs: Vec<(usize, usize)> = a.iter().enumerate().filter_map(|(k, b)| b.map(|b| (open[k], free[b]))).collect();
     let unassigned = a.iter().enumerate().filter(|(_, b)| b.is_none()).map(|(k, _)| open[k]).collect();
     let (moves, blocked) = order(p, &filled, pairs);
@@ -97,12 +105,24 @@ pub fn plan(p: &PlanInput) -> Plan {
     }
 }
 
-/// Sites with a block within the goal radius (each block fills one site at most, the nearest).
+/// The species of site s (0 when unlabelled).
+fn site_kind(p: &PlanInput, s: usize) -> usize {
+    p.site_species.get(s).copied().unwrap_or(0)
+}
+
+/// The species of block b (0 when unlabelled).
+fn block_kind(p: &PlanInput, b: usize) -> usize {
+    p.block_species.get(b).copied().unwrap_or(0)
+}
+
+/// Sites with a block of their species within the goal radius (each block fills one site at
+/// most, the nearest). A block of another species on a site leaves it open (and is in the way).
 fn filled_sites(p: &PlanInput) -> Vec<(usize, usize)> {
     let mut out: Vec<(usize, usize)> = Vec::new();
     for (s, site) in p.sites.iter().enumerate() {
         let d = |b: usize| (p.blocks[b].0 - site.0).hypot(p.blocks[b].1 - site.1);
         let best = (0..p.blocks.len())
+            .filter(|&b| block_kind(p, b) == site_kind(p, s))
             .filter(|&b| d(b) < p.radius_nm && out.iter().all(|f| f.1 != b))
             .min_by(|&a, &b| d(a).total_cmp(&d(b)));
         if let Some(b) = best {

@@ -11,6 +11,8 @@ fn input<'a>(sites: &'a [(f64, f64)], blocks: &'a [(f64, f64)], fixed: &'a [(f64
     PlanInput {
         sites,
         blocks,
+        site_species: &[],
+        block_species: &[],
         fixed,
         radius_nm: 0.3,
         clearance_nm: 2.0,
@@ -162,6 +164,94 @@ fn fewer_blocks_than_sites_leaves_sites_unassigned() {
     let plan = plan(&input(&sites, &blocks, &[]));
     assert_eq!(plan.moves.len(), 2);
     assert_eq!(plan.unassigned.len(), 4);
+}
+
+#[test]
+fn a_block_of_another_species_on_a_site_does_not_fill_it() {
+    // Block 0 (species 1) sits on site 0 (species 0); block 1 (species 0) is far off.
+    let sites = [(0.0, 0.0), (6.0, 0.0)];
+    let blocks = [(0.05, 0.0), (-12.0, 0.0)];
+    let mut p = input(&sites, &blocks, &[]);
+    let one = plan(&p);
+    assert_eq!(one.filled, [(0, 0)], "one species: block 0 fills site 0");
+    (p.site_species, p.block_species) = (&[0, 1], &[1, 0]);
+    let mixed = plan(&p);
+    assert!(mixed.filled.is_empty(), "{mixed:?}");
+    assert!(mixed.blocked.is_none(), "{mixed:?}");
+    let pairs: Vec<(usize, usize)> = mixed.moves.iter().map(|m| (m.block, m.site)).collect();
+    assert_eq!(pairs, [(0, 1), (1, 0)], "block 0 leaves site 0 for its own site first");
+    check_plan(&p, &mixed).unwrap();
+}
+
+#[test]
+fn a_block_of_a_species_without_open_sites_stays_in_the_way() {
+    // Site 0 (species 0) is open; the only block of species 0 is far off, and a block of
+    // species 1 (which has no site) stands on the straight route: it stays and is passed.
+    let sites = [(0.0, 0.0)];
+    let blocks = [(10.0, 0.0), (5.0, 0.0)];
+    let mut p = input(&sites, &blocks, &[]);
+    (p.site_species, p.block_species) = (&[0], &[0, 1]);
+    let plan = plan(&p);
+    assert_eq!(plan.moves.len(), 1);
+    assert_eq!((plan.moves[0].block, plan.moves[0].site), (0, 0));
+    assert!(plan.moves[0].path_nm.len() > 1, "a waypoint around the block of species 1");
+    check_plan(&p, &plan).unwrap();
+    // With only species 1 on the surface the site is reported unassigned.
+    let blocks = [(5.0, 0.0)];
+    let mut p = input(&sites, &blocks, &[]);
+    (p.site_species, p.block_species) = (&[0], &[1]);
+    let plan = super::plan(&p);
+    assert!(plan.moves.is_empty());
+    assert_eq!(plan.unassigned, [0]);
+}
+
+#[test]
+fn one_species_labelled_zero_plans_as_unlabelled() {
+    let sites = ring(8, 4.0);
+    let blocks = ring(9, 9.0);
+    let p = input(&sites, &blocks, &[]);
+    let zeros = (vec![0; sites.len()], vec![0; blocks.len()]);
+    let labelled = PlanInput {
+        site_species: &zeros.0,
+        block_species: &zeros.1,
+        ..p.clone()
+    };
+    assert_eq!(plan(&labelled), plan(&p));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(60))]
+    /// Two species in a ring (alternating) and a random mixed scatter: every move takes a block
+    /// to a site of its species, every filled pair is of one species, and the legs keep the
+    /// clearance from every moiety whatever its species.
+    #[test]
+    fn mixed_plans_match_species_and_keep_clearance(
+        raw in prop::collection::vec(((-16.0..16.0f64, -16.0..16.0f64), 0..2usize), 4..14),
+    ) {
+        let sites = ring(8, 5.0);
+        let site_species: Vec<usize> = (0..8).map(|k| k % 2).collect();
+        let mut blocks: Vec<(f64, f64)> = Vec::new();
+        let mut block_species = Vec::new();
+        for (b, k) in raw {
+            if blocks.iter().chain(&sites).all(|o| (o.0 - b.0).hypot(o.1 - b.1) >= 2.5) {
+                blocks.push(b);
+                block_species.push(k);
+            }
+        }
+        let mut p = input(&sites, &blocks, &[]);
+        (p.site_species, p.block_species) = (&site_species, &block_species);
+        let plan = plan(&p);
+        check_plan(&p, &plan)?;
+        for m in &plan.moves {
+            prop_assert_eq!(block_species[m.block], site_species[m.site]);
+        }
+        let per = |k: usize, v: &[usize]| v.iter().filter(|&&x| x == k).count();
+        let most: usize = (0..2).map(|k| per(k, &block_species).min(per(k, &site_species))).sum();
+        if plan.blocked.is_none() {
+            prop_assert_eq!(plan.moves.len(), most);
+            prop_assert_eq!(plan.unassigned.len(), 8 - most);
+        }
+    }
 }
 
 proptest! {
