@@ -32,9 +32,106 @@ pub fn scatter(n: usize, bounds: [f64; 4], avoid: &[(f64, f64)], apart: f64, see
     Ok(out)
 }
 
+/// Blocks per species for `sites_per_species` (the number of sites of each species): one more
+/// than its sites by default; with `total` (`--scatter N`), N shared out in proportion to the
+/// sites, at least one each, by largest remainder (ties to the earlier species).
+pub fn share(sites_per_species: &[usize], total: Option<usize>) -> Result<Vec<usize>, String> {
+    let Some(n) = total else {
+        return Ok(sites_per_species.iter().map(|s| s + 1).collect());
+    };
+    let k = sites_per_species.len();
+    if k == 0 {
+        return Err(format!("--scatter {n}: no sites to scatter blocks for"));
+    }
+    if n < k {
+        return Err(format!("--scatter {n}: {k} species need at least one block each; allowed: ≥ {k}"));
+    }
+    let all: usize = sites_per_species.iter().sum::<usize>().max(1);
+    let quota: Vec<f64> = sites_per_species.iter().map(|&s| n as f64 * s as f64 / all as f64).collect();
+    let mut out: Vec<usize> = quota.iter().map(|q| (q.floor() as usize).max(1)).collect();
+    // Floors and the minimum of one leave the sum within k of n: move one block at a time.
+    while out.iter().sum::<usize>() > n {
+        let over = |i: usize| out[i] as f64 - quota[i];
+        let i = (0..k).filter(|&i| out[i] > 1).fold(None, |b: Option<usize>, i| match b {
+            Some(j) if over(j) > over(i) => Some(j), // a tie takes from the later species
+            _ => Some(i),
+        });
+        out[i.expect("a species above one block while the sum exceeds n ≥ k")] -= 1;
+    }
+    while out.iter().sum::<usize>() < n {
+        let under = |i: usize| quota[i] - out[i] as f64;
+        let i = (0..k).fold(0, |j, i| if under(i) > under(j) { i } else { j });
+        out[i] += 1;
+    }
+    Ok(out)
+}
+
+/// A scattered block: its position (nm) and its species (index into the structure's species).
+pub type Placed = ((f64, f64), usize);
+
+/// Blocks of mixed species: `counts[k]` of species k, placed as `scatter` places
+/// `counts.iter().sum()` blocks (same spacing, same stream: one species gives exactly
+/// `scatter`'s positions), species 0's first, then species 1's, …
+pub fn scatter_species(counts: &[usize], bounds: [f64; 4], avoid: &[(f64, f64)], apart: f64, seed: u64) -> Result<Vec<Placed>, String> {
+    let pos = scatter(counts.iter().sum(), bounds, avoid, apart, seed)?;
+    let kinds = counts.iter().enumerate().flat_map(|(k, &c)| std::iter::repeat_n(k, c));
+    Ok(pos.into_iter().zip(kinds).collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn one_species_scatters_exactly_as_before() {
+        let b = [-10.0, -10.0, 10.0, 10.0];
+        let avoid = [(0.0, 0.0), (4.0, 0.0)];
+        let counts = share(&[2], None).unwrap();
+        assert_eq!(counts, [3]);
+        let mixed = scatter_species(&counts, b, &avoid, 3.0, 5).unwrap();
+        let plain = scatter(3, b, &avoid, 3.0, 5).unwrap();
+        assert_eq!(mixed.iter().map(|m| m.0).collect::<Vec<_>>(), plain);
+        assert!(mixed.iter().all(|m| m.1 == 0));
+        assert_eq!(share(&[8], Some(5)).unwrap(), [5]);
+    }
+
+    #[test]
+    fn blocks_are_shared_in_proportion_to_sites() {
+        assert_eq!(share(&[6, 4], None).unwrap(), [7, 5], "one more than its sites each");
+        assert_eq!(share(&[6, 4], Some(10)).unwrap(), [6, 4]);
+        assert_eq!(share(&[6, 4], Some(13)).unwrap(), [8, 5], "7.8 and 5.2");
+        assert_eq!(share(&[10, 1], Some(4)).unwrap(), [3, 1], "at least one each");
+        assert_eq!(share(&[1, 1, 1], Some(3)).unwrap(), [1, 1, 1]);
+        assert_eq!(share(&[9, 1, 1], Some(3)).unwrap(), [1, 1, 1]);
+        assert_eq!(share(&[1, 1], Some(3)).unwrap(), [2, 1], "a tie goes to the earlier species");
+        assert_eq!(share(&[3, 3, 1], Some(4)).unwrap(), [2, 1, 1], "1.71, 1.71, 0.57");
+        assert_eq!(
+            share(&[4, 4, 1, 1], Some(5)).unwrap(),
+            [2, 1, 1, 1],
+            "2, 2, 0.5, 0.5: the later one gives"
+        );
+        assert!(share(&[], Some(2)).is_err());
+        assert!(share(&[3, 3, 3], Some(2)).unwrap_err().contains("--scatter 2: 3 species"));
+        for n in 3..40 {
+            let c = share(&[5, 2, 7], Some(n)).unwrap();
+            assert_eq!(c.iter().sum::<usize>(), n, "{c:?}");
+            assert!(c.iter().all(|&x| x >= 1), "{c:?}");
+        }
+    }
+
+    #[test]
+    fn mixed_blocks_keep_the_spacing() {
+        let b = [-12.0, -12.0, 12.0, 12.0];
+        let avoid = [(0.0, 0.0), (5.0, 0.0), (-5.0, 0.0)];
+        let m = scatter_species(&[4, 3], b, &avoid, 3.3, 2).unwrap();
+        assert_eq!(m.iter().filter(|x| x.1 == 0).count(), 4);
+        assert_eq!(m.iter().filter(|x| x.1 == 1).count(), 3);
+        for (i, (p, _)) in m.iter().enumerate() {
+            assert!(avoid.iter().all(|q| (q.0 - p.0).hypot(q.1 - p.1) >= 3.3));
+            assert!(m[i + 1..].iter().all(|(q, _)| (q.0 - p.0).hypot(q.1 - p.1) >= 3.3));
+        }
+        assert_eq!(m, scatter_species(&[4, 3], b, &avoid, 3.3, 2).unwrap());
+    }
 
     #[test]
     fn seeded_apart_and_inside() {
