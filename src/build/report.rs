@@ -13,6 +13,26 @@ pub struct SiteReport {
     pub error_nm: Option<f64>,
     /// A block within the goal radius.
     pub filled: bool,
+    /// The site's species, with mixed species only (the key is absent otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub species: Option<String>,
+}
+
+/// Species labels for `measure`: the structure's species names and each site's and block's index
+/// into them. The default (nothing labelled) is one species everywhere.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Labels<'a> {
+    /// Distinct species names (`Structure::species_names`).
+    pub names: &'a [String],
+    /// Per site, its species (empty: all 0).
+    pub sites: &'a [usize],
+    /// Per block, its species (empty: all 0).
+    pub blocks: &'a [usize],
+}
+
+/// Label i of `v`, 0 when unlabelled.
+fn kind(v: &[usize], i: usize) -> usize {
+    v.get(i).copied().unwrap_or(0)
 }
 
 /// One move.
@@ -55,26 +75,45 @@ pub struct BuildReport {
     pub time_s: f64,
     /// Goal radius, nm.
     pub radius_nm: f64,
+    /// Species names when mixed (empty for one species); not in the JSON: each site names its own.
+    #[serde(skip)]
+    pub species_names: Vec<String>,
+    /// Species of each site (index into `species_names`), for the SVG.
+    #[serde(skip)]
+    pub site_species: Vec<usize>,
+    /// Species of each block in `blocks_nm`, for the SVG.
+    #[serde(skip)]
+    pub block_species: Vec<usize>,
 }
 
 impl BuildReport {
-    /// Per-site errors from the blocks seen.
-    pub fn measure(&mut self, sites: &[(f64, f64)], blocks: &[(f64, f64)], radius: f64) {
+    /// Per-site errors from the blocks seen: each site against the nearest block of its species.
+    pub fn measure(&mut self, sites: &[(f64, f64)], blocks: &[(f64, f64)], labels: Labels, radius: f64) {
         self.radius_nm = radius;
+        let mixed = labels.names.len() > 1;
         self.sites = sites
             .iter()
-            .map(|s| {
-                let e = blocks.iter().map(|b| (b.0 - s.0).hypot(b.1 - s.1)).min_by(f64::total_cmp);
+            .enumerate()
+            .map(|(i, s)| {
+                let k = kind(labels.sites, i);
+                let e = (blocks.iter().enumerate())
+                    .filter(|(j, _)| kind(labels.blocks, *j) == k)
+                    .map(|(_, b)| (b.0 - s.0).hypot(b.1 - s.1))
+                    .min_by(f64::total_cmp);
                 SiteReport {
                     site_nm: [s.0, s.1],
                     error_nm: e,
                     filled: e.is_some_and(|e| e < radius),
+                    species: labels.names.get(k).filter(|_| mixed).cloned(),
                 }
             })
             .collect();
         self.filled = self.sites.iter().filter(|s| s.filled).count();
         self.complete = self.filled == self.sites.len();
         self.blocks_nm = blocks.iter().map(|b| [b.0, b.1]).collect();
+        self.species_names = if mixed { labels.names.to_vec() } else { vec![] };
+        self.site_species = (0..sites.len()).map(|i| kind(labels.sites, i)).collect();
+        self.block_species = (0..blocks.len()).map(|j| kind(labels.blocks, j)).collect();
     }
 
     /// The report as text lines.
@@ -83,7 +122,11 @@ impl BuildReport {
         for (i, r) in self.sites.iter().enumerate() {
             let e = r.error_nm.map_or("no block".into(), |e| format!("{e:.3} nm"));
             let state = if r.filled { "filled" } else { "OPEN" };
-            let _ = writeln!(s, "site {i:>3} ({:7.2}, {:7.2}) nm: error {e}  {state}", r.site_nm[0], r.site_nm[1]);
+            let sp = r.species.as_ref().map_or(String::new(), |n| format!(" {n}"));
+            let _ = writeln!(s, "site {i:>3}{sp} ({:7.2}, {:7.2}) nm: error {e}  {state}", r.site_nm[0], r.site_nm[1]);
+        }
+        if !self.species_names.is_empty() {
+            let _ = writeln!(s, "{}", self.per_species());
         }
         let per = &self.manipulations_per_move;
         let _ = writeln!(
@@ -104,12 +147,29 @@ impl BuildReport {
         s
     }
 
+    /// "Ag: 5 of 6 filled; H2Pc: 4 of 5 filled" (mixed species).
+    fn per_species(&self) -> String {
+        let each: Vec<String> = (self.species_names.iter().enumerate())
+            .map(|(k, name)| {
+                let of_k: Vec<&SiteReport> = (self.sites.iter().enumerate())
+                    .filter(|(i, _)| kind(&self.site_species, *i) == k)
+                    .map(|(_, r)| r)
+                    .collect();
+                let filled = of_k.iter().filter(|r| r.filled).count();
+                format!("{name}: {filled} of {} filled", of_k.len())
+            })
+            .collect();
+        each.join("; ")
+    }
+
     /// The last line of `--json`.
     pub fn json(&self) -> String {
         serde_json::json!({ "build": self }).to_string()
     }
 
-    /// An SVG of the final positions (dots) over the target (circles of the goal radius).
+    /// An SVG of the final positions (dots) over the target (circles of the goal radius); with
+    /// mixed species each species has its own shape (sites and blocks) and block colour, and a
+    /// legend names them.
     pub fn svg(&self, frame: [f64; 4]) -> String {
         let [x0, y0, x1, y1] = frame;
         let (w, h) = (x1 - x0, y1 - y0);
@@ -123,29 +183,100 @@ impl BuildReport {
             self.filled,
             self.sites.len()
         );
+        let r_site = (self.radius_nm * scale).max(4.0);
         for (i, r) in self.sites.iter().enumerate() {
             let colour = if r.filled { "green" } else { "red" };
+            let (x, y) = (px(r.site_nm[0]), py(r.site_nm[1]));
+            let paint = format!(
+                "class=\"site\"{} fill=\"none\" stroke=\"{colour}\" stroke-width=\"2\"",
+                self.species_attr(&self.site_species, i)
+            );
             let _ = writeln!(
                 s,
-                "<circle class=\"site\" cx=\"{:.1}\" cy=\"{:.1}\" r=\"{:.1}\" fill=\"none\" stroke=\"{colour}\" stroke-width=\"2\"/><text x=\"{:.1}\" y=\"{:.1}\" font-size=\"11\">{i}</text>",
-                px(r.site_nm[0]),
-                py(r.site_nm[1]),
-                (self.radius_nm * scale).max(4.0),
-                px(r.site_nm[0]) + 8.0,
-                py(r.site_nm[1]) - 8.0
+                "{}<text x=\"{:.1}\" y=\"{:.1}\" font-size=\"11\">{i}</text>",
+                mark(kind(&self.site_species, i), x, y, r_site, &paint),
+                x + 8.0,
+                y - 8.0
             );
         }
-        for b in &self.blocks_nm {
-            let _ = writeln!(
-                s,
-                "<circle class=\"block\" cx=\"{:.1}\" cy=\"{:.1}\" r=\"3\" fill=\"black\"/>",
-                px(b[0]),
-                py(b[1])
+        for (j, b) in self.blocks_nm.iter().enumerate() {
+            let k = kind(&self.block_species, j);
+            let paint = format!(
+                "class=\"block\"{} fill=\"{}\"",
+                self.species_attr(&self.block_species, j),
+                block_colour(k)
             );
+            let _ = writeln!(s, "{}", mark(k, px(b[0]), py(b[1]), 3.0, &paint));
+        }
+        if !self.species_names.is_empty() {
+            s.push_str(&self.legend());
         }
         s.push_str("</svg>\n");
         s
     }
+
+    /// ` data-species="name"` for item i of `labels` when species are mixed.
+    fn species_attr(&self, labels: &[usize], i: usize) -> String {
+        match self.species_names.get(kind(labels, i)) {
+            Some(n) => format!(" data-species=\"{}\"", xml_escape(n)),
+            None => String::new(),
+        }
+    }
+
+    /// The legend of mixed species: per species its site shape, its block and its name.
+    fn legend(&self) -> String {
+        let mut s = String::from("<g class=\"legend\">\n");
+        let h = 18.0;
+        let height = h * self.species_names.len() as f64 + 8.0;
+        let _ = writeln!(
+            s,
+            "<rect x=\"4\" y=\"4\" width=\"150\" height=\"{height:.0}\" fill=\"white\" stroke=\"grey\"/>"
+        );
+        for (k, name) in self.species_names.iter().enumerate() {
+            let y = 4.0 + h * (k as f64 + 0.5) + 4.0;
+            let site = mark(k, 16.0, y, 6.0, "fill=\"none\" stroke=\"grey\" stroke-width=\"2\"");
+            let block = mark(k, 34.0, y, 3.0, &format!("fill=\"{}\"", block_colour(k)));
+            let _ = writeln!(
+                s,
+                "{site}{block}<text x=\"46\" y=\"{:.1}\" font-size=\"11\">{} (site, block)</text>",
+                y + 4.0,
+                xml_escape(name)
+            );
+        }
+        s.push_str("</g>\n");
+        s
+    }
+}
+
+/// An SVG mark centred on (x, y) of radius r for species k: circle, square, diamond, triangle,
+/// then round again (the colour of a block tells those apart).
+fn mark(k: usize, x: f64, y: f64, r: f64, paint: &str) -> String {
+    let poly = |pts: &[(f64, f64)]| {
+        let p: Vec<String> = pts.iter().map(|(dx, dy)| format!("{:.1},{:.1}", x + dx * r, y + dy * r)).collect();
+        format!("<polygon {paint} points=\"{}\"/>", p.join(" "))
+    };
+    match k % 4 {
+        0 => format!("<circle {paint} cx=\"{x:.1}\" cy=\"{y:.1}\" r=\"{r:.1}\"/>"),
+        1 => format!(
+            "<rect {paint} x=\"{:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\"/>",
+            x - r,
+            y - r,
+            2.0 * r,
+            2.0 * r
+        ),
+        2 => poly(&[(0.0, -1.3), (1.3, 0.0), (0.0, 1.3), (-1.3, 0.0)]),
+        _ => poly(&[(0.0, -1.3), (1.15, 0.75), (-1.15, 0.75)]),
+    }
+}
+
+/// Block fill per species (black for the first: one species looks as it always did).
+fn block_colour(k: usize) -> &'static str {
+    ["black", "#1f60c4", "#a0522d", "#8e44ad", "#d35400", "#16a085", "#7f8c8d", "#c0392b"][k % 8]
+}
+
+/// A species name as SVG text (names come from the structure file).
+fn xml_escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
 #[cfg(test)]
@@ -155,7 +286,7 @@ mod tests {
     #[test]
     fn errors_filled_and_outputs() {
         let mut r = BuildReport::default();
-        r.measure(&[(0.0, 0.0), (5.0, 0.0)], &[(0.1, 0.0), (5.0, 2.0)], 0.3);
+        r.measure(&[(0.0, 0.0), (5.0, 0.0)], &[(0.1, 0.0), (5.0, 2.0)], Labels::default(), 0.3);
         assert_eq!(r.filled, 1);
         assert!(!r.complete);
         assert!((r.sites[0].error_nm.unwrap() - 0.1).abs() < 1e-12);
@@ -166,5 +297,93 @@ mod tests {
         let doc = roxmltree::Document::parse(&svg).unwrap();
         assert_eq!(doc.descendants().filter(|n| n.attribute("class") == Some("site")).count(), 2);
         assert_eq!(doc.descendants().filter(|n| n.attribute("class") == Some("block")).count(), 2);
+    }
+
+    fn mixed() -> BuildReport {
+        // Site 0 (Ag) has an H2Pc block on it and its own Ag block 1 nm off; site 1 (H2Pc) has
+        // its block 0.1 nm off.
+        let names = ["Ag".to_string(), "H2Pc".to_string()];
+        let labels = Labels {
+            names: &names,
+            sites: &[0, 1],
+            blocks: &[1, 0, 1],
+        };
+        let mut r = BuildReport::default();
+        r.measure(&[(0.0, 0.0), (5.0, 0.0)], &[(0.05, 0.0), (1.0, 0.0), (5.1, 0.0)], labels, 0.3);
+        r
+    }
+
+    #[test]
+    fn each_site_is_measured_against_blocks_of_its_species() {
+        let r = mixed();
+        assert!(
+            (r.sites[0].error_nm.unwrap() - 1.0).abs() < 1e-12,
+            "the H2Pc on the Ag site does not count"
+        );
+        assert!(!r.sites[0].filled);
+        assert!((r.sites[1].error_nm.unwrap() - 0.1).abs() < 1e-12);
+        assert_eq!((r.filled, r.complete), (1, false));
+        // No block of a site's species at all: no error, not filled.
+        let names = ["Ag".to_string(), "H2Pc".to_string()];
+        let mut r = BuildReport::default();
+        let labels = Labels {
+            names: &names,
+            sites: &[1],
+            blocks: &[0],
+        };
+        r.measure(&[(0.0, 0.0)], &[(0.0, 0.0)], labels, 0.3);
+        assert_eq!((r.sites[0].error_nm, r.sites[0].filled), (None, false));
+    }
+
+    #[test]
+    fn mixed_species_are_named_in_json_text_and_svg() {
+        let r = mixed();
+        let v: serde_json::Value = serde_json::from_str(&r.json()).unwrap();
+        assert_eq!(v["build"]["sites"][0]["species"], "Ag");
+        assert_eq!(v["build"]["sites"][1]["species"], "H2Pc");
+        assert_eq!(v["build"]["sites"][1]["filled"], true, "the existing fields stay");
+        assert!(v["build"].get("species_names").is_none());
+        let t = r.text();
+        assert!(t.contains("site   0 Ag (   0.00,    0.00) nm: error 1.000 nm  OPEN"), "{t}");
+        assert!(t.contains("site   1 H2Pc ("), "{t}");
+        assert!(t.contains("Ag: 0 of 1 filled; H2Pc: 1 of 1 filled"), "{t}");
+        let svg = r.svg([-10.0, -10.0, 10.0, 10.0]);
+        let doc = roxmltree::Document::parse(&svg).unwrap();
+        let of = |class: &str, sp: &str| -> Vec<String> {
+            (doc.descendants())
+                .filter(|n| n.attribute("class") == Some(class) && n.attribute("data-species") == Some(sp))
+                .map(|n| format!("{}:{}", n.tag_name().name(), n.attribute("fill").unwrap_or("")))
+                .collect()
+        };
+        assert_eq!(of("site", "Ag"), ["circle:none"]);
+        assert_eq!(of("site", "H2Pc"), ["rect:none"]);
+        assert_eq!(of("block", "Ag"), ["circle:black"]);
+        assert_eq!(of("block", "H2Pc"), ["rect:#1f60c4", "rect:#1f60c4"]);
+        let legend = doc.descendants().find(|n| n.attribute("class") == Some("legend")).expect("a legend");
+        let names: Vec<&str> = legend
+            .descendants()
+            .filter(|n| n.is_text())
+            .filter_map(|n| n.text())
+            .filter(|t| !t.trim().is_empty())
+            .collect();
+        assert_eq!(names, ["Ag (site, block)", "H2Pc (site, block)"]);
+    }
+
+    #[test]
+    fn one_species_keeps_the_json_and_has_no_legend() {
+        let names = ["H2Pc".to_string()];
+        let mut r = BuildReport::default();
+        let labels = Labels {
+            names: &names,
+            sites: &[0],
+            blocks: &[0],
+        };
+        r.measure(&[(0.0, 0.0)], &[(0.1, 0.0)], labels, 0.3);
+        let v: serde_json::Value = serde_json::from_str(&r.json()).unwrap();
+        let mut keys: Vec<&String> = v["build"]["sites"][0].as_object().unwrap().keys().collect();
+        keys.sort();
+        assert_eq!(keys, ["error_nm", "filled", "site_nm"]);
+        assert!(!r.text().contains("H2Pc"));
+        assert!(!r.svg([-5.0, -5.0, 5.0, 5.0]).contains("legend"));
     }
 }
