@@ -32,4 +32,19 @@ mod examples {
         let inf = super::Structure::load(&dir.join("infinity.toml")).unwrap();
         assert!(inf.sites_nm.len() >= 10);
     }
+
+    /// Fig 1: an infinity of ≥ 10 sites, adatoms and H₂Pc, the adatoms' input.json beside it
+    /// (it loads, and its moiety is the round adatom), a clearance that suits both.
+    #[test]
+    fn fig1_has_two_species_and_their_inputs() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/structures");
+        let f = super::Structure::load(&dir.join("fig1.toml")).unwrap();
+        assert!(f.sites_nm.len() >= 10);
+        assert_eq!(f.species_names, ["Ag", "H2Pc"]);
+        assert!(f.site_species.contains(&0) && f.site_species.contains(&1));
+        assert!(f.clearance_nm >= 3.0, "H2Pc is ~1.5 nm across");
+        assert_eq!(f.inputs, [Some(dir.join("adatom.json")), None]);
+        let ag = crate::config::input::Input::load(f.inputs[0].as_ref().unwrap()).unwrap_or_else(|e| panic!("{e}"));
+        assert!(ag.raw.moiety.isotropic && ag.raw.moiety.length_nm < 1.0, "{:?}", ag.raw.moiety);
+    }
 }
