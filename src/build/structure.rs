@@ -111,6 +111,16 @@ impl Structure {
         })
     }
 
+    /// Sites of each species, in the order of `species_names` (one entry, all sites, when no
+    /// species is named): what `scatter::share` shares blocks by.
+    pub fn sites_per_species(&self) -> Vec<usize> {
+        let mut n = vec![0; self.species_names.len().max(1)];
+        for &k in &self.site_species {
+            n[k] += 1;
+        }
+        n
+    }
+
     /// The sites in lab nm, given where the reference adsorbate is now (ignored when absolute).
     pub fn lab_sites(&self, reference_now: Option<(f64, f64)>) -> Vec<(f64, f64)> {
         let o = match (self.reference_nm, reference_now) {
@@ -273,6 +283,7 @@ mod tests {
         assert!(one.species_names.is_empty());
         assert_eq!(one.site_species, [0, 0]);
         assert!(one.inputs.is_empty());
+        assert_eq!((s.sites_per_species(), one.sites_per_species()), (vec![2, 1, 1], vec![2]));
     }
 
     #[test]

@@ -168,9 +168,10 @@ fn fewer_blocks_than_sites_leaves_sites_unassigned() {
 
 #[test]
 fn a_block_of_another_species_on_a_site_does_not_fill_it() {
-    // Block 0 (species 1) sits on site 0 (species 0); block 1 (species 0) is far off.
+    // Block 0 (species 1) sits on site 0 (species 0); block 1 (species 0) is beyond site 1, so
+    // that ignoring species would also assign block 0 to site 0 (6.05 nm in all, not 17.95).
     let sites = [(0.0, 0.0), (6.0, 0.0)];
-    let blocks = [(0.05, 0.0), (-12.0, 0.0)];
+    let blocks = [(0.05, 0.0), (12.0, 0.0)];
     let mut p = input(&sites, &blocks, &[]);
     let one = plan(&p);
     assert_eq!(one.filled, [(0, 0)], "one species: block 0 fills site 0");
@@ -203,6 +204,14 @@ fn a_block_of_a_species_without_open_sites_stays_in_the_way() {
     let plan = super::plan(&p);
     assert!(plan.moves.is_empty());
     assert_eq!(plan.unassigned, [0]);
+    // On the site itself, it walls the site in, and the plan says so.
+    let blocks = [(10.0, 0.0), (0.1, 0.0)];
+    let mut p = input(&sites, &blocks, &[]);
+    (p.site_species, p.block_species) = (&[0], &[0, 1]);
+    let plan = super::plan(&p);
+    assert!(plan.filled.is_empty() && plan.moves.is_empty(), "{plan:?}");
+    let b = plan.blocked.expect("named, not looped on");
+    assert_eq!((b.site, b.block, b.obstacle), (0, 0, Obstacle::Block(1)));
 }
 
 #[test]
