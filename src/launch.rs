@@ -212,6 +212,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
         flags: f,
         director: None,
         sim_moieties,
+        sim_species: vec![],
         step_lines: true,
     })?;
     Ok(match ended.outcome {

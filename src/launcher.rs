@@ -213,6 +213,8 @@ pub struct Launch<'a> {
     pub director: Option<Box<dyn Director>>,
     /// The moieties the simulator puts on its surface.
     pub sim_moieties: Vec<MoietyPlan>,
+    /// Their species (index into the session's species; empty: all 0).
+    pub sim_species: Vec<usize>,
     /// Headless: one line per manipulation (`run`) or progress lines only (`build`).
     pub step_lines: bool,
 }

@@ -4,7 +4,8 @@
 use super::director::{BuildDirector, BuildParams};
 use super::report::BuildReport;
 use super::resume::{self, BUILD_JOURNAL, STRUCTURE_COPY};
-use super::scatter::scatter;
+use super::scatter::{scatter_species, share};
+use super::species;
 use super::structure::Structure;
 use crate::config::input::Input;
 use crate::config::settings::{InstrumentKind, Settings};
@@ -89,7 +90,8 @@ fn check_sites(structure: &Structure, sites: &[(f64, f64)], settings: &Settings)
     Ok(())
 }
 
-/// Blocks for the simulator: scattered over the overview, off the sites and the reference.
+/// Blocks for the simulator: scattered over the overview, off the sites and the reference, each
+/// with its species (by default one more block per species than it has sites).
 fn scattered(
     args: &BuildArgs,
     structure: &Structure,
@@ -97,18 +99,25 @@ fn scattered(
     frame: &ScanFrame,
     radius: f64,
     seed: u64,
-) -> anyhow::Result<Vec<MoietyPlan>> {
-    let n = args.scatter.unwrap_or(sites.len() + 1);
+) -> anyhow::Result<Vec<((f64, f64), usize)>> {
+    let counts = share(&structure.sites_per_species(), args.scatter).map_err(anyhow::Error::msg)?;
     let avoid: Vec<(f64, f64)> = sites.iter().copied().chain(structure.reference_nm).collect();
     let apart = structure.clearance_nm + radius;
-    let pos = scatter(n, inner(frame, 2.0), &avoid, apart, seed).map_err(anyhow::Error::msg)?;
-    Ok(pos
+    scatter_species(&counts, inner(frame, 2.0), &avoid, apart, seed).map_err(anyhow::Error::msg)
+}
+
+/// Simulated blocks as the launcher takes them: plans (positions) and their species.
+fn sim_blocks(blocks: Vec<((f64, f64), usize)>) -> (Vec<MoietyPlan>, Vec<usize>) {
+    blocks
         .into_iter()
-        .map(|p| MoietyPlan {
-            position_nm: p,
-            goals: vec![],
+        .map(|(p, k)| {
+            let plan = MoietyPlan {
+                position_nm: p,
+                goals: vec![],
+            };
+            (plan, k)
         })
-        .collect())
+        .unzip()
 }
 
 /// A build ready to start: its files, session, journal, director and simulated blocks.
@@ -122,6 +131,8 @@ struct Opened {
     director: BuildDirector,
     report: Arc<Mutex<BuildReport>>,
     blocks: Vec<MoietyPlan>,
+    /// The species of each of `blocks`.
+    block_species: Vec<usize>,
 }
 
 /// How the moves are run, from the flags and the overview.
@@ -146,22 +157,29 @@ fn sim_reference(settings: &mut Settings, at: Option<(f64, f64)>) {
 /// A new build: a new run directory with the structure's copy.
 fn open_new(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Opened> {
     let f = &args.flags;
-    let (mut input, mut settings) = crate::config::load(&f.common)?;
+    let (mut run_input, mut settings) = crate::config::load(&f.common)?;
     precheck(f, &settings)?;
     f.apply(&mut settings);
-    f.apply_agent(&mut input)?;
+    f.apply_agent(&mut run_input)?;
     let structure = Structure::load(path)?;
+    let sp = species::load(&structure.species_names, &structure.inputs, &run_input, &settings, &|i| f.apply_agent(i))?;
+    if sp.mixed() && f.load_q.is_some() {
+        bail!("--load-q: one table for {} species: allowed only for a build of one species", sp.inputs.len());
+    }
+    let input = sp.inputs[0].clone();
     let sites = structure.lab_sites(None);
     check_sites(&structure, &sites, &settings)?;
     let radius = input.raw.goal.radius_nm;
     let frame = overview_frame(&sites, &settings);
     // The session of a build: no moieties of its own (the director gives them), one lap.
     let mut cfg = f.session_config(&input, &settings, f.interactive())?;
+    cfg.species = sp.inputs[1..].to_vec();
     let blocks = match settings.instrument.kind {
         InstrumentKind::Sim => scattered(args, &structure, &sites, &frame, radius, cfg.seed)?,
         _ if args.scatter.is_some() => bail!("--scatter places blocks on the simulator only (instrument.kind = \"sim\")"),
         _ => vec![],
     };
+    let (blocks, block_species) = sim_blocks(blocks);
     sim_reference(&mut settings, structure.reference_nm);
     cfg.settings = settings.clone();
     let journal = Journal::create(std::path::Path::new(&settings.journal.runs_dir), &cfg).map_err(anyhow::Error::msg)?;
@@ -180,6 +198,7 @@ fn open_new(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Opened> 
         director,
         report,
         blocks,
+        block_species,
     })
 }
 
@@ -206,16 +225,19 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
     let frame = overview_frame(&sites, &settings);
     let total = r.state.manipulations;
     let last_seen = r.moieties.first().map(|m| m.position_nm);
-    let blocks = resume::surface(&prev, total > prev.manipulations(), last_seen)
-        .into_iter()
-        .map(|p| MoietyPlan {
-            position_nm: p,
-            goals: vec![],
-        })
-        .collect();
+    let surface = resume::surface(&prev, total > prev.manipulations(), last_seen);
+    let (blocks, block_species) = sim_blocks(surface.into_iter().zip(prev.block_species.iter().copied()).collect());
+    if structure.species_names.len().max(1) != 1 + r.species.len() {
+        bail!(
+            "{}: the structure has {} species but the run directory holds {} species inputs (input.json, input-s<k>.json)",
+            r.dir.file(STRUCTURE_COPY).display(),
+            structure.species_names.len(),
+            1 + r.species.len()
+        );
+    }
     sim_reference(&mut settings, prev.reference.or(structure.reference_nm));
     let mut cfg = f.session_config(&r.input, &settings, f.interactive())?;
-    (cfg.seed, cfg.resume) = (r.seed, Some(r.state));
+    (cfg.seed, cfg.resume, cfg.species) = (r.seed, Some(r.state), r.species);
     eprintln!(
         "resuming build {}: {total} manipulations, {} plans, {} of {} sites filled at the last one",
         r.dir.path.display(),
@@ -238,6 +260,7 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
         director,
         report,
         blocks,
+        block_species,
     })
 }
 
@@ -264,6 +287,7 @@ pub fn run(args: &BuildArgs) -> anyhow::Result<ExitCode> {
         flags: f,
         director: Some(Box::new(o.director)),
         sim_moieties: o.blocks,
+        sim_species: o.block_species,
         // Progress lines only: the per-manipulation lines are in the run's journal.
         step_lines: false,
     })?;

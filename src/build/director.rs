@@ -19,6 +19,20 @@ use std::time::Instant;
 /// A lab position, nm.
 type Point = (f64, f64);
 
+/// Positions with their species, side by side (the planner takes them apart).
+#[derive(Debug, Default)]
+struct Labelled {
+    at: Vec<Point>,
+    species: Vec<usize>,
+}
+
+impl Labelled {
+    fn push(&mut self, p: Point, k: usize) {
+        self.at.push(p);
+        self.species.push(k);
+    }
+}
+
 /// A detection within this distance of a remembered block is that block, nm.
 const SAME_BLOCK_NM: f64 = 1.0;
 /// A move stops when the block comes closer to another moiety than this fraction of what its
@@ -156,14 +170,14 @@ impl BuildDirector {
     }
 
     /// Takes the reference out of the detections and follows it (drift).
-    fn follow_reference(&mut self, pos: &mut Vec<(f64, f64)>, notes: &mut Vec<String>) {
+    fn follow_reference(&mut self, pos: &mut Vec<(Point, usize)>, notes: &mut Vec<String>) {
         let Some(r) = self.reference else { return };
-        let d = |p: &(f64, f64)| (p.0 - r.0).hypot(p.1 - r.1);
+        let d = |p: &(Point, usize)| (p.0.0 - r.0).hypot(p.0.1 - r.1);
         match (0..pos.len())
             .filter(|&i| d(&pos[i]) < REFERENCE_REACH_NM)
             .min_by(|&a, &b| d(&pos[a]).total_cmp(&d(&pos[b])))
         {
-            Some(i) => self.reference = Some(pos.remove(i)),
+            Some(i) => self.reference = Some(pos.remove(i).0),
             None => notes.push(format!(
                 "build: reference adsorbate not found near ({:.2}, {:.2}) nm; sites not corrected",
                 r.0, r.1
@@ -213,20 +227,29 @@ impl BuildDirector {
         }
     }
 
-    /// Splits detections into movable blocks and skipped ones (which become fixed obstacles).
-    fn split(&mut self, pos: Vec<(f64, f64)>) -> (Vec<Point>, Vec<Point>) {
-        let mut blocks = Vec::new();
-        let mut fixed = Vec::new();
-        for p in pos {
+    /// Splits detections into movable blocks and skipped ones (which become fixed obstacles),
+    /// each with its species.
+    fn split(&mut self, pos: Vec<(Point, usize)>) -> (Labelled, Labelled) {
+        let mut blocks = Labelled::default();
+        let mut fixed = Labelled::default();
+        for (p, k) in pos {
             match self.skipped.iter_mut().find(|s| (s.0 - p.0).hypot(s.1 - p.1) < SAME_BLOCK_NM) {
                 Some(s) => {
                     *s = p;
-                    fixed.push(p);
+                    fixed.push(p, k);
                 }
-                None => blocks.push(p),
+                None => blocks.push(p, k),
             }
         }
         (blocks, fixed)
+    }
+
+    /// A species' name for progress lines (empty for one species).
+    fn species_word(&self, k: usize) -> String {
+        match self.structure.species_names.get(k) {
+            Some(n) if self.structure.species_names.len() > 1 => format!("{n} "),
+            _ => String::new(),
+        }
     }
 
     /// What changed since the last overview, in words.
@@ -320,19 +343,19 @@ impl Director for BuildDirector {
 
     fn next(&mut self, seen: &[(Detection, usize)], last: Option<&MoveResult>) -> Directive {
         let mut notes = Vec::new();
-        let mut pos: Vec<(f64, f64)> = seen.iter().map(|(d, _)| (d.x_nm, d.y_nm)).collect();
+        let mut pos: Vec<(Point, usize)> = seen.iter().map(|(d, k)| ((d.x_nm, d.y_nm), *k)).collect();
         self.follow_reference(&mut pos, &mut notes);
         let sites = self.structure.lab_sites(self.reference);
         if let Some(l) = last {
             self.book(l, &mut notes);
         }
         let (blocks, skipped) = self.split(pos);
-        let fixed: Vec<(f64, f64)> = self.reference.iter().copied().chain(skipped.iter().copied()).collect();
+        let fixed: Vec<(f64, f64)> = self.reference.iter().copied().chain(skipped.at.iter().copied()).collect();
         let input = PlanInput {
             sites: &sites,
-            blocks: &blocks,
-            site_species: &vec![0; sites.len()],   // lead: species
-            block_species: &vec![0; blocks.len()], // lead: species
+            blocks: &blocks.at,
+            site_species: &self.structure.site_species,
+            block_species: &blocks.species,
             fixed: &fixed,
             radius_nm: self.p.radius_nm,
             clearance_nm: self.structure.clearance_nm,
@@ -340,36 +363,50 @@ impl Director for BuildDirector {
             bounds: self.p.bounds,
         };
         let plan = plan(&input);
-        self.changes(&plan, blocks.len() + skipped.len(), &mut notes);
+        self.changes(&plan, blocks.at.len() + skipped.at.len(), &mut notes);
+        let all: Vec<Point> = blocks.at.iter().chain(&skipped.at).copied().collect();
+        let all_species: Vec<usize> = blocks.species.iter().chain(&skipped.species).copied().collect();
         let n_plan = {
             let mut r = self.report.lock().unwrap_or_else(|p| p.into_inner());
             r.plans += 1;
-            r.measure(
-                &sites,
-                &blocks.iter().chain(&skipped).copied().collect::<Vec<_>>(),
-                Labels::default(), // lead: species
-                self.p.radius_nm,
-            );
+            let labels = Labels {
+                names: &self.structure.species_names,
+                sites: &self.structure.site_species,
+                blocks: &all_species,
+            };
+            r.measure(&sites, &all, labels, self.p.radius_nm);
             r.manipulations = r.moves.iter().map(|m| m.manipulations as u64).sum();
             r.time_s = self.started.elapsed().as_secs_f64();
             r.plans
         };
         let interrupted = self.interrupted.take();
+        let mixed = self.structure.species_names.len() > 1;
         self.journal(serde_json::json!({"plan": {
-            "n": n_plan, "reference_nm": self.reference, "sites_nm": sites, "blocks_nm": blocks,
+            "n": n_plan, "reference_nm": self.reference, "sites_nm": sites, "blocks_nm": blocks.at,
+            "block_species": mixed.then_some(&blocks.species), "skipped_species": mixed.then_some(&skipped.species),
             "fixed_nm": fixed, "filled": plan.filled, "moves": plan.moves, "unassigned": plan.unassigned,
             "blocked": plan.blocked, "last_move": last.or(interrupted.as_ref()).map(|l| serde_json::json!({
                 "reached": l.reached, "why": l.why, "manipulations": l.manipulations})),
         }}));
-        self.view = Some(view_of(&plan, &sites, &self.skipped, n_plan));
+        let first_species = plan.moves.first().map(|m| blocks.species.get(m.block).copied().unwrap_or(0));
+        let mut view = view_of(&plan, &sites, &self.skipped, n_plan);
+        if mixed {
+            for (v, &k) in view.sites.iter_mut().zip(&self.structure.site_species) {
+                v.species = k;
+            }
+            (view.species, view.moving_species) = (self.structure.species_names.clone(), first_species);
+        }
+        self.view = Some(view);
         let Some(m) = plan.moves.first() else {
-            let why = self.finish(&plan, &blocks, &fixed);
+            let why = self.finish(&plan, &blocks.at, &fixed);
             return Directive::Done { why, notes };
         };
+        let species = first_species.unwrap_or(0);
         let (k, n) = (plan.filled.len(), sites.len());
         notes.push(format!(
-            "build: plan {n_plan}: {k} of {n} sites filled, {} moves left; next: block at ({:.2}, {:.2}) → site {} ({:.2}, {:.2}) nm via {} waypoint(s)",
+            "build: plan {n_plan}: {k} of {n} sites filled, {} moves left; next: {}block at ({:.2}, {:.2}) → site {} ({:.2}, {:.2}) nm via {} waypoint(s)",
             plan.moves.len(),
+            self.species_word(species),
             m.from_nm.0,
             m.from_nm.1,
             m.site,
@@ -378,13 +415,13 @@ impl Director for BuildDirector {
             m.path_nm.len() - 1
         ));
         self.current = Some((m.site, m.from_nm));
-        self.keep_out = keep_out(m, &blocks, &fixed, self.structure.clearance_nm);
+        self.keep_out = keep_out(m, &blocks.at, &fixed, self.structure.clearance_nm);
         Directive::Move {
             plan: MoietyPlan {
                 position_nm: m.from_nm,
                 goals: m.path_nm.clone(),
             },
-            species: 0,
+            species,
             notes,
         }
     }

@@ -28,6 +28,8 @@ pub struct Previous {
     pub reference: Option<Point>,
     /// Every block of the last overview (movable and skipped), lab nm.
     pub blocks: Vec<Point>,
+    /// The species of each of `blocks` (a mixed build; all 0 otherwise).
+    pub block_species: Vec<usize>,
     /// The move under way: its block's start and its site.
     pub moving: Option<(Point, usize)>,
     /// Sites filled at the last plan.
@@ -86,7 +88,14 @@ fn take_plan(p: &mut Previous, plan: &Value) -> Result<(), String> {
     let fixed = points(&plan["fixed_nm"]);
     // The reference is the first fixed adsorbate; the rest are skipped blocks.
     p.skipped = fixed.into_iter().skip(usize::from(p.reference.is_some())).collect();
-    p.blocks = points(&plan["blocks_nm"]).into_iter().chain(p.skipped.iter().copied()).collect();
+    let movable = points(&plan["blocks_nm"]);
+    let labels = |key: &str, n: usize| -> Vec<usize> {
+        let v: Vec<usize> = plan[key].as_array().map(|a| a.iter().map(|k| k.as_u64().unwrap_or(0) as usize).collect()).unwrap_or_default();
+        if v.len() == n { v } else { vec![0; n] }
+    };
+    p.block_species = labels("block_species", movable.len());
+    p.block_species.extend(labels("skipped_species", p.skipped.len()));
+    p.blocks = movable.into_iter().chain(p.skipped.iter().copied()).collect();
     let first = &plan["moves"][0];
     p.moving = point(&first["from_nm"]).zip(first["site"].as_u64().map(|s| s as usize));
     p.filled = plan["filled"]
@@ -100,6 +109,7 @@ fn take_plan(p: &mut Previous, plan: &Value) -> Result<(), String> {
 /// manipulation left it (`last_seen`) when it had moved since that overview.
 pub fn surface(prev: &Previous, moved_since: bool, last_seen: Option<Point>) -> Vec<Point> {
     let mut blocks = prev.blocks.clone();
+    debug_assert_eq!(blocks.len(), prev.block_species.len());
     if let (true, Some((from, _)), Some(now)) = (moved_since, prev.moving, last_seen) {
         let d = |b: &Point| (b.0 - from.0).hypot(b.1 - from.1);
         if let Some(i) = (0..blocks.len()).min_by(|&a, &b| d(&blocks[a]).total_cmp(&d(&blocks[b]))) {
@@ -131,11 +141,23 @@ mod tests {
         assert_eq!(p.reference, Some((-9.0, -6.0)));
         assert_eq!(p.skipped, vec![(7.0, -7.0)]);
         assert_eq!(p.blocks, vec![(0.1, 0.0), (6.0, 6.0), (7.0, -7.0)]);
+        assert_eq!(p.block_species, vec![0, 0, 0], "one species: all 0");
         assert_eq!(p.moving, Some(((6.0, 6.0), 1)));
         assert_eq!(p.filled, vec![0]);
         let s = surface(&p, true, Some((4.0, 2.0)));
         assert_eq!(s, vec![(0.1, 0.0), (4.0, 2.0), (7.0, -7.0)], "the moving block where it was left");
         assert_eq!(surface(&p, false, Some((4.0, 2.0))), p.blocks);
+    }
+
+    #[test]
+    fn a_mixed_builds_blocks_keep_their_species() {
+        let t = tempfile::tempdir().unwrap();
+        let path = t.path().join(BUILD_JOURNAL);
+        let line = r#"{"plan":{"n":1,"reference_nm":null,"blocks_nm":[[5,5],[6,6]],"block_species":[1,0],"fixed_nm":[[7,-7]],"skipped_species":[1],"filled":[],"moves":[],"last_move":null}}"#;
+        std::fs::write(&path, format!("{line}\n")).unwrap();
+        let p = read(&path).unwrap();
+        assert_eq!(p.blocks, vec![(5.0, 5.0), (6.0, 6.0), (7.0, -7.0)]);
+        assert_eq!(p.block_species, vec![1, 0, 1]);
     }
 
     #[test]
