@@ -19,6 +19,7 @@ pub mod scenes;
 pub mod score;
 pub mod segment;
 pub mod significance;
+pub mod species;
 pub mod split;
 pub mod streak;
 
@@ -222,6 +223,9 @@ fn add_faint(mask: &mut [bool], mf: &[f64], floor: f64, nx: usize, ny: usize) {
 }
 
 pub use crate::geom::wrap_deg;
+pub use species::{SpeciesProfile, check_distinguishable, detect_species};
 
+#[cfg(test)]
+mod species_tests;
 #[cfg(test)]
 mod tests;
