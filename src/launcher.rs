@@ -159,25 +159,36 @@ pub fn precheck(flags: &SessionFlags, settings: &Settings) -> anyhow::Result<()>
 
 /// The simulated instrument with the planned moieties on its surface.
 pub fn sim_instrument(input: &Input, settings: &Settings, plans: &[MoietyPlan], seed: u64, realtime: bool) -> SimInstrument {
-    let m = &input.raw.moiety;
-    let moieties = plans
+    let blocks: Vec<((f64, f64), usize)> = plans.iter().map(|p| (p.position_nm, 0)).collect();
+    sim_instrument_species(&[input], settings, &blocks, seed, realtime)
+}
+
+/// The simulated instrument with building blocks of several species: block k at `blocks[k].0`
+/// (lab nm) with the moiety geometry and simulation constants of `inputs[blocks[k].1]`. A
+/// species index without an input takes the last input (callers check their indices).
+pub fn sim_instrument_species(inputs: &[&Input], settings: &Settings, blocks: &[((f64, f64), usize)], seed: u64, realtime: bool) -> SimInstrument {
+    let last = inputs.len().saturating_sub(1);
+    let moieties = blocks
         .iter()
-        .map(|p| SimMoiety {
-            pose: Pose {
-                x: p.position_nm.0,
-                y: p.position_nm.1,
-                theta_deg: 0.0,
-            },
-            length_nm: m.length_nm,
-            width_nm: m.width_nm,
-            isotropic: m.isotropic,
-            on_surface: true,
+        .filter_map(|&((x, y), k)| {
+            let m = &inputs.get(k.min(last))?.raw.moiety;
+            Some(SimMoiety {
+                pose: Pose { x, y, theta_deg: 0.0 },
+                length_nm: m.length_nm,
+                width_nm: m.width_nm,
+                isotropic: m.isotropic,
+                on_surface: true,
+                species: k.min(last),
+            })
         })
         .collect();
-    let model = ResponseModel::new(input.raw.simulation.clone(), m.isotropic);
+    let models = inputs
+        .iter()
+        .map(|i| ResponseModel::new(i.raw.simulation.clone(), i.raw.moiety.isotropic))
+        .collect();
     let mut s = settings.instrument.sim.clone();
     s.realtime |= realtime;
-    SimInstrument::new(s, model, moieties, seed)
+    SimInstrument::with_species(s, models, moieties, seed)
 }
 
 /// Forwards step records to the front-end.

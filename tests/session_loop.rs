@@ -402,6 +402,7 @@ async fn an_adsorbate_can_be_taken_as_a_new_moiety_and_given_goals() {
         width_nm: 1.0,
         isotropic: false,
         on_surface: true,
+        species: 0,
     });
     let (mut handle, task) = spawn(inst, cfg, NoObserver);
     let c = handle.commander();

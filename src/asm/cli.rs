@@ -59,6 +59,7 @@ pub fn simulated(input: &Input, settings: &Settings, plan: &mut MaskPlan, seed: 
         width_nm: m.width_nm,
         isotropic: m.isotropic,
         on_surface: true,
+        species: 0,
     };
     let model = ResponseModel::new(input.raw.simulation.clone(), m.isotropic);
     let sim = SimInstrument::new(settings.instrument.sim.clone(), model, vec![moiety], seed);

@@ -5,6 +5,7 @@
 use super::{Capabilities, Channel, DragSpec, Imaging, Instrument, InstrumentResult, PulseSpec, Trace};
 use crate::config::settings::SimSettings;
 use crate::geom::Pose;
+use crate::geom::frames::agent_frame;
 use crate::image::{ScanFrame, ScanImage};
 use crate::sim::model::{LateralOutcome, ResponseModel};
 use crate::sim::render::{self, Noise, RenderMoiety};
@@ -27,6 +28,8 @@ pub struct SimMoiety {
     pub isotropic: bool,
     /// False once picked up onto the tip.
     pub on_surface: bool,
+    /// Its species: the index of the response model pulses and drags on it use.
+    pub species: usize,
 }
 
 /// One call that reached the simulated instrument.
@@ -142,7 +145,8 @@ impl SimHandle {
 #[derive(Debug)]
 pub struct SimInstrument {
     world: Arc<Mutex<World>>,
-    model: ResponseModel,
+    /// One response model per species (index = `SimMoiety::species`).
+    models: Vec<ResponseModel>,
     settings: SimSettings,
     rng: ChaCha8Rng,
     image_rng: ChaCha8Rng,
@@ -151,8 +155,17 @@ pub struct SimInstrument {
 }
 
 impl SimInstrument {
-    /// A surface with the given moieties, seeded.
+    /// A surface with the given moieties, seeded, all responding by `model`.
     pub fn new(settings: SimSettings, model: ResponseModel, moieties: Vec<SimMoiety>, seed: u64) -> Self {
+        Self::with_species(settings, vec![model], moieties, seed)
+    }
+
+    /// A surface with moieties of several species, each responding by `models[m.species]`
+    /// (a species without a model, or an empty list, responds by the first or the default).
+    pub fn with_species(settings: SimSettings, mut models: Vec<ResponseModel>, moieties: Vec<SimMoiety>, seed: u64) -> Self {
+        if models.is_empty() {
+            models.push(ResponseModel::new(Default::default(), false));
+        }
         let world = World {
             moieties,
             references: settings.references_nm.iter().map(|p| (p[0], p[1])).collect(),
@@ -171,7 +184,7 @@ impl SimInstrument {
         let time_scale = if settings.realtime { 1.0 } else { 0.0 };
         Self {
             world: Arc::new(Mutex::new(world)),
-            model,
+            models,
             settings,
             rng: stream(seed, Purpose::Simulator),
             image_rng: stream(seed, Purpose::Imaging),
@@ -345,8 +358,13 @@ impl Instrument for SimInstrument {
             let moved = match self.nearest(&w, tip_s, 3.0) {
                 Some(i) => {
                     let m = &w.moieties[i];
-                    let (ax, ay) = m.pose.to_frame((tip_s.0 - m.pose.x, tip_s.1 - m.pose.y));
-                    let new = self.model.pulse(m.pose, p.bias_mv, p.approach_nm, ax, ay, &mut self.rng);
+                    // An isotropic moiety's frame is the lab frame, as the agent's (geom::frames).
+                    let frame = agent_frame(m.pose, m.isotropic);
+                    let (ax, ay) = frame.to_frame((tip_s.0 - m.pose.x, tip_s.1 - m.pose.y));
+                    let mut new = model_for(&self.models, m).pulse(frame, p.bias_mv, p.approach_nm, ax, ay, &mut self.rng);
+                    if m.isotropic {
+                        new.theta_deg = m.pose.theta_deg;
+                    }
                     let moved = new != m.pose;
                     self.world().moieties[i].pose = new;
                     moved
@@ -399,7 +417,7 @@ impl Instrument for SimInstrument {
             .nearest(&w, mid, d.length_nm() / 2.0 + 0.5)
             .filter(|&i| on_path(&w.moieties[i].pose, s, e, 0.6));
         if let Some(i) = hit {
-            let (pose, outcome) = self.model.drag(w.moieties[i].pose, d.bias_mv, d.approach_nm, e, &mut self.rng);
+            let (pose, outcome) = model_for(&self.models, &w.moieties[i]).drag(w.moieties[i].pose, d.bias_mv, d.approach_nm, e, &mut self.rng);
             let mut wm = self.world();
             wm.moieties[i].pose = pose;
             if outcome == LateralOutcome::PickedUp {
@@ -433,6 +451,11 @@ impl Instrument for SimInstrument {
         w.log.push(SimCall::SafeState);
         Ok(())
     }
+}
+
+/// The response model of a moiety's species (the first when its species has none).
+fn model_for<'a>(models: &'a [ResponseModel], m: &SimMoiety) -> &'a ResponseModel {
+    models.get(m.species).unwrap_or(&models[0])
 }
 
 /// Whether a pose's centre lies within `tol` nm of the segment s–e.

@@ -345,6 +345,7 @@ pub fn default_sim(seed: u64) -> SimInstrument {
         width_nm: 0.6,
         isotropic: false,
         on_surface: true,
+        species: 0,
     };
     SimInstrument::new(
         SimSettings::default(),
