@@ -104,13 +104,25 @@ fn detect_mixed(img: &ScanImage, profiles: &[SpeciesProfile]) -> Vec<(Detection,
     };
     let own: Vec<Vec<Detection>> = profiles.iter().map(|p| detect_all(img, &p.params())).collect();
     let mut items: Vec<(Detection, bool)> = own[finder(profiles)].iter().map(|d| (d.clone(), false)).collect();
+    // Features finer than any species (lobes, an adatom on a molecule's flank): what a joined
+    // detection is split into.
+    let w = 0.6 * profiles[fine].axes().1;
+    let parts = detect_all(img, &DetectParams::for_moiety(w, w, true));
     let big = finder(profiles);
     let mut labels = vec![big; items.len()];
     let mut k = 0;
     while k < items.len() {
-        let seats = seats(&items, &labels, profiles);
-        if sizer.misfit(profiles, &seats, k).is_some_and(|f| f > MIN_SEPARATION)
-            && let Some((rest, part)) = split_off(img, &sizer, (&items, &labels), k, (&own[fine], fine), profiles)
+        let seats = seats(img, &items, &labels, profiles);
+        // Suspect: no species fits it (split when both parts fit one), or, as found, the finest
+        // species' pass saw two there (split when both parts fit better than the whole).
+        let misfit = sizer.misfit(profiles, &seats, k).unwrap_or(0.0);
+        let bound = if misfit > MIN_SEPARATION {
+            Some(MIN_SEPARATION)
+        } else {
+            (!items[k].1 && in_cell(&seats, k, &own[fine], sizer.reach).len() >= 2).then_some(misfit)
+        };
+        if let Some(bound) = bound
+            && let Some((rest, part)) = split_off(img, &sizer, (&items, &labels), k, (&parts, fine), profiles, bound)
         {
             items[k] = (rest, true);
             items.push((part, true));
@@ -122,7 +134,7 @@ fn detect_mixed(img: &ScanImage, profiles: &[SpeciesProfile]) -> Vec<(Detection,
     // Each pixel goes to the adsorbate whose expected shape is highest there, so the
     // labels set the shapes: twice, from the largest species' shape for all.
     for _ in 0..2 {
-        let seats = seats(&items, &labels, profiles);
+        let seats = seats(img, &items, &labels, profiles);
         labels = (0..items.len())
             .map(|k| sizer.apparent(&seats, k).map_or(big, |a| nearest(profiles, a)))
             .collect();
@@ -137,8 +149,9 @@ fn detect_mixed(img: &ScanImage, profiles: &[SpeciesProfile]) -> Vec<(Detection,
         .collect()
 }
 
-fn seats(items: &[(Detection, bool)], labels: &[usize], profiles: &[SpeciesProfile]) -> Vec<Seat> {
-    items.iter().zip(labels).map(|((d, _), &k)| Seat::of(d, &profiles[k])).collect()
+fn seats(img: &ScanImage, items: &[(Detection, bool)], labels: &[usize], profiles: &[SpeciesProfile]) -> Vec<Seat> {
+    let angle = img.frame.angle_deg;
+    items.iter().zip(labels).map(|((d, _), &k)| Seat::of(d, &profiles[k], angle)).collect()
 }
 
 /// Where an adsorbate is and how it is expected to look, to share pixels among neighbours.
@@ -148,32 +161,46 @@ pub struct Seat {
     pub centre: (f64, f64),
     /// Peak height (magnitude), image units.
     pub height: f64,
-    /// The Gaussian σ of its species, √(L W) / 3.5, nm.
-    pub sigma: f64,
+    /// The Gaussian σ of its species along and across its axis, (L / 3.5, W / 3.5), nm.
+    pub sigma: (f64, f64),
+    /// Its axis in the frame, radians (0 for a round one).
+    pub axis: f64,
 }
 
 impl Seat {
-    /// The seat of detection `d` taken as species `p`.
-    pub fn of(d: &Detection, p: &SpeciesProfile) -> Self {
+    /// The seat of detection `d` taken as species `p`, in a frame rotated by `frame_angle_deg`.
+    pub fn of(d: &Detection, p: &SpeciesProfile, frame_angle_deg: f64) -> Self {
         let (l, w) = p.axes();
+        let axis = match d.orientation_deg {
+            Some(o) if !p.isotropic => (o - frame_angle_deg).to_radians(),
+            _ => 0.0,
+        };
+        let sigma = if p.isotropic || d.orientation_deg.is_none() {
+            ((l * w).sqrt() / 3.5, (l * w).sqrt() / 3.5)
+        } else {
+            (l / 3.5, w / 3.5)
+        };
         Self {
             centre: (d.frame_x_nm, d.frame_y_nm),
             height: d.height.abs().max(1e-300),
-            sigma: (l * w).sqrt() / 3.5,
+            sigma,
+            axis,
         }
     }
 
     /// ln of its expected height at a frame point.
     fn weight(&self, x: f64, y: f64) -> f64 {
-        let r2 = (x - self.centre.0).powi(2) + (y - self.centre.1).powi(2);
-        self.height.ln() - r2 / (2.0 * self.sigma * self.sigma)
+        let (dx, dy) = (x - self.centre.0, y - self.centre.1);
+        let (s, c) = self.axis.sin_cos();
+        let (u, v) = (c * dx + s * dy, -s * dx + c * dy);
+        self.height.ln() - 0.5 * ((u / self.sigma.0).powi(2) + (v / self.sigma.1).powi(2))
     }
 }
 
 /// A detection that no species explains (two touching adsorbates the largest species' pass
-/// joined) split in two: one feature of the finest species' pass, and the rest of its features
-/// in the region; the split whose parts both match a species within [`MIN_SEPARATION`], best
-/// total match first. The rest's centre is its features' mean, its orientation towards the
+/// joined) split in two: one feature finer than any species, and the rest of those in its
+/// region; the split whose parts both match a species within `bound` (log size), best total
+/// match first. The rest's centre is its features' mean, its orientation towards the
 /// brightest.
 fn split_off(
     img: &ScanImage,
@@ -182,16 +209,11 @@ fn split_off(
     k: usize,
     (fine, fine_k): (&[Detection], usize),
     profiles: &[SpeciesProfile],
+    bound: f64,
 ) -> Option<(Detection, Detection)> {
     let reach = sizer.reach;
-    let seats = seats(items, labels, profiles);
-    let centres: Vec<(f64, f64)> = seats.iter().map(|s| s.centre).collect();
-    let c = centres[k];
-    let near = |d: &Detection| {
-        let r = (d.frame_x_nm - c.0).hypot(d.frame_y_nm - c.1);
-        r <= reach && centres.iter().all(|o| (d.frame_x_nm - o.0).hypot(d.frame_y_nm - o.1) >= r)
-    };
-    let parts: Vec<&Detection> = fine.iter().filter(|d| near(d)).collect();
+    let seats = seats(img, items, labels, profiles);
+    let parts = in_cell(&seats, k, fine, reach);
     if parts.len() < 2 {
         return None;
     }
@@ -200,16 +222,28 @@ fn split_off(
         let rest: Vec<&Detection> = parts.iter().enumerate().filter(|(i, _)| *i != j).map(|(_, d)| *d).collect();
         let joined = joined(img, &items[k].0, &rest);
         let mut trial = seats.clone();
-        trial[k] = Seat::of(&joined, &profiles[labels[k]]);
-        trial.push(Seat::of(part, &profiles[fine_k]));
+        trial[k] = Seat::of(&joined, &profiles[labels[k]], img.frame.angle_deg);
+        trial.push(Seat::of(part, &profiles[fine_k], img.frame.angle_deg));
         if let (Some(a), Some(b)) = (sizer.misfit(profiles, &trial, k), sizer.misfit(profiles, &trial, trial.len() - 1))
-            && a.max(b) <= MIN_SEPARATION
+            && a.max(b) <= bound
             && best.as_ref().is_none_or(|x| a + b < x.0)
         {
             best = Some((a + b, joined, (*part).clone()));
         }
     }
     best.map(|(_, a, b)| (a, b))
+}
+
+/// The features within `reach` of seat `k` and nearer to it than to any other seat.
+fn in_cell<'a>(seats: &[Seat], k: usize, features: &'a [Detection], reach: f64) -> Vec<&'a Detection> {
+    let dist = |d: &Detection, c: (f64, f64)| (d.frame_x_nm - c.0).hypot(d.frame_y_nm - c.1);
+    features
+        .iter()
+        .filter(|d| {
+            let r = dist(d, seats[k].centre);
+            r <= reach && seats.iter().all(|o| dist(d, o.centre) >= r)
+        })
+        .collect()
 }
 
 /// One adsorbate made of several features: centred on their mean, oriented towards the

@@ -160,11 +160,11 @@ fn a_pair_at_the_build_clearance_is_two_species() {
 
 #[test]
 fn a_close_pair_is_two_species() {
-    // 1.6 nm centre to centre: 0.5 nm edge to edge end-on, 0.75 nm on the flank (closer is
+    // 1.5 nm centre to centre: 0.4 nm edge to edge end-on, 0.65 nm on the flank (closer is
     // not reliable: docs/detection.md "Species").
     for (i, bearing) in [0.0, 45.0, 90.0, 135.0, 180.0, 270.0].into_iter().enumerate() {
         for theta in [0.0, 30.0, 60.0, 90.0] {
-            let (img, truth) = pair(1.6, bearing, theta, i as u64);
+            let (img, truth) = pair(1.5, bearing, theta, i as u64);
             let found = detect_species(&img, &profiles());
             assert_eq!(score(&found, &truth), (0, 0, 0), "bearing {bearing}° θ {theta}°: {found:?}");
         }
@@ -181,7 +181,8 @@ fn seats(img: &ScanImage, truth: &[Truth]) -> Vec<Seat> {
             Seat {
                 centre: img.frame.to_frame(t.0.0, t.0.1),
                 height: if t.1 == 0 { 0.12 } else { 0.18 },
-                sigma: (l * w).sqrt() / 3.5,
+                sigma: (l / 3.5, w / 3.5),
+                axis: t.2.to_radians(),
             }
         })
         .collect()
@@ -297,6 +298,6 @@ fn species_touching() {
             "gap {gap} nm: {} of 24 layouts wrong (bearing, θ, (missed, extra, wrong species)): {bad:?}",
             bad.len()
         );
-        assert!(gap < 1.6 || bad.is_empty());
+        assert!(gap < 1.4 || bad.is_empty());
     }
 }
