@@ -260,7 +260,19 @@ async fn open_and_drive(mut l: Launch<'_>) -> anyhow::Result<Ended> {
     let guard = |s: &Settings| s.safety.clone();
     match settings.instrument.kind {
         InstrumentKind::Sim => {
-            let inst = sim_instrument(l.input, settings, &l.sim_moieties, l.cfg.seed, l.flags.realtime);
+            let inst = if l.cfg.species.is_empty() {
+                sim_instrument(l.input, settings, &l.sim_moieties, l.cfg.seed, l.flags.realtime)
+            } else {
+                // A mixed build: each block with its species' geometry and response model.
+                let inputs: Vec<&Input> = std::iter::once(&l.cfg.input).chain(&l.cfg.species).collect();
+                let blocks: Vec<((f64, f64), usize)> = l
+                    .sim_moieties
+                    .iter()
+                    .enumerate()
+                    .map(|(k, m)| (m.position_nm, l.sim_species.get(k).copied().unwrap_or(0)))
+                    .collect();
+                sim_instrument_species(&inputs, settings, &blocks, l.cfg.seed, l.flags.realtime)
+            };
             l.cfg.redeposit = Some(std::sync::Arc::new(inst.handle()));
             drive(Guarded::new(inst, guard(settings), timeout), l).await
         }

@@ -25,7 +25,6 @@ struct Alternate {
     home: [(f64, f64); 2],
     turn: usize,
     moves: usize,
-    last: usize,
 }
 
 impl Director for Alternate {
@@ -59,9 +58,8 @@ impl Director for Alternate {
         }
         let k = self.turn % 2;
         let h = self.home[k];
-        let goal = if (self.turn / 2) % 2 == 0 { (h.0 + 2.0, h.1) } else { h };
+        let goal = if (self.turn / 2).is_multiple_of(2) { (h.0 + 2.0, h.1) } else { h };
         self.turn += 1;
-        self.last = k;
         Directive::Move {
             plan: MoietyPlan {
                 position_nm: self.at[k],
@@ -133,7 +131,6 @@ async fn each_species_learns_with_its_own_agent_and_a_resume_gives_them_back() {
         home,
         turn: 0,
         moves: 6,
-        last: 0,
     };
     let inst = Guarded::new(inst, settings.safety.clone(), Duration::from_secs(5));
     let (_h, task) = spawn_directed(inst, cfg, journal, Some(Box::new(director)));

@@ -164,7 +164,10 @@ fn open_new(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Opened> 
     let structure = Structure::load(path)?;
     let sp = species::load(&structure.species_names, &structure.inputs, &run_input, &settings, &|i| f.apply_agent(i))?;
     if sp.mixed() && f.load_q.is_some() {
-        bail!("--load-q: one table for {} species: allowed only for a build of one species", sp.inputs.len());
+        bail!(
+            "--load-q: one table for {} species: allowed only for a build of one species",
+            sp.inputs.len()
+        );
     }
     let input = sp.inputs[0].clone();
     let sites = structure.lab_sites(None);

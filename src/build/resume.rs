@@ -90,7 +90,10 @@ fn take_plan(p: &mut Previous, plan: &Value) -> Result<(), String> {
     p.skipped = fixed.into_iter().skip(usize::from(p.reference.is_some())).collect();
     let movable = points(&plan["blocks_nm"]);
     let labels = |key: &str, n: usize| -> Vec<usize> {
-        let v: Vec<usize> = plan[key].as_array().map(|a| a.iter().map(|k| k.as_u64().unwrap_or(0) as usize).collect()).unwrap_or_default();
+        let v: Vec<usize> = plan[key]
+            .as_array()
+            .map(|a| a.iter().map(|k| k.as_u64().unwrap_or(0) as usize).collect())
+            .unwrap_or_default();
         if v.len() == n { v } else { vec![0; n] }
     };
     p.block_species = labels("block_species", movable.len());

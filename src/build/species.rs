@@ -4,6 +4,7 @@
 
 use crate::config::input::Input;
 use crate::config::settings::Settings;
+use crate::vision::species::{SpeciesProfile, check_distinguishable};
 use anyhow::{Context, bail};
 use std::path::PathBuf;
 
@@ -71,6 +72,9 @@ pub fn load(
         inputs.push(input);
     }
     check_memory(names, &inputs, settings)?;
+    let profiles: Vec<SpeciesProfile> = names.iter().zip(&inputs).map(|(n, i)| SpeciesProfile::of(n, &i.raw.moiety)).collect();
+    // Detection must tell the species apart in the overview, or blocks go to wrong sites.
+    check_distinguishable(&profiles).map_err(|e| anyhow::anyhow!("inputs: {e}"))?;
     Ok(SpeciesInputs {
         names: names.to_vec(),
         inputs,
@@ -82,7 +86,7 @@ fn check_memory(names: &[String], inputs: &[Input], settings: &Settings) -> anyh
     let limit = crate::config::memory::limit_mib(settings.memory.max_qtable_mib);
     let mib = |i: &Input| (i.states.len() * i.actions_for(i.raw.mode).len() * 4) as f64 / (1u64 << 20) as f64;
     let total: f64 = inputs.iter().map(mib).sum();
-    if total > limit as f64 {
+    if total > limit {
         let each: Vec<String> = names.iter().zip(inputs).map(|(n, i)| format!("{n} {:.0} MiB", mib(i))).collect();
         bail!(
             "the species' Q-tables need {total:.0} MiB together ({}): allowed: at most [memory] max_qtable_mib = {limit} MiB",

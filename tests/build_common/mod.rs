@@ -60,7 +60,62 @@ pub fn setup(input: Input, rel: &str, seed: u64, spare: usize) -> Setup {
         max_fails: 3,
     };
     let (director, report) = BuildDirector::new(s, params, None).unwrap();
-    let cfg = SessionConfig {
+    let cfg = setup_config(input, &settings, seed, &sim);
+    Setup {
+        inst,
+        sim,
+        director,
+        report,
+        cfg,
+        sites,
+        settings,
+    }
+}
+
+/// A mixed build of the structure at `rel` (species inputs from its `inputs`, the rest the
+/// repository's input.json): one more block per species than it has sites, each block with its
+/// species' geometry and response model on the simulator.
+pub fn setup_mixed(rel: &str, seed: u64) -> Setup {
+    use mamstm::build::scatter::{scatter_species, share};
+    let settings = Settings::default();
+    let s = Structure::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)).unwrap();
+    let run_input = Input::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("input.json")).unwrap();
+    let sp = mamstm::build::species::load(&s.species_names, &s.inputs, &run_input, &settings, &|_| Ok(())).unwrap();
+    assert!(sp.mixed(), "{rel} has more than one species");
+    let sites = s.lab_sites(None);
+    let frame = overview_frame(&sites, &settings);
+    let h = frame.size_nm.0 / 2.0 - 2.0;
+    let (c, r) = (frame.centre_nm, run_input.raw.goal.radius_nm);
+    let bounds = [c.0 - h, c.1 - h, c.0 + h, c.1 + h];
+    let counts = share(&s.sites_per_species(), None).unwrap();
+    let blocks = scatter_species(&counts, bounds, &sites, s.clearance_nm + r, seed).unwrap();
+    let inputs: Vec<&Input> = sp.inputs.iter().collect();
+    let inst = mamstm::launcher::sim_instrument_species(&inputs, &settings, &blocks, seed, false);
+    let sim = inst.handle();
+    let params = BuildParams {
+        radius_nm: r,
+        overview: frame,
+        bounds: [c.0 - h - 1.0, c.1 - h - 1.0, c.0 + h + 1.0, c.1 + h + 1.0],
+        move_budget: 400,
+        max_fails: 3,
+    };
+    let (director, report) = BuildDirector::new(s, params, None).unwrap();
+    let mut cfg = setup_config(sp.inputs[0].clone(), &settings, seed, &sim);
+    cfg.species = sp.inputs[1..].to_vec();
+    Setup {
+        inst,
+        sim,
+        director,
+        report,
+        cfg,
+        sites,
+        settings,
+    }
+}
+
+/// A headless build session of at most 5000 manipulations, no pause, the simulator's re-deposit.
+fn setup_config(input: Input, settings: &Settings, seed: u64, sim: &SimHandle) -> SessionConfig {
+    SessionConfig {
         input,
         settings: settings.clone(),
         moieties: vec![],
@@ -78,14 +133,5 @@ pub fn setup(input: Input, rel: &str, seed: u64, spare: usize) -> Setup {
         interactive: false,
         resume: None,
         species: vec![],
-    };
-    Setup {
-        inst,
-        sim,
-        director,
-        report,
-        cfg,
-        sites,
-        settings,
     }
 }

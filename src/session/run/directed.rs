@@ -8,6 +8,7 @@ use crate::geom::Pose;
 use crate::image::ScanImage;
 use crate::session::Event;
 use crate::vision::detect_all;
+use crate::vision::species::{SpeciesProfile, detect_species};
 use std::collections::VecDeque;
 
 impl<I: Instrument, O: Observer> Session<I, O> {
@@ -134,8 +135,12 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         if self.parked.len() < 2 {
             return detect_all(img, &self.detect).into_iter().map(|d| (d, 0)).collect();
         }
-        let _ = self.all_inputs(); // lead: species (detect_species)
-        detect_all(img, &self.detect).into_iter().map(|d| (d, 0)).collect()
+        let profiles: Vec<SpeciesProfile> = self
+            .all_inputs()
+            .into_iter()
+            .map(|(k, i)| SpeciesProfile::of(&format!("species {k}"), &i.raw.moiety))
+            .collect();
+        detect_species(img, &profiles)
     }
 
     /// Scans the director's overview frame.
