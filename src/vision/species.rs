@@ -374,10 +374,17 @@ impl Sizer {
 
 /// The highest smoothed pixel within `radius` of a frame point.
 fn peak_near(prep: &Prepared, c: (f64, f64), radius: f64) -> Option<usize> {
-    (0..prep.nx * prep.ny)
+    let r = radius.max(prep.pix.0.max(prep.pix.1));
+    let span = |v: f64, p: f64, n: usize| {
+        let lo = ((v - r) / p).floor().max(0.0) as usize;
+        (lo, (((v + r) / p).ceil().max(0.0) as usize).min(n))
+    };
+    let ((c0, c1), (r0, r1)) = (span(c.0, prep.pix.0, prep.nx), span(c.1, prep.pix.1, prep.ny));
+    (r0..r1)
+        .flat_map(|row| (c0..c1).map(move |col| row * prep.nx + col))
         .filter(|&i| {
             let (x, y) = prep.centre(i);
-            (x - c.0).hypot(y - c.1) <= radius.max(prep.pix.0.max(prep.pix.1))
+            (x - c.0).hypot(y - c.1) <= r
         })
         .max_by(|&a, &b| prep.s[a].total_cmp(&prep.s[b]))
 }

@@ -138,6 +138,37 @@ fn adatoms_and_molecules_are_each_found_once_and_told_apart() {
     }
 }
 
+#[test]
+fn a_rotated_frame_keeps_species_and_lab_orientation() {
+    let (_, all) = scene(6, 6, 2.5, 8);
+    // Inside the circle a frame rotated by 35° still covers, 1.5 nm from its border.
+    let truth: Vec<Truth> = all.into_iter().filter(|t| t.0.0.hypot(t.0.1) < 10.5).collect();
+    assert!(truth.iter().any(|t| t.1 == 0) && truth.iter().any(|t| t.1 == 1));
+    let f = ScanFrame {
+        angle_deg: 35.0,
+        ..frame(24.0)
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let img = render(&f, &draw(&truth, &profiles()), &[], &Noise::default(), &mut rng);
+    let found = detect_species(&img, &profiles());
+    assert_eq!(score(&found, &truth), (0, 0, 0), "{found:?}");
+    for (d, k) in found.iter().filter(|(_, k)| *k == 1) {
+        let t = truth.iter().find(|t| (t.0.0 - d.x_nm).hypot(t.0.1 - d.y_nm) < 0.3).expect("matched");
+        let o = d.orientation_deg.expect("oriented");
+        assert!(wrap_deg(o - t.2).abs() < 10.0, "species {k}: {d:?} vs {t:?}");
+    }
+}
+
+#[test]
+fn an_empty_overview_has_no_species() {
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    for _ in 0..5 {
+        let img = render(&frame(24.0), &[], &[], &Noise::default(), &mut rng);
+        assert_eq!(detect_species(&img, &profiles()), vec![]);
+    }
+    assert_eq!(detect_species(&render(&frame(24.0), &[], &[], &Noise::default(), &mut rng), &[]), vec![]);
+}
+
 /// An adatom and a molecule `gap` nm apart (centres) at the given bearing and orientation.
 fn pair(gap: f64, bearing_deg: f64, theta_deg: f64, seed: u64) -> (ScanImage, Vec<Truth>) {
     let b = bearing_deg.to_radians();
@@ -300,4 +331,34 @@ fn species_touching() {
         );
         assert!(gap < 1.4 || bad.is_empty());
     }
+}
+
+/// The cost on a large build overview: 60 nm at the default pixel (640 px), 15 adatoms and 15
+/// molecules. `cargo test --release --lib species_overview_time -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn species_overview_time() {
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    let mut truth: Vec<Truth> = Vec::new();
+    while truth.len() < 30 {
+        let at = (rng.random_range(-28.0..28.0), rng.random_range(-28.0..28.0));
+        if truth.iter().all(|t| (t.0.0 - at.0).hypot(t.0.1 - at.1) >= 3.0) {
+            truth.push((at, truth.len() % 2, rng.random_range(-180.0..180.0)));
+        }
+    }
+    let img = render(&frame(60.0), &draw(&truth, &profiles()), &[], &Noise::default(), &mut rng);
+    let t0 = std::time::Instant::now();
+    let plain = detect_all(&img, &molecule().params());
+    let t1 = t0.elapsed();
+    let found = detect_species(&img, &profiles());
+    let t2 = t0.elapsed() - t1;
+    eprintln!(
+        "{} px overview, 30 adsorbates: detect_all {:.2} s, detect_species {:.2} s ({} found)",
+        img.width(),
+        t1.as_secs_f64(),
+        t2.as_secs_f64(),
+        found.len()
+    );
+    assert_eq!(plain.len(), 30);
+    assert_eq!(score(&found, &truth), (0, 0, 0));
 }
