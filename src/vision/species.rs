@@ -1,7 +1,8 @@
 //! Telling species apart in one image (mixed builds: adatoms and molecules): one detection pass
-//! with the largest species' parameters finds every adsorbate once, then each is classified by
-//! its apparent length and width (the 20 %-of-peak contour) against each species' moiety, and
-//! measured again with its own species' parameters. Method and figures: docs/detection.md "Species".
+//! with the largest species' parameters finds every adsorbate once, a detection no species
+//! explains (an adatom joined to a molecule) is split, each is classified by its apparent length
+//! and width (the 20 %-of-peak contour) against each species' moiety, and measured again with
+//! its own species' parameters. Method and figures: docs/detection.md "Species".
 
 use super::prepare::{Prepared, prepare};
 use super::{DetectParams, Detection, detect_all};
