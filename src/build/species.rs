@@ -54,6 +54,10 @@ pub fn load(
             inputs: vec![run_input.clone()],
         });
     }
+    let most = crate::session::journal::layout::MAX_SPECIES;
+    if names.len() > most {
+        bail!("species: {} names: allowed: at most {most} species in one build", names.len());
+    }
     let mut inputs = Vec::with_capacity(names.len());
     for (k, name) in names.iter().enumerate() {
         let input = match paths.get(k).and_then(Option::as_ref) {
