@@ -104,6 +104,9 @@ fn a_build_stopped_at_its_limit_resumes_and_finishes() {
         moves.iter().any(|m| m["why"] == "interrupted (resumed)"),
         "the move under way at the limit: {b}"
     );
+    // The time counts both segments: at least the first one's.
+    let (t1, t2) = (first["time_s"].as_f64().unwrap(), b["time_s"].as_f64().unwrap());
+    assert!(t1 > 0.0 && t2 >= t1, "time_s {t1} s, then {t2} s after the resume");
 }
 
 #[cfg(unix)]

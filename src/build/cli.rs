@@ -133,6 +133,8 @@ struct Opened {
     blocks: Vec<MoietyPlan>,
     /// The species of each of `blocks`.
     block_species: Vec<usize>,
+    /// The build's time before this process (a resumed build), s.
+    time_before_s: f64,
 }
 
 /// How the moves are run, from the flags and the overview.
@@ -202,6 +204,7 @@ fn open_new(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Opened> 
         report,
         blocks,
         block_species,
+        time_before_s: 0.0,
     })
 }
 
@@ -222,6 +225,9 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
     let mut settings = r.settings;
     precheck(f, &settings)?;
     let prev = resume::read(&r.dir.file(BUILD_JOURNAL)).map_err(anyhow::Error::msg)?;
+    // Read before the journal reopens (which starts a new segment's status).
+    let last_activity = crate::session::journal::status::read(&r.dir).ok().flatten().map(|s| s.last_activity_s);
+    let time_before_s = prev.time_before_s(last_activity);
     let structure = Structure::load(&r.dir.file(STRUCTURE_COPY))?;
     let sites = structure.lab_sites(None);
     check_sites(&structure, &sites, &settings)?;
@@ -252,7 +258,7 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
     let dir = journal.dir().path.clone();
     cfg.run_dir = Some(dir.clone());
     let p = params(args, r.input.raw.goal.radius_nm, frame);
-    let (director, report) = BuildDirector::resume(structure, p, dir.join(BUILD_JOURNAL), &prev, total).map_err(anyhow::Error::msg)?;
+    let (director, report) = BuildDirector::resume(structure, p, dir.join(BUILD_JOURNAL), &prev, total, time_before_s).map_err(anyhow::Error::msg)?;
     Ok(Opened {
         input: r.input,
         settings,
@@ -264,6 +270,7 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
         report,
         blocks,
         block_species,
+        time_before_s,
     })
 }
 
@@ -295,7 +302,12 @@ pub fn run(args: &BuildArgs) -> anyhow::Result<ExitCode> {
         step_lines: false,
     })?;
     let mut r = o.report.lock().unwrap_or_else(|p| p.into_inner()).clone();
-    finish_report(&mut r, &ended.outcome, ended.manipulations, started.elapsed().as_secs_f64());
+    finish_report(
+        &mut r,
+        &ended.outcome,
+        ended.manipulations,
+        o.time_before_s + started.elapsed().as_secs_f64(),
+    );
     write_outputs(args, &r, &o.frame, &o.dir)?;
     Ok(match ended.outcome {
         Outcome::Finished | Outcome::StepLimit if r.complete => ExitCode::SUCCESS,

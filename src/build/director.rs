@@ -72,6 +72,8 @@ pub struct BuildDirector {
     log: Option<std::fs::File>,
     report: Arc<Mutex<BuildReport>>,
     started: Instant,
+    /// The build's time before this process (a resumed build), s.
+    time_before_s: f64,
     /// The last plan, for front-ends.
     view: Option<BuildView>,
     /// A move the user ended, for the next plan's journal line (`last_move`).
@@ -93,13 +95,14 @@ impl BuildDirector {
 
     /// A director that goes on from `prev` (build.jsonl of the run, whose torn tail is cut);
     /// `manipulations` is the run's journalled total, so a move under way at the interruption
-    /// is reported as such.
+    /// is reported as such; `time_before_s` the build's time so far.
     pub fn resume(
         structure: Structure,
         p: BuildParams,
         journal: std::path::PathBuf,
         prev: &super::resume::Previous,
         manipulations: u64,
+        time_before_s: f64,
     ) -> Result<(Self, Arc<Mutex<BuildReport>>), String> {
         let cut = std::fs::OpenOptions::new()
             .write(true)
@@ -109,6 +112,7 @@ impl BuildDirector {
         let (mut d, report) = Self::open(structure, p, Some(journal))?;
         (d.reference, d.skipped, d.last_filled) = (prev.reference, prev.skipped.clone(), prev.filled.clone());
         d.last_count = Some(prev.blocks.len());
+        d.time_before_s = time_before_s;
         {
             let mut r = report.lock().unwrap_or_else(|p| p.into_inner());
             r.moves = prev.moves.clone();
@@ -155,6 +159,7 @@ impl BuildDirector {
             log,
             report: report.clone(),
             started: Instant::now(),
+            time_before_s: 0.0,
             view: None,
             interrupted: None,
         };
@@ -376,13 +381,14 @@ impl Director for BuildDirector {
             };
             r.measure(&sites, &all, labels, self.p.radius_nm);
             r.manipulations = r.moves.iter().map(|m| m.manipulations as u64).sum();
-            r.time_s = self.started.elapsed().as_secs_f64();
+            r.time_s = self.time_before_s + self.started.elapsed().as_secs_f64();
             r.plans
         };
         let interrupted = self.interrupted.take();
         let mixed = self.structure.species_names.len() > 1;
+        let (time_s, at_s) = (self.time_before_s + self.started.elapsed().as_secs_f64(), crate::utc::now_s());
         self.journal(serde_json::json!({"plan": {
-            "n": n_plan, "reference_nm": self.reference, "sites_nm": sites, "blocks_nm": blocks.at,
+            "n": n_plan, "time_s": time_s, "at_s": at_s, "reference_nm": self.reference, "sites_nm": sites, "blocks_nm": blocks.at,
             "block_species": mixed.then_some(&blocks.species), "skipped_species": mixed.then_some(&skipped.species),
             "fixed_nm": fixed, "filled": plan.filled, "moves": plan.moves, "unassigned": plan.unassigned,
             "blocked": plan.blocked, "last_move": last.or(interrupted.as_ref()).map(|l| serde_json::json!({

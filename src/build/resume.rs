@@ -36,9 +36,21 @@ pub struct Previous {
     pub filled: Vec<usize>,
     /// Bytes of complete lines (a torn last line is cut before appending).
     pub good_len: u64,
+    /// The build's time at the last plan, s, and when that plan was made (Unix s): a resumed
+    /// build's report counts the time of every segment.
+    pub last_plan_time: Option<(f64, f64)>,
 }
 
 impl Previous {
+    /// The build's time before the resume, s: up to the last plan, plus what ran after it until
+    /// the run's last activity (`last_activity_s`, Unix s; status.json).
+    pub fn time_before_s(&self, last_activity_s: Option<f64>) -> f64 {
+        match self.last_plan_time {
+            Some((t, at)) => t + last_activity_s.map_or(0.0, |l| (l - at).max(0.0)),
+            None => 0.0,
+        }
+    }
+
     /// Manipulations of the moves that ended.
     pub fn manipulations(&self) -> u64 {
         self.moves.iter().map(|m| u64::from(m.manipulations)).sum()
@@ -84,6 +96,7 @@ fn take_plan(p: &mut Previous, plan: &Value) -> Result<(), String> {
         });
     }
     p.plans = plan["n"].as_u64().ok_or("plan.n: not a count")? as u32;
+    p.last_plan_time = plan["time_s"].as_f64().zip(plan["at_s"].as_f64());
     p.reference = point(&plan["reference_nm"]);
     let fixed = points(&plan["fixed_nm"]);
     // The reference is the first fixed adsorbate; the rest are skipped blocks.
@@ -145,6 +158,7 @@ mod tests {
         assert_eq!(p.skipped, vec![(7.0, -7.0)]);
         assert_eq!(p.blocks, vec![(0.1, 0.0), (6.0, 6.0), (7.0, -7.0)]);
         assert_eq!(p.block_species, vec![0, 0, 0], "one species: all 0");
+        assert_eq!(p.time_before_s(Some(1e9)), 0.0, "plans without times (older builds)");
         assert_eq!(p.moving, Some(((6.0, 6.0), 1)));
         assert_eq!(p.filled, vec![0]);
         let s = surface(&p, true, Some((4.0, 2.0)));
@@ -156,11 +170,14 @@ mod tests {
     fn a_mixed_builds_blocks_keep_their_species() {
         let t = tempfile::tempdir().unwrap();
         let path = t.path().join(BUILD_JOURNAL);
-        let line = r#"{"plan":{"n":1,"reference_nm":null,"blocks_nm":[[5,5],[6,6]],"block_species":[1,0],"fixed_nm":[[7,-7]],"skipped_species":[1],"filled":[],"moves":[],"last_move":null}}"#;
+        let line = r#"{"plan":{"n":1,"time_s":12.5,"at_s":1000.0,"reference_nm":null,"blocks_nm":[[5,5],[6,6]],"block_species":[1,0],"fixed_nm":[[7,-7]],"skipped_species":[1],"filled":[],"moves":[],"last_move":null}}"#;
         std::fs::write(&path, format!("{line}\n")).unwrap();
         let p = read(&path).unwrap();
         assert_eq!(p.blocks, vec![(5.0, 5.0), (6.0, 6.0), (7.0, -7.0)]);
         assert_eq!(p.block_species, vec![1, 0, 1]);
+        assert_eq!(p.time_before_s(Some(1003.0)), 15.5, "up to the plan, then to the last activity");
+        assert_eq!(p.time_before_s(Some(990.0)), 12.5, "a clock step back adds nothing");
+        assert_eq!(p.time_before_s(None), 12.5);
     }
 
     #[test]
