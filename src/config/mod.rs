@@ -11,6 +11,7 @@ pub mod input;
 pub mod mask_file;
 pub mod memory;
 pub mod settings;
+pub mod validate;
 
 pub use files::{Common, load};
 
