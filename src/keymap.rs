@@ -104,7 +104,7 @@ pub const ACTIONS: &[(Action, &str, &str, &str)] = &[
     (Action::MeasureMask, "measure_mask", "A", "measure the Action Space Mask (ASM page)"),
     (Action::SkipBlock, "skip_block", "n", "build: skip this block"),
     (Action::Replan, "replan", "b", "build: re-plan now"),
-    (Action::Abort, "abort", "x", "abort: safe state (asks first)"),
+    (Action::Abort, "abort", "x Ctrl-c", "abort: safe state (asks first)"),
     (Action::Confirm, "confirm", "y", "yes (to a question)"),
     (Action::Quit, "quit", "q", "quit (asks first while running)"),
     (Action::Help, "help", "?", "this help"),

@@ -131,3 +131,41 @@ async fn skip_and_replan_are_refused_outside_a_build() {
     cmd.send(Command::Abort).await.unwrap();
     assert_eq!(task.await.unwrap(), Outcome::Aborted);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn goal_and_mask_commands_are_refused_in_a_build_and_a_queued_skip_wins_over_a_replan() {
+    let (mut h, task, report) = ring_build(6);
+    let cmd = h.commander();
+    let mut seen = Vec::new();
+    until_info(&mut h, "plan 1:", &mut seen).await;
+    plan_where(&mut h, |b| b.plans == 1).await;
+    cmd.send(Command::Pause).await.unwrap();
+    // The plan chooses the blocks and goals: nothing may edit them, and the ASM sweep (drags
+    // back and forth over the blocks) must not run over a structure.
+    for c in [
+        Command::AddGoal((1.0, 1.0)),
+        Command::DeleteLastGoal,
+        Command::MoveGoal { index: 0, to_nm: (1.0, 1.0) },
+        Command::SelectMoiety(0),
+        Command::AddMoiety((1.0, 1.0)),
+        Command::GoalFromTip,
+        Command::MoietyFromTip,
+        Command::MeasureMask,
+    ] {
+        let e = cmd.send(c.clone()).await.unwrap_err();
+        assert!(e.starts_with("not in a build"), "{c:?}: {e}");
+    }
+    // Skip then re-plan while paused: the skip is kept (it re-plans too), not replaced.
+    cmd.send(Command::SkipBlock).await.unwrap();
+    cmd.send(Command::Replan).await.unwrap();
+    cmd.send(Command::Resume).await.unwrap();
+    until_info(&mut h, "skipped by the user", &mut seen).await;
+    until_info(&mut h, "build: plan", &mut seen).await;
+    cmd.send(Command::Abort).await.unwrap();
+    assert_eq!(task.await.unwrap(), Outcome::Aborted);
+    let r = report.lock().unwrap().clone();
+    let whys: Vec<&str> = r.moves.iter().map(|m| m.why.as_str()).collect();
+    assert_eq!(whys.first(), Some(&"skipped by the user"), "{whys:?}");
+    assert!(!whys.contains(&"re-plan asked by the user"), "{whys:?}");
+    assert_eq!(r.skipped_nm.len(), 1, "{}", r.text());
+}

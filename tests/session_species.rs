@@ -54,6 +54,7 @@ impl Director for Alternate {
             return Directive::Done {
                 why: "done".into(),
                 notes: vec![],
+                complete: true,
             };
         }
         let k = self.turn % 2;

@@ -101,6 +101,26 @@ async fn skip_outside_a_build_is_explained_not_sent() {
     assert!(d.screen.contains("skip block: only while a structure is built"), "{}", d.screen);
 }
 
+#[tokio::test]
+async fn goal_and_mask_keys_are_refused_in_a_build_not_sent() {
+    for key in ['A', 'g', 'r', 'R', 's', 'd'] {
+        let d = drive(demo_build_snapshot(), (100, 30), vec![ch(key)]).await;
+        assert!(d.received.is_empty(), "{key}: {:?}", d.received);
+        assert!(d.screen.contains("not in a build"), "{key}: {}", d.screen);
+        assert!(d.screen.contains("Build:"), "{key}: still the main page with the plan: {}", d.screen);
+    }
+}
+
+#[test]
+fn a_build_that_stopped_short_says_so_in_the_status() {
+    let mut s = demo_build_snapshot();
+    s.status = mamstm::session::RunStatus::Finished;
+    let app = App::new(Arc::new(s), &Settings::default(), Bindings::default());
+    let screen = text(&render(&app, 160, 48));
+    assert!(screen.contains("build stopped short"), "{screen}");
+    assert!(!screen.contains("finished: instrument"), "{screen}");
+}
+
 #[test]
 fn rebound_keys_show_in_the_bar_and_the_help() {
     let cfg: BTreeMap<String, String> = [("skip_block", "N"), ("replan", "Ctrl-r")]

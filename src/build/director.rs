@@ -113,6 +113,14 @@ impl BuildDirector {
         (d.reference, d.skipped, d.last_filled) = (prev.reference, prev.skipped.clone(), prev.filled.clone());
         d.last_count = Some(prev.blocks.len());
         d.time_before_s = time_before_s;
+        if let Some(v) = &mut d.view {
+            v.plans = prev.plans;
+            for &i in &prev.filled {
+                if let Some(s) = v.sites.get_mut(i) {
+                    s.filled = true;
+                }
+            }
+        }
         {
             let mut r = report.lock().unwrap_or_else(|p| p.into_inner());
             r.moves = prev.moves.clone();
@@ -147,6 +155,7 @@ impl BuildDirector {
         };
         let report = Arc::new(Mutex::new(BuildReport::default()));
         let d = Self {
+            view: Some(initial_view(&structure)),
             reference: structure.reference_nm,
             structure,
             p,
@@ -160,7 +169,6 @@ impl BuildDirector {
             report: report.clone(),
             started: Instant::now(),
             time_before_s: 0.0,
-            view: None,
             interrupted: None,
         };
         Ok((d, report))
@@ -396,16 +404,11 @@ impl Director for BuildDirector {
         }}));
         let first_species = plan.moves.first().map(|m| blocks.species.get(m.block).copied().unwrap_or(0));
         let mut view = view_of(&plan, &sites, &self.skipped, n_plan);
-        if mixed {
-            for (v, &k) in view.sites.iter_mut().zip(&self.structure.site_species) {
-                v.species = k;
-            }
-            (view.species, view.moving_species) = (self.structure.species_names.clone(), first_species);
-        }
+        label_species(&mut view, &self.structure, first_species);
         self.view = Some(view);
         let Some(m) = plan.moves.first() else {
-            let why = self.finish(&plan, &blocks.at, &fixed);
-            return Directive::Done { why, notes };
+            let (why, complete) = self.finish(&plan, &blocks.at, &fixed);
+            return Directive::Done { why, notes, complete };
         };
         let species = first_species.unwrap_or(0);
         let (k, n) = (plan.filled.len(), sites.len());
@@ -435,19 +438,49 @@ impl Director for BuildDirector {
 
 impl BuildDirector {
     /// The end of the build: complete, or why it stopped short.
-    fn finish(&mut self, plan: &Plan, blocks: &[(f64, f64)], fixed: &[(f64, f64)]) -> String {
+    fn finish(&mut self, plan: &Plan, blocks: &[(f64, f64)], fixed: &[(f64, f64)]) -> (String, bool) {
         let mut r = self.report.lock().unwrap_or_else(|p| p.into_inner());
         let (k, n) = (r.filled, r.sites.len());
         if r.complete {
-            return format!("build complete: {k} of {n} sites filled within {} nm", self.p.radius_nm);
+            return (format!("build complete: {k} of {n} sites filled within {} nm", self.p.radius_nm), true);
         }
         let why = match (&plan.blocked, plan.unassigned.is_empty()) {
             (Some(b), _) => self.describe_blocked(b, blocks, fixed),
-            (None, false) => format!("no block left for site(s) {:?}", plan.unassigned),
+            (None, false) if self.skipped.is_empty() => format!("no block left for site(s) {:?}", plan.unassigned),
+            (None, false) => format!(
+                "no block left for site(s) {:?}: {} block(s) skipped (failed --max-fails moves in a row, or skipped by the user)",
+                plan.unassigned,
+                self.skipped.len()
+            ),
             (None, true) => "the blocks on the open sites are not within the goal radius".into(),
         };
         r.stopped = Some(why.clone());
-        format!("build stopped short: {k} of {n} sites filled; {why}")
+        (format!("build stopped short: {k} of {n} sites filled; {why}"), false)
+    }
+}
+
+/// Before the first plan: the sites where the structure file puts them, all open, so
+/// front-ends show a build (and send its commands) from the start.
+fn initial_view(structure: &Structure) -> BuildView {
+    let sites = structure.lab_sites(None);
+    let none = Plan {
+        filled: vec![],
+        moves: vec![],
+        unassigned: vec![],
+        blocked: None,
+    };
+    let mut view = view_of(&none, &sites, &[], 0);
+    label_species(&mut view, structure, None);
+    view
+}
+
+/// A mixed build's view names the species of every site and of the moving block.
+fn label_species(view: &mut BuildView, structure: &Structure, moving: Option<usize>) {
+    if structure.species_names.len() > 1 {
+        for (v, &k) in view.sites.iter_mut().zip(&structure.site_species) {
+            v.species = k;
+        }
+        (view.species, view.moving_species) = (structure.species_names.clone(), moving);
     }
 }
 

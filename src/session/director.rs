@@ -39,6 +39,8 @@ pub enum Directive {
         why: String,
         /// Lines worth logging first.
         notes: Vec<String>,
+        /// Whether the work is complete (false: it stopped short; the last event says so).
+        complete: bool,
     },
 }
 

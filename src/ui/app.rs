@@ -195,6 +195,13 @@ impl App {
 
     fn act(&mut self, a: Action) -> Outcome {
         self.message = None;
+        if self.snapshot.build.is_some() && plans_the_moves(a) {
+            self.message = Some(format!(
+                "{}: not in a build (its plan chooses the blocks and goals; n skips a block, b re-plans)",
+                a.name()
+            ));
+            return Outcome::default();
+        }
         let cmd = |c: Command| Outcome {
             commands: vec![c],
             quit: false,
@@ -407,4 +414,19 @@ fn nearest(s: &Snapshot, x: f64, y: f64) -> usize {
         (p.x - x).powi(2) + (p.y - y).powi(2)
     };
     (0..s.moieties.len()).min_by(|&a, &b| d2(a).total_cmp(&d2(b))).unwrap_or(0)
+}
+
+/// Keys that would change what is moved where, or move blocks themselves (the ASM sweep): a
+/// build's plan decides that, so they are refused there (the session refuses the commands too).
+fn plans_the_moves(a: Action) -> bool {
+    matches!(
+        a,
+        Action::GoalEdit
+            | Action::AddGoal
+            | Action::DeleteGoal
+            | Action::SelectMoiety
+            | Action::GoalFromTip
+            | Action::MoietyFromTip
+            | Action::MeasureMask
+    )
 }

@@ -25,7 +25,8 @@ pub async fn follow(mut handle: SessionHandle, format: Format, mut steps: tokio:
             biased;
             sig = &mut stop, if !aborting => {
                 aborting = true;
-                let _ = writeln!(out, "{sig}: aborting, bringing the instrument to the safe state");
+                // An event line like any other, so --json output stays JSON lines.
+                let _ = print_event(&mut out, &Event::Info(format!("{sig}: aborting, bringing the instrument to the safe state")), format);
                 let c = commander.clone();
                 tokio::spawn(async move { let _ = c.send(Command::Abort).await; });
             }

@@ -64,6 +64,9 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     }
 
     pub(super) async fn apply_inner(&mut self, c: &Command) -> Result<(), String> {
+        if self.director.is_some() && plans_the_moves(c) {
+            return Err("not in a build: its plan chooses the blocks and goals (n skips a block, b re-plans)".into());
+        }
         match c {
             Command::Pause => {
                 if self.status == RunStatus::Running {
@@ -204,4 +207,20 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         }
         self.moieties.iter().any(|m| m.goal_index < m.goals.len())
     }
+}
+
+/// Commands that would change what is moved where, or move blocks themselves (the ASM sweep's
+/// drags): in a build the director decides that, so they are refused.
+fn plans_the_moves(c: &Command) -> bool {
+    matches!(
+        c,
+        Command::AddGoal(_)
+            | Command::DeleteLastGoal
+            | Command::MoveGoal { .. }
+            | Command::SelectMoiety(_)
+            | Command::AddMoiety(_)
+            | Command::GoalFromTip
+            | Command::MoietyFromTip
+            | Command::MeasureMask
+    )
 }

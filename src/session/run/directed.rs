@@ -11,6 +11,9 @@ use crate::vision::detect_all;
 use crate::vision::species::{SpeciesProfile, detect_species};
 use std::collections::VecDeque;
 
+/// Moves in a row whose block is not found where the overview showed it before the build stops.
+const MAX_UNFOUND: usize = 50;
+
 impl<I: Instrument, O: Observer> Session<I, O> {
     /// After the goals are updated: a finished, over-budget or interrupted move asks the director.
     pub(super) async fn directed_check(&mut self) -> Option<Outcome> {
@@ -53,7 +56,11 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         if self.moieties.is_empty() {
             return Err("no block is being moved yet".into());
         }
-        self.interrupt = Some(what);
+        // A skip and a re-plan queued together: the skip (it re-plans too) — neither is dropped.
+        self.interrupt = Some(match (self.interrupt, what) {
+            (Some(Interrupt::Skip), _) => Interrupt::Skip,
+            _ => what,
+        });
         Ok(())
     }
 
@@ -69,7 +76,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     /// Images the overview and asks the director until it gives a move whose block is found
     /// (Some(outcome) when the build is over).
     pub(super) async fn next_move(&mut self, mut last: Option<MoveResult>) -> Option<Outcome> {
-        loop {
+        for _ in 0..MAX_UNFOUND {
             let img = match self.overview().await {
                 Ok(i) => i,
                 Err(e) => return Some(self.instrument_failed(e).await),
@@ -77,11 +84,12 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             let seen = self.overview_detections(&img);
             let director = self.director.as_mut()?;
             let (plan, notes) = match director.next(&seen, last.as_ref()) {
-                Directive::Done { why, notes } => {
+                Directive::Done { why, notes, complete } => {
                     for n in notes {
                         self.emit(Event::Info(n)).await;
                     }
                     self.emit(Event::Info(why)).await;
+                    self.stopped_short = !complete;
                     return Some(Outcome::Finished);
                 }
                 Directive::Move { plan, species, notes } => {
@@ -127,6 +135,11 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                 return Some(o);
             }
         }
+        // However many fails a block may take, a build whose overview keeps showing blocks that
+        // are not there makes no manipulation and would never reach --max-steps.
+        Some(Outcome::Failed(format!(
+            "{MAX_UNFOUND} moves in a row found no block where the overview showed one: the overview and the detection disagree"
+        )))
     }
 
     /// Every adsorbate of an overview with its species: one species is what it always was;

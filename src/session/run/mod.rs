@@ -68,6 +68,8 @@ struct Session<I: Instrument, O: Observer> {
     abort_requested: bool,
     /// Steers a build move by move (see `directed.rs`); None for a plain run.
     director: Option<Box<dyn super::director::Director>>,
+    /// The director ended the work short of complete (a build with open sites left).
+    stopped_short: bool,
     /// Manipulations of the current directed move.
     move_steps: u32,
     /// The user asked to skip the moving block or re-plan (taken before the next manipulation).
@@ -143,6 +145,7 @@ pub fn spawn_directed<I: Instrument + 'static, O: Observer + 'static>(
         reference: cfg.reference.map(|r| r.position_nm),
         abort_requested: false,
         director,
+        stopped_short: false,
         move_steps: 0,
         interrupt: None,
         species: 0,
@@ -203,6 +206,8 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             Outcome::Failed(e) => RunStatus::Failed(e.clone()),
         };
         let final_event = match &outcome {
+            // A build that stopped short ends its work too, but no goal list is complete.
+            Outcome::Finished if self.stopped_short => Event::Info("build stopped short: instrument in the safe state".into()),
             Outcome::Finished => Event::Finished,
             Outcome::StepLimit => Event::Info("stopped at the manipulation limit: instrument in the safe state".into()),
             Outcome::Aborted => Event::Aborted,

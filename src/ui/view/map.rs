@@ -38,12 +38,11 @@ fn title(app: &App) -> String {
                     .and_then(|k| b.species_name(k))
                     .map(|n| format!(" · moving {n}"))
                     .unwrap_or_default();
-                format!(
-                    " Build: {} filled · plan {}{moving} · {focus} · zoom ×{:.2} ",
-                    b.progress(),
-                    b.plans,
-                    app.view.zoom
-                )
+                let plan = match b.plans {
+                    0 => "planning".to_string(),
+                    n => format!("plan {n}"),
+                };
+                format!(" Build: {} filled · {plan}{moving} · {focus} · zoom ×{:.2} ", b.progress(), app.view.zoom)
             }
             None => format!(" Surface (nm) · {focus} · zoom ×{:.2} ", app.view.zoom),
         },
