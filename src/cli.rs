@@ -104,9 +104,37 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
 /// The exit code of a command that chooses its own.
 fn exit(r: anyhow::Result<ExitCode>) -> ExitCode {
     r.unwrap_or_else(|e| {
-        eprintln!("error: {e:#}");
+        print_error(&e);
         ExitCode::FAILURE
     })
+}
+
+/// Longest line of an error message shown (a parser quotes the offending line of the file).
+const ERROR_LINE_MAX: usize = 300;
+
+/// `error: …` on stderr, safe for a terminal whatever the input held: control characters are
+/// escaped, long lines (a 10 MB one-line file quoted by the parser) cut.
+fn print_error(e: &anyhow::Error) {
+    let text = format!("{e:#}");
+    let lines: Vec<String> = text.lines().take(12).map(clean_line).collect();
+    eprintln!("error: {}", lines.join("\n"));
+}
+
+/// One line, control characters escaped, cut at [`ERROR_LINE_MAX`] characters.
+fn clean_line(line: &str) -> String {
+    let mut out = String::new();
+    for (n, c) in line.chars().enumerate() {
+        if n == ERROR_LINE_MAX {
+            out.push('…');
+            break;
+        }
+        match c {
+            '\t' => out.push(' '),
+            c if c.is_control() => out.extend(c.escape_default()),
+            c => out.push(c),
+        }
+    }
+    out
 }
 
 /// Runs the program; errors print as one line without a backtrace.
@@ -138,7 +166,7 @@ pub fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            print_error(&e);
             ExitCode::FAILURE
         }
     }

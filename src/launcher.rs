@@ -240,6 +240,8 @@ pub struct Ended {
     /// A signal (SIGINT, SIGTERM; Windows' console events) ended the TUI: the exit code says so
     /// (130), as a headless run's does, not as a user's quit.
     pub signalled: bool,
+    /// How long the session ran, s (not the time a finished TUI stayed open).
+    pub session_s: f64,
 }
 
 /// Opens the instrument `instrument.kind` names, runs the session with the endpoint and the
@@ -337,10 +339,12 @@ async fn drive<I: crate::instrument::Instrument + 'static>(inst: Guarded<I>, l: 
         e.finish(Duration::from_secs(2)).await;
     }
     let (outcome, signalled) = ended?;
+    let s = snaps.borrow();
     Ok(Ended {
         outcome,
-        manipulations: snaps.borrow().counters.manipulations,
+        manipulations: s.counters.manipulations,
         signalled,
+        session_s: s.elapsed_s,
     })
 }
 

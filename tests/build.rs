@@ -124,6 +124,34 @@ fn bad_input_is_one_clear_line() {
     );
     assert_eq!(code, Some(1));
     assert!(err.contains("--scatter 400") && err.lines().count() == 1, "{err}");
+    // A site the tip cannot reach around without leaving the area (±20 nm, 1.25 nm offsets).
+    std::fs::write(&bad, "sites_nm = [[19.5, 0]]\n").unwrap();
+    let (code, _, err) = build(dir.path(), &[bad.to_str().unwrap(), "--input", input.to_str().unwrap()]);
+    assert_eq!(code, Some(1));
+    assert!(
+        err.contains("bad.toml: sites_nm[0]") && err.contains("1.25 nm inside safety.area_nm"),
+        "{err}"
+    );
+    // --svg is overwritten at the end: checked first, never the journal or an input.
+    let args = |svg: &str| {
+        vec![
+            ring.to_str().unwrap().to_string(),
+            "--input".into(),
+            input.to_str().unwrap().into(),
+            "--svg".into(),
+            svg.into(),
+        ]
+    };
+    for (svg, want) in [
+        ("journal.jsonl", "allowed: a file name ending in .svg"),
+        ("no/such/dir/x.svg", "does not exist"),
+    ] {
+        let a = args(svg);
+        let (code, out, err) = build(dir.path(), &a.iter().map(String::as_str).collect::<Vec<_>>());
+        assert_eq!(code, Some(1), "{svg}: {out}");
+        assert!(err.contains(want) && err.lines().count() == 1, "{svg}: {err}");
+        assert!(!err.contains("run "), "refused before a run directory is made: {err}");
+    }
 }
 
 #[test]

@@ -94,9 +94,22 @@ fn a_build_stopped_at_its_limit_resumes_and_finishes() {
     assert!(first["filled"].as_u64().unwrap() < 8);
     let run = run_dir(&err);
     let before = plans(&t.path().join(&run));
+    let goals = |run: &str| -> u64 {
+        let st: Value = serde_json::from_str(&std::fs::read_to_string(t.path().join(run).join("status.json")).unwrap()).unwrap();
+        st["goals_reached"].as_u64().unwrap()
+    };
+    let goals_before = goals(&run);
     let (code, out, err) = build(t.path(), &["--resume", &run]);
     assert_eq!(code, Some(0), "{err}\n{out}");
     assert!(err.contains("resuming build") && err.contains("60 manipulations"), "{err}");
+    // Goals (sites and waypoints) reached count on across the resume, not from the last move.
+    let reached = first["moves"].as_array().unwrap().iter().filter(|m| m["reached"] == true).count() as u64;
+    assert!(goals_before >= reached, "{goals_before} goals before, {reached} moves reached");
+    assert!(
+        goals(&run) >= goals_before + 8 - first["filled"].as_u64().unwrap(),
+        "{} after",
+        goals(&run)
+    );
     assert_resumed_and_complete(t.path(), &run, &out, before);
     let b = last_json(&out);
     let moves = b["moves"].as_array().unwrap();

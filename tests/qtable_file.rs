@@ -85,10 +85,15 @@ fn damaged_files_are_refused_with_a_reason() {
         }),
         ("truncated header", bytes[..20].to_vec()),
     ];
+    let expect = a.table_header();
+    mamstm::learn::qtable::QTable::check_file(&path, &expect).expect("the intact file passes the pre-run check");
     for (want, data) in cases {
         std::fs::write(&path, &data).unwrap();
         let e = a.load_table(&path).unwrap_err();
         assert!(e.contains(want) || (want == "truncated" && e.contains("size")), "{want}: {e}");
+        // The check before a run (--load-q) refuses the same files, before anything is created.
+        let e = mamstm::learn::qtable::QTable::check_file(&path, &expect).unwrap_err();
+        assert!(e.contains(want) || (want == "truncated" && e.contains("size")), "check_file, {want}: {e}");
     }
     let e = a.load_table(&dir.path().join("missing.bin")).unwrap_err();
     assert!(e.contains("cannot open"), "{e}");

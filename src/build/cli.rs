@@ -75,16 +75,25 @@ fn inner(f: &ScanFrame, inset: f64) -> [f64; 4] {
 }
 
 /// Fails unless every site lies inside the safety area.
-fn check_sites(structure: &Structure, sites: &[(f64, f64)], settings: &Settings) -> anyhow::Result<()> {
-    let [x0, y0, x1, y1] = settings.safety.area_nm;
-    if let Some(i) = sites.iter().position(|s| s.0 < x0 || s.0 > x1 || s.1 < y0 || s.1 > y1) {
+/// Every site and the reference lie inside `safety.area_nm` by `margin` (the tip's reach around
+/// a block: the action space's largest offset, at least 1 nm), so no move needs the tip outside.
+fn check_sites(path: &std::path::Path, structure: &Structure, sites: &[(f64, f64)], settings: &Settings, margin: f64) -> anyhow::Result<()> {
+    let area = settings.safety.area_nm;
+    let [x0, y0, x1, y1] = area;
+    let inside = |p: &(f64, f64)| p.0 >= x0 + margin && p.0 <= x1 - margin && p.1 >= y0 + margin && p.1 <= y1 - margin;
+    let allowed = format!("allowed: at least {margin:.2} nm inside safety.area_nm {area:?} (the tip's reach around a block)");
+    if let Some(r) = structure.reference_nm.filter(|r| !inside(r)) {
+        bail!("{}: reference_nm = [{}, {}]: {allowed}", path.display(), r.0, r.1);
+    }
+    if let Some(i) = sites.iter().position(|s| !inside(s)) {
+        let (w, at) = (structure.sites_nm[i], sites[i]);
         bail!(
-            "sites_nm[{i}] = [{}, {}] lies at ({:.2}, {:.2}) nm, outside safety.area_nm {:?}; allowed: sites inside the area",
-            structure.sites_nm[i].0,
-            structure.sites_nm[i].1,
-            sites[i].0,
-            sites[i].1,
-            settings.safety.area_nm
+            "{}: sites_nm[{i}] = [{}, {}] lies at ({:.2}, {:.2}) nm; {allowed}",
+            path.display(),
+            w.0,
+            w.1,
+            at.0,
+            at.1
         );
     }
     Ok(())
@@ -173,7 +182,8 @@ fn open_new(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Opened> 
     }
     let input = sp.inputs[0].clone();
     let sites = structure.lab_sites(None);
-    check_sites(&structure, &sites, &settings)?;
+    let reach = sp.inputs.iter().map(Input::a_max_nm).fold(1.0, f64::max);
+    check_sites(path, &structure, &sites, &settings, reach)?;
     let radius = input.raw.goal.radius_nm;
     let frame = overview_frame(&sites, &settings);
     // The session of a build: no moieties of its own (the director gives them), one lap.
@@ -221,16 +231,21 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
     if let Some((flag, _)) = plan_flags.iter().find(|p| p.1) {
         bail!("{flag} cannot be combined with --resume: the build continues with its own blocks, tables, agent and seed");
     }
-    let r = crate::session::resume::prepare(path, &f.common.input, &f.common.config)?;
+    let mut r = crate::session::resume::prepare(path, &f.common.input, &f.common.config)?;
     let mut settings = r.settings;
     precheck(f, &settings)?;
     let prev = resume::read(&r.dir.file(BUILD_JOURNAL)).map_err(anyhow::Error::msg)?;
     // Read before the journal reopens (which starts a new segment's status).
-    let last_activity = crate::session::journal::status::read(&r.dir).ok().flatten().map(|s| s.last_activity_s);
+    let status = crate::session::journal::status::read(&r.dir).ok().flatten();
+    let last_activity = status.as_ref().map(|s| s.last_activity_s);
+    // The session counts goals against the last move's goal list only; every move's site and
+    // waypoints reached so far are in the status the journal kept.
+    r.state.goals_reached = r.state.goals_reached.max(status.map_or(0, |s| s.goals_reached));
     let time_before_s = prev.time_before_s(last_activity);
-    let structure = Structure::load(&r.dir.file(STRUCTURE_COPY))?;
+    let copy = r.dir.file(STRUCTURE_COPY);
+    let structure = Structure::load(&copy)?;
     let sites = structure.lab_sites(None);
-    check_sites(&structure, &sites, &settings)?;
+    check_sites(&copy, &structure, &sites, &settings, r.input.a_max_nm().max(1.0))?;
     let frame = overview_frame(&sites, &settings);
     let total = r.state.manipulations;
     let last_seen = r.moieties.first().map(|m| m.position_nm);
@@ -278,6 +293,7 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
 /// build stopped short, 130 aborted, 1 on an error.
 pub fn run(args: &BuildArgs) -> anyhow::Result<ExitCode> {
     let f = &args.flags;
+    check_svg_path(args.svg.as_deref())?;
     if f.detach {
         return crate::host::detach::spawn();
     }
@@ -288,7 +304,6 @@ pub fn run(args: &BuildArgs) -> anyhow::Result<ExitCode> {
         (None, None) => bail!("a STRUCTURE file or --resume RUN_DIR is needed"),
     };
     f.init_log(&o.settings, Some(&o.dir))?;
-    let started = std::time::Instant::now();
     let ended = launch(Launch {
         input: &o.input,
         settings: &o.settings,
@@ -302,13 +317,8 @@ pub fn run(args: &BuildArgs) -> anyhow::Result<ExitCode> {
         step_lines: false,
     })?;
     let mut r = o.report.lock().unwrap_or_else(|p| p.into_inner()).clone();
-    finish_report(
-        &mut r,
-        &ended.outcome,
-        ended.manipulations,
-        o.time_before_s + started.elapsed().as_secs_f64(),
-    );
-    write_outputs(args, &r, &o.frame, &o.dir)?;
+    finish_report(&mut r, &ended.outcome, ended.manipulations, o.time_before_s + ended.session_s);
+    write_outputs(args, &r, &o.frame, &o.dir);
     Ok(match ended.outcome {
         Outcome::Finished | Outcome::StepLimit if r.complete => ExitCode::SUCCESS,
         Outcome::Finished | Outcome::StepLimit => ExitCode::from(3),
@@ -332,17 +342,46 @@ fn finish_report(r: &mut BuildReport, outcome: &Outcome, manipulations: u64, tim
     }
 }
 
-/// The report on stdout (text, or the `{"build": …}` line), the SVG and build-report.json.
-fn write_outputs(args: &BuildArgs, r: &BuildReport, frame: &ScanFrame, dir: &std::path::Path) -> anyhow::Result<()> {
-    let svg_path = args.svg.clone().unwrap_or_else(|| dir.join("build.svg"));
-    std::fs::write(&svg_path, r.svg(inner(frame, 0.0))).with_context(|| format!("write {}", svg_path.display()))?;
+/// The report (build-report.json, then stdout) and the SVG. A report that cannot be saved or an
+/// SVG that cannot be written is said on stderr; the report is printed whatever happens.
+fn write_outputs(args: &BuildArgs, r: &BuildReport, frame: &ScanFrame, dir: &std::path::Path) {
     let json = r.json();
-    std::fs::write(dir.join("build-report.json"), format!("{json}\n")).with_context(|| format!("write {}/build-report.json", dir.display()))?;
+    let report = dir.join("build-report.json");
+    if let Err(e) = std::fs::write(&report, format!("{json}\n")) {
+        eprintln!("error: write {}: {e}", report.display());
+    }
+    let svg_path = args.svg.clone().unwrap_or_else(|| dir.join("build.svg"));
+    let svg = std::fs::write(&svg_path, r.svg(inner(frame, 0.0)));
+    if let Err(e) = &svg {
+        eprintln!("error: write {}: {e} (the SVG of the final positions)", svg_path.display());
+    }
     if args.flags.json {
         println!("{json}");
     } else {
         print!("{}", r.text());
-        println!("SVG of the final positions: {}", svg_path.display());
+        if svg.is_ok() {
+            println!("SVG of the final positions: {}", svg_path.display());
+        }
+    }
+}
+
+/// `--svg FILE` is checked before the build starts: it is overwritten at the end, so it must be
+/// an SVG (never the journal, the structure or an input file) in a directory that exists.
+fn check_svg_path(svg: Option<&std::path::Path>) -> anyhow::Result<()> {
+    let Some(p) = svg else { return Ok(()) };
+    let is_svg = p.extension().is_some_and(|e| e.eq_ignore_ascii_case("svg"));
+    if !is_svg {
+        bail!(
+            "--svg {}: allowed: a file name ending in .svg (it is overwritten at the end)",
+            p.display()
+        );
+    }
+    if p.is_dir() {
+        bail!("--svg {}: is a directory; allowed: a file name ending in .svg", p.display());
+    }
+    let parent = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+    if !parent.is_dir() {
+        bail!("--svg {}: directory {} does not exist", p.display(), parent.display());
     }
     Ok(())
 }

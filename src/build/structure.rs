@@ -9,6 +9,9 @@ use std::path::{Path, PathBuf};
 
 /// Largest clearance accepted, nm (beyond it no two moieties fit in one scan frame).
 pub const MAX_CLEARANCE_NM: f64 = 10.0;
+/// Least clearance accepted, nm: closer, two moieties touch (an adatom images ~0.7 nm wide, an
+/// H₂Pc ~1.5 nm), detection cannot tell them apart and a pulse on one moves the other.
+pub const MIN_CLEARANCE_NM: f64 = 1.0;
 /// Largest number of sites (the assignment is O(n³); beyond this a build is not one session).
 pub const MAX_SITES: usize = 200;
 
@@ -16,10 +19,10 @@ pub const MAX_SITES: usize = 200;
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct StructureFile {
-    /// Target sites, nm.
-    sites_nm: Vec<[f64; 2]>,
+    /// Target sites, nm (each `[x, y]`; checked to be two numbers).
+    sites_nm: Vec<Vec<f64>>,
     /// When given, sites are relative to this adsorbate (lab nm where it is now).
-    reference_nm: Option<[f64; 2]>,
+    reference_nm: Option<Vec<f64>>,
     /// Species of each site (same length as sites_nm).
     species: Option<Vec<String>>,
     /// Species name → its input.json (relative to the structure file's directory).
@@ -79,28 +82,36 @@ impl Structure {
                 &format!("1 … {MAX_SITES} sites [x, y]"),
             ));
         }
-        for (i, p) in f.sites_nm.iter().enumerate() {
-            if !(p[0].is_finite() && p[1].is_finite()) {
-                return Err(ConfigError::field(&format!("sites_nm[{i}]"), format!("{p:?}"), "finite numbers, nm"));
-            }
-        }
+        let sites: Vec<[f64; 2]> = f
+            .sites_nm
+            .iter()
+            .enumerate()
+            .map(|(i, p)| xy(&format!("sites_nm[{i}]"), p))
+            .collect::<Result<_, _>>()?;
         let clearance = f.clearance_nm.unwrap_or(DEFAULT_CLEARANCE_NM);
-        if !(clearance.is_finite() && clearance > 0.0 && clearance <= MAX_CLEARANCE_NM) {
-            return Err(ConfigError::field("clearance_nm", clearance, &format!("> 0 … {MAX_CLEARANCE_NM} nm")));
+        if !(clearance.is_finite() && (MIN_CLEARANCE_NM..=MAX_CLEARANCE_NM).contains(&clearance)) {
+            return Err(ConfigError::field(
+                "clearance_nm",
+                short(clearance),
+                &format!("{MIN_CLEARANCE_NM} … {MAX_CLEARANCE_NM} nm"),
+            ));
         }
-        check_spacing(&f.sites_nm, clearance)?;
+        check_spacing(&sites, clearance)?;
         let species = check_species(f.species, n)?;
         let (species_names, site_species) = label(&species, n);
         let inputs = resolve_inputs(f.inputs, &species_names, base)?;
         if let Some(o) = &f.order {
             check_order(o, n)?;
         }
-        let reference = f.reference_nm.map(|p| (p[0], p[1]));
-        if reference.is_some_and(|r| !(r.0.is_finite() && r.1.is_finite())) {
-            return Err(ConfigError::message("reference_nm", "finite numbers [x, y], nm"));
+        let reference = match &f.reference_nm {
+            Some(p) => Some(xy("reference_nm", p)?).map(|p| (p[0], p[1])),
+            None => None,
+        };
+        if reference.is_some() {
+            check_reference(&sites, clearance)?;
         }
         Ok(Self {
-            sites_nm: f.sites_nm.iter().map(|p| (p[0], p[1])).collect(),
+            sites_nm: sites.iter().map(|p| (p[0], p[1])).collect(),
             reference_nm: reference,
             species,
             species_names,
@@ -132,6 +143,40 @@ impl Structure {
     }
 }
 
+/// `[x, y]` as two finite numbers, nm.
+fn xy(key: &str, p: &[f64]) -> Result<[f64; 2], ConfigError> {
+    match p {
+        [x, y] if x.is_finite() && y.is_finite() && x.abs() < 1e6 && y.abs() < 1e6 => Ok([*x, *y]),
+        _ => Err(ConfigError::field(
+            key,
+            format!("[{}]", p.iter().take(3).map(|v| short(*v)).collect::<Vec<_>>().join(", ")),
+            "[x, y]: two finite numbers, nm (|x|, |y| < 10⁶)",
+        )),
+    }
+}
+
+/// A number as an error shows it: short, whatever its size.
+fn short(v: f64) -> String {
+    if v != 0.0 && !(1e-3..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// Sites relative to a reference: none may lie within the clearance of the reference itself
+/// (at [0, 0] in the file's frame), which stays put.
+fn check_reference(sites: &[[f64; 2]], clearance: f64) -> Result<(), ConfigError> {
+    match sites.iter().position(|s| s[0].hypot(s[1]) < clearance) {
+        Some(i) => Err(ConfigError::field(
+            &format!("sites_nm[{i}]"),
+            format!("[{}, {}]", sites[i][0], sites[i][1]),
+            &format!("at least clearance_nm = {clearance} nm from the reference adsorbate (sites are relative to it)"),
+        )),
+        None => Ok(()),
+    }
+}
+
 /// Two sites closer than the clearance could never both be filled safely.
 fn check_spacing(sites: &[[f64; 2]], clearance: f64) -> Result<(), ConfigError> {
     for i in 0..sites.len() {
@@ -160,7 +205,15 @@ fn check_species(species: Option<Vec<String>>, n: usize) -> Result<Vec<String>, 
         ));
     }
     if let Some(i) = s.iter().position(|x| x.trim().is_empty()) {
-        return Err(ConfigError::field(&format!("species[{i}]"), "\"\"", "a non-empty name"));
+        return Err(ConfigError::field(&format!("species[{i}]"), format!("{:?}", s[i]), "a non-empty name"));
+    }
+    // Names are printed in reports and on the map: one line each, nothing a terminal acts on.
+    if let Some(i) = s.iter().position(|x| x.chars().any(char::is_control) || x.chars().count() > 32) {
+        return Err(ConfigError::field(
+            &format!("species[{i}]"),
+            format!("{:?}", s[i].chars().take(40).collect::<String>()),
+            "a name of at most 32 characters, no control characters",
+        ));
     }
     Ok(s)
 }
@@ -260,12 +313,27 @@ mod tests {
     #[test]
     fn bad_files_name_the_key_and_range() {
         assert!(err("sites_nm = []").contains("sites_nm = 0 sites: allowed: 1"));
-        assert!(err("sites_nm = [[0, 0]]\nclearance_nm = -1").contains("clearance_nm = -1: allowed: > 0"));
+        assert!(err("sites_nm = [[0, 0]]\nclearance_nm = -1").contains("clearance_nm = -1: allowed: 1 … 10 nm"));
+        assert!(err("sites_nm = [[0, 0]]\nclearance_nm = 0.5").contains("clearance_nm = 0.5: allowed: 1 … 10 nm"));
+        assert!(err("sites_nm = [[0, 0]]\nclearance_nm = 1e-300").contains("clearance_nm = 1e-300: allowed"));
+        assert!(err("sites_nm = [[0, 0, 0]]").contains("sites_nm[0] = [0, 0, 0]: allowed: [x, y]"));
+        assert!(err("sites_nm = [[1e300, 0]]").contains("sites_nm[0] = [1e300, 0]: allowed"));
+        assert!(err("reference_nm = [1, 2, 3]\nsites_nm = [[5, 0]]").contains("reference_nm = [1, 2, 3]"));
+        let e = err("reference_nm = [0, 0]\nsites_nm = [[0, 0], [5, 0]]");
+        assert!(
+            e.contains("sites_nm[0] = [0, 0]: allowed: at least clearance_nm = 2.5 nm from the reference"),
+            "{e}"
+        );
+        let e = err("sites_nm = [[0, 0], [5, 0]]\nspecies = [\"Ag\", \"H\\u001b[2J\"]");
+        assert!(
+            e.contains("species[1]") && e.contains("no control characters") && !e.contains('\u{1b}'),
+            "{e}"
+        );
         assert!(err("sites_nm = [[0, 0], [1, 0]]").contains("sites_nm[1]"));
         assert!(err("sites_nm = [[0, 0], [5, 0]]\norder = [0, 0]").contains("order[1] = 0"));
         assert!(err("sites_nm = [[0, 0], [5, 0]]\norder = [1]").contains("order = 1 indices"));
         assert!(err("sites_nm = [[0, 0], [5, 0]]\nspecies = [\"Ag\"]").contains("species = 1 names"));
-        assert!(err("sites_nm = [[0, 0], [5, 0]]\nspecies = [\"Ag\", \" \"]").contains("species[1] = \"\": allowed: a non-empty name"));
+        assert!(err("sites_nm = [[0, 0], [5, 0]]\nspecies = [\"Ag\", \" \"]").contains("species[1] = \" \": allowed: a non-empty name"));
         assert!(err("sites_nm = [[0, 0]]\nsitez = 1").contains("unknown field"));
         assert!(err("sites_nm = [[0, \"a\"]]").contains("sites_nm"));
     }

@@ -102,8 +102,9 @@ impl QTable {
         save_values(path, header, self.values())
     }
 
-    /// Checks a table file's header against `expect` without reading the values (fast: for
-    /// refusing a wrong `--load-q` before a run starts).
+    /// Checks a table file's header against `expect`, its size and (version 2) its checksum,
+    /// streaming the values without keeping them: for refusing a wrong or damaged `--load-q`
+    /// before a run starts.
     pub fn check_file(path: &Path, expect: &TableHeader) -> Result<(), String> {
         if path.is_dir() {
             return Err(format!("{}: is a directory, expected a Q-table file (q-<mode>-<n>.bin)", path.display()));
@@ -122,10 +123,38 @@ impl QTable {
         let mut json = vec![0u8; hlen];
         f.read_exact(&mut json).map_err(|_| bad("truncated header"))?;
         let header: TableHeader = serde_json::from_slice(&json).map_err(|e| bad(&format!("header: {e}")))?;
-        match header.differs_from(expect) {
-            Some(diff) => Err(format!("{}: made for another space: {diff}", path.display())),
-            None => Ok(()),
+        if let Some(diff) = header.differs_from(expect) {
+            return Err(format!("{}: made for another space: {diff}", path.display()));
         }
+        let version = u32::from_le_bytes(head[8..12].try_into().expect("4 bytes"));
+        let sum_len = match version {
+            VERSION => 4,
+            VERSION_FNV => 8,
+            v => return Err(bad(&format!("format version {v}, this build reads {VERSION_FNV} and {VERSION}"))),
+        };
+        let data_len = (header.n_states * header.n_actions * 4) as u64;
+        let need = 16 + hlen as u64 + data_len + sum_len;
+        let len = f.metadata().map_err(|e| format!("{}: {e}", path.display()))?.len();
+        if len != need {
+            return Err(bad(&format!("size {len} bytes, expected {need}")));
+        }
+        if version == VERSION {
+            let mut crc = crc32fast::Hasher::new();
+            let mut left = data_len;
+            let mut buf = vec![0u8; 1 << 20];
+            while left > 0 {
+                let k = left.min(buf.len() as u64) as usize;
+                f.read_exact(&mut buf[..k]).map_err(|e| format!("{}: {e}", path.display()))?;
+                crc.update(&buf[..k]);
+                left -= k as u64;
+            }
+            let mut sum = [0u8; 4];
+            f.read_exact(&mut sum).map_err(|e| format!("{}: {e}", path.display()))?;
+            if u32::from_le_bytes(sum) != crc.finalize() {
+                return Err(bad("checksum mismatch (damaged file)"));
+            }
+        }
+        Ok(())
     }
 
     /// Reads a table (version 1 or 2), refusing one whose header differs from `expect` (naming
