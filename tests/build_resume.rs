@@ -94,6 +94,18 @@ fn a_build_stopped_at_its_limit_resumes_and_finishes() {
     assert!(first["filled"].as_u64().unwrap() < 8);
     let run = run_dir(&err);
     let before = plans(&t.path().join(&run));
+    // The report says where the moving block is at the limit (its last tracked position), not
+    // where the last overview saw it.
+    let journal = std::fs::read_to_string(t.path().join(&run).join("journal.jsonl")).unwrap();
+    let last: Value = serde_json::from_str(journal.lines().last().unwrap()).unwrap();
+    let at = (last["after"]["x_nm"].as_f64().unwrap(), last["after"]["y_nm"].as_f64().unwrap());
+    let blocks = first["blocks_nm"].as_array().unwrap();
+    assert!(
+        blocks
+            .iter()
+            .any(|b| (b[0].as_f64().unwrap() - at.0).hypot(b[1].as_f64().unwrap() - at.1) < 1e-6),
+        "the moving block at {at:?} in {blocks:?}"
+    );
     let goals = |run: &str| -> u64 {
         let st: Value = serde_json::from_str(&std::fs::read_to_string(t.path().join(run).join("status.json")).unwrap()).unwrap();
         st["goals_reached"].as_u64().unwrap()

@@ -320,6 +320,27 @@ impl Director for BuildDirector {
         self.view.clone()
     }
 
+    fn stopped(&mut self, last: &MoveResult) {
+        let (Some((_, from)), Some(at)) = (self.current, last.last_nm) else {
+            return;
+        };
+        let mut r = self.report.lock().unwrap_or_else(|p| p.into_inner());
+        let mut blocks: Vec<Point> = r.blocks_nm.iter().map(|b| (b[0], b[1])).collect();
+        let d = |b: &Point| (b.0 - from.0).hypot(b.1 - from.1);
+        let Some(j) = (0..blocks.len()).min_by(|&a, &b| d(&blocks[a]).total_cmp(&d(&blocks[b]))) else {
+            return;
+        };
+        blocks[j] = at;
+        let sites: Vec<Point> = r.sites.iter().map(|s| (s.site_nm[0], s.site_nm[1])).collect();
+        let (site_species, block_species) = (r.site_species.clone(), r.block_species.clone());
+        let labels = Labels {
+            names: &self.structure.species_names,
+            sites: &site_species,
+            blocks: &block_species,
+        };
+        r.measure(&sites, &blocks, labels, self.p.radius_nm);
+    }
+
     fn interrupt(&mut self, what: Interrupt, last: &MoveResult) -> String {
         let Some((site, from)) = self.current.take() else {
             return format!("build: {}", what.why());

@@ -75,4 +75,9 @@ pub trait Director: Send {
         let _ = last;
         what.why().to_string()
     }
+    /// The session stopped mid-move (manipulation limit, abort) with the moving block tracked to
+    /// `last.last_nm`: the report should say where it is, not where the last overview saw it.
+    fn stopped(&mut self, last: &MoveResult) {
+        let _ = last;
+    }
 }

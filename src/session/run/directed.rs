@@ -64,7 +64,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         Ok(())
     }
 
-    fn result(&self, reached: bool, why: String) -> MoveResult {
+    pub(super) fn result(&self, reached: bool, why: String) -> MoveResult {
         MoveResult {
             reached,
             why,

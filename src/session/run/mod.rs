@@ -192,6 +192,12 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             Ok(o) => o,
             Err(msg) => Outcome::Failed(format!("internal error (panic): {msg}")),
         };
+        if matches!(outcome, Outcome::StepLimit | Outcome::Aborted) && !self.moieties.is_empty() {
+            let last = self.result(false, "stopped".into());
+            if let Some(d) = self.director.as_mut() {
+                d.stopped(&last);
+            }
+        }
         // Whatever happened, the instrument ends in the safe state.
         if let Err(e) = self.inst.safe_state().await {
             self.emit(Event::Error(format!("could not reach the safe state: {e}"))).await;
