@@ -121,6 +121,37 @@ fn a_build_that_stopped_short_says_so_in_the_status() {
     assert!(!screen.contains("finished: instrument"), "{screen}");
 }
 
+#[tokio::test]
+async fn the_bar_offers_what_the_moment_allows() {
+    // A question open: yes or no, nothing else.
+    let d = drive(demo_build_snapshot(), (100, 30), vec![ch('x')]).await;
+    let bar = d.screen.lines().last().unwrap_or_default().to_string();
+    assert!(
+        bar.contains("y yes") && bar.contains("any other key: no") && !bar.contains("skip"),
+        "{bar}"
+    );
+    // The session over: nothing to pause, skip or abort.
+    let mut s = demo_build_snapshot();
+    s.status = mamstm::session::RunStatus::Finished;
+    let screen = text(&render(&App::new(Arc::new(s), &Settings::default(), Bindings::default()), 100, 30));
+    let bar = screen.lines().last().unwrap_or_default();
+    assert!(
+        bar.contains("q quit") && !bar.contains("pause") && !bar.contains("skip") && !bar.contains("abort"),
+        "{bar}"
+    );
+}
+
+#[test]
+fn a_question_shows_even_on_a_terminal_too_small_for_the_layout() {
+    let mut app = build_app(Bindings::default());
+    app.question = Some(mamstm::ui::app::Question::Abort);
+    let screen = text(&render(&app, 60, 12));
+    assert!(
+        screen.contains("needs") && screen.contains("Abort the run?") && screen.contains("any other key = no"),
+        "{screen}"
+    );
+}
+
 #[test]
 fn rebound_keys_show_in_the_bar_and_the_help() {
     let cfg: BTreeMap<String, String> = [("skip_block", "N"), ("replan", "Ctrl-r")]

@@ -57,7 +57,8 @@ pub struct BuildReport {
     pub filled: usize,
     /// Manipulations in all.
     pub manipulations: u64,
-    /// Manipulations of each finished move, in order (learning shows as a falling trend).
+    /// Manipulations of each move that reached its site, in order (learning shows as a falling
+    /// trend; `moves` has every move, also those skipped, failed or interrupted).
     pub manipulations_per_move: Vec<u32>,
     /// Every move.
     pub moves: Vec<MoveReport>,
@@ -131,16 +132,18 @@ impl BuildReport {
         let per = &self.manipulations_per_move;
         let _ = writeln!(
             s,
-            "{} of {} sites filled within {} nm; {} manipulations in {} moves, {:.1} s; {} plans",
+            "{} of {} sites filled within {} nm; {} manipulations in {} {}, {:.1} s; {} {}",
             self.filled,
             self.sites.len(),
             self.radius_nm,
             self.manipulations,
             self.moves.len(),
+            plural(self.moves.len(), "move", "moves"),
             self.time_s,
-            self.plans
+            self.plans,
+            plural(self.plans as usize, "plan", "plans")
         );
-        let _ = writeln!(s, "manipulations per move: {per:?}");
+        let _ = writeln!(s, "manipulations per move that reached its site: {per:?}");
         if let Some(why) = &self.stopped {
             let _ = writeln!(s, "stopped short: {why}");
         }
@@ -277,6 +280,11 @@ fn block_colour(k: usize) -> &'static str {
 /// A species name as SVG text (names come from the structure file).
 fn xml_escape(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+}
+
+/// `one` for 1, `many` otherwise.
+fn plural(n: usize, one: &'static str, many: &'static str) -> &'static str {
+    if n == 1 { one } else { many }
 }
 
 #[cfg(test)]

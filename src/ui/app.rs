@@ -67,6 +67,16 @@ pub enum Question {
     Quit,
 }
 
+impl Question {
+    /// The question as asked.
+    pub fn text(self) -> &'static str {
+        match self {
+            Question::Abort => "Abort the run? The instrument goes to the safe state.",
+            Question::Quit => "Quit? The run is aborted and the instrument goes to the safe state.",
+        }
+    }
+}
+
 /// What the loop should do after a key.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Outcome {

@@ -39,7 +39,16 @@ pub fn draw_status_bar(f: &mut Frame, area: Rect, app: &App) {
     } else {
         "pause"
     };
-    if app.cursor.is_some() {
+    let quit = if app.link.is_some() { "detach" } else { "quit" };
+    if app.question.is_some() {
+        hint(app, &mut spans, Action::Confirm, "yes");
+        spans.push(Span::raw("any other key: no  "));
+        f.render_widget(Paragraph::new(Line::from(spans)), area);
+        return;
+    } else if app.snapshot.status.is_final() {
+        // Nothing left to steer: only what still does something.
+        hint(app, &mut spans, Action::Quit, quit);
+    } else if app.cursor.is_some() {
         for (a, w) in [
             (Action::Left, "move"),
             (Action::AddGoal, "add"),
@@ -55,7 +64,7 @@ pub fn draw_status_bar(f: &mut Frame, area: Rect, app: &App) {
             (Action::SkipBlock, "skip"),
             (Action::Replan, "re-plan"),
             (Action::Abort, "abort"),
-            (Action::Quit, if app.link.is_some() { "detach" } else { "quit" }),
+            (Action::Quit, quit),
         ] {
             hint(app, &mut spans, a, w);
         }
@@ -67,7 +76,7 @@ pub fn draw_status_bar(f: &mut Frame, area: Rect, app: &App) {
             (Action::EpsilonDown, "ε-"),
             (Action::EpsilonUp, "ε+"),
             (Action::Abort, "abort"),
-            (Action::Quit, if app.link.is_some() { "detach" } else { "quit" }),
+            (Action::Quit, quit),
         ] {
             hint(app, &mut spans, a, w);
         }
@@ -192,10 +201,7 @@ fn split_even(items: &[Vec<String>]) -> Vec<Vec<String>> {
 /// The question waiting for a yes.
 pub fn draw_question(f: &mut Frame, area: Rect, app: &App, q: Question) {
     let yes = app.bindings.label(Action::Confirm);
-    let text = match q {
-        Question::Abort => "Abort the run? The instrument goes to the safe state.",
-        Question::Quit => "Quit? The run is aborted and the instrument goes to the safe state.",
-    };
+    let text = q.text();
     let rect = centred(area, 50, 6);
     f.render_widget(Clear, rect);
     let body = vec![
@@ -220,5 +226,11 @@ pub fn draw_too_small(f: &mut Frame, area: Rect, app: &App, need: (u16, u16)) {
         Line::raw("Enlarge the window."),
         Line::styled(status, style),
     ];
+    // A question waiting for its yes must not be hidden: a blind key would answer it.
+    let mut lines = lines;
+    if let Some(q) = app.question {
+        let yes = app.bindings.label(Action::Confirm);
+        lines.push(Line::styled(format!("{} {yes} = yes, any other key = no", q.text()), app.theme.alert()));
+    }
     f.render_widget(Paragraph::new(lines).wrap(Wrap { trim: true }), area);
 }
