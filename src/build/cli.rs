@@ -112,7 +112,10 @@ fn scattered(
     let counts = share(&structure.sites_per_species(), args.scatter).map_err(anyhow::Error::msg)?;
     let avoid: Vec<(f64, f64)> = sites.iter().copied().chain(structure.reference_nm).collect();
     let apart = structure.clearance_nm + radius;
-    scatter_species(&counts, inner(frame, 2.0), &avoid, apart, seed).map_err(anyhow::Error::msg)
+    scatter_species(&counts, inner(frame, 2.0), &avoid, apart, seed).map_err(|e| match args.scatter {
+        Some(n) => anyhow::anyhow!("--scatter {n}: {e}"),
+        None => anyhow::anyhow!("the default scatter (one more block than sites of each species): {e}"),
+    })
 }
 
 /// Simulated blocks as the launcher takes them: plans (positions) and their species.
@@ -173,7 +176,8 @@ fn open_new(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Opened> 
     f.apply(&mut settings);
     f.apply_agent(&mut run_input)?;
     let structure = Structure::load(path)?;
-    let sp = species::load(&structure.species_names, &structure.inputs, &run_input, &settings, &|i| f.apply_agent(i))?;
+    let sp = species::load(&structure.species_names, &structure.inputs, &run_input, &settings, &|i| f.apply_agent(i))
+        .with_context(|| path.display().to_string())?;
     if sp.mixed() && f.load_q.is_some() {
         bail!(
             "--load-q: one table for {} species: allowed only for a build of one species",

@@ -550,8 +550,12 @@ fn keep_out(m: &Move, blocks: &[Point], fixed: &[Point], clearance: f64) -> Vec<
 fn stray(keep_out: &[(Point, f64)], at: Point) -> Option<String> {
     let (c, lim) = keep_out.iter().find(|(c, lim)| (c.0 - at.0).hypot(c.1 - at.1) < *lim)?;
     Some(format!(
-        "strayed to ({:.2}, {:.2}) nm, within {lim:.2} nm of the moiety at ({:.2}, {:.2}) nm",
-        at.0, at.1, c.0, c.1
+        "strayed to ({:.2}, {:.2}) nm, {:.2} nm from the moiety at ({:.2}, {:.2}) nm (kept: ≥ {lim:.2} nm)",
+        at.0,
+        at.1,
+        (c.0 - at.0).hypot(c.1 - at.1),
+        c.0,
+        c.1
     ))
 }
 

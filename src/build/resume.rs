@@ -65,6 +65,9 @@ fn points(v: &Value) -> Vec<Point> {
     v.as_array().map(|a| a.iter().filter_map(point).collect()).unwrap_or_default()
 }
 
+/// Most blocks (movable and skipped) a plan line may hold.
+const MAX_BLOCKS: usize = 1000;
+
 /// Reads `build.jsonl`; an error names the file and the line.
 pub fn read(path: &Path) -> Result<Previous, String> {
     let l = read_lines(path)?;
@@ -95,13 +98,23 @@ fn take_plan(p: &mut Previous, plan: &Value) -> Result<(), String> {
             why: last["why"].as_str().unwrap_or_default().to_string(),
         });
     }
-    p.plans = plan["n"].as_u64().ok_or("plan.n: not a count")? as u32;
+    p.plans = plan["n"]
+        .as_u64()
+        .and_then(|n| u32::try_from(n).ok())
+        .ok_or("plan.n: not a count (0 … 2³² − 1)")?;
     p.last_plan_time = plan["time_s"].as_f64().zip(plan["at_s"].as_f64());
     p.reference = point(&plan["reference_nm"]);
     let fixed = points(&plan["fixed_nm"]);
     // The reference is the first fixed adsorbate; the rest are skipped blocks.
     p.skipped = fixed.into_iter().skip(usize::from(p.reference.is_some())).collect();
     let movable = points(&plan["blocks_nm"]);
+    // A build's overview holds tens of blocks; a tampered file must not make planning endless.
+    if movable.len() + p.skipped.len() > MAX_BLOCKS {
+        return Err(format!(
+            "{} blocks and skipped blocks: allowed: at most {MAX_BLOCKS}",
+            movable.len() + p.skipped.len()
+        ));
+    }
     let labels = |key: &str, n: usize| -> Vec<usize> {
         let v: Vec<usize> = plan[key]
             .as_array()

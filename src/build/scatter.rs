@@ -24,7 +24,7 @@ pub fn scatter(n: usize, bounds: [f64; 4], avoid: &[(f64, f64)], apart: f64, see
         }
         if !placed {
             return Err(format!(
-                "--scatter {n}: only {k} blocks fit {apart:.1} nm apart in [{:.1}, {:.1}] × [{:.1}, {:.1}] nm off the sites; allowed: fewer blocks",
+                "{n} blocks: only {k} fit {apart:.1} nm apart (clearance_nm + goal radius) in [{:.1}, {:.1}] × [{:.1}, {:.1}] nm off the sites; allowed: at most {k} blocks (--scatter), or a smaller clearance_nm",
                 bounds[0], bounds[2], bounds[1], bounds[3]
             ));
         }
@@ -44,7 +44,7 @@ pub fn share(sites_per_species: &[usize], total: Option<usize>) -> Result<Vec<us
         return Err(format!("--scatter {n}: no sites to scatter blocks for"));
     }
     if n < k {
-        return Err(format!("--scatter {n}: {k} species need at least one block each; allowed: ≥ {k}"));
+        return Err(format!("--scatter {n}: each of the {k} species needs at least one block; allowed: ≥ {k}"));
     }
     let all: usize = sites_per_species.iter().sum::<usize>().max(1);
     let quota: Vec<f64> = sites_per_species.iter().map(|&s| n as f64 * s as f64 / all as f64).collect();

@@ -59,13 +59,17 @@ pub use super::transport::attachable;
 /// Why a run cannot be attached, in one line (its state from the run directory).
 pub fn not_attachable(run_dir: &Path, err: &str) -> String {
     let id = run_dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    // A build continues with its own command (its structure and plans are in build.jsonl).
+    let cmd = if run_dir.join("build.jsonl").is_file() { "build" } else { "run" };
     match summarize(run_dir).map(|s| s.state) {
         Some(s) if s == "crashed" => format!(
-            "run {id} crashed (its process is gone, {} manipulations journalled): continue it with `mamstm run --resume {}`",
+            "run {id} crashed (its process is gone, {} manipulations journalled): continue it with `mamstm {cmd} --resume {}`",
             summarize(run_dir).map_or(0, |s| s.manipulations),
             run_dir.display()
         ),
-        Some(s) if s != "running" && s != "unknown" => format!("run {id} has ended ({s}): there is nothing to attach to"),
+        Some(s) if s != "running" && s != "unknown" => {
+            format!("run {id} has ended ({s}): nothing runs there to attach to or steer")
+        }
         _ => format!("run {id} is not attachable: {err}"),
     }
 }

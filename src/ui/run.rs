@@ -199,8 +199,12 @@ where
             changed = session.snapshots.changed(), if snapshots_alive => {
                 match changed {
                     Ok(()) => app.set_snapshot(session.snapshots.borrow_and_update().clone()),
+                    // The end is logged after the events already sent (the last goal reached).
                     Err(_) => {
                         snapshots_alive = false;
+                        while let Ok(e) = session.events.try_recv() {
+                            app.push_event(&e);
+                        }
                         app.push_log(ended_line(app));
                     }
                 }
