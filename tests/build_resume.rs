@@ -198,6 +198,17 @@ fn resume_refuses_what_would_change_the_build() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1));
     assert!(err.contains("is a build: continue it with `mamstm build --resume"), "{err}");
+    // The run's copy of the structure edited after the start: refused, naming what changed.
+    let copy = t.path().join(&run).join("structure.toml");
+    let text = std::fs::read_to_string(&copy).unwrap();
+    std::fs::write(&copy, text.replace("clearance_nm = 3.0", "clearance_nm = 2.0")).unwrap();
+    let (code, _, err) = build(t.path(), &["--resume", &run]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("structure.toml: clearance_nm = 2.0 differs") && err.lines().count() == 1,
+        "{err}"
+    );
+    std::fs::write(&copy, text).unwrap();
     // A plain run's directory is not a build.
     let out = mamstm(t.path())
         .args(["run", "--headless", "--fast", "--max-steps", "3", "--runs-dir", "plain", "--input"])

@@ -99,6 +99,24 @@ fn check_sites(path: &std::path::Path, structure: &Structure, sites: &[(f64, f64
     Ok(())
 }
 
+/// The run directory's structure.toml must still be the structure the build started with
+/// (build.jsonl's first line): an edited copy would change the build under the plans made.
+fn check_copy(copy: &std::path::Path, now: &Structure, started: Option<&serde_json::Value>) -> anyhow::Result<()> {
+    let Some(started) = started else { return Ok(()) };
+    let now = super::director::journalled(now);
+    for key in ["sites_nm", "reference_nm", "species", "clearance_nm", "order"] {
+        if now[key] != started[key] {
+            bail!(
+                "{}: {key} = {} differs from the structure the build started with ({} in build.jsonl line 1); allowed: the copy as it was",
+                copy.display(),
+                now[key],
+                started[key]
+            );
+        }
+    }
+    Ok(())
+}
+
 /// Blocks for the simulator: scattered over the overview, off the sites and the reference, each
 /// with its species (by default one more block per species than it has sites).
 fn scattered(
@@ -248,6 +266,7 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
     let time_before_s = prev.time_before_s(last_activity);
     let copy = r.dir.file(STRUCTURE_COPY);
     let structure = Structure::load(&copy)?;
+    check_copy(&copy, &structure, prev.structure.as_ref())?;
     let sites = structure.lab_sites(None);
     check_sites(&copy, &structure, &sites, &settings, r.input.a_max_nm().max(1.0))?;
     let frame = overview_frame(&sites, &settings);

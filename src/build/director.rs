@@ -85,11 +85,9 @@ impl BuildDirector {
     /// and every plan later.
     pub fn new(structure: Structure, p: BuildParams, journal: Option<std::path::PathBuf>) -> Result<(Self, Arc<Mutex<BuildReport>>), String> {
         let (mut d, report) = Self::open(structure, p, journal)?;
-        let s = &d.structure;
-        d.journal(serde_json::json!({"structure": {
-            "sites_nm": s.sites_nm, "reference_nm": s.reference_nm, "species": s.species,
-            "clearance_nm": s.clearance_nm, "order": s.order, "radius_nm": d.p.radius_nm,
-        }}));
+        let mut line = journalled(&d.structure);
+        line["radius_nm"] = serde_json::json!(d.p.radius_nm);
+        d.journal(serde_json::json!({ "structure": line }));
         Ok((d, report))
     }
 
@@ -478,6 +476,14 @@ impl BuildDirector {
         r.stopped = Some(why.clone());
         (format!("build stopped short: {k} of {n} sites filled; {why}"), false)
     }
+}
+
+/// The structure as build.jsonl's first line records it (and a resume compares its copy with).
+pub fn journalled(s: &Structure) -> serde_json::Value {
+    serde_json::json!({
+        "sites_nm": s.sites_nm, "reference_nm": s.reference_nm, "species": s.species,
+        "clearance_nm": s.clearance_nm, "order": s.order,
+    })
 }
 
 /// Before the first plan: the sites where the structure file puts them, all open, so

@@ -39,6 +39,8 @@ pub struct Previous {
     /// The build's time at the last plan, s, and when that plan was made (Unix s): a resumed
     /// build's report counts the time of every segment.
     pub last_plan_time: Option<(f64, f64)>,
+    /// The structure as the build started with it (build.jsonl's first line).
+    pub structure: Option<Value>,
 }
 
 impl Previous {
@@ -83,6 +85,8 @@ pub fn read(path: &Path) -> Result<Previous, String> {
         let v: Value = serde_json::from_str(line).map_err(|e| bad(&format!("not JSON: {e}")))?;
         if let Some(plan) = v.get("plan") {
             take_plan(&mut p, plan).map_err(|m| bad(&m))?;
+        } else if let (Some(s), None) = (v.get("structure"), &p.structure) {
+            p.structure = Some(s.clone());
         }
     }
     Ok(p)
