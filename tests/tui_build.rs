@@ -75,6 +75,18 @@ fn a_mixed_build_names_each_sites_species_and_the_moving_one() {
     for label in ["●0 Ag", "●1 H2Pc", "○2 Ag", "○5 H2Pc"] {
         assert!(find(&buf, label).is_some(), "{label} not on screen:\n{screen}");
     }
+    // The block under way named with its species; planned blocks marked by species.
+    assert!(screen.contains("block → site") && screen.contains("(Ag)"), "{screen}");
+    let links_to_h2pc = app
+        .snapshot
+        .build
+        .as_ref()
+        .unwrap()
+        .links
+        .iter()
+        .skip(1)
+        .any(|(_, s)| app.snapshot.build.as_ref().unwrap().sites[*s].species == 1);
+    assert!(links_to_h2pc && screen.contains('◇'), "an H2Pc block planned, marked ◇: {screen}");
     // One species: no names (the single-species screens above stay as they were).
     assert!(!text(&render(&build_app(Bindings::default()), 160, 48)).contains("H2Pc"));
 }

@@ -77,7 +77,11 @@ pub fn draw_state(f: &mut Frame, area: Rect, app: &App) {
         kv(
             app,
             &[
-                ("moiety", format!("{} ({} in all)", s.active, s.moieties.len())),
+                match &s.build {
+                    // A build moves one block at a time: say where it goes, not a moiety index.
+                    Some(b) => ("block", block_text(b)),
+                    None => ("moiety", format!("{} ({} in all)", s.active, s.moieties.len())),
+                },
                 ("goal", goal_text(app)),
             ],
         ),
@@ -92,6 +96,21 @@ pub fn draw_state(f: &mut Frame, area: Rect, app: &App) {
     ];
     let p = Paragraph::new(lines).block(Block::bordered().title(" State ").border_style(app.theme.label()));
     f.render_widget(p, area);
+}
+
+/// The block under way in a build: `→ site 3 (Ag)`, or `-` between moves.
+fn block_text(b: &crate::session::build_view::BuildView) -> String {
+    match b.current_site {
+        Some(k) => {
+            let species = b
+                .moving_species
+                .and_then(|m| b.species_name(m))
+                .map(|n| format!(" ({n})"))
+                .unwrap_or_default();
+            format!("→ site {k}{species}")
+        }
+        None => "-".into(),
+    }
 }
 
 /// Draws the chosen-action panel.

@@ -20,13 +20,18 @@ pub fn paint(ctx: &mut Context, app: &App, half: f64) {
     }
 }
 
+/// The mark of a planned block, by species (one species: always `□`).
+const BLOCK_MARKS: [&str; 4] = ["□", "◇", "△", "▽"];
+
 /// Block → site for every planned move after the one under way (its route is drawn instead).
 fn paint_links(ctx: &mut Context, app: &App, b: &BuildView) {
     let c = app.theme.paint(Color::Blue);
     for (from, site) in b.links.iter().skip(usize::from(!b.route.is_empty())) {
         if let Some(s) = b.sites.get(*site) {
             ctx.draw(&Line::new(from.0, from.1, s.at_nm.0, s.at_nm.1, c));
-            ctx.print(from.0, from.1, TextLine::styled("□", app.theme.fg(Color::Blue)));
+            // A block goes to a site of its species: each species its own mark.
+            let mark = BLOCK_MARKS[s.species % BLOCK_MARKS.len()];
+            ctx.print(from.0, from.1, TextLine::styled(mark, app.theme.fg(Color::Blue)));
         }
     }
 }
