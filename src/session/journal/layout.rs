@@ -40,6 +40,12 @@ impl RunDir {
     /// be created or written (checked before the instrument is touched).
     pub fn create(runs_dir: &Path) -> Result<Self, String> {
         let bad = |p: &Path, e: std::io::Error| format!("run directory {}: not writable: {e}", p.display());
+        if runs_dir.exists() && !runs_dir.is_dir() {
+            return Err(format!(
+                "runs directory {}: is a file; allowed: a directory (config [journal] runs_dir, --runs-dir)",
+                runs_dir.display()
+            ));
+        }
         std::fs::create_dir_all(runs_dir).map_err(|e| bad(runs_dir, e))?;
         let path = runs_dir.join(format!("{}-{:04x}", utc_stamp(now_s()), run_id()));
         std::fs::create_dir(&path).map_err(|e| bad(&path, e))?;
