@@ -109,8 +109,9 @@ fn exit(r: anyhow::Result<ExitCode>) -> ExitCode {
     })
 }
 
-/// Longest line of an error message shown (a parser quotes the offending line of the file).
-const ERROR_LINE_MAX: usize = 300;
+/// Longest line of an error message shown (a parser quotes the offending line of the file): a
+/// longer one keeps its start and its end (where `allowed: …` is).
+const ERROR_LINE_MAX: usize = 1000;
 
 /// `error: …` on stderr, safe for a terminal whatever the input held: control characters are
 /// escaped, long lines (a 10 MB one-line file quoted by the parser) cut.
@@ -120,14 +121,18 @@ fn print_error(e: &anyhow::Error) {
     eprintln!("error: {}", lines.join("\n"));
 }
 
-/// One line, control characters escaped, cut at [`ERROR_LINE_MAX`] characters.
+/// One line, control characters escaped, its middle cut when over [`ERROR_LINE_MAX`] characters.
 fn clean_line(line: &str) -> String {
+    let chars: Vec<char> = line.chars().collect();
+    let keep = ERROR_LINE_MAX / 2;
+    let shown: Vec<char> = if chars.len() > ERROR_LINE_MAX {
+        let cut: Vec<char> = " … ".chars().collect();
+        [&chars[..keep], &cut[..], &chars[chars.len() - keep..]].concat()
+    } else {
+        chars
+    };
     let mut out = String::new();
-    for (n, c) in line.chars().enumerate() {
-        if n == ERROR_LINE_MAX {
-            out.push('…');
-            break;
-        }
+    for c in shown {
         match c {
             '\t' => out.push(' '),
             c if c.is_control() => out.extend(c.escape_default()),
@@ -180,5 +185,22 @@ fn quiet_on_closed_pipe() {
     #[cfg(unix)]
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
+#[cfg(test)]
+mod error_line_tests {
+    use super::{ERROR_LINE_MAX, clean_line};
+
+    #[test]
+    fn error_lines_keep_their_ends_and_never_carry_control_characters() {
+        assert_eq!(clean_line("a\tb"), "a b");
+        assert_eq!(clean_line("esc \u{1b}[2J"), "esc \\u{1b}[2J");
+        let long = format!("file.toml: {}: allowed: 1 … 10", "x".repeat(5000));
+        let c = clean_line(&long);
+        assert!(c.chars().count() <= ERROR_LINE_MAX + 3, "{}", c.len());
+        assert!(c.starts_with("file.toml: ") && c.ends_with("allowed: 1 … 10") && c.contains(" … "), "{c}");
+        let ordinary = "x".repeat(ERROR_LINE_MAX);
+        assert_eq!(clean_line(&ordinary), ordinary, "up to the limit nothing is cut");
     }
 }

@@ -7,6 +7,16 @@ use std::time::{Duration, Instant};
 /// How long a refused rename is retried on Windows before it is reported.
 pub const RENAME_RETRY: Duration = Duration::from_secs(2);
 
+/// A number as an error message shows it: plain when ordinary, in exponent form when tiny or
+/// huge (1e-300 would otherwise print 300 digits).
+pub fn short_num(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-3..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 /// Writes `bytes` to `path` atomically: a temporary file beside it, fsync, rename, fsync of the
 /// directory (Unix). A crash leaves either the old file or the new one, never a torn one. On
 /// Windows the rename is retried for [`RENAME_RETRY`] while another program (a backup tool, an

@@ -111,7 +111,7 @@ mod tests {
             "2, 2, 0.5, 0.5: the later one gives"
         );
         assert!(share(&[], Some(2)).is_err());
-        assert!(share(&[3, 3, 3], Some(2)).unwrap_err().contains("--scatter 2: 3 species"));
+        assert!(share(&[3, 3, 3], Some(2)).unwrap_err().contains("--scatter 2: each of the 3 species"));
         for n in 3..40 {
             let c = share(&[5, 2, 7], Some(n)).unwrap();
             assert_eq!(c.iter().sum::<usize>(), n, "{c:?}");
@@ -147,6 +147,7 @@ mod tests {
                 assert!((q.0 - p.0).hypot(q.1 - p.1) >= 3.0);
             }
         }
-        assert!(scatter(500, b, &avoid, 3.0, 7).unwrap_err().contains("--scatter 500"));
+        let e = scatter(500, b, &avoid, 3.0, 7).unwrap_err();
+        assert!(e.starts_with("500 blocks: only") && e.contains("allowed: at most"), "{e}");
     }
 }

@@ -3,6 +3,7 @@
 //! clearance and an optional order.
 
 use crate::config::{ConfigError, parse_toml, read_file};
+use crate::util::short_num as short;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -152,15 +153,6 @@ fn xy(key: &str, p: &[f64]) -> Result<[f64; 2], ConfigError> {
             format!("[{}]", p.iter().take(3).map(|v| short(*v)).collect::<Vec<_>>().join(", ")),
             "[x, y]: two finite numbers, nm (|x|, |y| < 10⁶)",
         )),
-    }
-}
-
-/// A number as an error shows it: short, whatever its size.
-fn short(v: f64) -> String {
-    if v != 0.0 && !(1e-3..1e6).contains(&v.abs()) {
-        format!("{v:e}")
-    } else {
-        format!("{v}")
     }
 }
 

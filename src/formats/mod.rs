@@ -197,11 +197,12 @@ fn check_frame(f: &ScanFrame, keys: [&str; 3]) -> Result<(), Problem> {
     };
     let (w, h) = f.size_nm;
     let (nx, ny) = (f.pixels.0 as f64, f.pixels.1 as f64);
+    let n = crate::util::short_num;
     for side in [w, h] {
         if !(side.is_finite() && (MIN_SIDE_NM..=MAX_SIDE_NM).contains(&side)) {
             return Err(out(
                 size,
-                format!("{w} × {h} nm"),
+                format!("{} × {} nm", n(w), n(h)),
                 format!("a frame side of {MIN_SIDE_NM} … {MAX_SIDE_NM} nm"),
             ));
         }
@@ -209,13 +210,17 @@ fn check_frame(f: &ScanFrame, keys: [&str; 3]) -> Result<(), Problem> {
     if w / nx < MIN_PIXEL_NM || h / ny < MIN_PIXEL_NM {
         return Err(out(
             size,
-            format!("{w} × {h} nm over {nx} × {ny} pixels"),
+            format!("{} × {} nm over {nx} × {ny} pixels", n(w), n(h)),
             format!("pixels of at least {MIN_PIXEL_NM} nm"),
         ));
     }
     let (cx, cy) = f.centre_nm;
     if !(cx.is_finite() && cy.is_finite() && cx.abs() <= MAX_OFFSET_NM && cy.abs() <= MAX_OFFSET_NM) {
-        return Err(out(offset, format!("({cx}, {cy}) nm"), format!("|offset| <= {MAX_OFFSET_NM} nm")));
+        return Err(out(
+            offset,
+            format!("({}, {}) nm", n(cx), n(cy)),
+            format!("|offset| <= {MAX_OFFSET_NM} nm"),
+        ));
     }
     if !(f.angle_deg.is_finite() && f.angle_deg.abs() <= 360.0) {
         return Err(out(angle, format!("{} deg", f.angle_deg), "-360 … 360 deg".into()));
