@@ -371,7 +371,9 @@ async fn front_end(
     let commander = handle.commander();
     let reason = crate::ui::run_tui(handle, settings).await?;
     tracing::info!("TUI ended: {reason:?}");
-    let signalled = reason == crate::ui::ExitReason::Terminated;
+    // A hang-up is a signal too (SIGHUP; Windows' console closing): whatever then aborts the
+    // session, the exit code says a signal did (130), not the user.
+    let signalled = matches!(reason, crate::ui::ExitReason::Terminated | crate::ui::ExitReason::Hangup);
     if reason == crate::ui::ExitReason::Hangup && settings.ui.on_hangup == crate::config::settings::OnHangup::Continue {
         // The run goes on headless, journalled, to its end; a later signal still aborts it.
         tokio::select! {

@@ -21,7 +21,7 @@ pub struct RunsArgs {
 pub struct RunSummary {
     /// Directory name.
     pub id: String,
-    /// finished, step_limit, aborted, failed, running or crashed.
+    /// finished, stopped_short (a build), step_limit, aborted, failed, running or crashed.
     pub state: String,
     /// Manipulations journalled.
     pub manipulations: u64,

@@ -468,3 +468,80 @@ fn build_in_tmux_shows_the_plan_skip_replan_abort() {
     assert!(pane.contains("EXIT=3"), "stopped short: {pane}");
     assert!(pane.contains("sites filled"), "the report follows the TUI: {pane}");
 }
+
+/// The pid of the one run under `dir/runs` once its status.json names it.
+fn run_pid(dir: &std::path::Path, secs: u64) -> i32 {
+    let until = Instant::now() + Duration::from_secs(secs);
+    loop {
+        let runs = std::fs::read_dir(dir.join("runs")).into_iter().flatten().flatten();
+        for r in runs.filter(|r| r.path().is_dir()) {
+            let status = std::fs::read_to_string(r.path().join("status.json")).unwrap_or_default();
+            if let Some(pid) = serde_json::from_str::<serde_json::Value>(&status).ok().and_then(|v| v["pid"].as_i64()) {
+                return pid as i32;
+            }
+        }
+        assert!(Instant::now() < until, "no run with a pid under {}", dir.display());
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// A TUI build ended by a hang-up exits 130 (a signal ended it), as headless does: at once with
+/// `on_hangup = "abort"`; with "continue" the build goes on, and a later SIGTERM aborts it.
+#[test]
+fn a_hung_up_tui_build_exits_130_when_a_signal_ends_it() {
+    if !tmux_available() {
+        return;
+    }
+    let root = env!("CARGO_MANIFEST_DIR");
+    for (policy, then_term) in [("abort", false), ("continue", true)] {
+        let dir = std::env::temp_dir().join(format!("mamstm-tmux-hup-{policy}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let _guard = HostGuard(dir.clone());
+        let cfg = std::fs::read_to_string(format!("{root}/config/mamstm.toml")).unwrap();
+        let cfg = cfg.replace("on_hangup = \"continue\"", &format!("on_hangup = \"{policy}\""));
+        std::fs::write(dir.join("cfg.toml"), cfg).unwrap();
+        let tmux = Tmux {
+            socket: format!("mamstm-hup-{policy}-{}", std::process::id()),
+        };
+        let shell = "env -i PATH=/usr/bin:/bin TERM=xterm-256color PS1='READY$ ' bash --norc --noprofile";
+        let started = tmux.run(&[
+            "new-session",
+            "-d",
+            "-s",
+            "t",
+            "-x",
+            "100",
+            "-y",
+            "30",
+            "-c",
+            dir.to_str().unwrap(),
+            shell,
+        ]);
+        assert!(started.status.success());
+        tmux.wait_for("READY$", 5);
+        let cmd = format!(
+            "{} build {root}/docs/structures/ring.toml --input {root}/input.json --config cfg.toml; echo EXIT=$?",
+            env!("CARGO_BIN_EXE_mamstm")
+        );
+        tmux.keys(&[&cmd, "Enter"]);
+        tmux.wait_for("Build:", 20);
+        let pid = run_pid(&dir, 10);
+        // SAFETY: signalling the process this test started.
+        unsafe { libc::kill(pid, libc::SIGHUP) };
+        if then_term {
+            // Going on headless: the terminal is back, the build still running.
+            tmux.wait_for("READY$", 10);
+            std::thread::sleep(Duration::from_millis(500));
+            assert!(
+                std::path::Path::new(&format!("/proc/{pid}")).exists(),
+                "the build goes on after the hang-up"
+            );
+            // SAFETY: as above.
+            unsafe { libc::kill(pid, libc::SIGTERM) };
+        }
+        let pane = tmux.wait_for("EXIT=1", 20);
+        assert!(pane.contains("EXIT=130"), "{policy}: {pane}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -51,6 +51,10 @@ impl<A: Observer, B: Observer> Observer for Both<A, B> {
         let a = self.0.goals(moieties, cyclic);
         self.1.goals(moieties, cyclic).and(a)
     }
+    fn stopped_short(&mut self, why: &str) {
+        self.0.stopped_short(why);
+        self.1.stopped_short(why);
+    }
 }
 
 /// Durations of journal appends (write + fdatasync).
@@ -110,6 +114,8 @@ pub struct Journal {
     /// A user can free space and resume (TUI); a headless run stops instead.
     interactive: bool,
     writer: background::Writer,
+    /// Why the work stopped short (a build): the final state is `stopped_short`.
+    short: Option<String>,
 }
 
 impl Drop for Journal {
@@ -204,6 +210,7 @@ impl Journal {
             stats: AppendStats::default(),
             interactive: cfg.interactive,
             writer: background::Writer::default(),
+            short: None,
             dir,
         })
     }
@@ -404,6 +411,9 @@ impl Observer for Journal {
         plan::write(&self.dir, &p).map_err(|e| io_err(&self.dir.file("plan.json"), e))
     }
 
+    fn stopped_short(&mut self, why: &str) {
+        self.short = Some(why.to_string());
+    }
     fn scan(&mut self, image: &crate::image::ScanImage, n: u64) -> Result<(), String> {
         if !self.save_images {
             return Ok(());
@@ -435,7 +445,10 @@ impl Observer for Journal {
         }
         let summary = self.stats.describe();
         let _ = self.event(&Event::Info(summary));
-        let (state, message) = outcome_state(outcome);
+        let (state, message) = match (outcome, &self.short) {
+            (Outcome::Finished, Some(why)) => ("stopped_short", Some(why.clone())),
+            _ => outcome_state(outcome),
+        };
         self.status.state = state.into();
         self.status.message = message;
         if let Err(e) = self.touch() {

@@ -24,6 +24,9 @@ pub trait Observer: Send {
     fn scan(&mut self, _image: &ScanImage, _n: u64) -> Result<(), String> {
         Ok(())
     }
+    /// The work ended short of complete (a build with sites left open), for why: the run's
+    /// state says so, not "finished". Default: keep nothing.
+    fn stopped_short(&mut self, _why: &str) {}
 }
 
 /// An observer that keeps nothing.

@@ -273,7 +273,12 @@ impl App {
         if self.session_running() && !self.abort_sent {
             self.question = Some(q);
         } else {
-            self.message = Some(format!("the run has ended ({})", self.snapshot.status.label()));
+            let short = self.snapshot.build.as_ref().is_some_and(|b| b.filled() < b.sites.len());
+            let how = match &self.snapshot.status {
+                crate::session::RunStatus::Finished if short => "build stopped short",
+                s => s.label(),
+            };
+            self.message = Some(format!("the run has ended ({how})"));
         }
     }
 

@@ -11,7 +11,7 @@ pub const STATUS_SCHEMA: u32 = 1;
 pub struct Status {
     /// Schema version.
     pub schema: u32,
-    /// `running`, `finished`, `step_limit`, `aborted` or `failed`.
+    /// `running`, `finished`, `stopped_short` (a build with sites left open), `step_limit`, `aborted` or `failed`.
     pub state: String,
     /// Process id of the (last) process that ran it.
     pub pid: u32,

@@ -88,8 +88,11 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                     for n in notes {
                         self.emit(Event::Info(n)).await;
                     }
-                    self.emit(Event::Info(why)).await;
                     self.stopped_short = !complete;
+                    if !complete {
+                        self.observer.stopped_short(&why);
+                    }
+                    self.emit(Event::Info(why)).await;
                     return Some(Outcome::Finished);
                 }
                 Directive::Move { plan, species, notes } => {
