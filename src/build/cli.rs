@@ -225,6 +225,16 @@ fn open_new(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Opened> 
     eprintln!("run directory: {}", dir.display());
     std::fs::copy(path, dir.join(STRUCTURE_COPY)).with_context(|| format!("copy the structure into {}", dir.display()))?;
     let (director, report) = BuildDirector::new(structure, params(args, radius, frame), Some(dir.join(BUILD_JOURNAL))).map_err(anyhow::Error::msg)?;
+    if settings.instrument.kind == InstrumentKind::Sim {
+        // The simulated surface, so a build cut off before its first plan resumes on it.
+        let at: Vec<(f64, f64)> = blocks.iter().map(|b| b.position_nm).collect();
+        let line = serde_json::json!({"scatter": {"blocks_nm": at, "species": block_species}});
+        std::fs::OpenOptions::new()
+            .append(true)
+            .open(dir.join(BUILD_JOURNAL))
+            .and_then(|mut f| std::io::Write::write_all(&mut f, format!("{line}\n").as_bytes()).and_then(|_| f.sync_data()))
+            .with_context(|| format!("write {}", dir.join(BUILD_JOURNAL).display()))?;
+    }
     Ok(Opened {
         input,
         settings,
@@ -272,8 +282,14 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
     let frame = overview_frame(&sites, &settings);
     let total = r.state.manipulations;
     let last_seen = r.moieties.first().map(|m| m.position_nm);
-    let surface = resume::surface(&prev, total > prev.manipulations(), last_seen);
-    let (blocks, block_species) = sim_blocks(surface.into_iter().zip(prev.block_species.iter().copied()).collect());
+    let surface: Vec<((f64, f64), usize)> = if prev.plans == 0 {
+        // Cut off before its first plan: the surface as scattered at the start.
+        prev.scattered.clone()
+    } else {
+        let s = resume::surface(&prev, total > prev.manipulations(), last_seen);
+        s.into_iter().zip(prev.block_species.iter().copied()).collect()
+    };
+    let (blocks, block_species) = sim_blocks(surface);
     if structure.species_names.len().max(1) != 1 + r.species.len() {
         bail!(
             "{}: the structure has {} species but the run directory holds {} species inputs (input.json, input-s<k>.json)",

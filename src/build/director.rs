@@ -109,7 +109,7 @@ impl BuildDirector {
         cut.map_err(|e| format!("{}: {e}", journal.display()))?;
         let (mut d, report) = Self::open(structure, p, Some(journal))?;
         (d.reference, d.skipped, d.last_filled) = (prev.reference, prev.skipped.clone(), prev.filled.clone());
-        d.last_count = Some(prev.blocks.len());
+        d.last_count = (prev.plans > 0).then_some(prev.blocks.len());
         d.time_before_s = time_before_s;
         if let Some(v) = &mut d.view {
             v.plans = prev.plans;

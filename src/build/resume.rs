@@ -41,6 +41,8 @@ pub struct Previous {
     pub last_plan_time: Option<(f64, f64)>,
     /// The structure as the build started with it (build.jsonl's first line).
     pub structure: Option<Value>,
+    /// The simulator's blocks as scattered at the start, with their species (simulator builds).
+    pub scattered: Vec<(Point, usize)>,
 }
 
 impl Previous {
@@ -87,6 +89,17 @@ pub fn read(path: &Path) -> Result<Previous, String> {
             take_plan(&mut p, plan).map_err(|m| bad(&m))?;
         } else if let (Some(s), None) = (v.get("structure"), &p.structure) {
             p.structure = Some(s.clone());
+        } else if let Some(s) = v.get("scatter") {
+            let at = points(&s["blocks_nm"]);
+            if at.len() > MAX_BLOCKS {
+                return Err(bad(&format!("{} scattered blocks: allowed: at most {MAX_BLOCKS}", at.len())));
+            }
+            let species = s["species"].as_array().cloned().unwrap_or_default();
+            p.scattered = at
+                .into_iter()
+                .enumerate()
+                .map(|(i, b)| (b, species.get(i).and_then(Value::as_u64).unwrap_or(0) as usize))
+                .collect();
         }
     }
     Ok(p)
