@@ -47,7 +47,7 @@ pub struct SessionFlags {
     #[arg(long)]
     pub fast: bool,
     /// Simulated instrument timing (scan lines, drag speed) in real time.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "fast")]
     pub realtime: bool,
     /// Where run directories go (default: config [journal] runs_dir).
     #[arg(long, value_name = "DIR")]

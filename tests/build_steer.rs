@@ -124,7 +124,7 @@ async fn skip_and_replan_are_refused_outside_a_build() {
     let (h, task) = spawn_directed(inst, cfg, NoObserver, None);
     let cmd = h.commander();
     let e = cmd.send(Command::SkipBlock).await.unwrap_err();
-    assert_eq!(e, "skip block: only while a structure is built (mamstm build)");
+    assert_eq!(e, "only while a structure is built (mamstm build)");
     let e = cmd.send(Command::Replan).await.unwrap_err();
     assert!(e.contains("only while a structure is built"), "{e}");
     assert!(h.snapshots.borrow().build.is_none());

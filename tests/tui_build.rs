@@ -195,3 +195,39 @@ fn an_attached_front_end_gets_the_plan_over_the_protocol() {
     };
     assert!(back.build.is_none());
 }
+
+#[test]
+fn after_an_abort_keys_say_so_and_an_ended_run_closes_its_question() {
+    let mut app = build_app(Bindings::default());
+    app.on_key(&ch('x'));
+    let out = app.on_key(&ch('y'));
+    assert_eq!(out.commands, vec![Command::Abort]);
+    for key in ['n', 'b', 'p', 'm'] {
+        let out = app.on_key(&ch(key));
+        assert!(out.commands.is_empty(), "{key}: {:?}", out.commands);
+        assert!(
+            app.message.as_deref().unwrap_or_default().contains("aborting"),
+            "{key}: {:?}",
+            app.message
+        );
+    }
+    // A question open when the run ends by itself: nothing left to confirm.
+    let mut app = build_app(Bindings::default());
+    app.on_key(&ch('q'));
+    assert!(app.question.is_some());
+    let mut s = demo_build_snapshot();
+    s.status = mamstm::session::RunStatus::Finished;
+    app.set_snapshot(Arc::new(s));
+    assert!(app.question.is_none());
+}
+
+#[test]
+fn a_skip_message_goes_once_the_next_plan_is_made() {
+    let mut app = build_app(Bindings::default());
+    app.on_key(&ch('n'));
+    assert_eq!(app.message.as_deref(), Some("skip block: at the next step"));
+    let mut s = demo_build_snapshot();
+    s.build.as_mut().unwrap().plans += 1;
+    app.set_snapshot(Arc::new(s));
+    assert_eq!(app.message, None);
+}

@@ -22,6 +22,12 @@ pub fn scatter(n: usize, bounds: [f64; 4], avoid: &[(f64, f64)], apart: f64, see
                 break;
             }
         }
+        if !placed && k == 0 {
+            return Err(format!(
+                "{n} blocks: none fits {apart:.1} nm (clearance_nm + goal radius) from the sites in [{:.1}, {:.1}] × [{:.1}, {:.1}] nm; allowed: a smaller clearance_nm in the structure file",
+                bounds[0], bounds[2], bounds[1], bounds[3]
+            ));
+        }
         if !placed {
             return Err(format!(
                 "{n} blocks: only {k} fit {apart:.1} nm apart (clearance_nm + goal radius) in [{:.1}, {:.1}] × [{:.1}, {:.1}] nm off the sites; allowed: at most {k} blocks (--scatter), or a smaller clearance_nm",

@@ -200,11 +200,17 @@ fn check_species(species: Option<Vec<String>>, n: usize) -> Result<Vec<String>, 
         return Err(ConfigError::field(&format!("species[{i}]"), format!("{:?}", s[i]), "a non-empty name"));
     }
     // Names are printed in reports and on the map: one line each, nothing a terminal acts on.
-    if let Some(i) = s.iter().position(|x| x.chars().any(char::is_control) || x.chars().count() > 32) {
+    // Also the invisible format characters (zero-width, bidirectional overrides): a name must
+    // read as what it is.
+    let hidden = |c: char| matches!(c, '\u{200B}'..='\u{200F}' | '\u{202A}'..='\u{202E}' | '\u{2060}'..='\u{206F}' | '\u{FEFF}');
+    if let Some(i) = s
+        .iter()
+        .position(|x| x.chars().any(|c| c.is_control() || hidden(c)) || x.chars().count() > 32)
+    {
         return Err(ConfigError::field(
             &format!("species[{i}]"),
             format!("{:?}", s[i].chars().take(40).collect::<String>()),
-            "a name of at most 32 characters, no control characters",
+            "a name of at most 32 characters, no control or invisible characters",
         ));
     }
     Ok(s)
@@ -317,8 +323,10 @@ mod tests {
             "{e}"
         );
         let e = err("sites_nm = [[0, 0], [5, 0]]\nspecies = [\"Ag\", \"H\\u001b[2J\"]");
+        let rlo = err("sites_nm = [[0, 0], [5, 0]]\nspecies = [\"Ag\", \"\u{202e}Ag\"]");
+        assert!(rlo.contains("species[1]") && rlo.contains("invisible"), "{rlo}");
         assert!(
-            e.contains("species[1]") && e.contains("no control characters") && !e.contains('\u{1b}'),
+            e.contains("species[1]") && e.contains("no control or invisible characters") && !e.contains('\u{1b}'),
             "{e}"
         );
         assert!(err("sites_nm = [[0, 0], [1, 0]]").contains("sites_nm[1]"));

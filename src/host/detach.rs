@@ -62,7 +62,12 @@ fn print_started(dir: &Path, pid: u32) {
         "run {id} started in the background (pid {pid}); its output goes to {}",
         dir.join(super::HOST_LOG).display()
     );
-    println!("attach with: mamstm attach {id}");
+    // With --runs-dir the run is not where `attach` looks by default: say where it is.
+    let given = std::env::args().any(|a| a == "--runs-dir" || a.starts_with("--runs-dir="));
+    match dir.parent().filter(|_| given) {
+        Some(runs) => println!("attach with: mamstm attach {id} --runs-dir {}", runs.display()),
+        None => println!("attach with: mamstm attach {id}"),
+    }
 }
 
 /// Detaches the child from our terminal: a new session on Unix (no SIGHUP when the SSH link

@@ -146,6 +146,15 @@ impl App {
         if self.pending_epsilon.is_some_and(|e| (e - snapshot.epsilon).abs() < 1e-9) {
             self.pending_epsilon = None;
         }
+        // A plan later, "skip block: at the next step" has happened: do not leave it standing.
+        let replanned = snapshot.build.as_ref().map(|b| b.plans) != self.snapshot.build.as_ref().map(|b| b.plans);
+        if replanned && self.message.as_deref().is_some_and(|m| m.ends_with(": at the next step")) {
+            self.message = None;
+        }
+        // The run ended by itself while a question was open: nothing is left to confirm.
+        if snapshot.status.is_final() {
+            self.question = None;
+        }
         self.snapshot = snapshot;
     }
 
@@ -205,6 +214,10 @@ impl App {
 
     fn act(&mut self, a: Action) -> Outcome {
         self.message = None;
+        if self.abort_sent && self.session_running() && steers(a) {
+            self.message = Some(format!("{}: aborting, reaching the safe state…", a.name()));
+            return Outcome::default();
+        }
         if self.snapshot.build.is_some() && plans_the_moves(a) {
             self.message = Some(format!(
                 "{}: not in a build (its plan chooses the blocks and goals; n skips a block, b re-plans)",
@@ -433,7 +446,7 @@ fn nearest(s: &Snapshot, x: f64, y: f64) -> usize {
 
 /// Keys that would change what is moved where, or move blocks themselves (the ASM sweep): a
 /// build's plan decides that, so they are refused there (the session refuses the commands too).
-fn plans_the_moves(a: Action) -> bool {
+pub(crate) fn plans_the_moves(a: Action) -> bool {
     matches!(
         a,
         Action::GoalEdit
@@ -444,4 +457,13 @@ fn plans_the_moves(a: Action) -> bool {
             | Action::MoietyFromTip
             | Action::MeasureMask
     )
+}
+
+/// Keys that steer a running session (meaningless once an abort is on its way).
+fn steers(a: Action) -> bool {
+    plans_the_moves(a)
+        || matches!(
+            a,
+            Action::Pause | Action::Mode | Action::EpsilonDown | Action::EpsilonUp | Action::SkipBlock | Action::Replan | Action::Abort
+        )
 }

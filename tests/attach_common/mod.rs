@@ -71,9 +71,12 @@ impl Run {
         let id = stdout
             .lines()
             .find_map(|l| l.strip_prefix("attach with: mamstm attach "))
+            .and_then(|rest| rest.split_whitespace().next())
             .unwrap_or_else(|| panic!("no attach hint in {stdout:?}"))
-            .trim()
             .to_string();
+        if args.contains(&"--runs-dir") {
+            assert!(stdout.contains(" --runs-dir runs"), "the hint says where the run is: {stdout}");
+        }
         let pid = stdout
             .split("(pid ")
             .nth(1)

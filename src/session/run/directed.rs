@@ -51,7 +51,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     /// A skip or re-plan asked by the user, taken before the next manipulation.
     pub(super) fn ask_interrupt(&mut self, what: Interrupt) -> Result<(), String> {
         if self.director.is_none() {
-            return Err(format!("{}: only while a structure is built (mamstm build)", what.name()));
+            return Err("only while a structure is built (mamstm build)".into());
         }
         if self.moieties.is_empty() {
             return Err("no block is being moved yet".into());

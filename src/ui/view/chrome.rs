@@ -126,7 +126,19 @@ pub fn centred(area: Rect, w: u16, h: u16) -> Rect {
 /// The help overlay listing every binding: one column when it fits, else two; descriptions that
 /// do not fit their column wrap onto the next line instead of being cut.
 pub fn draw_help(f: &mut Frame, area: Rect, app: &App) {
-    let labels: Vec<(String, &str)> = ACTIONS.iter().map(|&(a, ..)| (app.bindings.labels(a), a.description())).collect();
+    let build = app.snapshot.build.is_some();
+    let labels: Vec<(String, String)> = ACTIONS
+        .iter()
+        .map(|&(a, ..)| {
+            let refused = build && crate::ui::app::plans_the_moves(a);
+            let what = if refused {
+                format!("{} (not in a build)", a.description())
+            } else {
+                a.description().to_string()
+            };
+            (app.bindings.labels(a), what)
+        })
+        .collect();
     let key_w = labels.iter().map(|(k, _)| k.chars().count()).max().unwrap_or(1) + 1;
     let one = help_lines(&labels, key_w, usize::from(area.width.min(72).saturating_sub(2)));
     let two = usize::from(area.height) < one.len() + 2;
@@ -162,7 +174,7 @@ pub fn draw_help(f: &mut Frame, area: Rect, app: &App) {
 }
 
 /// Lines of `key  description`, the description word-wrapped to `width` columns in all.
-fn help_lines(items: &[(String, &str)], key_w: usize, width: usize) -> Vec<String> {
+fn help_lines(items: &[(String, String)], key_w: usize, width: usize) -> Vec<String> {
     let desc_w = width.saturating_sub(key_w).max(8);
     let mut out = Vec::new();
     for (key, desc) in items {
