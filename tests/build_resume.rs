@@ -172,9 +172,16 @@ fn a_build_killed_by_sigterm_mid_move_resumes_and_finishes() {
     assert_eq!(status.code(), Some(130), "SIGTERM aborts in the safe state");
     let before = plans(&run);
     let name = format!("runs/{}", run.file_name().unwrap().to_string_lossy());
+    // status.json lost too: the goals reached are counted from events.jsonl.
+    let events = std::fs::read_to_string(run.join("events.jsonl")).unwrap();
+    let reached = events.lines().filter(|l| l.contains("\"kind\":\"goal_reached\"")).count() as u64;
+    assert!(reached > 0, "goals reached before the kill: {events}");
+    std::fs::remove_file(run.join("status.json")).unwrap();
     let (code, out, err) = build(t.path(), &["--resume", &name]);
     assert_eq!(code, Some(0), "{err}\n{out}");
     assert_resumed_and_complete(t.path(), &name, &out, before);
+    let st: Value = serde_json::from_str(&std::fs::read_to_string(run.join("status.json")).unwrap()).unwrap();
+    assert!(st["goals_reached"].as_u64().unwrap() >= reached + 1, "{st} after {reached} before");
 }
 
 #[test]

@@ -99,6 +99,12 @@ fn check_sites(path: &std::path::Path, structure: &Structure, sites: &[(f64, f64
     Ok(())
 }
 
+/// Goals reached as events.jsonl records them (`"kind":"goal_reached"` lines).
+fn goals_in_events(path: &std::path::Path) -> u64 {
+    let text = crate::util::read_text(path).unwrap_or_default();
+    text.lines().filter(|l| l.contains("\"kind\":\"goal_reached\"")).count() as u64
+}
+
 /// The run directory's structure.toml must still be the structure the build started with
 /// (build.jsonl's first line): an edited copy would change the build under the plans made.
 fn check_copy(copy: &std::path::Path, now: &Structure, started: Option<&serde_json::Value>) -> anyhow::Result<()> {
@@ -272,7 +278,12 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
     let last_activity = status.as_ref().map(|s| s.last_activity_s);
     // The session counts goals against the last move's goal list only; every move's site and
     // waypoints reached so far are in the status the journal kept.
-    r.state.goals_reached = r.state.goals_reached.max(status.map_or(0, |s| s.goals_reached));
+    // Without status.json, events.jsonl still has every goal reached.
+    let kept = status.map_or_else(
+        || goals_in_events(&r.dir.file(crate::session::journal::layout::EVENTS)),
+        |s| s.goals_reached,
+    );
+    r.state.goals_reached = r.state.goals_reached.max(kept);
     let time_before_s = prev.time_before_s(last_activity);
     let copy = r.dir.file(STRUCTURE_COPY);
     let structure = Structure::load(&copy)?;
