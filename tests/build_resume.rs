@@ -181,7 +181,7 @@ fn a_build_killed_by_sigterm_mid_move_resumes_and_finishes() {
     assert_eq!(code, Some(0), "{err}\n{out}");
     assert_resumed_and_complete(t.path(), &name, &out, before);
     let st: Value = serde_json::from_str(&std::fs::read_to_string(run.join("status.json")).unwrap()).unwrap();
-    assert!(st["goals_reached"].as_u64().unwrap() >= reached + 1, "{st} after {reached} before");
+    assert!(st["goals_reached"].as_u64().unwrap() > reached, "{st} after {reached} before");
 }
 
 #[test]
