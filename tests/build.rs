@@ -189,10 +189,7 @@ fn an_impossible_order_is_reported_with_its_obstacle_not_looped_on() {
     let moves = b["moves"].as_array().unwrap().len() as u64;
     assert!(b["plans"].as_u64().unwrap() <= moves + 1, "one plan per move, then the stop: {b}");
     // The run's state says it stopped short, with the reason; the last event too.
-    let run = err
-        .lines()
-        .find_map(|l| l.split_whitespace().find(|w| w.contains("runs/")))
-        .expect("run dir on stderr");
+    let run = err.lines().find_map(|l| l.strip_prefix("run directory: ")).expect("run dir on stderr");
     let status: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join(run).join("status.json")).unwrap()).unwrap();
     assert_eq!(status["state"], "stopped_short", "{status}");
     assert!(status["message"].as_str().unwrap().contains("no safe plan"), "{status}");
