@@ -160,10 +160,19 @@ fn a_build_killed_by_sigterm_mid_move_resumes_and_finishes() {
         let n = dir.as_ref().map_or(0, |d| {
             std::fs::read_to_string(d.join("journal.jsonl")).unwrap_or_default().lines().count()
         });
-        if n >= 25 {
+        // A goal reached first (so the count across the resume is tested), then mid-move.
+        let reached = dir.as_ref().is_some_and(|d| {
+            std::fs::read_to_string(d.join("events.jsonl"))
+                .unwrap_or_default()
+                .contains("\"kind\":\"goal_reached\"")
+        });
+        if n >= 25 && reached {
             break dir.unwrap();
         }
-        assert!(Instant::now() < until, "the build made {n} manipulations in 60 s");
+        assert!(
+            Instant::now() < until,
+            "the build made {n} manipulations in 60 s (a goal reached: {reached})"
+        );
         std::thread::sleep(Duration::from_millis(50));
     };
     // SAFETY: a signal to the child this test started.
