@@ -91,23 +91,12 @@ impl SessionFlags {
             settings.ui.min_interval_ms
         };
         Ok(SessionConfig {
-            input: input.clone(),
-            settings: settings.clone(),
-            moieties: vec![],
-            cyclic: false,
-            laps: 1,
             max_steps: self.max_steps,
             min_interval: Duration::from_millis(ms),
             seed: self.seed.unwrap_or(input.raw.q_learning.seed),
             load_q: self.load_q.iter().map(|p| (input.raw.mode, p.clone())).collect(),
-            adsorbates: vec![],
-            lost_tries: 2,
-            resume: None,
-            species: vec![],
-            reference: None,
-            redeposit: None,
-            run_dir: None,
             interactive,
+            ..SessionConfig::new(input.clone(), settings.clone())
         })
     }
 

@@ -102,23 +102,11 @@ async fn skip_and_replan_are_refused_outside_a_build() {
     }];
     let inst = mamstm::launcher::sim_instrument(&input, &settings, &plans, 1, false);
     let cfg = SessionConfig {
-        input,
-        settings: settings.clone(),
         moieties: plans,
-        cyclic: false,
-        laps: 1,
         max_steps: Some(50),
         min_interval: Duration::from_millis(20),
         seed: 1,
-        load_q: vec![],
-        adsorbates: vec![],
-        lost_tries: 2,
-        reference: None,
-        redeposit: None,
-        run_dir: None,
-        interactive: false,
-        resume: None,
-        species: vec![],
+        ..SessionConfig::new(input, settings.clone())
     };
     let inst = Guarded::new(inst, settings.safety.clone(), Duration::from_secs(5));
     let (h, task) = spawn_directed(inst, cfg, NoObserver, None);

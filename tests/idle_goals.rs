@@ -18,8 +18,6 @@ const BIN: &str = env!("CARGO_BIN_EXE_mamstm");
 
 fn config(goals: Vec<(f64, f64)>, interactive: bool) -> SessionConfig {
     SessionConfig {
-        input: Input::paper(),
-        settings: Settings::default(),
         moieties: vec![MoietyPlan {
             position_nm: (0.0, 0.0),
             goals,
@@ -27,17 +25,10 @@ fn config(goals: Vec<(f64, f64)>, interactive: bool) -> SessionConfig {
         cyclic: true,
         laps: 0,
         max_steps: Some(3000),
-        min_interval: Duration::ZERO,
         seed: 7,
-        load_q: vec![],
-        adsorbates: vec![],
         lost_tries: 1,
-        reference: None,
-        resume: None,
-        species: vec![],
-        redeposit: None,
-        run_dir: None,
         interactive,
+        ..SessionConfig::new(Input::paper(), Settings::default())
     }
 }
 

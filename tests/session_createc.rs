@@ -30,26 +30,13 @@ fn setup(mode: Mode, goals: &[(f64, f64)]) -> (mamstm::config::input::Input, Set
     input.raw.mode = mode;
     let settings = Settings::default();
     let cfg = SessionConfig {
-        input: input.clone(),
-        settings: settings.clone(),
         moieties: vec![MoietyPlan {
             position_nm: (0.0, 0.0),
             goals: goals.to_vec(),
         }],
-        cyclic: false,
-        laps: 1,
         max_steps: Some(400),
-        min_interval: Duration::ZERO,
         seed: 5,
-        load_q: vec![],
-        adsorbates: vec![],
-        lost_tries: 2,
-        reference: None,
-        resume: None,
-        species: vec![],
-        redeposit: None,
-        run_dir: None,
-        interactive: false,
+        ..SessionConfig::new(input.clone(), settings.clone())
     };
     (input, settings, cfg)
 }

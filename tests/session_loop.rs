@@ -16,26 +16,15 @@ use std::time::{Duration, Instant};
 
 fn config(goals: Vec<(f64, f64)>) -> SessionConfig {
     SessionConfig {
-        input: Input::paper(),
-        settings: Settings::default(),
         moieties: vec![MoietyPlan {
             position_nm: (0.0, 0.0),
             goals,
         }],
-        cyclic: false,
-        laps: 1,
         max_steps: Some(3000),
-        min_interval: Duration::ZERO,
         seed: 7,
-        load_q: vec![],
-        adsorbates: vec![],
         lost_tries: 1,
-        reference: None,
-        resume: None,
-        species: vec![],
-        redeposit: None,
-        run_dir: None,
         interactive: true,
+        ..SessionConfig::new(Input::paper(), Settings::default())
     }
 }
 

@@ -48,23 +48,10 @@ async fn run(mode: Mode, goals: Vec<(f64, f64)>, dialect: Dialect) -> Vec<mamstm
     let timeout = Duration::from_secs(5);
     let inst = NanonisInstrument::connect(&n, timeout).await.unwrap();
     let cfg = SessionConfig {
-        input: input.clone(),
-        settings: settings.clone(),
         moieties: plans,
-        cyclic: false,
-        laps: 1,
         max_steps: Some(400),
-        min_interval: Duration::ZERO,
         seed: 5,
-        load_q: vec![],
-        adsorbates: vec![],
-        lost_tries: 2,
-        reference: None,
-        resume: None,
-        species: vec![],
-        redeposit: None,
-        run_dir: None,
-        interactive: false,
+        ..SessionConfig::new(input.clone(), settings.clone())
     };
     let (mut handle, task) = spawn(Guarded::new(inst, settings.safety.clone(), timeout), cfg, NoObserver);
     let t0 = std::time::Instant::now();

@@ -89,23 +89,10 @@ fn config(a: &Input, b: &Input, runs: &Path) -> (SessionConfig, Settings) {
     settings.journal.checkpoint_every = 5;
     settings.journal.runs_dir = runs.display().to_string();
     let cfg = SessionConfig {
-        input: a.clone(),
-        settings: settings.clone(),
-        moieties: vec![],
-        cyclic: false,
-        laps: 1,
         max_steps: Some(400),
-        min_interval: Duration::ZERO,
         seed: 7,
-        load_q: vec![],
-        adsorbates: vec![],
-        lost_tries: 2,
-        reference: None,
-        redeposit: None,
-        run_dir: None,
-        interactive: false,
-        resume: None,
         species: vec![b.clone()],
+        ..SessionConfig::new(a.clone(), settings.clone())
     };
     (cfg, settings)
 }

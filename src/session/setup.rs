@@ -48,6 +48,48 @@ pub struct SessionConfig {
     /// Species 1, 2, … of a mixed build, each with its own input (geometry, spaces, mask, mode);
     /// species 0 is `input`. Empty for every other session.
     pub species: Vec<Input>,
+    /// How the first moiety is found before the first manipulation.
+    pub locate: Locate,
+}
+
+/// How a session finds its first moiety before the first manipulation.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Locate {
+    /// Near its planned position (given by the user, or the simulator's own surface).
+    #[default]
+    AtPlan,
+    /// Its position was only assumed: scan the controller's current frame, take the one
+    /// adsorbate found there, or wait for the user to pick one (a real instrument).
+    InFrame,
+}
+
+impl SessionConfig {
+    /// A session of one lap with nothing to move yet and no pause between manipulations; the
+    /// caller sets the moieties and whatever else differs.
+    pub fn new(input: Input, settings: Settings) -> Self {
+        let seed = input.raw.q_learning.seed;
+        Self {
+            input,
+            settings,
+            moieties: vec![],
+            cyclic: false,
+            laps: 1,
+            max_steps: None,
+            min_interval: Duration::ZERO,
+            seed,
+            load_q: vec![],
+            adsorbates: vec![],
+            lost_tries: 2,
+            reference: None,
+            redeposit: None,
+            run_dir: None,
+            interactive: false,
+            resume: None,
+            species: vec![],
+            locate: Locate::AtPlan,
+        }
+    }
 }
 
 /// How a session ended.

@@ -13,7 +13,6 @@ use mamstm::instrument::sim::{SimHandle, SimInstrument};
 use mamstm::session::run::{MoietyPlan, SessionConfig};
 use std::path::Path;
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
 
 /// A build ready to spawn.
 pub struct Setup {
@@ -116,22 +115,9 @@ pub fn setup_mixed(rel: &str, seed: u64) -> Setup {
 /// A headless build session of at most 5000 manipulations, no pause, the simulator's re-deposit.
 fn setup_config(input: Input, settings: &Settings, seed: u64, sim: &SimHandle) -> SessionConfig {
     SessionConfig {
-        input,
-        settings: settings.clone(),
-        moieties: vec![],
-        cyclic: false,
-        laps: 1,
         max_steps: Some(5000),
-        min_interval: Duration::ZERO,
         seed,
-        load_q: vec![],
-        adsorbates: vec![],
-        lost_tries: 2,
-        reference: None,
         redeposit: Some(Arc::new(sim.clone())),
-        run_dir: None,
-        interactive: false,
-        resume: None,
-        species: vec![],
+        ..SessionConfig::new(input, settings.clone())
     }
 }

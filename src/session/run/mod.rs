@@ -21,7 +21,7 @@ use tokio::sync::{mpsc, watch};
 
 pub use super::observer::{NoObserver, Observer};
 pub use super::plan::{MoietyPlan, ReferencePlan};
-pub use super::setup::{Outcome, SessionConfig};
+pub use super::setup::{Locate, Outcome, SessionConfig};
 pub use mask::mask_view;
 
 mod commands;
