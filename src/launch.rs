@@ -1,12 +1,12 @@
 //! `mamstm run`: builds the instrument, the session and the front-end from the command line.
 
 use crate::config::input::Input;
-use crate::config::settings::Settings;
+use crate::config::settings::{InstrumentKind, Settings};
 use crate::config::{ConfigError, parse_toml, read_file};
 use crate::launcher::{SessionFlags, precheck};
 use crate::session::journal::Journal;
 use crate::session::journal::layout::RunDir;
-use crate::session::run::{MoietyPlan, Outcome, ReferencePlan, SessionConfig};
+use crate::session::run::{Locate, MoietyPlan, Outcome, ReferencePlan, SessionConfig};
 use anyhow::{Context, bail};
 use clap::Args;
 use serde::Deserialize;
@@ -78,8 +78,19 @@ pub fn square_goals() -> Vec<(f64, f64)> {
     vec![(10.0, 0.0), (10.0, 10.0), (0.0, 10.0), (0.0, 0.0)]
 }
 
+/// What a goals file asks for.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Goals {
+    /// The moieties with their goals.
+    pub moieties: Vec<MoietyPlan>,
+    /// The adsorbate the goals are anchored to.
+    pub reference: Option<ReferencePlan>,
+    /// The first moiety's position is assumed (plain `goals_nm`, no `position_nm`).
+    pub assumed_start: bool,
+}
+
 /// Reads a goals file into moiety plans (default start at the origin) and an optional reference.
-pub fn load_goals(path: &std::path::Path) -> Result<(Vec<MoietyPlan>, Option<ReferencePlan>), ConfigError> {
+pub fn load_goals(path: &std::path::Path) -> Result<Goals, ConfigError> {
     let f: GoalsFile = parse_toml(&read_file(path)?).map_err(|e| e.in_file(path))?;
     let to = |v: &[[f64; 2]]| v.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>();
     let mut plans: Vec<MoietyPlan> = f
@@ -110,21 +121,31 @@ pub fn load_goals(path: &std::path::Path) -> Result<(Vec<MoietyPlan>, Option<Ref
         position_nm: (p[0], p[1]),
         every,
     });
-    Ok((plans, reference))
+    Ok(Goals {
+        moieties: plans,
+        reference,
+        assumed_start: !f.goals_nm.is_empty(),
+    })
 }
 
 /// Builds the session configuration from the arguments.
 pub fn session_config(args: &RunArgs, input: &Input, settings: &Settings, tui: bool) -> anyhow::Result<SessionConfig> {
-    let (moieties, reference) = match &args.goals {
+    let goals = match &args.goals {
         Some(p) => load_goals(p)?,
-        None => (
-            vec![MoietyPlan {
+        None => Goals {
+            moieties: vec![MoietyPlan {
                 position_nm: (0.0, 0.0),
                 goals: square_goals(),
             }],
-            None,
-        ),
+            reference: None,
+            assumed_start: true,
+        },
     };
+    let Goals {
+        moieties,
+        reference,
+        assumed_start,
+    } = goals;
     if let Some(p) = &args.goals {
         crate::session::plan::check_in_area(&moieties, reference.as_ref(), settings.safety.area_nm)
             .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
@@ -133,6 +154,10 @@ pub fn session_config(args: &RunArgs, input: &Input, settings: &Settings, tui: b
     let laps = args.laps.unwrap_or(if tui && args.goals.is_none() { 0 } else { 1 });
     let mut cfg = args.flags.session_config(input, settings, tui)?;
     (cfg.moieties, cfg.reference, cfg.cyclic, cfg.laps) = (moieties, reference, laps == 0, laps);
+    // On a real instrument nobody knows where an assumed start is: find it in the current frame.
+    if assumed_start && settings.instrument.kind != InstrumentKind::Sim {
+        cfg.locate = Locate::InFrame;
+    }
     if let Some(p) = &args.overview {
         cfg.adsorbates = overview_adsorbates(p, &crate::vision::DetectParams::for_input(&input.raw.moiety))?;
     }
@@ -158,7 +183,7 @@ fn resumed(args: &RunArgs, dir: &std::path::Path, tui: bool) -> anyhow::Result<(
     let r = crate::session::resume::prepare(dir, &args.flags.common.input, &args.flags.common.config)?;
     let mut cfg = session_config(args, &r.input, &r.settings, tui)?;
     cfg.moieties = r.moieties;
-    (cfg.cyclic, cfg.laps, cfg.seed) = (r.cyclic, r.laps, r.seed);
+    (cfg.cyclic, cfg.laps, cfg.seed, cfg.locate) = (r.cyclic, r.laps, r.seed, r.locate);
     cfg.load_q.clear();
     cfg.resume = Some(r.state);
     Ok((r.input, r.settings, cfg, r.dir))
@@ -185,6 +210,7 @@ fn open_run(args: &RunArgs, tui: bool) -> anyhow::Result<(Input, Settings, Sessi
     }
     let (mut input, mut settings) = crate::config::load(&args.flags.common)?;
     precheck(&args.flags, &settings)?;
+    refuse_demonstration(args, &settings)?;
     args.flags.apply(&mut settings);
     args.flags.apply_agent(&mut input)?;
     let mut cfg = session_config(args, &input, &settings, tui)?;
@@ -192,6 +218,22 @@ fn open_run(args: &RunArgs, tui: bool) -> anyhow::Result<(Input, Settings, Sessi
     cfg.run_dir = Some(journal.dir().path.clone());
     eprintln!("run directory: {}", journal.dir().path.display());
     Ok((input, settings, cfg, journal))
+}
+
+/// The demonstration square is for the simulator: on a real instrument it would drive a molecule
+/// nobody located along goals nobody chose.
+fn refuse_demonstration(args: &RunArgs, settings: &Settings) -> anyhow::Result<()> {
+    let kind = settings.instrument.kind;
+    if args.goals.is_none() && kind != InstrumentKind::Sim {
+        bail!(
+            "no --goals: the demonstration square runs on the simulator only (instrument.kind = \"{}\"). \
+             Give the goals in the controller's nm: --goals FILE with goals_nm = [[x, y], …] \
+             (the moiety is then located in the controller's current scan frame) or [[moiety]] tables \
+             with position_nm and goals_nm (README, \"A session on a real instrument\")",
+            kind.name()
+        );
+    }
+    Ok(())
 }
 
 /// Runs `mamstm run`; the exit code tells how it ended (0 all goals reached or the user quit).

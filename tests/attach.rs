@@ -259,9 +259,21 @@ fn a_detached_run_that_cannot_start_exits_1_with_the_reason() {
     let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
     let cfg = dir.path().join("mamstm.toml");
     std::fs::write(&cfg, format!("[instrument]\nkind = \"nanonis\"\n[instrument.nanonis]\nport = {port}\n")).unwrap();
+    // A real instrument needs goals (the demonstration square is the simulator's).
+    std::fs::write(dir.path().join("goals.toml"), "goals_nm = [[1.0, 0.0]]\n").unwrap();
     let out = bin()
         .current_dir(dir.path())
-        .args(["run", "--detach", "--runs-dir", "runs", "--input", &attach_common::input(), "--config"])
+        .args([
+            "run",
+            "--detach",
+            "--goals",
+            "goals.toml",
+            "--runs-dir",
+            "runs",
+            "--input",
+            &attach_common::input(),
+            "--config",
+        ])
         .arg(&cfg)
         .output_retry()
         .unwrap();

@@ -41,7 +41,13 @@ fn two_clients_share_a_goal_and_ctl_abort_reaches_the_safe_state() {
     )
     .unwrap();
     let cfg = cfg.display().to_string();
-    let run = Run::detach_in(dir, &["--config", &cfg, "--laps", "0", "--fast"]);
+    // The demonstration square's goals: on a real instrument they come from a file.
+    std::fs::write(
+        dir.path().join("square.toml"),
+        "goals_nm = [[10.0, 0.0], [10.0, 10.0], [0.0, 10.0], [0.0, 0.0]]\n",
+    )
+    .unwrap();
+    let run = Run::detach_in(dir, &["--config", &cfg, "--goals", "square.toml", "--laps", "0", "--fast"]);
     run.wait_journalled(2, 60);
 
     let mut one = run.client();

@@ -41,6 +41,7 @@ fn unwritable_run_directory_is_an_error_before_the_instrument() {
         t.path(),
         "[instrument]\nkind = \"nanonis\"\n[instrument.nanonis]\nport = 9\ncontrol_port = 10\n",
     );
+    std::fs::write(t.path().join("goals.toml"), "goals_nm = [[1.0, 0.0]]\n").unwrap();
     let o = mamstm(
         t.path(),
         &[
@@ -49,6 +50,8 @@ fn unwritable_run_directory_is_an_error_before_the_instrument() {
             "--fast",
             "--config",
             cfg.to_str().unwrap(),
+            "--goals",
+            "goals.toml",
             "--runs-dir",
             "plain-file/runs",
         ],
@@ -281,9 +284,20 @@ fn unreachable_instrument_marks_the_run_failed() {
         t.path(),
         "[instrument]\nkind = \"nanonis\"\ntimeout_ms = 500\n[instrument.nanonis]\nport = 9\ncontrol_port = 10\n",
     );
+    std::fs::write(t.path().join("goals.toml"), "goals_nm = [[1.0, 0.0]]\n").unwrap();
     let o = mamstm(
         t.path(),
-        &["run", "--headless", "--fast", "--config", cfg.to_str().unwrap(), "--runs-dir", "runs"],
+        &[
+            "run",
+            "--headless",
+            "--fast",
+            "--goals",
+            "goals.toml",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--runs-dir",
+            "runs",
+        ],
     );
     assert_eq!(o.status.code(), Some(1));
     assert!(err(&o).contains("cannot connect"), "{}", err(&o));

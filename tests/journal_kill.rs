@@ -5,6 +5,7 @@ mod spawn_common;
 use spawn_common::Retry;
 
 mod journal_common;
+mod sim_server_common;
 
 use journal_common::*;
 use mamstm::config::input::Input;
@@ -80,9 +81,9 @@ fn wait_for_lock(run: &Path, pid: u32) {
     }
 }
 
-/// A sim-server, its config and the run being killed and resumed.
+/// A sim-server (killed when the rig is dropped, or a panic unwinds), its config and the run being killed and resumed.
 struct Rig {
-    server: Child,
+    _server: sim_server_common::Server,
     record: std::path::PathBuf,
     cfg: String,
     run: std::path::PathBuf,
@@ -93,7 +94,12 @@ impl Rig {
     fn start(dir: &Path, k: usize) -> Rig {
         let port = free_ports();
         let record = dir.join(format!("server-{k}.jsonl"));
-        let server = sim_server(port, &record);
+        let server = sim_server_common::Server(sim_server(port, &record));
+        std::fs::write(
+            dir.join("square.toml"),
+            "goals_nm = [[10.0, 0.0], [10.0, 10.0], [0.0, 10.0], [0.0, 0.0]]\n",
+        )
+        .unwrap();
         let toml = format!(
             "[instrument]\nkind = \"nanonis\"\ntimeout_ms = 2000\n[instrument.nanonis]\nhost = \"127.0.0.1\"\nport = {port}\ncontrol_port = {}\n[journal]\ncheckpoint_every = 7\n",
             port + 1
@@ -108,6 +114,8 @@ impl Rig {
                 "run",
                 "--headless",
                 "--fast",
+                "--goals",
+                "square.toml",
                 "--laps",
                 "0",
                 "--max-steps",
@@ -121,7 +129,12 @@ impl Rig {
         assert_eq!(first.status.code(), Some(3), "{}", err(&first));
         let run = only_run(&dir.join(runs));
         assert_eq!((records(&run).len(), pulses(&record)), (3, 3));
-        Rig { server, record, cfg, run }
+        Rig {
+            _server: server,
+            record,
+            cfg,
+            run,
+        }
     }
 
     /// The simulated molecule left the frame (the session waits for the user): nothing more to learn here.
@@ -140,13 +153,6 @@ impl Rig {
             .stderr(Stdio::null())
             .spawn_retry()
             .unwrap()
-    }
-}
-
-impl Drop for Rig {
-    fn drop(&mut self) {
-        let _ = self.server.kill();
-        let _ = self.server.wait();
     }
 }
 

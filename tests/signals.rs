@@ -42,9 +42,24 @@ fn abort_with(signal: i32, name: &str, slot: u16) {
     let record = dir.path().join("record.jsonl");
     let (_server, port) = server(&record, slot);
     let config = nanonis_config(dir.path(), port);
+    std::fs::write(
+        dir.path().join("square.toml"),
+        "goals_nm = [[10.0, 0.0], [10.0, 10.0], [0.0, 10.0], [0.0, 0.0]]\n",
+    )
+    .unwrap();
     let root = env!("CARGO_MANIFEST_DIR");
     let mut run = Command::new(BIN)
-        .args(["run", "--headless", "--laps", "0", "--input", &format!("{root}/input.json"), "--config"])
+        .args([
+            "run",
+            "--headless",
+            "--goals",
+            "square.toml",
+            "--laps",
+            "0",
+            "--input",
+            &format!("{root}/input.json"),
+            "--config",
+        ])
         .arg(&config)
         .current_dir(dir.path())
         .stdout(Stdio::piped())

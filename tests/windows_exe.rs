@@ -204,10 +204,17 @@ fn interrupt_under_wine_ends_in_the_safe_state_with_exit_130() {
     let record = t.path().join("record.jsonl");
     let server = Server::start(t.path(), &record);
     let cfg = server.config(t.path());
+    std::fs::write(
+        t.path().join("square.toml"),
+        "goals_nm = [[10.0, 0.0], [10.0, 10.0], [0.0, 10.0], [0.0, 0.0]]\n",
+    )
+    .unwrap();
     let mut child = wine(t.path())
         .args([
             "run",
             "--headless",
+            "--goals",
+            "square.toml",
             "--laps",
             "0",
             "--input",

@@ -19,6 +19,17 @@ pub enum InstrumentKind {
     Createc,
 }
 
+impl InstrumentKind {
+    /// The name as config/mamstm.toml spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            InstrumentKind::Sim => "sim",
+            InstrumentKind::Nanonis => "nanonis",
+            InstrumentKind::Createc => "createc",
+        }
+    }
+}
+
 /// `[instrument]`.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]

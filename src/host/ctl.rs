@@ -12,7 +12,7 @@ use std::process::ExitCode;
 pub struct CtlArgs {
     /// The run: its directory, its name under runs_dir, or a unique part of the name.
     pub run: String,
-    /// pause | resume | abort | mode vertical|lateral | epsilon X | goal add X Y | goal delete | skip | replan | status
+    /// pause | resume | abort | mode vertical|lateral | epsilon X | goal add X Y | goal delete | moiety X Y | skip | replan | status
     #[arg(required = true, num_args = 1.., allow_negative_numbers = true)]
     pub command: Vec<String>,
     /// Where runs are.
@@ -29,7 +29,8 @@ pub enum Request {
     Status,
 }
 
-const USAGE: &str = "pause, resume, abort, mode vertical|lateral, epsilon X (0 … 1), goal add X Y (nm), goal delete, skip, replan (a build), status";
+const USAGE: &str =
+    "pause, resume, abort, mode vertical|lateral, epsilon X (0 … 1), goal add X Y (nm), goal delete, moiety X Y (nm), skip, replan (a build), status";
 
 fn number(word: Option<&String>, what: &str) -> Result<f64, String> {
     let w = word.ok_or_else(|| format!("{what}: a number is missing"))?;
@@ -59,12 +60,14 @@ pub fn parse(words: &[String]) -> Result<Request, String> {
         }
         ["goal", "add", _, _] => Command::AddGoal((number(words.get(2), "goal add x")?, number(words.get(3), "goal add y")?)),
         ["goal", "delete"] => Command::DeleteLastGoal,
+        ["moiety", _, _] => Command::AddMoiety((number(words.get(1), "moiety x")?, number(words.get(2), "moiety y")?)),
         ["skip"] => Command::SkipBlock,
         ["replan"] => Command::Replan,
         // A known command with its value missing or extra words: say what it takes.
         ["mode", ..] => return Err("mode takes one value: mode vertical | mode lateral".into()),
         ["epsilon", ..] => return Err("epsilon takes one value: epsilon X (0 … 1)".into()),
         ["goal", ..] => return Err("goal takes: goal add X Y (nm) | goal delete".into()),
+        ["moiety", ..] => return Err("moiety takes two values: moiety X Y (nm, the adsorbate to move)".into()),
         _ => return Err(format!("unknown command {:?}: use {USAGE}", words.join(" "))),
     };
     Ok(Request::Command(c))
@@ -147,6 +150,8 @@ mod tests {
         assert_eq!(parse(&words("epsilon 0.25")), Ok(Request::Command(Command::SetEpsilon(0.25))));
         assert_eq!(parse(&words("goal add 1.5 -2")), Ok(Request::Command(Command::AddGoal((1.5, -2.0)))));
         assert_eq!(parse(&words("goal delete")), Ok(Request::Command(Command::DeleteLastGoal)));
+        assert_eq!(parse(&words("moiety 2 -1.5")), Ok(Request::Command(Command::AddMoiety((2.0, -1.5)))));
+        assert!(parse(&words("moiety 2")).unwrap_err().contains("moiety X Y"));
     }
 
     #[test]

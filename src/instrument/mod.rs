@@ -65,6 +65,12 @@ pub trait Instrument: Send {
     /// instrument has nothing to step).
     fn set_ramp(&mut self, _ramp: ramp::Ramp) {}
 
+    /// The scan frame the controller has of its own (read at connect, or set last), where the
+    /// user left it; None for the simulator, whose frame is the session's alone.
+    fn controller_frame(&self) -> Option<ScanFrame> {
+        None
+    }
+
     /// The current setpoint this drag would command, pA (a constant-current lateral manipulation);
     /// None for a drag at constant height, which commands no current.
     fn drag_current_pa(&self, _drag: &DragSpec) -> Option<f64> {

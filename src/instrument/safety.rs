@@ -142,6 +142,10 @@ impl<I: Instrument> Instrument for Guarded<I> {
         self.inner.capabilities()
     }
 
+    fn controller_frame(&self) -> Option<ScanFrame> {
+        self.inner.controller_frame()
+    }
+
     async fn set_frame(&mut self, frame: ScanFrame) -> InstrumentResult<()> {
         self.check_frame(&frame)?;
         let t = self.timeout;

@@ -379,6 +379,8 @@ pub struct Recovered {
     pub laps: u32,
     /// The run's seed.
     pub seed: u64,
+    /// How its first moiety is found (again, when it was never moved).
+    pub locate: crate::session::setup::Locate,
     /// The learning state and counters to restore.
     pub state: ResumeState,
     /// The run directory.
@@ -432,6 +434,7 @@ pub fn prepare(path: &Path, input_path: &Path, config: &Path) -> anyhow::Result<
         cyclic: plan.cyclic,
         laps: plan.laps,
         seed: plan.seed,
+        locate: plan.locate,
         state,
         dir,
     })

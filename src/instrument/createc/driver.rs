@@ -406,6 +406,10 @@ impl<T: Transport> Instrument for CreatecInstrument<T> {
         self.ramp = ramp;
     }
 
+    fn controller_frame(&self) -> Option<ScanFrame> {
+        Some(self.frame)
+    }
+
     fn drag_current_pa(&self, d: &DragSpec) -> Option<f64> {
         Some(units::latman_setpoint_pa(self.imaging.setpoint_pa, d.approach_nm, self.s.kappa_per_nm))
     }

@@ -320,6 +320,10 @@ impl Instrument for NanonisInstrument {
         format!("Nanonis at {} (control {})", self.main.addr(), self.settings.control_port)
     }
 
+    fn controller_frame(&self) -> Option<ScanFrame> {
+        Some(self.frame)
+    }
+
     fn capabilities(&self) -> Capabilities {
         Capabilities {
             pulse_current_limit: true,

@@ -340,6 +340,12 @@ pub struct SimServerArgs {
     /// Seed of the simulated surface.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// A molecule at X,Y nm (repeatable; default: one at the origin).
+    #[arg(long = "molecule", value_name = "X,Y", value_parser = parse_point, allow_hyphen_values = true)]
+    pub molecules: Vec<(f64, f64)>,
+    /// The scan frame the controller has at start, X,Y,SIDE nm (a square; default 0,0,6).
+    #[arg(long, value_name = "X,Y,SIDE", value_parser = parse_frame, allow_hyphen_values = true)]
+    pub frame: Option<(f64, f64, f64)>,
     /// Write every request as a JSON line to this file.
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
@@ -350,12 +356,13 @@ pub struct SimServerArgs {
 
 /// A simulated instrument with one molecule at the origin and default settings.
 pub fn default_sim(seed: u64) -> SimInstrument {
-    let m = SimMoiety {
-        pose: Pose {
-            x: 0.0,
-            y: 0.0,
-            theta_deg: 0.0,
-        },
+    sim_with(seed, &[(0.0, 0.0)])
+}
+
+/// A simulated instrument with a molecule at each position (lab nm) and default settings.
+pub fn sim_with(seed: u64, molecules: &[(f64, f64)]) -> SimInstrument {
+    let m = |&(x, y): &(f64, f64)| SimMoiety {
+        pose: Pose { x, y, theta_deg: 0.0 },
         length_nm: 1.2,
         width_nm: 0.6,
         isotropic: false,
@@ -365,9 +372,38 @@ pub fn default_sim(seed: u64) -> SimInstrument {
     SimInstrument::new(
         SimSettings::default(),
         ResponseModel::new(SimulationFile::default(), false),
-        vec![m],
+        molecules.iter().map(m).collect(),
         seed,
     )
+}
+
+/// `X,Y` in nm, both finite.
+fn parse_point(s: &str) -> Result<(f64, f64), String> {
+    match numbers(s)?.as_slice() {
+        [x, y] => Ok((*x, *y)),
+        _ => Err(format!("{s:?}: expected X,Y (nm)")),
+    }
+}
+
+/// `X,Y,SIDE` in nm, SIDE 1 … 1000.
+fn parse_frame(s: &str) -> Result<(f64, f64, f64), String> {
+    match numbers(s)?.as_slice() {
+        [x, y, side] if (1.0..=1000.0).contains(side) => Ok((*x, *y, *side)),
+        [_, _, side] => Err(format!("{s:?}: SIDE = {side} nm: allowed 1 … 1000")),
+        _ => Err(format!("{s:?}: expected X,Y,SIDE (nm)")),
+    }
+}
+
+fn numbers(s: &str) -> Result<Vec<f64>, String> {
+    s.split(',')
+        .map(|w| {
+            w.trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| format!("{w:?} is not a number"))
+        })
+        .collect()
 }
 
 /// The ports `first`, `first + 1`, … (`count` of them), all in 1 … 65535; port 0 alone means one
@@ -397,7 +433,17 @@ pub fn run(args: SimServerArgs) -> anyhow::Result<()> {
     let dialect = dialect_of(&args)?;
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async {
-        let server = SimServer::start(args.bind, &ports, default_sim(args.seed), dialect, args.record.clone()).await?;
+        let molecules = if args.molecules.is_empty() {
+            vec![(0.0, 0.0)]
+        } else {
+            args.molecules.clone()
+        };
+        let sim = sim_with(args.seed, &molecules);
+        if let Some((x, y, side)) = args.frame {
+            let px = sim.handle().world().frame.pixels.0;
+            sim.handle().world().frame = crate::image::ScanFrame::square((x, y), side, px);
+        }
+        let server = SimServer::start(args.bind, &ports, sim, dialect, args.record.clone()).await?;
         args.fault.iter().for_each(|f| server.handle().inject(f.clone()));
         let list: Vec<String> = server.addrs().iter().map(|a| a.to_string()).collect();
         // A closed stdout must not end the simulated instrument (println! would panic).

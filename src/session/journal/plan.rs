@@ -27,6 +27,9 @@ pub struct Plan {
     pub laps: u32,
     /// Seed of the run.
     pub seed: u64,
+    /// How the first moiety is found (a run before this field: at its plan).
+    #[serde(default)]
+    pub locate: crate::session::setup::Locate,
 }
 
 impl Plan {
@@ -45,6 +48,7 @@ impl Plan {
             cyclic: cfg.cyclic,
             laps: cfg.laps,
             seed: cfg.seed,
+            locate: cfg.locate,
         }
     }
 

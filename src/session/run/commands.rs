@@ -82,6 +82,9 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                     self.emit(Event::Paused).await;
                 }
             }
+            Command::Resume if self.unplaced.is_some() => {
+                return Err("the moiety is not located yet: pick it on the map, take the tip position, or `moiety X Y`".into());
+            }
             Command::Resume => {
                 if matches!(self.status, RunStatus::Paused | RunStatus::WaitingForUser(_)) {
                     self.status = RunStatus::Running;
@@ -134,6 +137,10 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                 }
                 self.active = *i;
             }
+            Command::AddMoiety(p) if self.unplaced.is_some() => {
+                self.check_goal(*p)?;
+                self.place_near(*p).await?;
+            }
             Command::AddMoiety(p) => {
                 self.check_goal(*p)?;
                 let found = self.find(*p).await.map_err(|e| e.to_string())?;
@@ -171,6 +178,9 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                     p.0, p.1, from.0, from.1
                 );
                 self.journal_goal_edit(what).await;
+                if self.unplaced.is_some() {
+                    self.placed().await;
+                }
             }
             Command::SetMode(m) => {
                 if *m != self.mode {

@@ -27,6 +27,7 @@ pub use mask::mask_view;
 mod commands;
 mod directed;
 mod imaging;
+mod locate;
 mod manipulate;
 mod mask;
 mod publish;
@@ -76,6 +77,8 @@ struct Session<I: Instrument, O: Observer> {
     interrupt: Option<super::build_view::Interrupt>,
     /// Every goal of a lapped list is reached and stays so: the loop waits for new goals.
     idle: bool,
+    /// A moiety whose position is not known yet waits for the user to say where it is.
+    unplaced: Option<usize>,
     /// The species being moved (index into `parked`; 0 unless a mixed build).
     species: usize,
     /// The other species of a mixed build, each with its input, agents, mode and ε (`None` at
@@ -153,6 +156,7 @@ pub fn spawn_directed<I: Instrument + 'static, O: Observer + 'static>(
         move_steps: 0,
         interrupt: None,
         idle: false,
+        unplaced: None,
         species: 0,
         parked: std::iter::once(None)
             .chain(cfg.species.iter().map(|i| Some(species::Parked::of(i.clone()))))
@@ -236,6 +240,9 @@ impl<I: Instrument, O: Observer> Session<I, O> {
 
     /// The loop proper; returns how it ended.
     async fn main(&mut self) -> Outcome {
+        // A resumed run knows where a moiety it has moved is; one never moved is located anew.
+        let restored = |i: usize| self.cfg.resume.as_ref().is_some_and(|r| r.moieties.get(i).is_some_and(Option::is_some));
+        let in_frame = self.cfg.locate == super::setup::Locate::InFrame && !restored(0);
         // resume: tables, goals, mode, ε and counters of the run being continued.
         if let Some(r) = self.cfg.resume.take() {
             self.restore(r);
@@ -261,7 +268,12 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         let n = if self.director.is_none() { self.moieties.len() } else { 0 };
         for i in 0..n {
             self.active = i;
-            if let Some(o) = self.locate_initial(i).await {
+            let located = if i == 0 && in_frame {
+                self.locate_in_frame(i).await
+            } else {
+                self.locate_initial(i).await
+            };
+            if let Some(o) = located {
                 return o;
             }
         }
