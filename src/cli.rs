@@ -59,21 +59,30 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     let (input, settings) = load(&args.common)?;
-    let a = &input.actions;
     println!("input:   {}", args.common.input.display());
     println!("config:  {}", args.common.config.display());
     println!("mode:    {}", input.raw.mode.name());
     println!("agent:   {} (docs/agents.md)", input.raw.agent.name());
     println!("|S|:     {} = {} d × {} φ", input.states.len(), input.states.d.len, input.states.phi.len);
-    println!(
-        "|A|:     {} = {} of {} (v, z) pairs × {} positions (unmasked {})",
-        a.len(),
-        a.mask.pairs.len(),
-        a.v.len * a.z.len,
-        a.n_pos(),
-        a.unmasked_len()
-    );
-    println!("Q-table: {:.1} MiB per mode (f32)", input.qtable_mib());
+    // Each mode has its own mask, so its own |A| and table: the one a run starts in comes first.
+    let other = match input.raw.mode {
+        crate::config::input::Mode::Vertical => crate::config::input::Mode::Lateral,
+        crate::config::input::Mode::Lateral => crate::config::input::Mode::Vertical,
+    };
+    for mode in [input.raw.mode, other] {
+        let a = input.actions_for(mode);
+        println!(
+            "|A| {:<8} {} = {} of {} (v, z) pairs × {} positions (unmasked {}); Q-table {:.1} MiB in memory (f32)",
+            mode.name(),
+            a.len(),
+            a.mask.pairs.len(),
+            a.v.len * a.z.len,
+            a.n_pos(),
+            a.unmasked_len(),
+            crate::config::memory::table_mib(input.states.len(), a.len()),
+        );
+    }
+    println!("Q-table files are compressed (untried entries are zeros: a fresh table is well under 1% of its memory size)");
     println!(
         "memory:  limit {:.0} MiB per Q-table ([memory] max_qtable_mib; physical {:.0} MiB)",
         crate::config::memory::limit_mib(settings.memory.max_qtable_mib),

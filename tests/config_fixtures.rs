@@ -141,14 +141,16 @@ fn valid_input_prints_the_summary_with_its_sizes() {
     let o = &out.stdout;
     assert_eq!(summary_line(o, "mode:"), "mode:    lateral");
     assert_eq!(summary_line(o, "|S|:"), format!("|S|:     {n_s} = {n_d} d × {n_phi} φ"));
-    let a_line = summary_line(o, "|A|:");
+    let a_line = summary_line(o, "|A| lateral");
     let nums = integers(a_line);
     assert_eq!(nums.first(), Some(&n_a), "{a_line}");
     for n in [pairs, n_v * n_z, n_x * n_y, n_v * n_z * n_x * n_y] {
         assert!(nums.contains(&n), "{n} in {a_line}");
     }
     let mib = (n_s * n_a * 4) as f64 / (1024.0 * 1024.0);
-    assert_eq!(summary_line(o, "Q-table:"), format!("Q-table: {mib:.1} MiB per mode (f32)"));
+    assert!(a_line.ends_with(&format!("Q-table {mib:.1} MiB in memory (f32)")), "{a_line}");
+    // The other mode has its own line (the same pairs here: no per-mode mask in the fixture).
+    assert_eq!(integers(summary_line(o, "|A| vertical")).first(), Some(&n_a), "{o}");
     assert_eq!(summary_line(o, "a_max:"), "a_max:   1.5 nm");
     assert_eq!(summary_line(o, "goal:"), "goal:    radius 0.25 nm");
     assert_eq!(summary_line(o, "safety:"), "safety:  |v| <= 1000 mV, z <= 0.6 nm, I <= 1000 pA");
@@ -168,8 +170,17 @@ fn repo_input_is_the_paper_benchmark() {
     let o = &out.stdout;
     assert_eq!(summary_line(o, "mode:"), "mode:    vertical");
     assert_eq!(summary_line(o, "|S|:"), "|S|:     9360 = 26 d × 360 φ");
-    assert_eq!(integers(summary_line(o, "|A|:")).first(), Some(&4235)); // 35 × 121, as in the paper
-    assert_eq!(summary_line(o, "Q-table:"), "Q-table: 151.2 MiB per mode (f32)");
+    let vertical = summary_line(o, "|A| vertical");
+    assert_eq!(integers(vertical).first(), Some(&4235)); // 35 × 121, as in the paper
+    assert!(vertical.ends_with("Q-table 151.2 MiB in memory (f32)"), "{vertical}");
+    // The lateral table is the built-in lateral mask's: its size was said wrongly before (issue 30 §6).
+    let lateral = summary_line(o, "|A| lateral");
+    let n_lat = integers(lateral)[0];
+    let mib = (9360 * n_lat * 4) as f64 / (1024.0 * 1024.0);
+    assert!(
+        n_lat != 4235 && lateral.ends_with(&format!("Q-table {mib:.1} MiB in memory (f32)")),
+        "{lateral}"
+    );
     assert_eq!(summary_line(o, "a_max:"), "a_max:   1.25 nm");
     assert!(o.contains("warning: mask: the paper's benchmark mask"), "{o}");
 }

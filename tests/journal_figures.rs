@@ -56,18 +56,22 @@ fn paper_size_checkpoint_write_and_reload() {
     let t0 = Instant::now();
     let mut back = Agent::new(&input, Mode::Vertical, 2);
     back.load_table(&dir.file(&entry.file)).unwrap();
+    let raw = (input.states.len() * input.actions.len() * 4) as f64;
     eprintln!(
-        "checkpoint at paper size ({} states × {} actions, {:.1} MiB): write + fsync + rename {:.0} ms, reload {:.0} ms",
+        "checkpoint at paper size ({} states × {} actions, {:.1} MiB in memory): file {:.3} MiB, write + fsync + rename {:.0} ms, reload {:.0} ms",
         input.states.len(),
         input.actions.len(),
+        raw / (1 << 20) as f64,
         bytes as f64 / (1 << 20) as f64,
         entry.write_ms,
         t0.elapsed().as_secs_f64() * 1e3
     );
     assert_eq!(back.q.get(17, 5), 0.25);
+    // A table of untried entries is zeros: its file must be a small fraction of its memory.
+    assert!((bytes as f64) < raw / 100.0, "{bytes} bytes on disk for {raw} in memory");
     // What the checksum costs over the values, and the copy the session makes for a background
     // checkpoint (figures for docs/journal.md).
-    let data = std::fs::read(dir.file(&entry.file)).unwrap();
+    let data: Vec<u8> = agent.q.values().iter().flat_map(|v| v.to_le_bytes()).collect();
     let t0 = Instant::now();
     let crc = crc32fast::hash(&data);
     let t_crc = t0.elapsed();

@@ -76,10 +76,17 @@ fn damaged_files_are_refused_with_a_reason() {
     let mut a = Agent::new(&input, Mode::Vertical, 1);
     let cases: Vec<(&str, Vec<u8>)> = vec![
         ("wrong magic", b"NOTATABLE".repeat(4)),
-        ("truncated", bytes[..bytes.len() - 100].to_vec()),
+        ("truncated", bytes[..bytes.len() - 10].to_vec()),
+        // A flipped bit in the compressed values: it does not decode, or its CRC-32 differs.
+        ("damaged", {
+            let mut b = bytes.clone();
+            let i = b.len() - 12;
+            b[i] ^= 0x55;
+            b
+        }),
         ("checksum mismatch", {
             let mut b = bytes.clone();
-            let i = b.len() - 50;
+            let i = b.len() - 2;
             b[i] ^= 0x55;
             b
         }),
@@ -90,55 +97,75 @@ fn damaged_files_are_refused_with_a_reason() {
     for (want, data) in cases {
         std::fs::write(&path, &data).unwrap();
         let e = a.load_table(&path).unwrap_err();
-        assert!(e.contains(want) || (want == "truncated" && e.contains("size")), "{want}: {e}");
+        let damaged = want == "damaged" && e.contains("checksum mismatch");
+        assert!(e.contains(want) || damaged, "{want}: {e}");
         // The check before a run (--load-q) refuses the same files, before anything is created.
         let e = mamstm::learn::qtable::QTable::check_file(&path, &expect).unwrap_err();
-        assert!(e.contains(want) || (want == "truncated" && e.contains("size")), "check_file, {want}: {e}");
+        let damaged = want == "damaged" && e.contains("checksum mismatch");
+        assert!(e.contains(want) || damaged, "check_file, {want}: {e}");
     }
     let e = a.load_table(&dir.path().join("missing.bin")).unwrap_err();
     assert!(e.contains("cannot open"), "{e}");
 }
 
-/// A version-1 file (FNV-1a 64 trailer) of a table, written by hand from the format's definition.
-fn version_1_file(a: &Agent) -> Vec<u8> {
+/// A raw file of an older version (1: FNV-1a 64 trailer, 2: CRC-32 trailer), written by hand from
+/// the format's definition.
+fn raw_file(a: &Agent, version: u32) -> Vec<u8> {
     let json = serde_json::to_vec(&a.table_header()).unwrap();
     let mut b = b"MAMSTMQT".to_vec();
-    b.extend_from_slice(&1u32.to_le_bytes());
+    b.extend_from_slice(&version.to_le_bytes());
     b.extend_from_slice(&(json.len() as u32).to_le_bytes());
     b.extend_from_slice(&json);
     let values: Vec<u8> = a.q.to_state_major().iter().flat_map(|v| v.to_le_bytes()).collect();
     b.extend_from_slice(&values);
-    b.extend_from_slice(&mamstm::learn::qtable::fnv1a(&values).to_le_bytes());
+    match version {
+        1 => b.extend_from_slice(&mamstm::learn::qtable::fnv1a(&values).to_le_bytes()),
+        _ => b.extend_from_slice(&crc32fast::hash(&values).to_le_bytes()),
+    }
     b
 }
 
 #[test]
-fn version_2_is_written_with_crc32_and_version_1_is_still_read() {
+fn version_3_is_written_compressed_and_versions_1_and_2_are_still_read() {
+    use std::io::Read;
     let input = small(2.0, vec![[600.0, 0.2], [-700.0, 0.3]]);
     let a = trained(&input);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("q.bin");
     a.save_table(&path).unwrap();
     let bytes = std::fs::read(&path).unwrap();
-    assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), 2, "version written");
+    assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), 3, "version written");
+    // The layout by its definition: header, raw length, one DEFLATE stream, CRC-32 of the raw values.
+    let hlen = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    let at = 16 + hlen;
+    let raw_len = u64::from_le_bytes(bytes[at..at + 8].try_into().unwrap()) as usize;
     let values = 4 * input.states.len() * input.actions.len();
-    let (data, trailer) = bytes[bytes.len() - values - 4..].split_at(values);
-    assert_eq!(trailer, crc32fast::hash(data).to_le_bytes(), "CRC-32 of the values");
-    // The old format loads to the same table.
+    assert_eq!(raw_len, values);
+    let mut raw = Vec::new();
+    flate2::read::DeflateDecoder::new(&bytes[at + 8..bytes.len() - 4])
+        .read_to_end(&mut raw)
+        .unwrap();
+    let expected: Vec<u8> = a.q.to_state_major().iter().flat_map(|v| v.to_le_bytes()).collect();
+    assert_eq!(raw, expected, "state-major little-endian f32");
+    assert_eq!(bytes[bytes.len() - 4..], crc32fast::hash(&raw).to_le_bytes(), "CRC-32 of the raw values");
+    assert!(bytes.len() < values / 2, "{} bytes on disk for {values} of values", bytes.len());
+    // The older formats load to the same table; each refuses its own damage.
     let old = dir.path().join("old.bin");
-    std::fs::write(&old, version_1_file(&a)).unwrap();
-    let mut b = Agent::new(&input, Mode::Vertical, 9);
-    b.load_table(&old).unwrap();
-    assert_eq!(a.q.to_state_major(), b.q.to_state_major());
-    // A damaged version-1 file is refused by its own checksum.
-    let mut damaged = version_1_file(&a);
-    let i = damaged.len() - 20;
-    damaged[i] ^= 1;
-    std::fs::write(&old, damaged).unwrap();
-    assert!(b.load_table(&old).unwrap_err().contains("checksum mismatch"));
-    let mut future = version_1_file(&a);
-    future[8] = 3;
+    for version in [1, 2] {
+        std::fs::write(&old, raw_file(&a, version)).unwrap();
+        let mut b = Agent::new(&input, Mode::Vertical, 9);
+        b.load_table(&old).unwrap();
+        assert_eq!(a.q.to_state_major(), b.q.to_state_major(), "version {version}");
+        mamstm::learn::qtable::QTable::check_file(&old, &b.table_header()).unwrap();
+        let mut damaged = raw_file(&a, version);
+        let i = damaged.len() - 20;
+        damaged[i] ^= 1;
+        std::fs::write(&old, damaged).unwrap();
+        assert!(b.load_table(&old).unwrap_err().contains("checksum mismatch"), "version {version}");
+    }
+    let mut future = raw_file(&a, 2);
+    future[8] = 4;
     std::fs::write(&old, future).unwrap();
-    let e = b.load_table(&old).unwrap_err();
-    assert!(e.contains("format version 3, this build reads 1 and 2"), "{e}");
+    let e = Agent::new(&input, Mode::Vertical, 9).load_table(&old).unwrap_err();
+    assert!(e.contains("format version 4, this build reads 1, 2 and 3"), "{e}");
 }

@@ -423,9 +423,4 @@ impl Input {
         };
         raw
     }
-
-    /// Q-table memory for one mode, MiB.
-    pub fn qtable_mib(&self) -> f64 {
-        (self.states.len() * self.actions.len() * 4) as f64 / (1024.0 * 1024.0)
-    }
 }

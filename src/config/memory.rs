@@ -70,6 +70,11 @@ pub fn table_bytes(n_states: u128, n_actions: u128) -> u128 {
     n_states.saturating_mul(n_actions).saturating_mul(4)
 }
 
+/// MiB of one f32 Q-table of |S| × |A| entries.
+pub fn table_mib(n_states: usize, n_actions: usize) -> f64 {
+    table_bytes(n_states as u128, n_actions as u128) as f64 / MIB
+}
+
 /// Refuses a table of `bytes` above `limit_mib`; `why` names where the limit comes from.
 pub fn check_table(n_states: u128, n_actions: u128, limit_mib: f64, why: &str) -> Result<(), ConfigError> {
     let mib = table_bytes(n_states, n_actions) as f64 / MIB;

@@ -1,19 +1,27 @@
 //! The Q-table file: `MAMSTMQT`, a version, a JSON header naming the space it was made for, the
 //! values in state-major order `Q[s][a]` as little-endian f32, then a checksum of the values.
 //!
-//! Version 2 (written): CRC-32 (`crc32fast`, u32 LE) — hardware-assisted, ~10× faster over a
-//! 151 MiB paper-size table than version 1's byte-wise FNV-1a 64 (u64 LE), which is still read.
+//! Version 3 (written): the values as one raw DEFLATE stream (`flate2`, its pure-Rust backend,
+//! already used for .sxm images: no new dependency), preceded by their raw length (u64 LE) and
+//! followed by the CRC-32 of the raw values (u32 LE). A paper-size table is mostly zeros (the
+//! states and actions never tried) and shrinks to a small fraction of its 151 MiB.
+//! Version 2: the raw values, CRC-32 trailer (`crc32fast`). Version 1: raw values, byte-wise
+//! FNV-1a 64 trailer (u64 LE). Both are still read.
 
 use super::qtable::QTable;
-use std::io::Read;
+use std::io::{Read, Write};
 use std::path::Path;
 
 /// Magic bytes of a Q-table file.
 pub const MAGIC: &[u8; 8] = b"MAMSTMQT";
-/// Format version written: 2 = CRC-32 trailer.
-pub const VERSION: u32 = 2;
+/// Format version written: 3 = DEFLATE-compressed values, CRC-32 of the raw values.
+pub const VERSION: u32 = 3;
+/// Raw values with a CRC-32 trailer: still read.
+pub const VERSION_RAW: u32 = 2;
 /// The first version, FNV-1a 64 trailer: still read.
 pub const VERSION_FNV: u32 = 1;
+/// The versions this build reads, for messages.
+const READS: &str = "1, 2 and 3";
 
 /// FNV-1a 64-bit hash (stable across platforms and versions, unlike `std`'s hasher).
 pub fn fnv1a(bytes: &[u8]) -> u64 {
@@ -70,7 +78,9 @@ impl TableHeader {
     }
 }
 
-/// Writes action-major values `q[a][s]` of `header`'s space atomically as a version-2 file.
+/// Writes action-major values `q[a][s]` of `header`'s space atomically as a version-3 file: the
+/// values are transposed and compressed a state at a time, so the file is never whole in memory
+/// uncompressed.
 pub fn save_values(path: &Path, header: &TableHeader, values: &[f32]) -> std::io::Result<()> {
     let (n_states, n_actions) = (header.n_states, header.n_actions);
     if values.len() != n_states * n_actions {
@@ -80,20 +90,112 @@ pub fn save_values(path: &Path, header: &TableHeader, values: &[f32]) -> std::io
         )));
     }
     let json = serde_json::to_vec(header).map_err(std::io::Error::other)?;
-    let mut buf = Vec::with_capacity(values.len() * 4 + json.len() + 32);
+    let mut buf = Vec::with_capacity(json.len() + 64);
     buf.extend_from_slice(MAGIC);
     buf.extend_from_slice(&VERSION.to_le_bytes());
     buf.extend_from_slice(&(json.len() as u32).to_le_bytes());
     buf.extend_from_slice(&json);
-    let data_start = buf.len();
+    buf.extend_from_slice(&((values.len() * 4) as u64).to_le_bytes());
+    let mut crc = crc32fast::Hasher::new();
+    // The fastest level: zeros compress as well, and a checkpoint must not hold the writer long.
+    let mut lz = flate2::write::DeflateEncoder::new(buf, flate2::Compression::fast());
+    let mut row = Vec::with_capacity(n_actions * 4);
     for s in 0..n_states {
+        row.clear();
         for a in 0..n_actions {
-            buf.extend_from_slice(&values[a * n_states + s].to_le_bytes());
+            row.extend_from_slice(&values[a * n_states + s].to_le_bytes());
         }
+        crc.update(&row);
+        lz.write_all(&row)?;
     }
-    let sum = crc32fast::hash(&buf[data_start..]);
-    buf.extend_from_slice(&sum.to_le_bytes());
+    let mut buf = lz.finish()?;
+    buf.extend_from_slice(&crc.finalize().to_le_bytes());
     crate::util::atomic_write(path, &buf)
+}
+
+/// The parts of a table file after its fixed start: version, header, and where the values begin.
+struct Head {
+    version: u32,
+    header: TableHeader,
+    /// Byte offset of the values (v1, v2) or of the raw length (v3).
+    data_at: usize,
+}
+
+/// Parses magic, version and header from the file's first bytes (`read` fills what is asked).
+fn read_head(mut read: impl FnMut(&mut [u8]) -> bool, bad: &dyn Fn(&str) -> String) -> Result<Head, String> {
+    let mut head = [0u8; 16];
+    if !read(&mut head) {
+        return Err(bad(if head[..8] == MAGIC[..] {
+            "truncated header"
+        } else {
+            "wrong magic (expected MAMSTMQT)"
+        }));
+    }
+    if &head[..8] != MAGIC {
+        return Err(bad("wrong magic (expected MAMSTMQT)"));
+    }
+    let version = u32::from_le_bytes(head[8..12].try_into().expect("4 bytes"));
+    if !(VERSION_FNV..=VERSION).contains(&version) {
+        return Err(bad(&format!("format version {version}, this build reads {READS}")));
+    }
+    let hlen = u32::from_le_bytes(head[12..16].try_into().expect("4 bytes")) as usize;
+    if hlen > 1 << 20 {
+        return Err(bad("header too large"));
+    }
+    let mut json = vec![0u8; hlen];
+    if !read(&mut json) {
+        return Err(bad("truncated header"));
+    }
+    let header: TableHeader = serde_json::from_slice(&json).map_err(|e| bad(&format!("header: {e}")))?;
+    Ok(Head {
+        version,
+        header,
+        data_at: 16 + hlen,
+    })
+}
+
+/// Streams the raw values of a version-3 file (after its header) through `sink`; checks their
+/// length and CRC-32 against the file's.
+fn inflate(compressed: &[u8], raw_len: u64, bad: &dyn Fn(&str) -> String, mut sink: impl FnMut(&[u8])) -> Result<(), String> {
+    let (frame, trailer) = compressed
+        .split_at_checked(compressed.len().saturating_sub(4))
+        .filter(|(_, t)| t.len() == 4)
+        .ok_or_else(|| bad("truncated values"))?;
+    let mut dec = flate2::read::DeflateDecoder::new(frame);
+    let (mut crc, mut got) = (crc32fast::Hasher::new(), 0u64);
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let k = dec
+            .read(&mut buf)
+            .map_err(|e| bad(&format!("truncated or damaged file: the compressed values do not decode ({e})")))?;
+        if k == 0 {
+            break;
+        }
+        got += k as u64;
+        if got > raw_len {
+            return Err(bad(&format!("size: more than the {raw_len} bytes of values the file states")));
+        }
+        crc.update(&buf[..k]);
+        sink(&buf[..k]);
+    }
+    if got != raw_len {
+        return Err(bad(&format!("size: {got} bytes of values, expected {raw_len}")));
+    }
+    if u32::from_le_bytes(trailer.try_into().expect("4 bytes")) != crc.finalize() {
+        return Err(bad("checksum mismatch (damaged file)"));
+    }
+    Ok(())
+}
+
+/// The raw length a version-3 file states, checked against its header's table size.
+fn raw_len_of(bytes: &[u8], at: usize, header: &TableHeader, bad: &dyn Fn(&str) -> String) -> Result<u64, String> {
+    let raw = bytes.get(at..at + 8).ok_or_else(|| bad("truncated values"))?;
+    let raw_len = u64::from_le_bytes(raw.try_into().expect("8 bytes"));
+    let need = (header.n_states * header.n_actions * 4) as u64;
+    if raw_len != need {
+        return Err(bad(&format!("size: {raw_len} bytes of values stated, expected {need}")));
+    }
+    Ok(raw_len)
 }
 
 impl QTable {
@@ -102,43 +204,34 @@ impl QTable {
         save_values(path, header, self.values())
     }
 
-    /// Checks a table file's header against `expect`, its size and (version 2) its checksum,
-    /// streaming the values without keeping them: for refusing a wrong or damaged `--load-q`
-    /// before a run starts.
+    /// Checks a table file's header against `expect`, its size and its checksum, streaming the
+    /// raw values of a version-2 file without keeping them: for refusing a wrong or damaged
+    /// `--load-q` before a run starts.
     pub fn check_file(path: &Path, expect: &TableHeader) -> Result<(), String> {
         if path.is_dir() {
             return Err(format!("{}: is a directory, expected a Q-table file (q-<mode>-<n>.bin)", path.display()));
         }
         let mut f = std::fs::File::open(path).map_err(|e| format!("{}: cannot open: {e}", path.display()))?;
         let bad = |m: &str| format!("{}: not a valid Q-table file: {m}", path.display());
-        let mut head = [0u8; 16];
-        f.read_exact(&mut head).map_err(|_| bad("truncated header"))?;
-        if &head[..8] != MAGIC {
-            return Err(bad("wrong magic (expected MAMSTMQT)"));
-        }
-        let hlen = u32::from_le_bytes(head[12..16].try_into().expect("4 bytes")) as usize;
-        if hlen > 1 << 20 {
-            return Err(bad("header too large"));
-        }
-        let mut json = vec![0u8; hlen];
-        f.read_exact(&mut json).map_err(|_| bad("truncated header"))?;
-        let header: TableHeader = serde_json::from_slice(&json).map_err(|e| bad(&format!("header: {e}")))?;
-        if let Some(diff) = header.differs_from(expect) {
+        let h = read_head(|b| f.read_exact(b).is_ok(), &bad)?;
+        if let Some(diff) = h.header.differs_from(expect) {
             return Err(format!("{}: made for another space: {diff}", path.display()));
         }
-        let version = u32::from_le_bytes(head[8..12].try_into().expect("4 bytes"));
-        let sum_len = match version {
-            VERSION => 4,
-            VERSION_FNV => 8,
-            v => return Err(bad(&format!("format version {v}, this build reads {VERSION_FNV} and {VERSION}"))),
-        };
-        let data_len = (header.n_states * header.n_actions * 4) as u64;
-        let need = 16 + hlen as u64 + data_len + sum_len;
+        if h.version == VERSION {
+            // Small on disk: read the rest and stream the decoded values through the checksum.
+            let mut rest = Vec::new();
+            f.read_to_end(&mut rest).map_err(|e| format!("{}: {e}", path.display()))?;
+            let raw_len = raw_len_of(&rest, 0, &h.header, &bad)?;
+            return inflate(&rest[8..], raw_len, &bad, |_| {});
+        }
+        let sum_len = if h.version == VERSION_RAW { 4 } else { 8 };
+        let data_len = (h.header.n_states * h.header.n_actions * 4) as u64;
+        let need = h.data_at as u64 + data_len + sum_len;
         let len = f.metadata().map_err(|e| format!("{}: {e}", path.display()))?.len();
         if len != need {
             return Err(bad(&format!("size {len} bytes, expected {need}")));
         }
-        if version == VERSION {
+        if h.version == VERSION_RAW {
             let mut crc = crc32fast::Hasher::new();
             let mut left = data_len;
             let mut buf = vec![0u8; 1 << 20];
@@ -157,45 +250,58 @@ impl QTable {
         Ok(())
     }
 
-    /// Reads a table (version 1 or 2), refusing one whose header differs from `expect` (naming
-    /// what differs) or whose checksum does not match.
+    /// Reads a table (version 1, 2 or 3), refusing one whose header differs from `expect`
+    /// (naming what differs) or whose checksum does not match.
     pub fn load(path: &Path, expect: &TableHeader) -> Result<Self, String> {
         if path.is_dir() {
             return Err(format!("{}: is a directory, expected a Q-table file (q-<mode>-<n>.bin)", path.display()));
         }
         let bytes = std::fs::read(path).map_err(|e| format!("{}: cannot open: {e}", path.display()))?;
         let bad = |m: &str| format!("{}: not a valid Q-table file: {m}", path.display());
-        if bytes.len() < 16 || &bytes[..8] != MAGIC {
-            return Err(bad("wrong magic (expected MAMSTMQT)"));
-        }
-        let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
-        let sum_len = match version {
-            VERSION => 4,
-            VERSION_FNV => 8,
-            v => return Err(bad(&format!("format version {v}, this build reads {VERSION_FNV} and {VERSION}"))),
-        };
-        let hlen = u32::from_le_bytes(bytes[12..16].try_into().expect("4 bytes")) as usize;
-        let hend = 16usize
-            .checked_add(hlen)
-            .filter(|&e| e <= bytes.len())
-            .ok_or_else(|| bad("truncated header"))?;
-        let header: TableHeader = serde_json::from_slice(&bytes[16..hend]).map_err(|e| bad(&format!("header: {e}")))?;
+        let mut at = 0usize;
+        let h = read_head(
+            |b| match bytes.get(at..at + b.len()) {
+                Some(src) => {
+                    b.copy_from_slice(src);
+                    at += b.len();
+                    true
+                }
+                None => {
+                    let n = bytes.len().saturating_sub(at).min(b.len());
+                    b[..n].copy_from_slice(&bytes[at..at + n]);
+                    false
+                }
+            },
+            &bad,
+        )?;
+        let header = h.header;
         if let Some(diff) = header.differs_from(expect) {
             return Err(format!("{}: made for another space: {diff}", path.display()));
         }
         let n = header.n_states * header.n_actions;
-        let need = hend + n * 4 + sum_len;
-        if bytes.len() != need {
-            return Err(bad(&format!("size {} bytes, expected {need}", bytes.len())));
-        }
-        let (data, trailer) = bytes[hend..].split_at(n * 4);
-        let intact = match version {
-            VERSION => u32::from_le_bytes(trailer.try_into().expect("4 bytes")) == crc32fast::hash(data),
-            _ => u64::from_le_bytes(trailer.try_into().expect("8 bytes")) == fnv1a(data),
+        let inflated;
+        let data: &[u8] = if h.version == VERSION {
+            let raw_len = raw_len_of(&bytes, h.data_at, &header, &bad)?;
+            let mut out = Vec::with_capacity(raw_len as usize);
+            inflate(&bytes[h.data_at + 8..], raw_len, &bad, |c| out.extend_from_slice(c))?;
+            inflated = out;
+            &inflated
+        } else {
+            let sum_len = if h.version == VERSION_RAW { 4 } else { 8 };
+            let need = h.data_at + n * 4 + sum_len;
+            if bytes.len() != need {
+                return Err(bad(&format!("size {} bytes, expected {need}", bytes.len())));
+            }
+            let (data, trailer) = bytes[h.data_at..].split_at(n * 4);
+            let intact = match h.version {
+                VERSION_RAW => u32::from_le_bytes(trailer.try_into().expect("4 bytes")) == crc32fast::hash(data),
+                _ => u64::from_le_bytes(trailer.try_into().expect("8 bytes")) == fnv1a(data),
+            };
+            if !intact {
+                return Err(bad("checksum mismatch (damaged file)"));
+            }
+            data
         };
-        if !intact {
-            return Err(bad("checksum mismatch (damaged file)"));
-        }
         let (n_s, n_a, n_pos) = (header.n_states, header.n_actions, expect.n_pos);
         // A checksum proves the bytes were not damaged, not that a writer was sane.
         if let Some(k) = data
