@@ -324,7 +324,7 @@ fn the_asm_table_shows_a_measured_mask() {
     let input_path = dir.path().join("input.json");
     std::fs::write(&input_path, json.to_string()).unwrap();
     let input = Input::load(&input_path).unwrap();
-    let view = mamstm::session::run::mask_view(&input);
+    let view = mamstm::session::run::mask_view(&input, input.raw.mode);
     let cells: Vec<MaskCell> = view.cells.iter().flatten().copied().collect();
     assert_eq!(cells.len(), 17 * 11);
     for v in [Verdict::Moved, Verdict::Unchanged, Verdict::PickedUp] {

@@ -199,11 +199,18 @@ fn real_binary_in_tmux_pause_mode_abort_quit() {
 
     let screen = tmux.wait_for("status running", 15);
     assert!(screen.contains("Surface (nm)") && screen.contains("mode vertical"), "{screen}");
+    // The instrument line: imaging conditions and the pulse (issue 30 §3).
+    assert!(screen.contains("setpoint ") && screen.contains("pulse ≤ 100 ms"), "{screen}");
     tmux.wait_for("manipulations 3", 15);
     tmux.keys(&["p"]);
     tmux.wait_for("status paused", 5);
     tmux.keys(&["m"]);
     tmux.wait_for("mode lateral", 5);
+    // The counters and the ASM page follow the mode: the lateral mask has 62 pairs × 121 positions.
+    tmux.wait_for("of 7502 actions", 5);
+    tmux.keys(&["2"]);
+    tmux.wait_for("Action space mask, lateral", 5);
+    tmux.keys(&["1"]);
     tmux.keys(&["p"]);
     tmux.wait_for("status running", 5);
     tmux.keys(&["x"]);

@@ -140,7 +140,13 @@ pub fn view(doc: &MaskFileDoc) -> crate::config::mask_file::MaskView {
             .map_or(MaskCell::Excluded, |p| MaskCell::Measured(p.verdict))
     };
     let cells = z_nm.iter().map(|&z| v_mv.iter().map(|&v| cell(v, z)).collect()).collect();
-    MaskView { v_mv, z_nm, cells }
+    // The sweep measures lateral manipulation (drags).
+    MaskView {
+        mode: crate::config::input::Mode::Lateral,
+        v_mv,
+        z_nm,
+        cells,
+    }
 }
 /// A new `<runs>/<UTC yyyymmddThhmmssZ>-mask` directory (suffixed if taken).
 pub fn new_mask_dir(runs: &Path) -> anyhow::Result<PathBuf> {

@@ -123,6 +123,9 @@ pub enum MaskCell {
 /// The (v, z) grid for the ASM table.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct MaskView {
+    /// The mode whose mask this is (each mode has its own).
+    #[serde(default)]
+    pub mode: super::input::Mode,
     /// Bias values, mV (columns).
     pub v_mv: Vec<f64>,
     /// Approach values, nm (rows).

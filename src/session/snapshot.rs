@@ -164,4 +164,26 @@ pub struct Snapshot {
     /// The plan of a build (None outside `mamstm build`).
     #[serde(default)]
     pub build: Option<super::build_view::BuildView>,
+    /// The learning agent (the paper's has Q values to show, ours has none).
+    #[serde(default)]
+    pub agent: crate::config::agent_kind::AgentKind,
+    /// The instrument and how it is driven.
+    #[serde(default)]
+    pub instrument: Option<InstrumentView>,
+    /// How long the last manipulation took, choice to learning (scans included), s.
+    #[serde(default)]
+    pub last_step_s: Option<f64>,
+}
+
+/// The instrument line of a front-end.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct InstrumentView {
+    /// Kind and address.
+    pub name: String,
+    /// Imaging bias, mV, and current setpoint, pA, as read at the start (None: not read).
+    pub imaging: Option<(f64, f64)>,
+    /// Longest pulse of a vertical manipulation, s.
+    pub pulse_s: f64,
+    /// Drag speed of a lateral manipulation, nm/s.
+    pub drag_nm_s: f64,
 }

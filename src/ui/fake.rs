@@ -252,6 +252,14 @@ pub fn demo_snapshot() -> Snapshot {
         elapsed_s: 754.0,
         run_dir: Some("runs/demo".into()),
         build: None,
+        agent: Default::default(),
+        instrument: Some(crate::session::snapshot::InstrumentView {
+            name: "Nanonis at 127.0.0.1:6501 (control 6502)".into(),
+            imaging: Some((100.0, 50.0)),
+            pulse_s: 0.1,
+            drag_nm_s: 2.0,
+        }),
+        last_step_s: Some(2.4),
     }
 }
 
@@ -272,5 +280,10 @@ fn demo_mask() -> MaskView {
                 .collect()
         })
         .collect();
-    MaskView { v_mv, z_nm, cells }
+    MaskView {
+        mode: Default::default(),
+        v_mv,
+        z_nm,
+        cells,
+    }
 }

@@ -65,9 +65,9 @@ impl<I: Instrument, O: Observer> Session<I, O> {
 
 /// The (v, z) grid for the ASM table: the verdicts of a measured mask file when input.json's
 /// `mask` points to one, else the mask's pairs allowed and the rest excluded.
-pub fn mask_view(input: &Input) -> MaskView {
-    let a = &input.actions;
-    let measured = measured_verdicts(input);
+pub fn mask_view(input: &Input, mode: Mode) -> MaskView {
+    let a = input.actions_for(mode);
+    let measured = measured_verdicts(input, mode);
     let cells = (0..a.z.len)
         .map(|zi| {
             (0..a.v.len)
@@ -86,6 +86,7 @@ pub fn mask_view(input: &Input) -> MaskView {
         })
         .collect();
     MaskView {
+        mode,
         v_mv: a.v.values(),
         z_nm: a.z.values(),
         cells,
@@ -93,8 +94,8 @@ pub fn mask_view(input: &Input) -> MaskView {
 }
 
 /// (v mV, z nm, verdict) of every pair in the mask file input.json points to, if any.
-fn measured_verdicts(input: &Input) -> Vec<(f64, f64, crate::config::mask_file::Verdict)> {
-    let crate::config::input::MaskFile::Path(p) = &input.raw.mask else {
+fn measured_verdicts(input: &Input, mode: Mode) -> Vec<(f64, f64, crate::config::mask_file::Verdict)> {
+    let crate::config::input::MaskFile::Path(p) = input.raw.mask.of(mode) else {
         return vec![];
     };
     if p == "all" {

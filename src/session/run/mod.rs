@@ -79,6 +79,8 @@ struct Session<I: Instrument, O: Observer> {
     idle: bool,
     /// A moiety whose position is not known yet waits for the user to say where it is.
     unplaced: Option<usize>,
+    /// The ASM view of the mode not shown now, per mode (kept across a switch).
+    mask_views: [Option<crate::config::mask_file::MaskView>; 2],
     /// The species being moved (index into `parked`; 0 unless a mixed build).
     species: usize,
     /// The other species of a mixed build, each with its input, agents, mode and ε (`None` at
@@ -157,6 +159,7 @@ pub fn spawn_directed<I: Instrument + 'static, O: Observer + 'static>(
         interrupt: None,
         idle: false,
         unplaced: None,
+        mask_views: [None, None],
         species: 0,
         parked: std::iter::once(None)
             .chain(cfg.species.iter().map(|i| Some(species::Parked::of(i.clone()))))
@@ -252,6 +255,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         if let Err(e) = self.inst.safe_state().await {
             return self.instrument_failed(e).await;
         }
+        self.snap.instrument = Some(self.instrument_view().await);
         for k in &self.cfg.load_q.clone() {
             if let Err(e) = self.agent_mut_for(k.0).load_table(&k.1) {
                 return Outcome::Failed(e);
@@ -305,8 +309,10 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                 self.emit(Event::Info(format!("manipulation limit {limit} reached"))).await;
                 return Outcome::StepLimit;
             }
+            let t0 = Instant::now();
             match self.manipulate(&mut refused).await {
                 Ok(Attempt::Done(rec)) => {
+                    self.snap.last_step_s = Some(t0.elapsed().as_secs_f64());
                     n_steps += 1;
                     self.move_steps += 1;
                     refused.clear();
@@ -357,6 +363,17 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         }
         self.snap.counters.manipulations = r.manipulations;
         self.snap.counters.goals_reached = r.goals_reached as _;
+    }
+
+    /// What the instrument line shows: the instrument, its imaging conditions, the pulse and drag.
+    async fn instrument_view(&mut self) -> super::snapshot::InstrumentView {
+        let imaging = self.inst.imaging().await.ok().map(|i| (i.bias_mv, i.setpoint_pa));
+        super::snapshot::InstrumentView {
+            name: self.inst.describe(),
+            imaging,
+            pulse_s: self.cfg.input.raw.vertical.t_max_s,
+            drag_nm_s: self.cfg.input.raw.lateral.speed_nm_s,
+        }
     }
 
     /// In lateral mode with a mask no ASM sweep measured, says so (and how to measure one).

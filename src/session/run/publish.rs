@@ -6,7 +6,17 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     /// Publishes the current state.
     pub(super) fn publish(&mut self) {
         let mode = self.mode;
-        let n_actions = self.cfg.input.actions.len();
+        // The counters and the ASM page are the current mode's: each mode has its own mask and |A|.
+        let n_actions = self.cfg.input.actions_for(mode).len();
+        if self.snap.mask.cells.is_empty() || self.snap.mask.mode != mode {
+            let old = std::mem::take(&mut self.snap.mask);
+            let old_mode = old.mode as usize;
+            if !old.cells.is_empty() {
+                // Kept, with what a sweep measured into it, for a switch back.
+                self.mask_views[old_mode] = Some(old);
+            }
+            self.snap.mask = self.mask_views[mode as usize].take().unwrap_or_else(|| mask_view(&self.cfg.input, mode));
+        }
         let distinct = self.agents[mode as usize].as_ref().map_or(0, |a| a.distinct_actions());
         let s = &mut self.snap;
         s.status = self.status.clone();
@@ -31,9 +41,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             })
             .collect();
         s.build = self.director.as_ref().and_then(|d| d.view());
-        if s.mask.cells.is_empty() {
-            s.mask = mask_view(&self.cfg.input);
-        }
+        s.agent = self.cfg.input.raw.agent;
         let _ = self.snapshots.send(Arc::new(s.clone()));
     }
 }

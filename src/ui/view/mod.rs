@@ -1,11 +1,13 @@
 //! Drawing: picks a layout for the terminal size and renders every panel from the [`App`].
 //!
 //! Full layout (≥ 160×48): everything at once. Compact (≥ 80×24): page tabs, main page with
-//! map, state, action and a reward strip; ASM, rewards and log on their own pages.
+//! map, state, action and a reward strip; ASM, rewards and log on their own pages. Both end with
+//! the instrument line and the status bar.
 //! Smaller: a notice saying how much room is needed.
 
 pub mod asm;
 pub mod chrome;
+pub mod instrument;
 pub mod log;
 pub mod map;
 pub mod panels;
@@ -30,12 +32,13 @@ pub fn draw(f: &mut Frame, app: &App) {
     if area.width < MIN_SIZE.0 || area.height < MIN_SIZE.1 {
         return chrome::draw_too_small(f, area, app, MIN_SIZE);
     }
-    let [body, bar] = Layout::vertical([Constraint::Fill(1), Constraint::Length(1)]).areas(area);
+    let [body, line, bar] = Layout::vertical([Constraint::Fill(1), Constraint::Length(1), Constraint::Length(1)]).areas(area);
     if area.width >= FULL_SIZE.0 && area.height >= FULL_SIZE.1 {
         draw_full(f, body, app);
     } else {
         draw_compact(f, body, app);
     }
+    instrument::draw(f, line, app);
     chrome::draw_status_bar(f, bar, app);
     if app.help {
         chrome::draw_help(f, area, app);
@@ -55,7 +58,9 @@ fn side(f: &mut Frame, area: Rect, app: &App, rest: impl FnOnce(&mut Frame, Rect
 }
 
 fn draw_full(f: &mut Frame, area: Rect, app: &App) {
-    let [top, bottom] = Layout::vertical([Constraint::Fill(1), Constraint::Length(16)]).areas(area);
+    // The bottom row is as tall as the ASM table with its legend (at least 16).
+    let bottom_h = asm::wanted_height(app).clamp(16, 24);
+    let [top, bottom] = Layout::vertical([Constraint::Fill(1), Constraint::Length(bottom_h)]).areas(area);
     let [map_area, side_area] = Layout::horizontal([Constraint::Fill(1), Constraint::Length(SIDE_W)]).areas(top);
     map::draw(f, map_area, app);
     side(f, side_area, app, |f, r| rewards::draw_per_goal(f, r, app));

@@ -6,7 +6,7 @@ use ratatui::Frame;
 use ratatui::layout::Rect;
 use ratatui::style::{Color, Style};
 use ratatui::text::{Line, Span};
-use ratatui::widgets::{Block, Paragraph};
+use ratatui::widgets::{Block, Paragraph, Wrap};
 
 /// Rows the state panel needs, borders included.
 pub const STATE_HEIGHT: u16 = 10;
@@ -62,18 +62,14 @@ fn goal_text(app: &App) -> String {
 pub fn draw_state(f: &mut Frame, area: Rect, app: &App) {
     let s = &app.snapshot;
     let c = &s.counters;
-    let (d, phi, bin) = match &s.state {
-        Some(st) => (
-            format!("{:.3} nm", st.d_nm),
-            format!("{:+.1}°", st.phi_deg),
-            format!("{} (d {}, φ {})", st.index, st.d_bin, st.phi_bin),
-        ),
-        None => ("-".into(), "-".into(), "-".into()),
+    let (d, phi) = match &s.state {
+        Some(st) => (format!("{:.3} nm", st.d_nm), format!("{:+.1}°", st.phi_deg)),
+        None => ("-".into(), "-".into()),
     };
     let (status, style) = status_text(app);
     let lines = vec![
-        kv(app, &[("d", d), ("φ", phi)]),
-        kv(app, &[("state", bin)]),
+        // The moiety's distance to its goal and the goal's bearing in its frame (the state).
+        kv(app, &[("to goal", d), ("φ", phi)]),
         kv(
             app,
             &[
@@ -90,11 +86,14 @@ pub fn draw_state(f: &mut Frame, area: Rect, app: &App) {
             app,
             &[("manipulations", c.manipulations.to_string()), ("refused", c.refusals.to_string())],
         ),
-        kv(app, &[("learned", format!("{} of {} actions", c.distinct_actions, c.n_actions))]),
+        kv(app, &[("tried", format!("{} of {} actions", c.distinct_actions, c.n_actions))]),
         kv(app, &[("goals reached", c.goals_reached.to_string()), ("elapsed", hms(s.elapsed_s))]),
         Line::from(vec![Span::styled("status ", app.theme.label()), Span::styled(status, style)]),
     ];
-    let p = Paragraph::new(lines).block(Block::bordered().title(" State ").border_style(app.theme.label()));
+    // The status may be long (a wait says why): it wraps onto the spare rows instead of being cut.
+    let p = Paragraph::new(lines)
+        .wrap(Wrap { trim: false })
+        .block(Block::bordered().title(" State ").border_style(app.theme.label()));
     f.render_widget(p, area);
 }
 
@@ -120,13 +119,27 @@ pub fn draw_action(f: &mut Frame, area: Rect, app: &App) {
         Some(a) => vec![
             kv(app, &[("v", format!("{:.0} mV", a.v_mv)), ("z", format!("{:.3} nm", a.z_nm))]),
             kv(app, &[("x", format!("{:+.2} nm", a.x_nm)), ("y", format!("{:+.2} nm", a.y_nm))]),
-            kv(
-                app,
-                &[
-                    ("choice", if a.explore { "explore".into() } else { "exploit".into() }),
-                    ("Q", format!("{:+.3}", a.q)),
-                ],
-            ),
+            match s.agent {
+                // The paper's agent chose by Q(s, a); the model agent has no Q to show.
+                crate::config::agent_kind::AgentKind::Paper => kv(
+                    app,
+                    &[
+                        ("choice", if a.explore { "explore".into() } else { "exploit".into() }),
+                        ("Q", format!("{:+.3}", a.q)),
+                    ],
+                ),
+                crate::config::agent_kind::AgentKind::Model => kv(
+                    app,
+                    &[(
+                        "choice",
+                        if a.explore {
+                            "explore".into()
+                        } else {
+                            "least predicted distance".into()
+                        },
+                    )],
+                ),
+            },
         ],
         None => vec![Line::styled("no action yet", app.theme.label())],
     };

@@ -101,7 +101,7 @@ pub fn draw_strip(f: &mut Frame, area: Rect, app: &App) {
     let title = Line::from(vec![
         Span::styled(" Rewards ", app.theme.label()),
         Span::raw(format!("mean {} ", mean.map_or("-".into(), |m| format!("{m:+.2}")))),
-        Span::styled("· per goal ", app.theme.label()),
+        Span::styled("· manipulations per goal, latest last ", app.theme.label()),
         Span::raw(format!("{} ", if per_goal.is_empty() { "-".into() } else { per_goal.join(" ") })),
     ]);
     let width = area.width.saturating_sub(2) as usize;
