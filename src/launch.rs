@@ -236,6 +236,27 @@ fn refuse_demonstration(args: &RunArgs, settings: &Settings) -> anyhow::Result<(
     Ok(())
 }
 
+/// What a user who quit the TUI needs: how the run ended, its counts, and how to go on.
+fn end_summary(ended: &crate::launcher::Ended, dir: &std::path::Path) -> String {
+    let how = match &ended.outcome {
+        Outcome::Finished => "finished".to_string(),
+        Outcome::StepLimit => "stopped at the manipulation limit".to_string(),
+        Outcome::Aborted => "aborted".to_string(),
+        Outcome::Failed(e) => format!("failed ({e})"),
+    };
+    let mut line = format!(
+        "run {}: {how} after {} manipulations, {} goals reached, {:.0} s",
+        dir.display(),
+        ended.manipulations,
+        ended.goals_reached,
+        ended.session_s
+    );
+    if ended.outcome != Outcome::Finished {
+        line.push_str(&format!("; continue with: mamstm run --resume {}", dir.display()));
+    }
+    line
+}
+
 /// Runs `mamstm run`; the exit code tells how it ended (0 all goals reached or the user quit).
 pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
     let f = &args.flags;
@@ -247,6 +268,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
     let interactive = f.interactive();
     let (input, settings, cfg, journal) = open_run(args, interactive)?;
     f.init_log(&settings, cfg.run_dir.as_deref())?;
+    let run_dir = cfg.run_dir.clone();
     let sim_moieties = cfg.moieties.clone();
     let ended = crate::launcher::launch(crate::launcher::Launch {
         input: &input,
@@ -259,6 +281,12 @@ pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
         sim_species: vec![],
         step_lines: true,
     })?;
+    if interactive
+        && !f.host
+        && let Some(dir) = &run_dir
+    {
+        eprintln!("{}", end_summary(&ended, dir));
+    }
     Ok(match ended.outcome {
         Outcome::Finished => std::process::ExitCode::SUCCESS,
         Outcome::StepLimit => std::process::ExitCode::from(3),

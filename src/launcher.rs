@@ -226,6 +226,8 @@ pub struct Ended {
     pub outcome: Outcome,
     /// Manipulations it made.
     pub manipulations: u64,
+    /// Goals it reached.
+    pub goals_reached: u64,
     /// A signal (SIGINT, SIGTERM; Windows' console events) ended the TUI: the exit code says so
     /// (130), as a headless run's does, not as a user's quit.
     pub signalled: bool,
@@ -363,6 +365,7 @@ async fn drive<I: crate::instrument::Instrument + 'static>(inst: Guarded<I>, l: 
     Ok(Ended {
         outcome,
         manipulations: s.counters.manipulations,
+        goals_reached: s.counters.goals_reached as u64,
         signalled,
         session_s: s.elapsed_s,
     })

@@ -250,6 +250,12 @@ fn protocol_errors_get_one_line_answers_and_the_run_goes_on() {
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("has ended (aborted)"), "{err}");
+    // Its status is still there to read: how it ended and how to go on.
+    let status = ok(&run.ctl("status"), "ctl status of an ended run");
+    assert!(
+        status.contains("aborted (its process has ended)") && status.contains("--resume"),
+        "{status}"
+    );
 }
 
 #[test]

@@ -220,6 +220,12 @@ fn real_binary_in_tmux_pause_mode_abort_quit() {
     tmux.keys(&["q"]);
     // The typed command shows `EXIT=$?` already: wait for the printed status itself.
     let pane = tmux.wait_for("EXIT=0", 10);
+    // Quitting says how the run ended and how to continue it (issue 30 §5).
+    let joined = pane.replace('\n', ""); // the pane wraps long lines
+    assert!(
+        joined.contains("aborted after") && joined.contains("continue with:") && joined.contains("mamstm run --resume runs/"),
+        "{pane}"
+    );
     assert!(pane.contains("EXIT=0"), "{pane}");
 
     let alt = tmux.run(&["display-message", "-p", "-t", "t", "#{alternate_on}"]);
@@ -272,6 +278,7 @@ fn detach_then_attach_in_tmux_q_detaches_x_aborts() {
     tmux.keys(&[&format!("{bin} run --detach {files}; echo DETACH=$?"), "Enter"]);
     let pane = tmux.wait_for("DETACH=0", 20);
     assert!(pane.contains("attach with: mamstm attach"), "{pane}");
+    assert!(pane.contains("abort: mamstm ctl ") && pane.contains(" abort"), "detach names the abort: {pane}");
     let id = std::fs::read_dir(dir.join("runs"))
         .unwrap()
         .flatten()

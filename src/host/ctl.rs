@@ -73,6 +73,28 @@ pub fn parse(words: &[String]) -> Result<Request, String> {
     Ok(Request::Command(c))
 }
 
+/// The state of a run whose process is gone, from its directory: how it ended, its counts, and
+/// how to go on when it can be resumed.
+fn final_status(dir: &std::path::Path) -> Option<String> {
+    let s = crate::runs::summarize(dir)?;
+    if s.state == "running" {
+        return None;
+    }
+    let mut line = format!(
+        "run {}: {} (its process has ended), {} manipulations, {} goals reached, last activity {}",
+        s.id,
+        s.state,
+        s.manipulations,
+        s.goals_reached,
+        crate::session::journal::layout::utc_human(s.last_activity_s)
+    );
+    if matches!(s.state.as_str(), "crashed" | "aborted" | "step_limit" | "failed") {
+        let cmd = if dir.join("build.jsonl").is_file() { "build" } else { "run" };
+        line.push_str(&format!("; continue with `mamstm {cmd} --resume {}`", dir.display()));
+    }
+    Some(line)
+}
+
 /// One line about a run's state.
 pub fn status_line(run: &str, s: &Snapshot) -> String {
     let mut line = format!(
@@ -109,6 +131,14 @@ pub fn run(args: &CtlArgs) -> anyhow::Result<ExitCode> {
         }
     };
     let dir = resolve(&args.runs.dir()?, &args.run).map_err(anyhow::Error::msg)?;
+    if req == Request::Status
+        && !super::transport::attachable(&dir)
+        && let Some(line) = final_status(&dir)
+    {
+        // Nothing serves the run any more: its directory still says how it ended.
+        println!("{line}");
+        return Ok(ExitCode::SUCCESS);
+    }
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     rt.block_on(async {
         let remote = open(&dir, req == Request::Status).await.map_err(anyhow::Error::msg)?;

@@ -64,10 +64,13 @@ fn print_started(dir: &Path, pid: u32) {
     );
     // With --runs-dir the run is not where `attach` looks by default: say where it is.
     let given = std::env::args().any(|a| a == "--runs-dir" || a.starts_with("--runs-dir="));
-    match dir.parent().filter(|_| given) {
-        Some(runs) => println!("attach with: mamstm attach {id} --runs-dir {}", runs.display()),
-        None => println!("attach with: mamstm attach {id}"),
-    }
+    let (short, runs_flag) = (
+        id.rsplit('-').next().unwrap_or(&id).to_string(),
+        dir.parent().filter(|_| given).map(|r| format!(" --runs-dir {}", r.display())).unwrap_or_default(),
+    );
+    println!("attach with: mamstm attach {id}{runs_flag}");
+    // Any unique part of the id names the run: the short suffix is enough.
+    println!("status: mamstm ctl {short} status{runs_flag}   abort: mamstm ctl {short} abort{runs_flag}");
 }
 
 /// Detaches the child from our terminal: a new session on Unix (no SIGHUP when the SSH link
