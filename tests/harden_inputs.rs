@@ -212,15 +212,18 @@ fn table_of_a_short_run(dir: &Path) -> PathBuf {
 fn a_table_of_nans_with_a_valid_checksum_is_refused_at_load() {
     let t = tempfile::tempdir().unwrap();
     let table = table_of_a_short_run(t.path());
-    let mut b = std::fs::read(&table).unwrap();
-    let hlen = u32::from_le_bytes(b[12..16].try_into().unwrap()) as usize;
-    // Version 2: a CRC-32 of the values closes the file.
-    let (start, end) = (16 + hlen, b.len() - 4);
-    for c in b[start..end].chunks_exact_mut(4) {
-        c.copy_from_slice(&f32::NAN.to_le_bytes());
-    }
-    let sum = crc32fast::hash(&b[start..end]);
-    b[end..].copy_from_slice(&sum.to_le_bytes());
+    let written = std::fs::read(&table).unwrap();
+    let hlen = u32::from_le_bytes(written[12..16].try_into().unwrap()) as usize;
+    // Version 3: header, raw length, the values as DEFLATE, a CRC-32 of the raw values — all
+    // valid, the values all NaN.
+    let at = 16 + hlen;
+    let raw_len = u64::from_le_bytes(written[at..at + 8].try_into().unwrap()) as usize;
+    let raw: Vec<u8> = std::iter::repeat_n(f32::NAN.to_le_bytes(), raw_len / 4).flatten().collect();
+    let mut b = written[..at + 8].to_vec();
+    let mut z = flate2::write::DeflateEncoder::new(Vec::new(), flate2::Compression::fast());
+    std::io::Write::write_all(&mut z, &raw).unwrap();
+    b.extend_from_slice(&z.finish().unwrap());
+    b.extend_from_slice(&crc32fast::hash(&raw).to_le_bytes());
     let nan = t.path().join("nan.bin");
     std::fs::write(&nan, &b).unwrap();
     let o = mamstm(

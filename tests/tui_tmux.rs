@@ -278,7 +278,10 @@ fn detach_then_attach_in_tmux_q_detaches_x_aborts() {
     tmux.keys(&[&format!("{bin} run --detach {files}; echo DETACH=$?"), "Enter"]);
     let pane = tmux.wait_for("DETACH=0", 20);
     assert!(pane.contains("attach with: mamstm attach"), "{pane}");
-    assert!(pane.contains("abort: mamstm ctl ") && pane.contains(" abort"), "detach names the abort: {pane}");
+    assert!(
+        pane.contains("abort: mamstm ctl ") && pane.contains(" abort"),
+        "detach names the abort: {pane}"
+    );
     let id = std::fs::read_dir(dir.join("runs"))
         .unwrap()
         .flatten()

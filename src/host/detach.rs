@@ -66,7 +66,10 @@ fn print_started(dir: &Path, pid: u32) {
     let given = std::env::args().any(|a| a == "--runs-dir" || a.starts_with("--runs-dir="));
     let (short, runs_flag) = (
         id.rsplit('-').next().unwrap_or(&id).to_string(),
-        dir.parent().filter(|_| given).map(|r| format!(" --runs-dir {}", r.display())).unwrap_or_default(),
+        dir.parent()
+            .filter(|_| given)
+            .map(|r| format!(" --runs-dir {}", r.display()))
+            .unwrap_or_default(),
     );
     println!("attach with: mamstm attach {id}{runs_flag}");
     // Any unique part of the id names the run: the short suffix is enough.
