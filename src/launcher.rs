@@ -365,7 +365,7 @@ async fn drive<I: crate::instrument::Instrument + 'static>(inst: Guarded<I>, l: 
     Ok(Ended {
         outcome,
         manipulations: s.counters.manipulations,
-        goals_reached: s.counters.goals_reached as u64,
+        goals_reached: s.counters.goals_reached,
         signalled,
         session_s: s.elapsed_s,
     })
