@@ -56,7 +56,7 @@ fn check_bench_detect_and_a_headless_run_under_wine() {
     let input = small_input(t.path());
     let o = run(t.path(), &["check", "--input", &win(&input)]);
     assert_eq!(o.status.code(), Some(0), "check: {}", text(&o.stderr));
-    assert!(text(&o.stdout).contains("|A|:"), "{}", text(&o.stdout));
+    assert!(text(&o.stdout).contains("|A| vertical"), "{}", text(&o.stdout));
 
     let out = t.path().join("bench out");
     let o = run(t.path(), &["bench", "--quick", "--out", &win(&out)]);
@@ -189,7 +189,8 @@ fn headless_run_against_sim_server_exe_over_loopback() {
             "runs",
         ],
     );
-    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+    // stdout holds the session's own lines (why it stopped), stderr the run directory.
+    assert_eq!(o.status.code(), Some(0), "{}{}", text(&o.stderr), text(&o.stdout));
     let run_dir = journal_common::only_run(&t.path().join("runs"));
     let recs = records(&run_dir);
     assert_consecutive(&recs);
@@ -228,13 +229,14 @@ fn interrupt_under_wine_ends_in_the_safe_state_with_exit_130() {
         .spawn()
         .unwrap();
     let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    let mut steps = 0;
+    let (mut steps, mut seen) = (0, Vec::new());
     while steps < 3 {
         let Some(Ok(line)) = lines.next() else {
             let out = child.wait_with_output().unwrap();
-            panic!("the run ended early: {}", text(&out.stderr));
+            panic!("the run ended early: {}\n{}", text(&out.stderr), seen.join("\n"));
         };
         steps += usize::from(line.starts_with('#'));
+        seen.push(line);
     }
     // SAFETY: a signal to our own child (wine's process for mamstm.exe).
     assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
