@@ -78,14 +78,22 @@ pub enum Action {
     Page3,
     /// Page 4: events log.
     Page4,
+    /// Events log: older lines.
+    LogOlder,
+    /// Events log: newer lines.
+    LogNewer,
+    /// Events log: back to the newest (and follow it).
+    LogNewest,
+    /// Events log: all lines, no manipulations, manipulations only.
+    LogFilter,
 }
 
 /// Every action, in help order, with its config name, default keys and description.
 pub const ACTIONS: &[(Action, &str, &str, &str)] = &[
     (Action::Pause, "pause", "p", "pause / resume"),
-    (Action::Mode, "mode", "m", "switch vertical / lateral"),
-    (Action::GoalEdit, "goal_edit", "g", "goal-edit mode (cursor on the map)"),
-    (Action::Left, "left", "Left h", "cursor left (pans the map outside goal edit)"),
+    (Action::Mode, "mode", "m", "vertical ↔ lateral"),
+    (Action::GoalEdit, "goal_edit", "g", "goal edit: map cursor"),
+    (Action::Left, "left", "Left h", "cursor left / pan map"),
     (Action::Right, "right", "Right l", "cursor right"),
     (Action::Up, "up", "Up k", "cursor up"),
     (Action::Down, "down", "Down j", "cursor down"),
@@ -96,27 +104,31 @@ pub const ACTIONS: &[(Action, &str, &str, &str)] = &[
     (Action::AddGoal, "add_goal", "Enter", "add a goal at the cursor"),
     (Action::DeleteGoal, "delete_goal", "d Backspace", "delete the last goal"),
     (Action::Leave, "leave", "Esc", "leave goal edit / close"),
-    (Action::SelectMoiety, "select_moiety", "s", "select moiety (under cursor, or next)"),
+    (Action::SelectMoiety, "select_moiety", "s", "select moiety (cursor)"),
     (Action::GoalFromTip, "goal_from_tip", "r", "tip position as new goal"),
-    (Action::MoietyFromTip, "moiety_from_tip", "R", "tip position as the moiety's position"),
+    (Action::MoietyFromTip, "moiety_from_tip", "R", "tip position → moiety"),
     (Action::EpsilonDown, "epsilon_down", "e", "lower ε by 0.05"),
     (Action::EpsilonUp, "epsilon_up", "E", "raise ε by 0.05"),
-    (Action::MeasureMask, "measure_mask", "A", "measure the Action Space Mask (ASM page)"),
+    (Action::MeasureMask, "measure_mask", "A", "measure the ASM (page 2)"),
     (Action::SkipBlock, "skip_block", "n", "build: skip this block"),
     (Action::Replan, "replan", "b", "build: re-plan now"),
-    (Action::Abort, "abort", "x Ctrl-c", "abort: safe state (asks first)"),
+    (Action::Abort, "abort", "x Ctrl-c", "abort, safe state (asks)"),
     (Action::Confirm, "confirm", "y", "yes (to a question)"),
-    (Action::Quit, "quit", "q", "quit (asks first while running)"),
+    (Action::Quit, "quit", "q", "quit (asks if running)"),
     (Action::Help, "help", "?", "this help"),
     (Action::ZoomIn, "zoom_in", "+ =", "zoom in"),
     (Action::ZoomOut, "zoom_out", "-", "zoom out"),
-    (Action::Centre, "centre", "c", "centre on the moiety / fit all"),
+    (Action::Centre, "centre", "c", "centre moiety / fit all"),
     (Action::NextPage, "next_page", "Tab", "next page"),
     (Action::PrevPage, "prev_page", "BackTab", "previous page"),
     (Action::Page1, "page_main", "1", "page: main"),
     (Action::Page2, "page_asm", "2", "page: ASM table"),
     (Action::Page3, "page_rewards", "3", "page: rewards"),
     (Action::Page4, "page_log", "4", "page: events log"),
+    (Action::LogOlder, "log_older", "PageUp", "log: scroll back"),
+    (Action::LogNewer, "log_newer", "PageDown", "log: scroll forward"),
+    (Action::LogNewest, "log_newest", "End", "log: newest, follow"),
+    (Action::LogFilter, "log_filter", "f", "log: filter lines"),
 ];
 
 impl Action {

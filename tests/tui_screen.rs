@@ -56,8 +56,7 @@ fn help_overlay_at_80x24_shows_every_description_whole() {
         let last = desc.split_whitespace().last().unwrap();
         assert!(flat.contains(first) && flat.contains(last), "help at 80×24 cuts {desc:?}:\n{screen}");
     }
-    assert!(screen.contains("switch vertical /"), "{screen}");
-    assert!(screen.contains("lateral"), "{screen}");
+    assert!(screen.contains("vertical ↔ lateral"), "{screen}");
 }
 
 #[test]
@@ -174,4 +173,50 @@ fn print_help_80x24() {
     let mut app = demo_app();
     app.help = true;
     println!("{}", text(&render(&app, 80, 24)));
+}
+
+/// The events log (issue 30 §4): the filter hides the flood of manipulation lines, PageUp
+/// scrolls back and the title says how far, a long line wraps at spaces, and a warning stays in
+/// the status line until Esc.
+#[test]
+fn events_log_filters_scrolls_wraps_and_keeps_a_warning_until_acknowledged() {
+    use mamstm::session::Event;
+    use ratatui::crossterm::event::KeyCode;
+    let mut app = demo_app();
+    app.page = Page::Log;
+    app.push_event(&Event::Warning("the lateral mask is the built-in one: measure yours".into()));
+    for n in 1..=40 {
+        app.push_event(&Event::StepDone {
+            n,
+            reward: 0.1,
+            d_after_nm: 3.14,
+        });
+    }
+    app.push_event(&Event::Info(
+        "ASM: 12 of 62 pairs moved; wrote runs/20261218T000000Z-abcd/mask/mask.json — point input.json's \"mask\" to it".into(),
+    ));
+    let screen = text(&render(&app, 80, 24));
+    assert!(!screen.contains("warning: the lateral"), "scrolled away in the log:\n{screen}");
+    let bar = screen.lines().last().unwrap();
+    assert!(bar.contains("! ASM: 12 of 62"), "the file written is in the status line: {bar}");
+    // Word wrap: the path is cut only because it is longer than a row; numbers stay whole.
+    assert!(screen.contains("d = 3.14 nm"), "{screen}");
+    // f: no manipulation lines; the warning is back in view.
+    app.on_key(&tui_common::key(KeyCode::Char('f')));
+    let screen = text(&render(&app, 80, 24));
+    assert!(screen.contains("no manipulations") && screen.contains("warning: the lateral"), "{screen}");
+    assert!(!screen.contains("manipulation 40:"), "{screen}");
+    // f again: manipulations only; PageUp scrolls back ten.
+    app.on_key(&tui_common::key(KeyCode::Char('f')));
+    app.on_key(&tui_common::key(KeyCode::PageUp));
+    let screen = text(&render(&app, 80, 24));
+    assert!(
+        screen.contains("10 back") && screen.contains("manipulation 30:") && !screen.contains("manipulation 40:"),
+        "{screen}"
+    );
+    app.on_key(&tui_common::key(KeyCode::End));
+    assert!(text(&render(&app, 80, 24)).contains("manipulation 40:"));
+    // Esc acknowledges the notice.
+    app.on_key(&tui_common::key(KeyCode::Esc));
+    assert!(!text(&render(&app, 80, 24)).lines().last().unwrap().contains("! ASM"));
 }

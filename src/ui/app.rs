@@ -4,14 +4,14 @@
 use crate::config::settings::{Marker, Settings};
 use crate::keymap::{Action, Bindings};
 use crate::session::{Command, Event, RunStatus, Snapshot};
+use crate::ui::events_log::{EventsLog, LogKind};
 use crate::ui::theme::Theme;
 pub use crate::ui::viewport::{Focus, MapView};
 use ratatui::crossterm::event::{KeyEvent, KeyEventKind};
-use std::collections::VecDeque;
 use std::sync::Arc;
 
-/// Lines kept in the events log.
-const LOG_CAPACITY: usize = 1000;
+/// Lines one PageUp / PageDown scrolls the events log.
+const LOG_PAGE: usize = 10;
 /// ε step of `e` / `E`.
 const EPSILON_STEP: f64 = 0.05;
 /// Zoom factor of one `+` / `-`.
@@ -94,8 +94,8 @@ pub struct Outcome {
 pub struct App {
     /// Latest snapshot.
     pub snapshot: Arc<Snapshot>,
-    /// Events log, oldest first.
-    pub log: VecDeque<String>,
+    /// Events log with its filter, scroll and unacknowledged notice.
+    pub log: EventsLog,
     /// Key bindings.
     pub bindings: Bindings,
     /// Current page (compact layout).
@@ -130,7 +130,7 @@ impl App {
     pub fn new(snapshot: Arc<Snapshot>, settings: &Settings, bindings: Bindings) -> Self {
         Self {
             snapshot,
-            log: VecDeque::new(),
+            log: EventsLog::default(),
             bindings,
             page: Page::Main,
             view: MapView::default(),
@@ -167,16 +167,14 @@ impl App {
 
     /// Appends an event to the log.
     pub fn push_event(&mut self, event: &Event) {
-        self.push_log(event.describe());
+        tracing::info!(target: "mamstm::ui", "{}", event.describe());
+        self.log.push_event(event);
     }
 
-    /// Appends a line to the log.
+    /// Appends a line of the UI's own to the log.
     pub fn push_log(&mut self, line: String) {
         tracing::info!(target: "mamstm::ui", "{line}");
-        if self.log.len() == LOG_CAPACITY {
-            self.log.pop_front();
-        }
-        self.log.push_back(line);
+        self.log.push(line, LogKind::Other);
     }
 
     /// Whether the session still runs (quitting must ask first).
@@ -254,7 +252,11 @@ impl App {
             Action::FineLeft | Action::FineRight | Action::FineUp | Action::FineDown => self.step(a, true),
             Action::AddGoal => return self.add_goal(),
             Action::DeleteGoal => return cmd(Command::DeleteLastGoal),
-            Action::Leave => self.cursor = None,
+            // Esc also acknowledges the notice held in the status line.
+            Action::Leave => {
+                self.cursor = None;
+                self.log.notice = None;
+            }
             Action::SelectMoiety => return self.select_moiety(),
             Action::GoalFromTip => return cmd(Command::GoalFromTip),
             // It moves where the session manipulates: ask first.
@@ -283,6 +285,10 @@ impl App {
             Action::Page2 => self.page = Page::Asm,
             Action::Page3 => self.page = Page::Rewards,
             Action::Page4 => self.page = Page::Log,
+            Action::LogOlder => self.log.older(LOG_PAGE),
+            Action::LogNewer => self.log.newer(LOG_PAGE),
+            Action::LogNewest => self.log.newer(usize::MAX),
+            Action::LogFilter => self.log.cycle_filter(),
         }
         Outcome::default()
     }

@@ -5,6 +5,7 @@
 
 pub mod app;
 pub mod attach;
+pub mod events_log;
 pub mod fake;
 pub mod headless;
 pub use crate::keymap as keys;

@@ -34,6 +34,11 @@ pub fn draw_status_bar(f: &mut Frame, area: Rect, app: &App) {
     if let Some(m) = &app.message {
         spans.push(Span::styled(format!("{m}  "), app.theme.fg(Color::Yellow)));
     }
+    if let Some(n) = &app.log.notice {
+        // Stays until acknowledged: a warning or a file written must not scroll away unseen.
+        let ack = app.bindings.label(Action::Leave);
+        spans.push(Span::styled(format!("! {n} ({ack}: ok)  "), app.theme.alert()));
+    }
     let pause = if matches!(app.snapshot.status, crate::session::RunStatus::Paused) {
         "resume"
     } else {
