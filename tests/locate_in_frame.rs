@@ -8,7 +8,7 @@ mod spawn_common;
 use spawn_common::Retry;
 
 use mamstm::config::input::Input;
-use mamstm::config::settings::{NanonisSettings, Settings};
+use mamstm::config::settings::Settings;
 use mamstm::instrument::nanonis::dialect::Dialect;
 use mamstm::instrument::nanonis::driver::NanonisInstrument;
 use mamstm::instrument::nanonis::server::{SimServer, sim_with};
@@ -27,11 +27,7 @@ async fn start(at: &[(f64, f64)], goals: &[(f64, f64)], interactive: bool) -> (S
     let server = SimServer::start("127.0.0.1".parse().unwrap(), &[0, 0], sim_with(5, at), Dialect::default(), None)
         .await
         .unwrap();
-    let n = NanonisSettings {
-        port: server.addrs()[0].port(),
-        control_port: server.addrs()[1].port(),
-        ..Default::default()
-    };
+    let n = server.nanonis_settings();
     let timeout = Duration::from_secs(5);
     let inst = NanonisInstrument::connect(&n, timeout).await.unwrap();
     let settings = Settings::default();

@@ -3,7 +3,6 @@
 
 use mamstm::config::envelope::SafetySettings;
 use mamstm::config::settings::GrabRows;
-use mamstm::config::settings::NanonisSettings;
 use mamstm::image::ScanFrame;
 use mamstm::instrument::nanonis::NanonisInstrument;
 use mamstm::instrument::nanonis::commands::Command;
@@ -20,11 +19,7 @@ async fn setup() -> (SimServer, NanonisInstrument) {
     let server = SimServer::start("127.0.0.1".parse().unwrap(), &[0, 0], default_sim(7), Dialect::default(), None)
         .await
         .unwrap();
-    let s = NanonisSettings {
-        port: server.addrs()[0].port(),
-        control_port: server.addrs()[1].port(),
-        ..Default::default()
-    };
+    let s = server.nanonis_settings();
     let inst = NanonisInstrument::connect(&s, TIMEOUT).await.unwrap();
     (server, inst)
 }

@@ -5,7 +5,7 @@ mod spawn_common;
 use spawn_common::Retry;
 
 use mamstm::config::envelope::SafetySettings;
-use mamstm::config::settings::{NanonisSettings, Settings};
+use mamstm::config::settings::Settings;
 use mamstm::instrument::createc::transport::{Exchange, Value};
 use mamstm::instrument::nanonis::NanonisInstrument;
 use mamstm::instrument::nanonis::commands::Command;
@@ -42,11 +42,7 @@ async fn nanonis() -> (SimServer, Guarded<NanonisInstrument>) {
     let srv = SimServer::start("127.0.0.1".parse().unwrap(), &[0, 0], default_sim(3), Dialect::of(SignalGen::Rt), None)
         .await
         .unwrap();
-    let n = NanonisSettings {
-        port: srv.addrs()[0].port(),
-        control_port: srv.addrs()[1].port(),
-        ..Default::default()
-    };
+    let n = srv.nanonis_settings();
     let inst = NanonisInstrument::connect(&n, Duration::from_secs(2)).await.unwrap();
     let safety = SafetySettings {
         ramp_dwell_ms: 1,

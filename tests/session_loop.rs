@@ -454,7 +454,7 @@ async fn abort_during_the_asm_sweep_ends_the_run_safely() {
         &mut handle,
         10,
         "sweep running",
-        |s| matches!(&s.status, RunStatus::WaitingForUser(w) if w.contains("Action Space Mask")),
+        |s| matches!(&s.status, RunStatus::Measuring(w) if w.contains("Action Space Mask")),
     )
     .await;
     c.send(Command::Abort).await.unwrap();

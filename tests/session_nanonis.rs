@@ -2,7 +2,7 @@
 //! talks over loopback to `mamstm sim-server`'s in-process server, backed by the simulator.
 
 use mamstm::config::input::{InputFile, MaskFile, Mode};
-use mamstm::config::settings::{NanonisSettings, Settings};
+use mamstm::config::settings::Settings;
 use mamstm::instrument::nanonis::NanonisInstrument;
 use mamstm::instrument::nanonis::commands::Command as Nc;
 use mamstm::instrument::nanonis::dialect::{Dialect, SignalGen, TipRecLayout};
@@ -40,11 +40,7 @@ async fn run(mode: Mode, goals: Vec<(f64, f64)>, dialect: Dialect) -> Vec<mamstm
     let sim = sim_instrument(&input, &settings, &plans, 11, false);
     let server = SimServer::start("127.0.0.1".parse().unwrap(), &[0, 0], sim, dialect, None).await.unwrap();
     let h = server.handle();
-    let n = NanonisSettings {
-        port: server.addrs()[0].port(),
-        control_port: server.addrs()[1].port(),
-        ..Default::default()
-    };
+    let n = server.nanonis_settings();
     let timeout = Duration::from_secs(5);
     let inst = NanonisInstrument::connect(&n, timeout).await.unwrap();
     let cfg = SessionConfig {

@@ -189,7 +189,7 @@ fn events_log_filters_scrolls_wraps_and_keeps_a_warning_until_acknowledged() {
         app.push_event(&Event::StepDone {
             n,
             reward: 0.1,
-            d_after_nm: 3.14,
+            d_after_nm: 2.62,
         });
     }
     app.push_event(&Event::Info(
@@ -200,7 +200,7 @@ fn events_log_filters_scrolls_wraps_and_keeps_a_warning_until_acknowledged() {
     let bar = screen.lines().last().unwrap();
     assert!(bar.contains("! ASM: 12 of 62"), "the file written is in the status line: {bar}");
     // Word wrap: the path is cut only because it is longer than a row; numbers stay whole.
-    assert!(screen.contains("d = 3.14 nm"), "{screen}");
+    assert!(screen.contains("d = 2.62 nm"), "{screen}");
     // f: no manipulation lines; the warning is back in view.
     app.on_key(&tui_common::key(KeyCode::Char('f')));
     let screen = text(&render(&app, 80, 24));

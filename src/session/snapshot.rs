@@ -20,6 +20,8 @@ pub enum RunStatus {
     Paused,
     /// Stopped for the user to act (moiety lost, picked up, disk full…).
     WaitingForUser(String),
+    /// Measuring the Action Space Mask (an ASM sweep: the run's manipulations wait for it).
+    Measuring(String),
     /// Aborted; the instrument is in the safe state.
     Aborted,
     /// Every goal reached; the instrument is in the safe state.
@@ -36,6 +38,7 @@ impl RunStatus {
             RunStatus::Running => "running",
             RunStatus::Paused => "paused",
             RunStatus::WaitingForUser(_) => "waiting for the user",
+            RunStatus::Measuring(_) => "measuring the mask",
             RunStatus::Aborted => "aborted",
             RunStatus::Finished => "finished",
             RunStatus::Failed(_) => "failed",

@@ -349,7 +349,7 @@ impl App {
     fn pause_toggle(&mut self) -> Outcome {
         let c = match self.snapshot.status {
             RunStatus::Paused | RunStatus::WaitingForUser(_) => Command::Resume,
-            RunStatus::Starting | RunStatus::Running => Command::Pause,
+            RunStatus::Starting | RunStatus::Running | RunStatus::Measuring(_) => Command::Pause,
             _ => {
                 self.message = Some(format!("the run has ended ({})", self.snapshot.status.label()));
                 return Outcome::default();

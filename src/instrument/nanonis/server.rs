@@ -170,6 +170,17 @@ impl SimServer {
         &self.addrs
     }
 
+    /// Client settings that reach this server: its first port as the main connection, its second
+    /// (or the first again) as the control connection, the rest default.
+    pub fn nanonis_settings(&self) -> crate::config::settings::NanonisSettings {
+        let port = |k: usize| self.addrs.get(k).or(self.addrs.first()).map_or(0, |a| a.port());
+        crate::config::settings::NanonisSettings {
+            port: port(0),
+            control_port: port(1),
+            ..Default::default()
+        }
+    }
+
     /// The test handle.
     pub fn handle(&self) -> ServerHandle {
         self.handle.clone()

@@ -167,7 +167,7 @@ impl MaskHooks for SessionHooks<'_> {
         if let (Some(vi), Some(zi)) = (vi, zi) {
             m.cells[zi][vi] = MaskCell::Measured(p.verdict);
         }
-        self.snap.status = RunStatus::WaitingForUser(format!("measuring the Action Space Mask: {} of {} pairs", at.done, at.total));
+        self.snap.status = RunStatus::Measuring(format!("measuring the Action Space Mask: {} of {} pairs", at.done, at.total));
         self.publish();
         self.drain();
         if self.aborted {

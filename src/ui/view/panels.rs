@@ -39,6 +39,7 @@ pub fn status_text(app: &App) -> (String, Style) {
         RunStatus::Starting => ("starting".into(), t.fg(Color::Green)),
         RunStatus::Paused => ("paused".into(), t.fg(Color::Yellow).add_modifier(ratatui::style::Modifier::BOLD)),
         RunStatus::WaitingForUser(why) => (format!("waiting for the user: {why}"), t.alert()),
+        RunStatus::Measuring(what) => (what.clone(), t.fg(Color::Cyan)),
         RunStatus::Aborted => ("aborted: instrument in the safe state".into(), t.alert()),
         RunStatus::Finished if app.snapshot.build.as_ref().is_some_and(|b| b.filled() < b.sites.len()) => {
             ("build stopped short: instrument in the safe state".into(), t.fg(Color::Yellow))
