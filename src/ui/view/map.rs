@@ -59,11 +59,11 @@ pub fn draw(f: &mut Frame, area: Rect, app: &App) {
         .marker(marker(app.marker))
         .x_bounds(b.x)
         .y_bounds(b.y)
-        .paint(|ctx| paint(ctx, app, b));
+        .paint(|ctx| paint(ctx, app, b, inner.height));
     f.render_widget(canvas, area);
 }
 
-fn paint(ctx: &mut Context, app: &App, b: Bounds) {
+fn paint(ctx: &mut Context, app: &App, b: Bounds, rows: u16) {
     let s = &app.snapshot;
     let t = &app.theme;
     let half = (b.x[1] - b.x[0]).min(b.y[1] - b.y[0]) / 2.0;
@@ -105,7 +105,36 @@ fn paint(ctx: &mut Context, app: &App, b: Bounds) {
         }
     }
     paint_cursor(ctx, app, half);
-    paint_scale_bar(ctx, app, b);
+    // Text lands in row ⌊(top − y)·(rows − 1)/span⌋ (ratatui's canvas): one row is span/(rows − 1).
+    let row_h = (b.y[1] - b.y[0]) / f64::from(rows.saturating_sub(1).max(1));
+    paint_scale_bar(ctx, app, b, row_h);
+    paint_axes(ctx, app, b, row_h);
+}
+
+/// Tick labels in nm: x along the bottom row, y down the left column above the scale bar, at a
+/// round step of about a quarter of the view.
+fn paint_axes(ctx: &mut Context, app: &App, b: Bounds, row_h: f64) {
+    let style = app.theme.label();
+    let label = |v: f64, step: f64| {
+        let digits = if step >= 1.0 { 0 } else { (-step.log10().floor()) as usize };
+        format!("{v:.digits$}")
+    };
+    let step = nice((b.x[1] - b.x[0]) / 4.0);
+    let mut x = (b.x[0] / step).ceil() * step;
+    while x < b.x[1] - step * 0.5 {
+        ctx.print(x, b.y[0], TextLine::styled(format!("┴{}", label(x, step)), style));
+        x += step;
+    }
+    let step = nice((b.y[1] - b.y[0]) / 4.0);
+    let mut y = (b.y[0] / step).ceil() * step;
+    // Above the scale bar and its label (rows 1 and 2 from the bottom).
+    let lowest = b.y[0] + 3.5 * row_h;
+    while y < b.y[1] - row_h {
+        if y >= lowest {
+            ctx.print(b.x[0], y, TextLine::styled(format!("├{}", label(y, step)), style));
+        }
+        y += step;
+    }
 }
 
 fn paint_goals(ctx: &mut Context, app: &App, i: usize) {
@@ -181,10 +210,13 @@ fn paint_cursor(ctx: &mut Context, app: &App, half: f64) {
     });
 }
 
-fn paint_scale_bar(ctx: &mut Context, app: &App, b: Bounds) {
+/// The scale bar one row above the bottom (the x ticks' row), its label in the row just above it.
+fn paint_scale_bar(ctx: &mut Context, app: &App, b: Bounds, row_h: f64) {
     let w = b.x[1] - b.x[0];
     let len = nice(w / 5.0);
-    let (x0, y0) = (b.x[0] + w * 0.04, b.y[0] + (b.y[1] - b.y[0]) * 0.05);
+    // Dots and text map to rows differently: at the same y the bar's dots fall one row below
+    // the text (dots by the 4 × rows dot grid, text by the rows − 1 cell grid).
+    let (x0, y0) = (b.x[0] + w * 0.04, b.y[0] + 1.5 * row_h);
     let c = app.theme.paint(Color::White);
     ctx.draw(&Line::new(x0, y0, x0 + len, y0, c));
     let label = if len < 1.0 {
@@ -192,5 +224,5 @@ fn paint_scale_bar(ctx: &mut Context, app: &App, b: Bounds) {
     } else {
         format!("{len} nm")
     };
-    ctx.print(x0, y0 + (b.y[1] - b.y[0]) * 0.04, TextLine::styled(label, app.theme.label()));
+    ctx.print(x0, y0, TextLine::styled(label, app.theme.label()));
 }
