@@ -121,18 +121,15 @@ struct Head {
     data_at: usize,
 }
 
-/// Parses magic, version and header from the file's first bytes (`read` fills what is asked).
-fn read_head(mut read: impl FnMut(&mut [u8]) -> bool, bad: &dyn Fn(&str) -> String) -> Result<Head, String> {
-    let mut head = [0u8; 16];
-    if !read(&mut head) {
-        return Err(bad(if head[..8] == MAGIC[..] {
-            "truncated header"
-        } else {
-            "wrong magic (expected MAMSTMQT)"
-        }));
-    }
-    if &head[..8] != MAGIC {
+/// Parses magic, version and header from the start of a file.
+fn read_head(mut r: impl Read, bad: &dyn Fn(&str) -> String) -> Result<Head, String> {
+    let mut head = Vec::with_capacity(16);
+    (&mut r).take(16).read_to_end(&mut head).map_err(|e| bad(&e.to_string()))?;
+    if !head.starts_with(MAGIC) {
         return Err(bad("wrong magic (expected MAMSTMQT)"));
+    }
+    if head.len() < 16 {
+        return Err(bad("truncated header"));
     }
     let version = u32::from_le_bytes(head[8..12].try_into().expect("4 bytes"));
     if !(VERSION_FNV..=VERSION).contains(&version) {
@@ -143,9 +140,7 @@ fn read_head(mut read: impl FnMut(&mut [u8]) -> bool, bad: &dyn Fn(&str) -> Stri
         return Err(bad("header too large"));
     }
     let mut json = vec![0u8; hlen];
-    if !read(&mut json) {
-        return Err(bad("truncated header"));
-    }
+    r.read_exact(&mut json).map_err(|_| bad("truncated header"))?;
     let header: TableHeader = serde_json::from_slice(&json).map_err(|e| bad(&format!("header: {e}")))?;
     Ok(Head {
         version,
@@ -213,7 +208,7 @@ impl QTable {
         }
         let mut f = std::fs::File::open(path).map_err(|e| format!("{}: cannot open: {e}", path.display()))?;
         let bad = |m: &str| format!("{}: not a valid Q-table file: {m}", path.display());
-        let h = read_head(|b| f.read_exact(b).is_ok(), &bad)?;
+        let h = read_head(&mut f, &bad)?;
         if let Some(diff) = h.header.differs_from(expect) {
             return Err(format!("{}: made for another space: {diff}", path.display()));
         }
@@ -258,22 +253,7 @@ impl QTable {
         }
         let bytes = std::fs::read(path).map_err(|e| format!("{}: cannot open: {e}", path.display()))?;
         let bad = |m: &str| format!("{}: not a valid Q-table file: {m}", path.display());
-        let mut at = 0usize;
-        let h = read_head(
-            |b| match bytes.get(at..at + b.len()) {
-                Some(src) => {
-                    b.copy_from_slice(src);
-                    at += b.len();
-                    true
-                }
-                None => {
-                    let n = bytes.len().saturating_sub(at).min(b.len());
-                    b[..n].copy_from_slice(&bytes[at..at + n]);
-                    false
-                }
-            },
-            &bad,
-        )?;
+        let h = read_head(&bytes[..], &bad)?;
         let header = h.header;
         if let Some(diff) = header.differs_from(expect) {
             return Err(format!("{}: made for another space: {diff}", path.display()));
