@@ -220,3 +220,32 @@ fn events_log_filters_scrolls_wraps_and_keeps_a_warning_until_acknowledged() {
     app.on_key(&tui_common::key(KeyCode::Esc));
     assert!(!text(&render(&app, 80, 24)).lines().last().unwrap().contains("! ASM"));
 }
+
+/// The fitted map keeps its scale while the moiety steps inside it and while goals are added
+/// inside it; it rescales once something leaves it (issue 30 §5).
+#[test]
+fn fitted_map_keeps_its_scale_until_something_leaves_it() {
+    use mamstm::ui::viewport::bounds;
+    let mut app = demo_app();
+    let at = |app: &mamstm::ui::App| bounds(&app.snapshot, app.view, 78, 20);
+    let first = at(&app);
+    for k in 1..=8 {
+        let mut s = (*app.snapshot).clone();
+        let m = &mut s.moieties[0];
+        m.pose.x += 0.15 * f64::from(k);
+        m.path.push((m.pose.x, m.pose.y));
+        if k == 4 {
+            m.goals.push((2.0, 2.0));
+        }
+        app.set_snapshot(std::sync::Arc::new(s));
+        assert_eq!(at(&app), first, "step {k} rescaled the map");
+    }
+    let mut s = (*app.snapshot).clone();
+    s.moieties[0].goals.push((30.0, 30.0));
+    app.set_snapshot(std::sync::Arc::new(s));
+    let grown = at(&app);
+    assert!(
+        grown.x[1] >= 30.0 && grown.y[1] >= 30.0,
+        "a goal outside the view is brought in: {grown:?}"
+    );
+}

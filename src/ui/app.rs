@@ -128,12 +128,16 @@ pub struct App {
 impl App {
     /// A fresh UI over a session's first snapshot.
     pub fn new(snapshot: Arc<Snapshot>, settings: &Settings, bindings: Bindings) -> Self {
+        let fitted = crate::ui::viewport::refit(&snapshot, None);
         Self {
             snapshot,
             log: EventsLog::default(),
             bindings,
             page: Page::Main,
-            view: MapView::default(),
+            view: MapView {
+                fitted: Some(fitted),
+                ..MapView::default()
+            },
             cursor: None,
             question: None,
             help: false,
@@ -162,6 +166,7 @@ impl App {
             self.question = None;
             self.paused_for_question = false;
         }
+        self.view.fitted = Some(crate::ui::viewport::refit(&snapshot, self.view.fitted));
         self.snapshot = snapshot;
     }
 
@@ -451,10 +456,12 @@ impl App {
             Focus::Moiety => MapView {
                 focus: Focus::Fit,
                 zoom: 1.0,
+                fitted: Some(crate::ui::viewport::refit(&self.snapshot, None)),
             },
             _ => MapView {
                 focus: Focus::Moiety,
                 zoom: 1.0,
+                fitted: self.view.fitted,
             },
         };
     }

@@ -22,6 +22,9 @@ pub struct MapView {
     pub focus: Focus,
     /// Magnification relative to the focus's natural span (1 = natural).
     pub zoom: f64,
+    /// The fitted extent in use (centre, half-span; nm): kept while everything still fits, so the
+    /// map does not rescale with every step of the moiety or every goal edited (see [`refit`]).
+    pub fitted: Option<Fitted>,
 }
 
 impl Default for MapView {
@@ -29,9 +32,16 @@ impl Default for MapView {
         Self {
             focus: Focus::Fit,
             zoom: 1.0,
+            fitted: None,
         }
     }
 }
+
+/// A fitted extent: centre and half-span, nm.
+pub type Fitted = ((f64, f64), f64);
+
+/// The extent is kept until it is this many times larger than what the content needs.
+const REFIT_SHRINK: f64 = 2.0;
 
 /// Half-span around one moiety when following it, nm.
 const MOIETY_HALF_SPAN_NM: f64 = 4.0;
@@ -65,6 +75,35 @@ fn content_points(s: &Snapshot) -> Vec<(f64, f64)> {
     pts
 }
 
+/// The extent to fit after a new snapshot: `prev` while every point still lies inside it (a
+/// margin of half of [`FIT_MARGIN_NM`] to spare) and it is not [`REFIT_SHRINK`] times too large;
+/// otherwise the content's own extent with its half-span rounded up to a round value, so the
+/// next few steps fit in it too.
+pub fn refit(s: &Snapshot, prev: Option<Fitted>) -> Fitted {
+    let (centre, need) = fit(s);
+    if let Some(((cx, cy), half)) = prev {
+        let inside = |p: &(f64, f64)| (p.0 - cx).abs().max((p.1 - cy).abs()) <= half - FIT_MARGIN_NM / 2.0;
+        if half <= need * REFIT_SHRINK && content_points(s).iter().all(inside) {
+            return ((cx, cy), half);
+        }
+    }
+    (centre, round_up(need))
+}
+
+/// The smallest round value (1, 1.25, 1.5, 2, 2.5, 3, 4, 5, 6 or 8 × 10ⁿ) not below `x`: at
+/// most a quarter more than `x`.
+fn round_up(x: f64) -> f64 {
+    if !(x.is_finite() && x > 0.0) {
+        return 1.0;
+    }
+    let p = 10f64.powf(x.log10().floor());
+    [1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0]
+        .iter()
+        .map(|m| p * m)
+        .find(|v| *v >= x * (1.0 - 1e-12))
+        .unwrap_or(x)
+}
+
 fn fit(s: &Snapshot) -> ((f64, f64), f64) {
     let pts = content_points(s);
     if pts.is_empty() {
@@ -80,7 +119,7 @@ fn fit(s: &Snapshot) -> ((f64, f64), f64) {
 
 /// The centre of the view and its smaller half-span (zoom applied), nm.
 fn centre_and_span(s: &Snapshot, view: MapView) -> ((f64, f64), f64) {
-    let ((fx, fy), fit_half) = fit(s);
+    let ((fx, fy), fit_half) = view.fitted.unwrap_or_else(|| fit(s));
     let (centre, half) = match view.focus {
         Focus::Fit => ((fx, fy), fit_half),
         Focus::Moiety => (s.moieties.get(s.active).map_or((fx, fy), |m| (m.pose.x, m.pose.y)), MOIETY_HALF_SPAN_NM),
