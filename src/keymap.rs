@@ -86,6 +86,8 @@ pub enum Action {
     LogNewest,
     /// Events log: all lines, no manipulations, manipulations only.
     LogFilter,
+    /// The last scan: beside the map, instead of it, or not shown.
+    ScanView,
 }
 
 /// Every action, in help order, with its config name, default keys and description.
@@ -129,6 +131,7 @@ pub const ACTIONS: &[(Action, &str, &str, &str)] = &[
     (Action::LogNewer, "log_newer", "PageDown", "log: scroll forward"),
     (Action::LogNewest, "log_newest", "End", "log: newest, follow"),
     (Action::LogFilter, "log_filter", "f", "log: filter lines"),
+    (Action::ScanView, "scan_view", "i", "scan: beside/instead/off"),
 ];
 
 impl Action {

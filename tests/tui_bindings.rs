@@ -57,3 +57,14 @@ fn settings_validation_rejects_bad_keys() {
     let e = s.validate().unwrap_err().to_string();
     assert!(e.contains("`m` is bound to both `pause` and `mode`"), "{e}");
 }
+
+/// The shipped config names every action with its default keys and description, so a user who
+/// edits it sees every binding there is (measure_mask was missing from it).
+#[test]
+fn the_shipped_config_lists_every_action_with_its_default() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/mamstm.toml")).unwrap();
+    for &(_, name, keys, desc) in mamstm::ui::keys::ACTIONS {
+        let line = format!("{name} = \"{keys}\"  # {desc}");
+        assert!(text.lines().any(|l| l == line), "config/mamstm.toml lacks `{line}`");
+    }
+}

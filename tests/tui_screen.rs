@@ -249,3 +249,53 @@ fn fitted_map_keeps_its_scale_until_something_leaves_it() {
         "a goal outside the view is brought in: {grown:?}"
     );
 }
+
+/// The last scan is drawn beside the map in the full layout, as half-blocks in the 256-colour
+/// greys with the moiety marked; `i` puts it in the map's place, then hides it (issue 30 §3).
+#[test]
+fn last_scan_beside_the_map_then_instead_then_off() {
+    use mamstm::image::{ScanFrame, ScanImage};
+    let mut app = demo_app();
+    let mut s = (*app.snapshot).clone();
+    let frame = ScanFrame::square((1.2, -0.8), 6.0, 64);
+    // A bright bump on the moiety, on a flat background.
+    let data = (0..64 * 64)
+        .map(|i| {
+            let (c, r) = ((i % 64) as f64 - 32.0, (i / 64) as f64 - 32.0);
+            (-(c * c + r * r) / 40.0).exp() as f32
+        })
+        .collect();
+    s.image = Some(std::sync::Arc::new(ScanImage {
+        frame,
+        channel: "Z".into(),
+        unit: "nm".into(),
+        data,
+    }));
+    app.set_snapshot(std::sync::Arc::new(s));
+    let buf = render(&app, 160, 48);
+    let screen = text(&buf);
+    assert!(screen.contains("Last scan: Z (nm) · 6.0 × 6.0 nm, 64×64 px"), "{screen}");
+    assert!(screen.contains("Surface (nm)"), "the map stays beside it:\n{screen}");
+    let greys: Vec<u8> = buf
+        .content()
+        .iter()
+        .filter(|c| c.symbol() == "▀")
+        .filter_map(|c| match c.fg {
+            Color::Indexed(g) => Some(g),
+            _ => None,
+        })
+        .collect();
+    assert!(greys.len() > 500, "half-block pixels: {}", greys.len());
+    assert!(greys.iter().all(|g| (232..=255).contains(g)), "greys of the 256-colour palette");
+    assert!(greys.iter().max().unwrap() - greys.iter().min().unwrap() > 15, "the bump stands out");
+    assert!(screen.contains('●'), "the moiety is marked on the scan:\n{screen}");
+    app.on_key(&tui_common::ch('i'));
+    let screen = text(&render(&app, 160, 48));
+    assert!(screen.contains("Last scan") && !screen.contains("Surface (nm)"), "{screen}");
+    app.on_key(&tui_common::ch('i'));
+    let screen = text(&render(&app, 160, 48));
+    assert!(!screen.contains("Last scan") && screen.contains("Surface (nm)"), "{screen}");
+    // At 80×24 the map keeps its place unless the scan is asked for.
+    app.on_key(&tui_common::ch('i'));
+    assert!(!text(&render(&app, 80, 24)).contains("Last scan"));
+}

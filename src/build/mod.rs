@@ -12,6 +12,7 @@ pub mod route;
 pub mod scatter;
 pub mod species;
 pub mod structure;
+pub mod symbol;
 
 pub use structure::Structure;
 

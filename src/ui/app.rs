@@ -5,6 +5,7 @@ use crate::config::settings::{Marker, Settings};
 use crate::keymap::{Action, Bindings};
 use crate::session::{Command, Event, RunStatus, Snapshot};
 use crate::ui::events_log::{EventsLog, LogKind};
+use crate::ui::scan_preview::ScanPreview;
 use crate::ui::theme::Theme;
 pub use crate::ui::viewport::{Focus, MapView};
 use ratatui::crossterm::event::{KeyEvent, KeyEventKind};
@@ -32,6 +33,41 @@ pub enum Page {
     Rewards,
     /// Events log.
     Log,
+}
+
+/// Where the last scan is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ScanPane {
+    /// Beside the map where the map's area is wide enough (at least [`SCAN_BESIDE_MIN_W`]).
+    #[default]
+    Beside,
+    /// In the map's place.
+    Instead,
+    /// Not drawn.
+    Off,
+}
+
+/// Narrowest map area that takes the scan beside the map.
+pub const SCAN_BESIDE_MIN_W: u16 = 100;
+
+impl ScanPane {
+    /// What the choice does, for the status line.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::Beside => "last scan: beside the map where the map has 100 columns, else the map alone",
+            Self::Instead => "last scan: in the map's place",
+            Self::Off => "last scan: not shown",
+        }
+    }
+
+    /// The next choice of the `scan_view` key.
+    pub fn next(self) -> Self {
+        match self {
+            Self::Beside => Self::Instead,
+            Self::Instead => Self::Off,
+            Self::Off => Self::Beside,
+        }
+    }
 }
 
 impl Page {
@@ -100,6 +136,10 @@ pub struct App {
     pub bindings: Bindings,
     /// Current page (compact layout).
     pub page: Page,
+    /// Where the last scan is drawn.
+    pub scan_pane: ScanPane,
+    /// The last scan, levelled once per new image.
+    pub scan: Option<ScanPreview>,
     /// Map view.
     pub view: MapView,
     /// The goal-edit cursor (lab nm), when editing.
@@ -129,11 +169,14 @@ impl App {
     /// A fresh UI over a session's first snapshot.
     pub fn new(snapshot: Arc<Snapshot>, settings: &Settings, bindings: Bindings) -> Self {
         let fitted = crate::ui::viewport::refit(&snapshot, None);
+        let scan = ScanPreview::update(None, snapshot.image.as_ref());
         Self {
             snapshot,
             log: EventsLog::default(),
             bindings,
             page: Page::Main,
+            scan_pane: ScanPane::Beside,
+            scan,
             view: MapView {
                 fitted: Some(fitted),
                 ..MapView::default()
@@ -167,6 +210,7 @@ impl App {
             self.paused_for_question = false;
         }
         self.view.fitted = Some(crate::ui::viewport::refit(&snapshot, self.view.fitted));
+        self.scan = ScanPreview::update(self.scan.take(), snapshot.image.as_ref());
         self.snapshot = snapshot;
     }
 
@@ -294,6 +338,10 @@ impl App {
             Action::LogNewer => self.log.newer(LOG_PAGE),
             Action::LogNewest => self.log.newer(usize::MAX),
             Action::LogFilter => self.log.cycle_filter(),
+            Action::ScanView => {
+                self.scan_pane = self.scan_pane.next();
+                self.message = Some(self.scan_pane.describe().into());
+            }
         }
         Outcome::default()
     }

@@ -11,6 +11,7 @@ pub mod headless;
 pub use crate::keymap as keys;
 pub mod logging;
 pub mod run;
+pub mod scan_preview;
 pub mod terminal;
 pub mod theme;
 pub mod view;

@@ -35,8 +35,12 @@ pub fn write_png(img: &ScanImage, detections: &[Detection], path: &Path) -> anyh
     Ok(())
 }
 
-/// Plane- and line-levelled values stretched between the 0.5 % and 99.5 % quantiles.
-fn greyscale(img: &ScanImage) -> Vec<u8> {
+/// Plane- and line-levelled values stretched between the 0.5 % and 99.5 % quantiles, one byte a
+/// pixel in the image's order (row 0 at the bottom); also the TUI's view of the last scan.
+pub fn greyscale(img: &ScanImage) -> Vec<u8> {
+    if img.data.is_empty() || img.data.len() != img.width() * img.height() {
+        return vec![0; img.data.len()];
+    }
     let z: Vec<f64> = img.data.iter().map(|&v| if v.is_finite() { v as f64 } else { 0.0 }).collect();
     let v = super::level::level(&z, img.width(), img.height(), None);
     let mut sorted = v.clone();

@@ -13,8 +13,9 @@ pub mod map;
 pub mod panels;
 pub mod plan;
 pub mod rewards;
+pub mod scan;
 
-use crate::ui::app::{App, Page};
+use crate::ui::app::{App, Page, SCAN_BESIDE_MIN_W, ScanPane};
 use panels::{ACTION_HEIGHT, STATE_HEIGHT};
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Layout, Rect};
@@ -48,6 +49,20 @@ pub fn draw(f: &mut Frame, app: &App) {
     }
 }
 
+/// The map, the last scan, or both side by side, as the scan pane says.
+fn surface(f: &mut Frame, area: Rect, app: &App) {
+    match app.scan_pane {
+        ScanPane::Instead => scan::draw(f, area, app),
+        ScanPane::Beside if app.scan.is_some() && area.width >= SCAN_BESIDE_MIN_W => {
+            let w = scan::wanted_width(app, area.height).min(area.width / 2);
+            let [m, s] = Layout::horizontal([Constraint::Fill(1), Constraint::Length(w)]).areas(area);
+            map::draw(f, m, app);
+            scan::draw(f, s, app);
+        }
+        _ => map::draw(f, area, app),
+    }
+}
+
 fn side(f: &mut Frame, area: Rect, app: &App, rest: impl FnOnce(&mut Frame, Rect)) {
     let [s, a, r] = Layout::vertical([Constraint::Length(STATE_HEIGHT), Constraint::Length(ACTION_HEIGHT), Constraint::Fill(1)]).areas(area);
     panels::draw_state(f, s, app);
@@ -62,7 +77,7 @@ fn draw_full(f: &mut Frame, area: Rect, app: &App) {
     let bottom_h = asm::wanted_height(app).clamp(16, 24);
     let [top, bottom] = Layout::vertical([Constraint::Fill(1), Constraint::Length(bottom_h)]).areas(area);
     let [map_area, side_area] = Layout::horizontal([Constraint::Fill(1), Constraint::Length(SIDE_W)]).areas(top);
-    map::draw(f, map_area, app);
+    surface(f, map_area, app);
     side(f, side_area, app, |f, r| rewards::draw_per_goal(f, r, app));
     let [asm_area, rew, log_area] =
         Layout::horizontal([Constraint::Length(asm::wanted_width(app)), Constraint::Fill(1), Constraint::Fill(1)]).areas(bottom);
@@ -78,7 +93,7 @@ fn draw_compact(f: &mut Frame, area: Rect, app: &App) {
         Page::Main => {
             let [top, strip] = Layout::vertical([Constraint::Fill(1), Constraint::Length(3)]).areas(page);
             let [map_area, side_area] = Layout::horizontal([Constraint::Fill(1), Constraint::Length(SIDE_W - 6)]).areas(top);
-            map::draw(f, map_area, app);
+            surface(f, map_area, app);
             side(f, side_area, app, |f, r| log::draw(f, r, app));
             rewards::draw_strip(f, strip, app);
         }
