@@ -169,3 +169,49 @@ fn version_3_is_written_compressed_and_versions_1_and_2_are_still_read() {
     let e = Agent::new(&input, Mode::Vertical, 9).load_table(&old).unwrap_err();
     assert!(e.contains("format version 4, this build reads 1, 2 and 3"), "{e}");
 }
+
+/// Hostile files (third pass): bytes hidden between the compressed values and the checksum, a
+/// sparse file far longer than its header allows (refused before it is read, not after 3 GB of
+/// memory), and a FIFO in the table's place (refused, not waited on).
+#[test]
+fn padded_oversized_and_non_regular_table_files_are_refused_up_front() {
+    let input = small(2.0, vec![[600.0, 0.2]]);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("q.bin");
+    trained(&input).save_table(&path).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let mut a = Agent::new(&input, Mode::Vertical, 1);
+    let expect = a.table_header();
+    let check = |p: &Path| mamstm::learn::qtable::QTable::check_file(p, &expect);
+
+    let mut padded = bytes[..bytes.len() - 4].to_vec();
+    padded.extend_from_slice(&b"GARBAGE".repeat(10));
+    padded.extend_from_slice(&bytes[bytes.len() - 4..]);
+    std::fs::write(&path, &padded).unwrap();
+    let e = a.load_table(&path).unwrap_err();
+    assert!(e.contains("70 bytes between the compressed values and the checksum"), "{e}");
+    assert!(check(&path).unwrap_err().contains("between"), "check_file too");
+
+    let f = std::fs::File::options().write(true).open(&path).unwrap();
+    f.set_len(8 << 30).unwrap(); // 8 GiB, sparse: nothing is written
+    let e = a.load_table(&path).unwrap_err();
+    assert!(e.contains("size 8589934592 bytes, more than the"), "{e}");
+    assert!(check(&path).unwrap_err().contains("more than the"));
+
+    #[cfg(unix)]
+    {
+        let fifo = dir.path().join("fifo.bin");
+        assert!(std::process::Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+        let (tx, rx) = std::sync::mpsc::channel();
+        let (input2, fifo2) = (input.clone(), fifo.clone());
+        std::thread::spawn(move || {
+            let mut b = Agent::new(&input2, Mode::Vertical, 1);
+            let _ = tx.send(b.load_table(&fifo2));
+        });
+        let e = rx
+            .recv_timeout(std::time::Duration::from_secs(20))
+            .expect("a FIFO must not block the load")
+            .unwrap_err();
+        assert!(e.contains("not a regular file"), "{e}");
+    }
+}

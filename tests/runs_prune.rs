@@ -146,3 +146,47 @@ fn a_paper_size_checkpoint_is_a_small_file() {
     let raw = 9360u64 * 4235 * 4;
     assert!(tables[0] < raw / 100, "{} bytes on disk for a {raw}-byte table", tables[0]);
 }
+
+/// A folder that only holds a file named like a run's (a project with its own status.json, a
+/// directory named journal.jsonl) is not a run: prune leaves it whatever its age; a name that is
+/// not UTF-8 is not listed, so its lossy spelling cannot name another directory (hostile pass).
+#[test]
+fn prune_never_takes_a_folder_that_is_not_a_run() {
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path();
+    let runs = three_runs(dir);
+    age(&runs[0], 40);
+    let status = std::fs::read(runs[0].join("status.json")).unwrap();
+    let project = dir.join("runs/myproject");
+    std::fs::create_dir_all(project.join("src")).unwrap();
+    std::fs::write(project.join("status.json"), r#"{"build":"ok"}"#).unwrap();
+    std::fs::write(project.join("src/main.c"), "int main(){}").unwrap();
+    let jdir = dir.join("runs/jdir");
+    std::fs::create_dir_all(jdir.join("journal.jsonl")).unwrap();
+    std::fs::write(jdir.join("data.txt"), "x").unwrap();
+    // A status.json that is a link to a real run's status is not this folder's own.
+    let linked = dir.join("runs/linked");
+    std::fs::create_dir(&linked).unwrap();
+    #[cfg(unix)]
+    std::os::unix::fs::symlink(runs[0].join("status.json"), linked.join("status.json")).unwrap();
+    let o = mamstm(dir, &["runs", "--runs-dir", "runs", "--prune", "--older-than", "0s"]);
+    let out = text(&o);
+    assert!(o.status.success(), "{out}");
+    assert!(
+        project.join("src/main.c").exists() && jdir.join("data.txt").exists() && linked.exists(),
+        "{out}"
+    );
+    assert!(!out.contains("myproject") && !out.contains("jdir"), "{out}");
+    for r in &runs {
+        assert!(!r.exists(), "the real runs go: {out}");
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::ffi::OsStrExt;
+        let odd = dir.join("runs").join(std::ffi::OsStr::from_bytes(b"old\xff"));
+        std::fs::create_dir(&odd).unwrap();
+        std::fs::write(odd.join("status.json"), &status).unwrap();
+        let listed = text(&mamstm(dir, &["runs", "--runs-dir", "runs"]));
+        assert!(!listed.lines().any(|l| l.starts_with("old")) && listed.contains("myproject"), "{listed}");
+    }
+}

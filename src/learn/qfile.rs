@@ -176,10 +176,56 @@ fn inflate(compressed: &[u8], raw_len: u64, bad: &dyn Fn(&str) -> String, mut si
     if got != raw_len {
         return Err(bad(&format!("size: {got} bytes of values, expected {raw_len}")));
     }
+    // The compressed stream must end where the checksum starts: nothing may hide between.
+    if dec.total_in() != frame.len() as u64 {
+        return Err(bad(&format!(
+            "{} bytes between the compressed values and the checksum",
+            frame.len() as u64 - dec.total_in()
+        )));
+    }
     if u32::from_le_bytes(trailer.try_into().expect("4 bytes")) != crc.finalize() {
         return Err(bad("checksum mismatch (damaged file)"));
     }
     Ok(())
+}
+
+/// Opens a table file for reading: a regular file only (a FIFO would block the open, a device
+/// would never end), with its length.
+fn open_regular(path: &Path) -> Result<(std::fs::File, u64), String> {
+    let kind = |m: &std::fs::Metadata| if m.is_dir() { "a directory" } else { "not a regular file" };
+    match std::fs::metadata(path) {
+        Ok(m) if !m.is_file() => {
+            return Err(format!("{}: is {}, expected a Q-table file (q-<mode>-<n>.bin)", path.display(), kind(&m)));
+        }
+        Err(e) => return Err(format!("{}: cannot open: {e}", path.display())),
+        Ok(_) => {}
+    }
+    let f = std::fs::File::open(path).map_err(|e| format!("{}: cannot open: {e}", path.display()))?;
+    let len = f.metadata().map_err(|e| format!("{}: {e}", path.display()))?.len();
+    Ok((f, len))
+}
+
+/// The longest a file of this version and header can be: exact for versions 1 and 2; for
+/// version 3 the raw length, the CRC and DEFLATE's worst case (stored blocks: 5 bytes a block
+/// of at most 65 535 bytes, and a margin). A longer file is refused before it is read.
+fn longest(h: &Head) -> u64 {
+    let raw = (h.header.n_states * h.header.n_actions * 4) as u64;
+    match h.version {
+        VERSION => h.data_at as u64 + 8 + raw + 5 * (raw / 16_383 + 1) + 1024 + 4,
+        VERSION_RAW => h.data_at as u64 + raw + 4,
+        _ => h.data_at as u64 + raw + 8,
+    }
+}
+
+/// Reads the rest of a table file after its header, once its length is within [`longest`].
+fn read_rest(mut f: std::fs::File, len: u64, h: &Head, bad: &dyn Fn(&str) -> String) -> Result<Vec<u8>, String> {
+    let most = longest(h);
+    if len > most {
+        return Err(bad(&format!("size {len} bytes, more than the {most} a table of this size can take")));
+    }
+    let mut rest = Vec::with_capacity((len as usize).saturating_sub(h.data_at));
+    f.read_to_end(&mut rest).map_err(|e| bad(&e.to_string()))?;
+    Ok(rest)
 }
 
 /// The raw length a version-3 file states, checked against its header's table size.
@@ -203,10 +249,7 @@ impl QTable {
     /// raw values of a version-2 file without keeping them: for refusing a wrong or damaged
     /// `--load-q` before a run starts.
     pub fn check_file(path: &Path, expect: &TableHeader) -> Result<(), String> {
-        if path.is_dir() {
-            return Err(format!("{}: is a directory, expected a Q-table file (q-<mode>-<n>.bin)", path.display()));
-        }
-        let mut f = std::fs::File::open(path).map_err(|e| format!("{}: cannot open: {e}", path.display()))?;
+        let (mut f, len) = open_regular(path)?;
         let bad = |m: &str| format!("{}: not a valid Q-table file: {m}", path.display());
         let h = read_head(&mut f, &bad)?;
         if let Some(diff) = h.header.differs_from(expect) {
@@ -214,15 +257,13 @@ impl QTable {
         }
         if h.version == VERSION {
             // Small on disk: read the rest and stream the decoded values through the checksum.
-            let mut rest = Vec::new();
-            f.read_to_end(&mut rest).map_err(|e| format!("{}: {e}", path.display()))?;
+            let rest = read_rest(f, len, &h, &bad)?;
             let raw_len = raw_len_of(&rest, 0, &h.header, &bad)?;
             return inflate(&rest[8..], raw_len, &bad, |_| {});
         }
         let sum_len = if h.version == VERSION_RAW { 4 } else { 8 };
         let data_len = (h.header.n_states * h.header.n_actions * 4) as u64;
         let need = h.data_at as u64 + data_len + sum_len;
-        let len = f.metadata().map_err(|e| format!("{}: {e}", path.display()))?.len();
         if len != need {
             return Err(bad(&format!("size {len} bytes, expected {need}")));
         }
@@ -248,31 +289,30 @@ impl QTable {
     /// Reads a table (version 1, 2 or 3), refusing one whose header differs from `expect`
     /// (naming what differs) or whose checksum does not match.
     pub fn load(path: &Path, expect: &TableHeader) -> Result<Self, String> {
-        if path.is_dir() {
-            return Err(format!("{}: is a directory, expected a Q-table file (q-<mode>-<n>.bin)", path.display()));
-        }
-        let bytes = std::fs::read(path).map_err(|e| format!("{}: cannot open: {e}", path.display()))?;
+        let (mut f, len) = open_regular(path)?;
         let bad = |m: &str| format!("{}: not a valid Q-table file: {m}", path.display());
-        let h = read_head(&bytes[..], &bad)?;
-        let header = h.header;
-        if let Some(diff) = header.differs_from(expect) {
+        let h = read_head(&mut f, &bad)?;
+        if let Some(diff) = h.header.differs_from(expect) {
             return Err(format!("{}: made for another space: {diff}", path.display()));
         }
+        // After the header: the values (and for version 3 their raw length first).
+        let rest = read_rest(f, len, &h, &bad)?;
+        let header = h.header;
         let n = header.n_states * header.n_actions;
         let inflated;
         let data: &[u8] = if h.version == VERSION {
-            let raw_len = raw_len_of(&bytes, h.data_at, &header, &bad)?;
+            let raw_len = raw_len_of(&rest, 0, &header, &bad)?;
             let mut out = Vec::with_capacity(raw_len as usize);
-            inflate(&bytes[h.data_at + 8..], raw_len, &bad, |c| out.extend_from_slice(c))?;
+            inflate(&rest[8..], raw_len, &bad, |c| out.extend_from_slice(c))?;
             inflated = out;
             &inflated
         } else {
             let sum_len = if h.version == VERSION_RAW { 4 } else { 8 };
-            let need = h.data_at + n * 4 + sum_len;
-            if bytes.len() != need {
-                return Err(bad(&format!("size {} bytes, expected {need}", bytes.len())));
+            let need = n * 4 + sum_len;
+            if rest.len() != need {
+                return Err(bad(&format!("size {} bytes, expected {}", len, h.data_at + need)));
             }
-            let (data, trailer) = bytes[h.data_at..].split_at(n * 4);
+            let (data, trailer) = rest.split_at(n * 4);
             let intact = match h.version {
                 VERSION_RAW => u32::from_le_bytes(trailer.try_into().expect("4 bytes")) == crc32fast::hash(data),
                 _ => u64::from_le_bytes(trailer.try_into().expect("8 bytes")) == fnv1a(data),

@@ -4,7 +4,7 @@
 mod prune;
 pub use prune::{PruneRule, parse_age, parse_size};
 
-use crate::session::journal::layout::{JOURNAL, RunDir, utc_human};
+use crate::session::journal::layout::{JOURNAL, RunDir, STATUS, utc_human};
 use crate::session::journal::{lines, status};
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -59,10 +59,22 @@ fn mtime_s(p: &Path) -> f64 {
         .map_or(0.0, |d| d.as_secs_f64())
 }
 
-/// The summary of one run directory (None when it is not one).
+/// The status of a run directory when it is recognisably one of ours: a regular `status.json`
+/// (not a link) that parses as mamstm's status of the current schema. A directory that merely
+/// holds a file of that name is not a run (prune must never take it for one).
+pub fn recognised_status(dir: &RunDir) -> Option<status::Status> {
+    // Checked before reading: a link, a FIFO or a device is not read at all.
+    if !std::fs::symlink_metadata(dir.file(STATUS)).is_ok_and(|m| m.is_file()) {
+        return None;
+    }
+    status::read(dir).ok().flatten().filter(|st| st.schema == status::STATUS_SCHEMA)
+}
+
+/// The summary of one run directory (None when it is not one); its state is `unknown` unless
+/// [`recognised_status`] recognises it.
 pub fn summarize(path: &Path) -> Option<RunSummary> {
     let dir = RunDir::open(path).ok()?;
-    let st = status::read(&dir).ok().flatten();
+    let st = recognised_status(&dir);
     // The journal's last record is the truth for the count: status.json is not rewritten per step.
     let last_n = lines::last_line(&dir.file(JOURNAL))
         .and_then(|l| serde_json::from_str::<serde_json::Value>(&l).ok())
@@ -113,8 +125,9 @@ pub fn human_size(bytes: u64) -> String {
 /// Every run under `runs_dir`, oldest first (names start with their UTC time); a symbolic link
 /// is not a run directory, whatever it points to.
 pub fn list(runs_dir: &Path) -> std::io::Result<Vec<RunSummary>> {
+    // A name that is not UTF-8 is never one a run was given; lossy names could name another.
     let mut paths: Vec<PathBuf> = std::fs::read_dir(runs_dir)?
-        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter_map(|e| e.ok().filter(|e| e.file_name().to_str().is_some()).map(|e| e.path()))
         .filter(|p| std::fs::symlink_metadata(p).is_ok_and(|m| m.is_dir()))
         .collect();
     paths.sort();

@@ -24,24 +24,26 @@ impl PruneRule {
     pub fn select<'a>(&self, runs: &'a [RunSummary], now_s: f64) -> Vec<&'a RunSummary> {
         let mut by_age: Vec<&RunSummary> = runs.iter().collect();
         by_age.sort_by(|a, b| a.last_activity_s.total_cmp(&b.last_activity_s));
+        // A running run is never removed; an unrecognised directory is not a run at all.
+        let removable = |r: &RunSummary| r.state != "running" && r.state != "unknown";
         let mut out: Vec<&RunSummary> = by_age
             .iter()
             .copied()
-            .filter(|r| self.older_than_s.is_some_and(|age| now_s - r.last_activity_s > age))
+            .filter(|r| removable(r) && self.older_than_s.is_some_and(|age| now_s - r.last_activity_s > age))
             .collect();
         if let Some(max) = self.max_total_bytes {
+            // What stays counts, running runs included (they take the disk too).
             let mut total: u64 = by_age.iter().filter(|r| !out.contains(r)).map(|r| r.size_bytes).sum();
             for r in &by_age {
                 if total <= max {
                     break;
                 }
-                if !out.contains(r) && r.state != "running" {
+                if !out.contains(r) && removable(r) {
                     total -= r.size_bytes;
                     out.push(r);
                 }
             }
         }
-        out.retain(|r| r.state != "running");
         out
     }
 }
@@ -90,17 +92,45 @@ pub fn run(runs_dir: &Path, runs: &[RunSummary], rule: &PruneRule, dry_run: bool
     Ok(())
 }
 
-/// Removes one run directory while holding its lock: everything but the lock file, then (the
-/// lock given up) the lock file and the directory.
+/// Removes one run directory while holding its lock, once it is still recognisably a run.
 fn remove_run(path: &Path) -> Result<(), String> {
     let meta = std::fs::symlink_metadata(path).map_err(|e| e.to_string())?;
     if !meta.is_dir() {
         return Err("not a directory (a link is never followed)".into());
     }
     let dir = RunDir::lock(path)?;
-    let result = remove_contents(path);
+    if super::recognised_status(&dir).is_none() {
+        lock::release(&dir);
+        return Err("no longer recognisably a run directory (status.json): left alone".into());
+    }
+    let result = remove_locked(path);
     lock::release(&dir);
-    result?;
+    let partly = |e: String| format!("partly removed, remove the rest by hand: {e}");
+    result.map_err(partly)?;
+    #[cfg(not(unix))]
+    remove_lock_files(path).map_err(partly)?;
+    Ok(())
+}
+
+/// Unix: the whole directory at once, lock file included (unlinking a locked file is allowed).
+/// `remove_dir_all` works through directory handles (openat/unlinkat, no links followed), so a
+/// directory swapped for a link while it runs cannot make it delete what lies elsewhere.
+#[cfg(unix)]
+fn remove_locked(path: &Path) -> Result<(), String> {
+    std::fs::remove_dir_all(path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Windows: a locked file cannot be deleted: everything but the lock files while the lock is
+/// held ([`remove_lock_files`] follows once it is given up). Making links needs a privilege
+/// there, so the swap that Unix guards against is not open to an ordinary user.
+#[cfg(not(unix))]
+fn remove_locked(path: &Path) -> Result<(), String> {
+    remove_contents(path)
+}
+
+/// Windows: the lock files and the directory, after the lock is given up.
+#[cfg(not(unix))]
+fn remove_lock_files(path: &Path) -> Result<(), String> {
     for name in [lock::LOCK, lock::HOLDER] {
         match std::fs::remove_file(path.join(name)) {
             Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(format!("{name}: {e}")),
@@ -112,6 +142,7 @@ fn remove_run(path: &Path) -> Result<(), String> {
 
 /// Removes every entry of the directory except its lock files; subdirectories whole, links as
 /// links.
+#[cfg(not(unix))]
 fn remove_contents(path: &Path) -> Result<(), String> {
     let entries = std::fs::read_dir(path).map_err(|e| format!("{}: {e}", path.display()))?;
     for e in entries {
@@ -150,7 +181,12 @@ pub fn parse_age(s: &str) -> Result<f64, String> {
 
 /// `5G`, `500M`, `100K`, `4096` (bytes; K, M, G, T are powers of 1024, an optional `iB`/`B`).
 pub fn parse_size(s: &str) -> Result<u64, String> {
-    let t = s.trim_end_matches("iB").trim_end_matches('B');
+    // One suffix: `KiB` (after a unit letter only) or `B`.
+    let t = s
+        .strip_suffix("iB")
+        .filter(|t| t.ends_with(['K', 'k', 'M', 'G', 'T']))
+        .or_else(|| s.strip_suffix('B'))
+        .unwrap_or(s);
     let (num, unit) = split_unit(t);
     let scale: f64 = match unit {
         "" => 1.0,
@@ -162,13 +198,13 @@ pub fn parse_size(s: &str) -> Result<u64, String> {
     };
     match num.parse::<f64>() {
         Ok(v) if v.is_finite() && v >= 0.0 && v * scale < u64::MAX as f64 => Ok((v * scale) as u64),
-        _ => Err(format!("{s:?}: expected a size ≥ 0 like 5G, 500M, 100K or bytes")),
+        _ => Err(format!("{s:?}: expected a size from 0 to 16 EiB like 5G, 500M, 100K or bytes")),
     }
 }
 
-/// A number and the letters after it.
+/// A number and the unit letters that end it (`1e3K`: `1e3` and `K`).
 fn split_unit(s: &str) -> (&str, &str) {
-    let k = s.find(|c: char| c.is_ascii_alphabetic()).unwrap_or(s.len());
+    let k = s.trim_end_matches(|c: char| c.is_ascii_alphabetic()).len();
     (&s[..k], &s[k..])
 }
 
@@ -212,6 +248,23 @@ mod tests {
             max_total_bytes: Some(500 << 20),
         };
         assert_eq!(ids(both), ["a"], "after the old one goes 450 MiB fit");
+        // An old running run picked by age neither goes nor hides its size from --max-total.
+        let tight = PruneRule {
+            older_than_s: Some(30.0 * 86400.0),
+            max_total_bytes: Some(200 << 20),
+        };
+        assert_eq!(ids(tight), ["a", "c"], "as with --max-total alone");
+    }
+
+    #[test]
+    fn a_directory_not_recognised_as_a_run_is_never_selected() {
+        let runs = [run("src", "unknown", 400.0, 1), run("a", "finished", 40.0, 1)];
+        let rule = PruneRule {
+            older_than_s: Some(0.0),
+            max_total_bytes: Some(0),
+        };
+        let ids: Vec<&str> = rule.select(&runs, 1e9).iter().map(|r| r.id.as_str()).collect();
+        assert_eq!(ids, ["a"]);
     }
 
     #[test]
@@ -224,5 +277,10 @@ mod tests {
         assert_eq!(parse_size("500MiB"), Ok(500 << 20));
         assert_eq!(parse_size("4096"), Ok(4096));
         assert!(parse_size("5X").unwrap_err().contains("5G"));
+        // One suffix only; a number in scientific notation is a number.
+        assert!(parse_size("5BBB").is_err() && parse_size("5GiBiB").is_err() && parse_size("5iB").is_err());
+        assert_eq!(parse_size("1e3K"), Ok(1_024_000));
+        assert_eq!(parse_age("1e2s"), Ok(100.0));
+        assert!(parse_size("99999999T").unwrap_err().contains("16 EiB"));
     }
 }

@@ -93,10 +93,13 @@ impl RunDir {
             return Err(format!("{name:?} is not a plain file name inside the run directory"));
         }
         let p = self.path.join(name);
-        if std::fs::symlink_metadata(&p).is_ok_and(|m| m.file_type().is_symlink()) {
-            return Err(format!("{name:?} is a symbolic link (only files inside the run directory are read)"));
+        match std::fs::symlink_metadata(&p) {
+            Ok(m) if m.file_type().is_symlink() => Err(format!("{name:?} is a symbolic link (only files inside the run directory are read)")),
+            // A FIFO would block whoever opens it, a device never end: plain files only (a
+            // member that does not exist yet is the caller's to make).
+            Ok(m) if !m.is_file() => Err(format!("{name:?} is not a regular file")),
+            _ => Ok(p),
         }
-        Ok(p)
     }
 
     /// The directory's name (its id).
