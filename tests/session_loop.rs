@@ -394,12 +394,22 @@ async fn an_adsorbate_can_be_taken_as_a_new_moiety_and_given_goals() {
         on_surface: true,
         species: 0,
     });
+    // And a third, 3 nm below it: a pick half-way between the two is a guess, refused.
+    let mut third = h.world().moieties[1].clone();
+    third.pose.y = -9.0;
+    h.world().moieties.push(third);
     let (mut handle, task) = spawn(inst, cfg, NoObserver);
     let c = handle.commander();
     c.send(Command::Pause).await.unwrap();
     let e = c.send(Command::AddMoiety((12.0, -12.0))).await.unwrap_err();
-    assert!(e.contains("no moiety found"), "{e}");
+    assert!(e.contains("no adsorbate within 2.0 nm of (12.00, -12.00) nm"), "{e}");
+    let e = c.send(Command::AddMoiety((-6.0, -7.5))).await.unwrap_err();
+    assert!(e.contains("about as near to the adsorbate at"), "{e}");
+    let e = c.send(Command::AddMoiety((1.1, 0.1))).await.unwrap_err();
+    assert!(e.contains("is moiety 0 already"), "the planned moiety is not added twice: {e}");
     c.send(Command::AddMoiety((-5.8, -6.1))).await.unwrap();
+    let e = c.send(Command::AddMoiety((-6.1, -5.9))).await.unwrap_err();
+    assert!(e.contains("is moiety 1 already"), "{e}");
     c.send(Command::AddGoal((-6.0, -4.5))).await.unwrap();
     until(&mut handle, 5, "new moiety active", |s| s.moieties.len() == 2 && s.active == 1).await;
     c.send(Command::Resume).await.unwrap();

@@ -58,7 +58,10 @@ pub use super::transport::attachable;
 
 /// Why a run cannot be attached, in one line (its state from the run directory).
 pub fn not_attachable(run_dir: &Path, err: &str) -> String {
-    let id = run_dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    // `/` or `..` has no name of its own: say the path instead.
+    let id = run_dir
+        .file_name()
+        .map_or_else(|| run_dir.display().to_string(), |n| n.to_string_lossy().into_owned());
     // A build continues with its own command (its structure and plans are in build.jsonl).
     let cmd = if run_dir.join("build.jsonl").is_file() { "build" } else { "run" };
     match summarize(run_dir).map(|s| s.state) {

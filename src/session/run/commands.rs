@@ -93,7 +93,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             }
             Command::Abort => {}
             Command::AddGoal(p) => {
-                self.check_goal(*p)?;
+                self.check_point(*p, "goal")?;
                 self.moieties[self.active].goals.push(*p);
                 self.journal_goal_edit(format!(
                     "goal {} added at ({:.3}, {:.3}) nm",
@@ -112,7 +112,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                 self.journal_goal_edit(format!("goal {n} at ({:.3}, {:.3}) nm deleted", g.0, g.1)).await;
             }
             Command::MoveGoal { index, to_nm } => {
-                self.check_goal(*to_nm)?;
+                self.check_point(*to_nm, "goal")?;
                 let m = &mut self.moieties[self.active];
                 let n = m.goals.len();
                 let g = m
@@ -138,15 +138,14 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                 self.active = *i;
             }
             Command::AddMoiety(p) if self.unplaced.is_some() => {
-                self.check_goal(*p)?;
+                self.check_point(*p, "moiety")?;
                 self.place_near(*p).await?;
             }
             Command::AddMoiety(p) => {
-                self.check_goal(*p)?;
-                let found = self.find(*p).await.map_err(|e| e.to_string())?;
-                let Some((pose, confidence)) = found else {
-                    return Err(format!("no moiety found near ({:.2}, {:.2}) nm", p.0, p.1));
-                };
+                self.check_point(*p, "moiety")?;
+                let (pose, confidence) = self.pick(*p, None).await?;
+                let what = format!("moiety {} added: the adsorbate at ({:.3}, {:.3}) nm", self.moieties.len(), pose.x, pose.y);
+                self.emit(Event::Info(format!("user: {what}"))).await;
                 let path = VecDeque::from([(pose.x, pose.y)]);
                 self.moieties.push(Moiety {
                     pose,
@@ -161,7 +160,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             }
             Command::GoalFromTip => {
                 let p = self.inst.tip_position().await.map_err(|e| e.to_string())?;
-                self.check_goal(p)?;
+                self.check_point(p, "goal")?;
                 self.moieties[self.active].goals.push(p);
                 let n = self.moieties[self.active].goals.len();
                 self.journal_goal_edit(format!("goal {n} added at the tip position ({:.3}, {:.3}) nm", p.0, p.1))
@@ -169,7 +168,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             }
             Command::MoietyFromTip => {
                 let p = self.inst.tip_position().await.map_err(|e| e.to_string())?;
-                self.check_goal(p)?;
+                self.check_point(p, "moiety")?;
                 let (active, m) = (self.active, &mut self.moieties[self.active]);
                 let from = (m.pose.x, m.pose.y);
                 (m.pose.x, m.pose.y) = p;
@@ -210,14 +209,19 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         self.emit(Event::Info(format!("user: {what}"))).await;
     }
 
-    pub(super) fn check_goal(&self, p: (f64, f64)) -> Result<(), String> {
+    /// Refuses a goal or moiety position outside the safety area (or not finite), naming the area.
+    pub(super) fn check_point(&self, p: (f64, f64), what: &str) -> Result<(), String> {
         let [x0, y0, x1, y1] = self.cfg.settings.safety.area_nm;
         if p.0.is_finite() && p.1.is_finite() && p.0 >= x0 && p.0 <= x1 && p.1 >= y0 && p.1 <= y1 {
             Ok(())
         } else {
+            // 1e308 is not printed with its 309 digits.
+            let nm = |v: f64| if v.abs() < 1e6 { format!("{v:.2}") } else { format!("{v:.3e}") };
             Err(format!(
-                "goal ({:.2}, {:.2}) nm is outside safety.area_nm {:?}",
-                p.0, p.1, self.cfg.settings.safety.area_nm
+                "{what} ({}, {}) nm is outside safety.area_nm {:?}",
+                nm(p.0),
+                nm(p.1),
+                self.cfg.settings.safety.area_nm
             ))
         }
     }

@@ -73,18 +73,67 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     /// a moiety waits to be located).
     pub(super) async fn place_near(&mut self, at: (f64, f64)) -> Result<(), String> {
         let i = self.unplaced.ok_or("no moiety waits to be located")?;
+        let (pose, confidence) = self.pick(at, Some(i)).await?;
         self.active = i;
-        let (pose, confidence) = self
-            .find(at)
-            .await
-            .map_err(|e| e.to_string())?
-            .ok_or_else(|| format!("no adsorbate found near ({:.2}, {:.2}) nm", at.0, at.1))?;
         self.cfg.adsorbates.retain(|p| crate::geom::dist(*p, (pose.x, pose.y)) > 0.5);
         self.place(i, pose, confidence);
         let what = format!("moiety {i} is the adsorbate at ({:.3}, {:.3}) nm", pose.x, pose.y);
         self.emit(Event::Info(format!("user: {what}"))).await;
         self.placed().await;
         Ok(())
+    }
+
+    /// The adsorbate the user named at `at` (a pick on the map, `ctl RUN moiety X Y`): the one
+    /// detected within a pick radius (twice the moiety's width, at least 1 nm) of `at` in one
+    /// frame there. Refused when there is none, when two are about as near (the pick would be a
+    /// guess), or when it is a moiety already tracked (other than `except`).
+    pub(super) async fn pick(&mut self, at: (f64, f64), except: Option<usize>) -> Result<(Pose, f64), String> {
+        let img = self.image(at, 1.0).await.map_err(|e| e.to_string())?;
+        let width = self.detect.expected.width_nm;
+        let radius = (2.0 * width).max(1.0);
+        let d = |p: &crate::vision::Detection| crate::geom::dist((p.x_nm, p.y_nm), at);
+        let mut near: Vec<_> = crate::vision::detect_all(&img, &self.detect)
+            .into_iter()
+            .filter(|p| d(p) <= radius)
+            .collect();
+        near.sort_by(|a, b| d(a).total_cmp(&d(b)));
+        let xy = |p: &crate::vision::Detection| format!("({:.2}, {:.2})", p.x_nm, p.y_nm);
+        let best = match near.as_slice() {
+            [] => {
+                return Err(format!(
+                    "no adsorbate within {radius:.1} nm of ({:.2}, {:.2}) nm: name a position on one",
+                    at.0, at.1
+                ));
+            }
+            [a, b, ..] if d(b) < d(a) + 0.5 * width => {
+                return Err(format!(
+                    "({:.2}, {:.2}) nm is about as near to the adsorbate at {} as to the one at {} nm: name one more closely",
+                    at.0,
+                    at.1,
+                    xy(a),
+                    xy(b)
+                ));
+            }
+            [a, ..] => a,
+        };
+        let same = (0.5 * width).max(0.3);
+        if let Some(k) = (0..self.moieties.len())
+            .filter(|k| Some(*k) != except)
+            .find(|k| crate::geom::dist((self.moieties[*k].pose.x, self.moieties[*k].pose.y), (best.x_nm, best.y_nm)) < same)
+        {
+            return Err(format!("the adsorbate at {} nm is moiety {k} already", xy(best)));
+        }
+        let theta = if self.cfg.input.raw.moiety.isotropic {
+            0.0
+        } else {
+            best.orientation_deg.unwrap_or(0.0)
+        };
+        let pose = Pose {
+            x: best.x_nm,
+            y: best.y_nm,
+            theta_deg: theta,
+        };
+        Ok((pose, best.confidence))
     }
 
     /// The wait for a location is over: go on.
