@@ -56,12 +56,15 @@ fn sites_are_coloured_by_state_and_progress_is_in_the_title() {
         let (x, y) = find(&buf, label).unwrap_or_else(|| panic!("{label} not on screen:\n{screen}"));
         buf[(x, y)].fg
     };
-    assert_eq!(colour("●0"), Color::LightGreen, "filled site");
-    assert_eq!(colour("●1"), Color::LightGreen, "filled site");
+    // A site is its species' open glyph (○ for the one species), its number beside it.
+    assert_eq!(colour("○0"), Color::LightGreen, "filled site");
+    assert_eq!(colour("○1"), Color::LightGreen, "filled site");
     assert_eq!(colour("○2"), Color::Yellow, "the site of the move under way");
     assert_eq!(colour("○4"), Color::White, "open site");
     assert!(find(&buf, "✗").is_some(), "the skipped block is marked:\n{screen}");
-    assert!(find(&buf, "□").is_some(), "planned blocks are marked:\n{screen}");
+    // A planned block is the filled glyph, as in the report's SVG (filled circle).
+    assert!(find(&buf, "●").is_some(), "planned blocks are marked:\n{screen}");
+    assert!(screen.contains("○ site ● block  ✗ skipped"), "the legend:\n{screen}");
     assert!(screen.contains("n skip") && screen.contains("b re-plan"), "status bar keys:\n{screen}");
 }
 
@@ -72,9 +75,11 @@ fn a_mixed_build_names_each_sites_species_and_the_moving_one() {
     let buf = render(&app, 160, 48);
     let screen = text(&buf);
     assert!(screen.contains("plan 3 · moving Ag"), "{screen}");
-    for label in ["●0 Ag", "●1 H2Pc", "○2 Ag", "○5 H2Pc"] {
+    // Even sites Ag (circle), odd ones H2Pc (square), as the SVG draws them; the legend names them.
+    for label in ["○0", "□1", "○2", "□5"] {
         assert!(find(&buf, label).is_some(), "{label} not on screen:\n{screen}");
     }
+    assert!(screen.contains("○● Ag  □■ H2Pc  ✗ skipped"), "{screen}");
     // The block under way named with its species; planned blocks marked by species.
     assert!(screen.contains("block → site") && screen.contains("(Ag)"), "{screen}");
     let links_to_h2pc = app
@@ -86,7 +91,7 @@ fn a_mixed_build_names_each_sites_species_and_the_moving_one() {
         .iter()
         .skip(1)
         .any(|(_, s)| app.snapshot.build.as_ref().unwrap().sites[*s].species == 1);
-    assert!(links_to_h2pc && screen.contains('◇'), "an H2Pc block planned, marked ◇: {screen}");
+    assert!(links_to_h2pc && screen.contains('■'), "an H2Pc block planned, marked ■: {screen}");
     // One species: no names (the single-species screens above stay as they were).
     assert!(!text(&render(&build_app(Bindings::default()), 160, 48)).contains("H2Pc"));
 }
@@ -230,4 +235,31 @@ fn a_skip_message_goes_once_the_next_plan_is_made() {
     s.build.as_mut().unwrap().plans += 1;
     app.set_snapshot(Arc::new(s));
     assert_eq!(app.message, None);
+}
+
+/// At 100×32 nothing is printed over anything: with the tip on site 4 and a skipped block on
+/// site 3, each site keeps its glyph and number, the ✗ and the tip's label go beside (issue 30
+/// §5: `○4 Agtip`, and the ✗ over a site number).
+#[test]
+fn labels_never_overlap_tip_and_skipped_blocks_included() {
+    let mut s = demo_mixed_build_snapshot();
+    let b = s.build.as_mut().unwrap();
+    let (site3, site4) = (b.sites[3].at_nm, b.sites[4].at_nm);
+    b.skipped = vec![site3];
+    s.tip_nm = Some(site4);
+    let mut app = App::new(Arc::new(s), &Settings::default(), Bindings::default());
+    app.theme = Theme::new(true);
+    let buf = render(&app, 100, 32);
+    let screen = text(&buf);
+    for label in ["□", "○", "✗", "×", "tip"] {
+        assert!(find(&buf, label).is_some(), "{label} not on screen:\n{screen}");
+    }
+    // Each number right or left of its glyph.
+    assert!(screen.contains("□3") || screen.contains("3□"), "{screen}");
+    assert!(screen.contains("○4") || screen.contains("4○"), "{screen}");
+    for glued in ["○4tip", "tip4", "✗3", "3✗", "×tip4", "4×"] {
+        assert!(!screen.contains(glued), "{glued} on screen:\n{screen}");
+    }
+    let ring = find(&buf, "○4").or_else(|| find(&buf, "4○").map(|(x, y)| (x + 1, y))).unwrap();
+    assert_ne!(find(&buf, "×"), Some(ring), "the tip mark does not replace the site's glyph");
 }

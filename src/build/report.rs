@@ -1,6 +1,7 @@
 //! The build report: per site the final placement error, manipulations per move, time; as text,
 //! as the `{"build": …}` JSON line, and as an SVG of the final positions over the target.
 
+use crate::geom::labels::{LabelBox, LabelPlacer};
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -187,19 +188,45 @@ impl BuildReport {
             self.sites.len()
         );
         let r_site = (self.radius_nm * scale).max(4.0);
-        for (i, r) in self.sites.iter().enumerate() {
+        let sites: Vec<(f64, f64)> = self.sites.iter().map(|r| (px(r.site_nm[0]), py(r.site_nm[1]))).collect();
+        // Marks first, then the numbers where they cover no mark, no other number, no legend.
+        let mut labels = LabelPlacer::within(LabelBox::at(0.0, 0.0, w * scale, h * scale));
+        for &(x, y) in &sites {
+            labels.reserve(LabelBox::at(x - r_site, y - r_site, 2.0 * r_site, 2.0 * r_site));
+        }
+        for b in &self.blocks_nm {
+            labels.reserve(LabelBox::at(px(b[0]) - 3.0, py(b[1]) - 3.0, 6.0, 6.0));
+        }
+        if !self.species_names.is_empty() {
+            labels.reserve(LabelBox::at(4.0, 4.0, 150.0, 18.0 * self.species_names.len() as f64 + 8.0));
+        }
+        s.push_str(&scale_bar(w, scale, h * scale, &mut labels));
+        for (i, (r, &(x, y))) in self.sites.iter().zip(&sites).enumerate() {
             let colour = if r.filled { "green" } else { "red" };
-            let (x, y) = (px(r.site_nm[0]), py(r.site_nm[1]));
             let paint = format!(
                 "class=\"site\"{} fill=\"none\" stroke=\"{colour}\" stroke-width=\"2\"",
                 self.species_attr(&self.site_species, i)
             );
+            let (tx, ty) = number_at(&mut labels, (x, y), r_site, &i.to_string());
             let _ = writeln!(
                 s,
-                "{}<text x=\"{:.1}\" y=\"{:.1}\" font-size=\"11\">{i}</text>",
+                "{}<text x=\"{tx:.1}\" y=\"{ty:.1}\" font-size=\"11\">{i}</text>",
                 mark(kind(&self.site_species, i), x, y, r_site, &paint),
-                x + 8.0,
-                y - 8.0
+            );
+        }
+        for p in &self.skipped_nm {
+            let (x, y, d) = (px(p[0]), py(p[1]), 4.0);
+            let _ = writeln!(
+                s,
+                "<path class=\"skipped\" d=\"M{:.1},{:.1}L{:.1},{:.1}M{:.1},{:.1}L{:.1},{:.1}\" stroke=\"red\" stroke-width=\"2\"/>",
+                x - d,
+                y - d,
+                x + d,
+                y + d,
+                x - d,
+                y + d,
+                x + d,
+                y - d
             );
         }
         for (j, b) in self.blocks_nm.iter().enumerate() {
@@ -251,25 +278,70 @@ impl BuildReport {
     }
 }
 
-/// An SVG mark centred on (x, y) of radius r for species k: circle, square, diamond, triangle,
-/// then round again (the colour of a block tells those apart).
+/// An SVG mark centred on (x, y) of radius r for species k, in its shape of the one symbol
+/// language ([`super::symbol`]: circle, square, diamond, triangle, then round again; the colour
+/// of a block tells those apart).
 fn mark(k: usize, x: f64, y: f64, r: f64, paint: &str) -> String {
+    use super::symbol::{Shape, shape};
     let poly = |pts: &[(f64, f64)]| {
         let p: Vec<String> = pts.iter().map(|(dx, dy)| format!("{:.1},{:.1}", x + dx * r, y + dy * r)).collect();
         format!("<polygon {paint} points=\"{}\"/>", p.join(" "))
     };
-    match k % 4 {
-        0 => format!("<circle {paint} cx=\"{x:.1}\" cy=\"{y:.1}\" r=\"{r:.1}\"/>"),
-        1 => format!(
+    match shape(k) {
+        Shape::Circle => format!("<circle {paint} cx=\"{x:.1}\" cy=\"{y:.1}\" r=\"{r:.1}\"/>"),
+        Shape::Square => format!(
             "<rect {paint} x=\"{:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\"/>",
             x - r,
             y - r,
             2.0 * r,
             2.0 * r
         ),
-        2 => poly(&[(0.0, -1.3), (1.3, 0.0), (0.0, 1.3), (-1.3, 0.0)]),
-        _ => poly(&[(0.0, -1.3), (1.15, 0.75), (-1.15, 0.75)]),
+        Shape::Diamond => poly(&[(0.0, -1.3), (1.3, 0.0), (0.0, 1.3), (-1.3, 0.0)]),
+        Shape::Triangle => poly(&[(0.0, -1.3), (1.15, 0.75), (-1.15, 0.75)]),
     }
+}
+
+/// Where a site's number goes (text baseline, px): beside its mark on the first side that
+/// covers nothing placed (upper right, lower right, upper left, lower left, above, below; then
+/// as far again), upper right when every side is taken.
+fn number_at(labels: &mut LabelPlacer, (x, y): (f64, f64), r: f64, text: &str) -> (f64, f64) {
+    let (w, h) = (6.5 * text.len() as f64, 11.0);
+    let mut spots = Vec::new();
+    for far in [2.0, 2.0 + h] {
+        let (right, left) = (x + r + far, x - r - far - w);
+        let (up, down) = (y - r - far - h, y + r + far);
+        spots.extend([
+            (right, up),
+            (right, down),
+            (left, up),
+            (left, down),
+            (x - w / 2.0, up),
+            (x - w / 2.0, down),
+        ]);
+    }
+    let first = spots[0];
+    let b = labels
+        .place(spots.into_iter().map(|(bx, by)| LabelBox::at(bx, by, w, h)))
+        .unwrap_or(LabelBox::at(first.0, first.1, w, h));
+    // The box's top + the font's ascent is the baseline.
+    (b.x0, b.y0 + 9.0)
+}
+
+/// A scale bar in the lower left: a round length (about a fifth of the width) and its label.
+fn scale_bar(w_nm: f64, scale: f64, h_px: f64, labels: &mut LabelPlacer) -> String {
+    let len = crate::geom::nice(w_nm / 5.0);
+    let (x, y, l) = (12.0, h_px - 12.0, len * scale);
+    labels.reserve(LabelBox::at(x - 2.0, y - 16.0, l.max(40.0) + 4.0, 20.0));
+    let text = if len < 1.0 {
+        format!("{} pm", (len * 1000.0).round())
+    } else {
+        format!("{len} nm")
+    };
+    format!(
+        "<g class=\"scale\"><line x1=\"{x:.1}\" y1=\"{y:.1}\" x2=\"{:.1}\" y2=\"{y:.1}\" stroke=\"black\" stroke-width=\"3\"/><text x=\"{x:.1}\" y=\"{:.1}\" font-size=\"11\">{text}</text></g>\n",
+        x + l,
+        y - 5.0
+    )
 }
 
 /// Block fill per species (black for the first: one species looks as it always did).
@@ -393,5 +465,58 @@ mod tests {
         assert_eq!(keys, ["error_nm", "filled", "site_nm"]);
         assert!(!r.text().contains("H2Pc"));
         assert!(!r.svg([-5.0, -5.0, 5.0, 5.0]).contains("legend"));
+    }
+
+    /// Attribute `name="…"` of an SVG element, as a number.
+    fn attr(el: &str, name: &str) -> f64 {
+        let k = el.find(&format!(" {name}=\"")).unwrap() + name.len() + 3;
+        el[k..k + el[k..].find('"').unwrap()].parse().unwrap()
+    }
+
+    #[test]
+    fn svg_numbers_never_cover_each_other_nor_a_site_and_a_scale_is_drawn() {
+        // A dense 4 × 4 grid, 0.5 nm apart, in a 20 nm frame: the old fixed offset put every
+        // number on its neighbour's ring.
+        let sites: Vec<(f64, f64)> = (0..16).map(|k| (f64::from(k % 4) * 0.5, f64::from(k / 4) * 0.5)).collect();
+        let labels = Labels {
+            names: &[],
+            sites: &[],
+            blocks: &[],
+        };
+        let mut r = BuildReport::default();
+        r.measure(&sites, &[(0.0, 0.0)], labels, 0.15);
+        r.skipped_nm = vec![[3.0, 3.0]];
+        let svg = r.svg([-10.0, -10.0, 10.0, 10.0]);
+        let scale = 600.0 / 20.0;
+        let texts: Vec<(f64, f64, f64)> = svg
+            .split("<text")
+            .skip(1)
+            .filter_map(|t| {
+                let label = &t[t.find('>').unwrap() + 1..t.find("</text>").unwrap()];
+                label
+                    .parse::<usize>()
+                    .ok()
+                    .map(|_| (attr(t, "x"), attr(t, "y") - 9.0, 6.5 * label.len() as f64))
+            })
+            .collect();
+        assert_eq!(texts.len(), 16, "every site numbered:\n{svg}");
+        let overlap = |a: (f64, f64, f64, f64), b: (f64, f64, f64, f64)| a.0 < b.0 + b.2 && b.0 < a.0 + a.2 && a.1 < b.1 + b.3 && b.1 < a.1 + a.3;
+        let boxes: Vec<_> = texts.iter().map(|&(x, y, w)| (x, y, w, 11.0)).collect();
+        let placed = boxes.iter().filter(|b| {
+            let others = boxes.iter().filter(|o| *o != *b).any(|o| overlap(**b, *o));
+            let on_site = sites.iter().any(|&(sx, sy)| {
+                let (cx, cy, rr) = ((sx + 10.0) * scale, (10.0 - sy) * scale, 4.5);
+                overlap(**b, (cx - rr, cy - rr, 2.0 * rr, 2.0 * rr))
+            });
+            !others && !on_site
+        });
+        // The grid is too tight for all 16 beside their rings at this scale: most must be (the
+        // rest fall back to the upper right).
+        assert!(placed.count() >= 12, "{svg}");
+        assert!(
+            svg.contains("class=\"scale\"") && svg.contains(">2 nm</text>"),
+            "a 2 nm scale bar for a 20 nm frame"
+        );
+        assert!(svg.contains("class=\"skipped\""), "the skipped block is drawn");
     }
 }

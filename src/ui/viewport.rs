@@ -149,21 +149,7 @@ pub fn bounds(s: &Snapshot, view: MapView, cols: u16, rows: u16) -> Bounds {
     }
 }
 
-/// The largest 1-2-5 × 10ⁿ not above `x`.
-pub fn nice(x: f64) -> f64 {
-    if !(x.is_finite() && x > 0.0) {
-        return 1.0;
-    }
-    let p = 10f64.powf(x.log10().floor());
-    let m = x / p;
-    p * if m >= 5.0 {
-        5.0
-    } else if m >= 2.0 {
-        2.0
-    } else {
-        1.0
-    }
-}
+pub use crate::geom::nice;
 
 /// The four corners of a scan frame, lab nm.
 pub fn frame_corners(f: &crate::image::ScanFrame) -> [(f64, f64); 4] {

@@ -1,6 +1,7 @@
 //! The surface map: moieties, goals with radius circles and trajectory, the moiety's path,
 //! tip and drag, scan frame, scale bar, and the goal-edit cursor; in world units (nm).
 
+use super::map_labels::MapLabels;
 use crate::config::settings::Marker;
 use crate::ui::app::App;
 use crate::ui::viewport::{Bounds, Focus, bounds, cursor_step, frame_corners, nice};
@@ -59,14 +60,20 @@ pub fn draw(f: &mut Frame, area: Rect, app: &App) {
         .marker(marker(app.marker))
         .x_bounds(b.x)
         .y_bounds(b.y)
-        .paint(|ctx| paint(ctx, app, b, inner.height));
+        .paint(|ctx| paint(ctx, app, b, inner.width, inner.height));
     f.render_widget(canvas, area);
 }
 
-fn paint(ctx: &mut Context, app: &App, b: Bounds, rows: u16) {
+fn paint(ctx: &mut Context, app: &App, b: Bounds, cols: u16, rows: u16) {
     let s = &app.snapshot;
     let t = &app.theme;
     let half = (b.x[1] - b.x[0]).min(b.y[1] - b.y[0]) / 2.0;
+    // Text lands in row ⌊(top − y)·(rows − 1)/span⌋ (ratatui's canvas): one row is span/(rows − 1).
+    let row_h = (b.y[1] - b.y[0]) / f64::from(rows.saturating_sub(1).max(1));
+    // Every text through one placer, most important first: nothing is printed over anything.
+    let mut labels = MapLabels::new(b, cols, rows);
+    paint_scale_bar(ctx, app, b, row_h, &mut labels);
+    paint_axes(ctx, app, b, row_h, &mut labels);
     if let Some(fr) = &s.frame {
         let c = frame_corners(fr);
         for i in 0..4 {
@@ -78,11 +85,11 @@ fn paint(ctx: &mut Context, app: &App, b: Bounds, rows: u16) {
         coords: &s.adsorbates,
         color: t.paint(Color::Gray),
     });
-    paint_tip(ctx, app);
-    super::plan::paint(ctx, app, half);
+    super::plan::paint(ctx, app, half, &mut labels);
+    paint_tip(ctx, app, &mut labels);
     ctx.layer();
     for (i, m) in s.moieties.iter().enumerate() {
-        paint_goals(ctx, app, i);
+        paint_goals(ctx, app, i, &mut labels);
         for w in m.path.windows(2) {
             ctx.draw(&Line::new(w[0].0, w[0].1, w[1].0, w[1].1, t.paint(Color::Cyan)));
         }
@@ -101,28 +108,25 @@ fn paint(ctx: &mut Context, app: &App, b: Bounds, rows: u16) {
         if active {
             paint_arrow(ctx, (m.pose.x, m.pose.y), m.pose.theta_deg, half * 0.15, color);
         } else {
-            ctx.print(m.pose.x + r, m.pose.y + r, TextLine::styled(format!("m{i}"), t.label()));
+            labels.beside(ctx, m.pose.x, m.pose.y, TextLine::styled(format!("m{i}"), t.label()));
         }
     }
     paint_cursor(ctx, app, half);
-    // Text lands in row ⌊(top − y)·(rows − 1)/span⌋ (ratatui's canvas): one row is span/(rows − 1).
-    let row_h = (b.y[1] - b.y[0]) / f64::from(rows.saturating_sub(1).max(1));
-    paint_scale_bar(ctx, app, b, row_h);
-    paint_axes(ctx, app, b, row_h);
 }
 
 /// Tick labels in nm: x along the bottom row, y down the left column above the scale bar, at a
 /// round step of about a quarter of the view.
-fn paint_axes(ctx: &mut Context, app: &App, b: Bounds, row_h: f64) {
+fn paint_axes(ctx: &mut Context, app: &App, b: Bounds, row_h: f64, labels: &mut MapLabels) {
     let style = app.theme.label();
     let label = |v: f64, step: f64| {
         let digits = if step >= 1.0 { 0 } else { (-step.log10().floor()) as usize };
-        format!("{v:.digits$}")
+        // `+ 0.0` turns −0 into 0: no "-0" tick.
+        format!("{:.digits$}", v + 0.0)
     };
     let step = nice((b.x[1] - b.x[0]) / 4.0);
     let mut x = (b.x[0] / step).ceil() * step;
     while x < b.x[1] - step * 0.5 {
-        ctx.print(x, b.y[0], TextLine::styled(format!("┴{}", label(x, step)), style));
+        labels.fixed(ctx, x, b.y[0], TextLine::styled(format!("┴{}", label(x, step)), style));
         x += step;
     }
     let step = nice((b.y[1] - b.y[0]) / 4.0);
@@ -131,13 +135,13 @@ fn paint_axes(ctx: &mut Context, app: &App, b: Bounds, row_h: f64) {
     let lowest = b.y[0] + 3.5 * row_h;
     while y < b.y[1] - row_h {
         if y >= lowest {
-            ctx.print(b.x[0], y, TextLine::styled(format!("├{}", label(y, step)), style));
+            labels.fixed(ctx, b.x[0], y, TextLine::styled(format!("├{}", label(y, step)), style));
         }
         y += step;
     }
 }
 
-fn paint_goals(ctx: &mut Context, app: &App, i: usize) {
+fn paint_goals(ctx: &mut Context, app: &App, i: usize, labels: &mut MapLabels) {
     let s = &app.snapshot;
     let t = &app.theme;
     let m = &s.moieties[i];
@@ -169,7 +173,7 @@ fn paint_goals(ctx: &mut Context, app: &App, i: usize) {
         // In a build the plan numbers the sites; goal numbers would cover them.
         if s.build.is_none() {
             let label = if active { format!("{}", k + 1) } else { format!("{i}.{}", k + 1) };
-            ctx.print(g.0, g.1, TextLine::styled(label, t.fg(color)));
+            labels.near(ctx, g.0, g.1, TextLine::styled(label, t.fg(color)));
         }
     }
 }
@@ -185,14 +189,19 @@ fn paint_arrow(ctx: &mut Context, from: (f64, f64), theta_deg: f64, len: f64, co
     }
 }
 
-fn paint_tip(ctx: &mut Context, app: &App) {
+/// The drag line, and the tip: `×` at its place (beside it when a site's glyph is there), and
+/// `tip` beside the `×` where there is room.
+fn paint_tip(ctx: &mut Context, app: &App, labels: &mut MapLabels) {
     let s = &app.snapshot;
     let red = app.theme.paint(Color::LightRed);
     if let Some((a, z)) = s.drag_nm {
         ctx.draw(&Line::new(a.0, a.1, z.0, z.1, red));
     }
     if let Some((x, y)) = s.tip_nm {
-        ctx.print(x, y, TextLine::styled("×tip", app.theme.fg(Color::LightRed)));
+        let style = app.theme.fg(Color::LightRed);
+        if let Some((x, y)) = labels.near(ctx, x, y, TextLine::styled("×", style)) {
+            labels.beside(ctx, x, y, TextLine::styled("tip", style));
+        }
     }
 }
 
@@ -211,7 +220,7 @@ fn paint_cursor(ctx: &mut Context, app: &App, half: f64) {
 }
 
 /// The scale bar one row above the bottom (the x ticks' row), its label in the row just above it.
-fn paint_scale_bar(ctx: &mut Context, app: &App, b: Bounds, row_h: f64) {
+fn paint_scale_bar(ctx: &mut Context, app: &App, b: Bounds, row_h: f64, labels: &mut MapLabels) {
     let w = b.x[1] - b.x[0];
     let len = nice(w / 5.0);
     // Dots and text map to rows differently: at the same y the bar's dots fall one row below
@@ -224,5 +233,5 @@ fn paint_scale_bar(ctx: &mut Context, app: &App, b: Bounds, row_h: f64) {
     } else {
         format!("{len} nm")
     };
-    ctx.print(x0, y0, TextLine::styled(label, app.theme.label()));
+    labels.fixed(ctx, x0, y0, TextLine::styled(label, app.theme.label()));
 }

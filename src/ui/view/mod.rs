@@ -10,6 +10,7 @@ pub mod chrome;
 pub mod instrument;
 pub mod log;
 pub mod map;
+pub mod map_labels;
 pub mod panels;
 pub mod plan;
 pub mod rewards;

@@ -1,37 +1,72 @@
-//! The plan of a build on the map: sites (filled green, open white, the current one yellow),
-//! a line from every planned block to its site, the route under way with its waypoints, and
-//! skipped blocks; drawn under the moving block.
+//! The plan of a build on the map, in the symbol language the build report's SVG speaks too
+//! ([`crate::build::symbol`]): each species its shape, a site open (green once filled, yellow
+//! the current one), a planned block filled with a line to its site, the route under way with
+//! its waypoints, skipped blocks `✗`; a legend in the top row. Drawn under the moving block.
 
+use super::map_labels::MapLabels;
+use crate::build::symbol::{SKIPPED, shape};
 use crate::session::build_view::BuildView;
 use crate::ui::app::App;
 use ratatui::style::Color;
-use ratatui::text::Line as TextLine;
+use ratatui::text::{Line as TextLine, Span};
 use ratatui::widgets::canvas::{Circle, Context, Line};
 
 /// Paints the snapshot's build plan, if any; `half` is the view's half-span, nm.
-pub fn paint(ctx: &mut Context, app: &App, half: f64) {
+pub fn paint(ctx: &mut Context, app: &App, half: f64, labels: &mut MapLabels) {
     let Some(b) = &app.snapshot.build else { return };
-    paint_links(ctx, app, b);
+    paint_legend(ctx, app, b, labels);
     paint_route(ctx, app, b, half);
-    paint_sites(ctx, app, b);
+    paint_sites(ctx, app, b, labels);
+    paint_links(ctx, app, b, labels);
     let red = app.theme.fg(Color::LightRed);
     for p in &b.skipped {
-        ctx.print(p.0, p.1, TextLine::styled("✗", red));
+        labels.near(ctx, p.0, p.1, TextLine::styled(SKIPPED, red));
+    }
+    for (i, s) in b.sites.iter().enumerate() {
+        let colour = site_colour(b, i);
+        labels.beside(ctx, s.at_nm.0, s.at_nm.1, TextLine::styled(i.to_string(), app.theme.fg(colour)));
     }
 }
 
-/// The mark of a planned block, by species (one species: always `□`).
-const BLOCK_MARKS: [&str; 4] = ["□", "◇", "△", "▽"];
+/// The legend, top row: each species' site and block glyphs (with its name in a mixed build)
+/// and the skipped mark.
+fn paint_legend(ctx: &mut Context, app: &App, b: &BuildView, labels: &mut MapLabels) {
+    let n = b.species.len().max(1);
+    let mut spans = Vec::new();
+    for k in 0..n {
+        let sh = shape(k);
+        let text = match b.species_name(k) {
+            Some(name) => format!("{}{} {name}  ", sh.open(), sh.filled()),
+            None => format!("{} site {} block  ", sh.open(), sh.filled()),
+        };
+        spans.push(Span::styled(text, app.theme.label()));
+    }
+    spans.push(Span::styled(format!("{SKIPPED} skipped"), app.theme.fg(Color::LightRed)));
+    labels.top_left(ctx, TextLine::from(spans));
+}
 
-/// Block → site for every planned move after the one under way (its route is drawn instead).
-fn paint_links(ctx: &mut Context, app: &App, b: &BuildView) {
+/// The colour of site i: filled green, the current one yellow, the rest white.
+fn site_colour(b: &BuildView, i: usize) -> Color {
+    match (b.sites[i].filled, b.current_site == Some(i)) {
+        (true, _) => Color::LightGreen,
+        (false, true) => Color::Yellow,
+        (false, false) => Color::White,
+    }
+}
+
+/// Block → site for every planned move after the one under way (its route is drawn instead),
+/// the block in its species' filled glyph.
+fn paint_links(ctx: &mut Context, app: &App, b: &BuildView, labels: &mut MapLabels) {
     let c = app.theme.paint(Color::Blue);
     for (from, site) in b.links.iter().skip(usize::from(!b.route.is_empty())) {
         if let Some(s) = b.sites.get(*site) {
             ctx.draw(&Line::new(from.0, from.1, s.at_nm.0, s.at_nm.1, c));
-            // A block goes to a site of its species: each species its own mark.
-            let mark = BLOCK_MARKS[s.species % BLOCK_MARKS.len()];
-            ctx.print(from.0, from.1, TextLine::styled(mark, app.theme.fg(Color::Blue)));
+            labels.near(
+                ctx,
+                from.0,
+                from.1,
+                TextLine::styled(shape(s.species).filled(), app.theme.fg(Color::Blue)),
+            );
         }
     }
 }
@@ -50,28 +85,17 @@ fn paint_route(ctx: &mut Context, app: &App, b: &BuildView, half: f64) {
     }
 }
 
-/// The sites, a circle of the goal radius each, numbered.
-fn paint_sites(ctx: &mut Context, app: &App, b: &BuildView) {
+/// The sites: a circle of the goal radius each, and its species' open glyph at its centre.
+fn paint_sites(ctx: &mut Context, app: &App, b: &BuildView, labels: &mut MapLabels) {
     let r = app.snapshot.radius_nm.max(1e-3);
     for (i, s) in b.sites.iter().enumerate() {
-        let colour = match (s.filled, b.current_site == Some(i)) {
-            (true, _) => Color::LightGreen,
-            (false, true) => Color::Yellow,
-            (false, false) => Color::White,
-        };
-        let paint = app.theme.paint(colour);
+        let colour = site_colour(b, i);
         ctx.draw(&Circle {
             x: s.at_nm.0,
             y: s.at_nm.1,
             radius: r,
-            color: paint,
+            color: app.theme.paint(colour),
         });
-        let mark = if s.filled { "●" } else { "○" };
-        // A mixed build names each site's species: `○3 Ag`.
-        let label = match b.species_name(s.species) {
-            Some(name) => format!("{mark}{i} {name}"),
-            None => format!("{mark}{i}"),
-        };
-        ctx.print(s.at_nm.0, s.at_nm.1, TextLine::styled(label, app.theme.fg(colour)));
+        labels.fixed(ctx, s.at_nm.0, s.at_nm.1, TextLine::styled(shape(s.species).open(), app.theme.fg(colour)));
     }
 }
