@@ -64,6 +64,8 @@ pub struct BuildDirector {
     /// Failed moves in a row per block, by where the block was last seen.
     fails: Vec<((f64, f64), u32)>,
     skipped: Vec<(f64, f64)>,
+    /// Skipped blocks near open sites, said once each.
+    walls: super::walls::WallWatch,
     current: Option<(usize, (f64, f64))>,
     /// The other moieties of the move under way, each with the least distance allowed to it.
     keep_out: Vec<(Point, f64)>,
@@ -159,6 +161,7 @@ impl BuildDirector {
             p,
             fails: vec![],
             skipped: vec![],
+            walls: Default::default(),
             current: None,
             keep_out: Vec::new(),
             last_filled: vec![],
@@ -396,6 +399,9 @@ impl Director for BuildDirector {
         };
         let plan = plan(&input);
         self.changes(&plan, blocks.at.len() + skipped.at.len(), &mut notes);
+        let filled: Vec<usize> = plan.filled.iter().map(|f| f.0).collect();
+        let need = self.structure.clearance_nm + self.p.radius_nm;
+        notes.extend(self.walls.check(&skipped.at, &sites, &filled, need));
         let all: Vec<Point> = blocks.at.iter().chain(&skipped.at).copied().collect();
         let all_species: Vec<usize> = blocks.species.iter().chain(&skipped.species).copied().collect();
         let n_plan = {

@@ -13,6 +13,7 @@ pub mod scatter;
 pub mod species;
 pub mod structure;
 pub mod symbol;
+pub mod walls;
 
 pub use structure::Structure;
 

@@ -14,6 +14,16 @@ use std::collections::VecDeque;
 /// Moves in a row whose block is not found where the overview showed it before the build stops.
 const MAX_UNFOUND: usize = 50;
 
+/// A director's note as an event: a warning (kept in the TUI's status line until acknowledged)
+/// when it says so, otherwise information.
+fn note(n: String) -> Event {
+    if n.starts_with(crate::build::walls::WARNING) {
+        Event::Warning(n)
+    } else {
+        Event::Info(n)
+    }
+}
+
 impl<I: Instrument, O: Observer> Session<I, O> {
     /// After the goals are updated: a finished, over-budget or interrupted move asks the director.
     pub(super) async fn directed_check(&mut self) -> Option<Outcome> {
@@ -86,7 +96,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             let (plan, notes) = match director.next(&seen, last.as_ref()) {
                 Directive::Done { why, notes, complete } => {
                     for n in notes {
-                        self.emit(Event::Info(n)).await;
+                        self.emit(note(n)).await;
                     }
                     self.stopped_short = !complete;
                     if !complete {
@@ -102,7 +112,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                 }
             };
             for n in notes {
-                self.emit(Event::Info(n)).await;
+                self.emit(note(n)).await;
             }
             let p = plan.position_nm;
             self.moieties = vec![Moiety {
