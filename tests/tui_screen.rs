@@ -299,3 +299,30 @@ fn last_scan_beside_the_map_then_instead_then_off() {
     app.on_key(&tui_common::ch('i'));
     assert!(!text(&render(&app, 80, 24)).contains("Last scan"));
 }
+
+/// A moiety is drawn as its footprint (input.json's length × width along its orientation), not
+/// a dot of a fixed size: a 6 × 3 nm molecule covers many more cells than a 0.3 nm adatom
+/// (issue 30 §3).
+#[test]
+fn a_moiety_is_drawn_as_its_footprint() {
+    use mamstm::config::input::MoietyFile;
+    let cells = |m: MoietyFile| {
+        let mut app = demo_app();
+        let mut s = (*app.snapshot).clone();
+        s.moiety = Some(m);
+        app.set_snapshot(std::sync::Arc::new(s));
+        let buf = render(&app, 160, 48);
+        buf.content().iter().filter(|c| c.fg == Color::LightYellow && c.symbol() != " ").count()
+    };
+    let big = cells(MoietyFile {
+        length_nm: 6.0,
+        width_nm: 3.0,
+        isotropic: false,
+    });
+    let small = cells(MoietyFile {
+        length_nm: 0.3,
+        width_nm: 0.3,
+        isotropic: true,
+    });
+    assert!(big > 2 * small && big > 20, "footprint cells: 6 × 3 nm {big}, 0.3 nm {small}");
+}

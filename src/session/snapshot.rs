@@ -176,6 +176,10 @@ pub struct Snapshot {
     /// How long the last manipulation took, choice to learning (scans included), s.
     #[serde(default)]
     pub last_step_s: Option<f64>,
+    /// The moiety's size and shape (input.json's `moiety`; the moving block's species in a
+    /// build): the map draws each moiety as this footprint.
+    #[serde(default)]
+    pub moiety: Option<crate::config::input::MoietyFile>,
 }
 
 /// The instrument line of a front-end.

@@ -260,6 +260,7 @@ pub fn demo_snapshot() -> Snapshot {
             drag_nm_s: 2.0,
         }),
         last_step_s: Some(2.4),
+        moiety: Some(crate::config::input::MoietyFile::default()),
     }
 }
 

@@ -42,6 +42,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             .collect();
         s.build = self.director.as_ref().and_then(|d| d.view());
         s.agent = self.cfg.input.raw.agent;
+        s.moiety = Some(self.cfg.input.raw.moiety.clone());
         let _ = self.snapshots.send(Arc::new(s.clone()));
     }
 }

@@ -2,6 +2,7 @@
 //! tip and drag, scan frame, scale bar, and the goal-edit cursor; in world units (nm).
 
 use super::map_labels::MapLabels;
+use crate::config::input::MoietyFile;
 use crate::config::settings::Marker;
 use crate::ui::app::App;
 use crate::ui::viewport::{Bounds, Focus, bounds, cursor_step, frame_corners, nice};
@@ -99,12 +100,15 @@ fn paint(ctx: &mut Context, app: &App, b: Bounds, cols: u16, rows: u16) {
         let active = i == s.active;
         let color = t.paint(if active { Color::LightYellow } else { Color::White });
         let r = if active { half * 0.04 } else { half * 0.03 };
-        ctx.draw(&Circle {
-            x: m.pose.x,
-            y: m.pose.y,
-            radius: r,
-            color,
-        });
+        match &s.moiety {
+            Some(f) => paint_footprint(ctx, (m.pose.x, m.pose.y), m.pose.theta_deg, f, r, color),
+            None => ctx.draw(&Circle {
+                x: m.pose.x,
+                y: m.pose.y,
+                radius: r,
+                color,
+            }),
+        }
         if active {
             paint_arrow(ctx, (m.pose.x, m.pose.y), m.pose.theta_deg, half * 0.15, color);
         } else {
@@ -175,6 +179,27 @@ fn paint_goals(ctx: &mut Context, app: &App, i: usize, labels: &mut MapLabels) {
             let label = if active { format!("{}", k + 1) } else { format!("{i}.{}", k + 1) };
             labels.near(ctx, g.0, g.1, TextLine::styled(label, t.fg(color)));
         }
+    }
+}
+
+/// A moiety as its footprint: an ellipse of its length along its orientation and its width
+/// across (a circle of its width when isotropic), never smaller than `min_r` so it stays
+/// visible when the view is wide.
+fn paint_footprint(ctx: &mut Context, at: (f64, f64), theta_deg: f64, f: &MoietyFile, min_r: f64, color: Color) {
+    let (a, b) = if f.isotropic {
+        (f.width_nm / 2.0, f.width_nm / 2.0)
+    } else {
+        (f.length_nm / 2.0, f.width_nm / 2.0)
+    };
+    let (a, b) = (a.max(min_r), b.max(min_r));
+    let point = |k: usize| {
+        let t = std::f64::consts::TAU * k as f64 / 24.0;
+        let (x, y) = crate::geom::rotate((a * t.cos(), b * t.sin()), theta_deg);
+        (at.0 + x, at.1 + y)
+    };
+    for k in 0..24 {
+        let (p, q) = (point(k), point(k + 1));
+        ctx.draw(&Line::new(p.0, p.1, q.0, q.1, color));
     }
 }
 
