@@ -510,7 +510,7 @@ fn config_unknown_action() {
         path.display()
     );
     assert!(line.starts_with(&prefix), "{line}");
-    assert!(line.ends_with(", page_log, log_older, log_newer, log_newest, log_filter)"), "{line}");
+    assert!(line.ends_with(", log_newest, log_filter, scan_view)"), "{line}");
 }
 
 #[test]

@@ -66,14 +66,21 @@ fn a_table_for_another_space_is_refused_naming_the_dimension() {
     assert!(e.contains("mode is vertical in the file but lateral now"), "{e}");
 }
 
-#[test]
-fn damaged_files_are_refused_with_a_reason() {
+/// A trained table saved in a temporary directory: its input, the directory, the file, its
+/// bytes and a fresh agent to load it into.
+fn saved() -> (Input, tempfile::TempDir, std::path::PathBuf, Vec<u8>, Agent) {
     let input = small(2.0, vec![[600.0, 0.2]]);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("q.bin");
     trained(&input).save_table(&path).unwrap();
     let bytes = std::fs::read(&path).unwrap();
-    let mut a = Agent::new(&input, Mode::Vertical, 1);
+    let a = Agent::new(&input, Mode::Vertical, 1);
+    (input, dir, path, bytes, a)
+}
+
+#[test]
+fn damaged_files_are_refused_with_a_reason() {
+    let (_, dir, path, bytes, mut a) = saved();
     let cases: Vec<(&str, Vec<u8>)> = vec![
         ("wrong magic", b"NOTATABLE".repeat(4)),
         ("truncated", bytes[..bytes.len() - 10].to_vec()),
@@ -175,12 +182,7 @@ fn version_3_is_written_compressed_and_versions_1_and_2_are_still_read() {
 /// memory), and a FIFO in the table's place (refused, not waited on).
 #[test]
 fn padded_oversized_and_non_regular_table_files_are_refused_up_front() {
-    let input = small(2.0, vec![[600.0, 0.2]]);
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("q.bin");
-    trained(&input).save_table(&path).unwrap();
-    let bytes = std::fs::read(&path).unwrap();
-    let mut a = Agent::new(&input, Mode::Vertical, 1);
+    let (input, dir, path, bytes, mut a) = saved();
     let expect = a.table_header();
     let check = |p: &Path| mamstm::learn::qtable::QTable::check_file(p, &expect);
 
@@ -214,4 +216,6 @@ fn padded_oversized_and_non_regular_table_files_are_refused_up_front() {
             .unwrap_err();
         assert!(e.contains("not a regular file"), "{e}");
     }
+    #[cfg(not(unix))]
+    let _ = input; // the FIFO case is Unix's
 }

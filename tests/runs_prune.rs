@@ -189,4 +189,6 @@ fn prune_never_takes_a_folder_that_is_not_a_run() {
         let listed = text(&mamstm(dir, &["runs", "--runs-dir", "runs"]));
         assert!(!listed.lines().any(|l| l.starts_with("old")) && listed.contains("myproject"), "{listed}");
     }
+    #[cfg(not(unix))]
+    let _ = status; // names that are not UTF-8 are Unix's
 }

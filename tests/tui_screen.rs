@@ -250,15 +250,12 @@ fn fitted_map_keeps_its_scale_until_something_leaves_it() {
     );
 }
 
-/// The last scan is drawn beside the map in the full layout, as half-blocks in the 256-colour
-/// greys with the moiety marked; `i` puts it in the map's place, then hides it (issue 30 §3).
-#[test]
-fn last_scan_beside_the_map_then_instead_then_off() {
+/// The demo app with a last scan: a bright bump on the active moiety, on a flat background.
+fn app_with_scan() -> mamstm::ui::App {
     use mamstm::image::{ScanFrame, ScanImage};
     let mut app = demo_app();
     let mut s = (*app.snapshot).clone();
     let frame = ScanFrame::square((1.2, -0.8), 6.0, 64);
-    // A bright bump on the moiety, on a flat background.
     let data = (0..64 * 64)
         .map(|i| {
             let (c, r) = ((i % 64) as f64 - 32.0, (i / 64) as f64 - 32.0);
@@ -272,9 +269,29 @@ fn last_scan_beside_the_map_then_instead_then_off() {
         data,
     }));
     app.set_snapshot(std::sync::Arc::new(s));
+    app
+}
+
+/// The screens of docs/tui.md: `cargo test --release --test tui_screen print_screens --
+/// --ignored --nocapture`.
+#[test]
+#[ignore = "prints the 80×24 and 120×40 screens of docs/tui.md"]
+fn print_screens() {
+    let app = app_with_scan();
+    for (w, h) in [(80, 24), (120, 40)] {
+        println!("{w}×{h}:\n{}", text(&render(&app, w, h)));
+    }
+}
+
+/// The last scan is drawn beside the map where the map has room, as half-blocks in the
+/// 256-colour greys with the moiety marked; `i` puts it in the map's place, then hides it
+/// (issue 30 §3).
+#[test]
+fn last_scan_beside_the_map_then_instead_then_off() {
+    let mut app = app_with_scan();
     let buf = render(&app, 160, 48);
     let screen = text(&buf);
-    assert!(screen.contains("Last scan: Z (nm) · 6.0 × 6.0 nm, 64×64 px"), "{screen}");
+    assert!(screen.contains("Scan Z (nm) · 6.0×6.0 nm · 64×64 px"), "{screen}");
     assert!(screen.contains("Surface (nm)"), "the map stays beside it:\n{screen}");
     let greys: Vec<u8> = buf
         .content()
@@ -291,13 +308,15 @@ fn last_scan_beside_the_map_then_instead_then_off() {
     assert!(screen.contains('●'), "the moiety is marked on the scan:\n{screen}");
     app.on_key(&tui_common::ch('i'));
     let screen = text(&render(&app, 160, 48));
-    assert!(screen.contains("Last scan") && !screen.contains("Surface (nm)"), "{screen}");
+    assert!(screen.contains("Scan Z (nm)") && !screen.contains("Surface (nm)"), "{screen}");
     app.on_key(&tui_common::ch('i'));
     let screen = text(&render(&app, 160, 48));
-    assert!(!screen.contains("Last scan") && screen.contains("Surface (nm)"), "{screen}");
-    // At 80×24 the map keeps its place unless the scan is asked for.
+    assert!(!screen.contains("Scan Z (nm)") && screen.contains("Surface (nm)"), "{screen}");
+    // At 120×40 both fit; at 80×24 the map keeps its place unless the scan is asked for.
     app.on_key(&tui_common::ch('i'));
-    assert!(!text(&render(&app, 80, 24)).contains("Last scan"));
+    let screen = text(&render(&app, 120, 40));
+    assert!(screen.contains("Scan Z (nm)") && screen.contains("Surface (nm)"), "{screen}");
+    assert!(!text(&render(&app, 80, 24)).contains("Scan Z (nm)"));
 }
 
 /// A moiety is drawn as its footprint (input.json's length × width along its orientation), not

@@ -460,7 +460,7 @@ fn build_in_tmux_shows_the_plan_skip_replan_abort() {
     let screen = tmux.wait_for("of 8 sites filled · plan 1", 20);
     assert!(screen.contains("n skip") && screen.contains("b re-plan"), "{screen}");
     assert!(
-        screen.contains("○") && screen.contains("□"),
+        screen.contains("○") && screen.contains("●"),
         "open sites and planned blocks drawn:\n{screen}"
     );
     tmux.wait_for("manipulations 2", 15);

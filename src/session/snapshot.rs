@@ -152,8 +152,8 @@ pub struct Snapshot {
     pub drag_nm: Option<((f64, f64), (f64, f64))>,
     /// Last scan frame.
     pub frame: Option<ScanFrame>,
-    /// Last scan image (not sent to attached front-ends: no panel draws it, and scans are
-    /// kept in the run directory with `[journal] save_images`).
+    /// Last scan image, drawn by the TUI's scan pane (not sent to attached front-ends: too large
+    /// for every snapshot; scans are kept in the run directory with `[journal] save_images`).
     #[serde(skip)]
     pub image: Option<Arc<ScanImage>>,
     /// Detection confidence of the active moiety's last detection.

@@ -48,13 +48,13 @@ pub enum ScanPane {
 }
 
 /// Narrowest map area that takes the scan beside the map.
-pub const SCAN_BESIDE_MIN_W: u16 = 100;
+pub const SCAN_BESIDE_MIN_W: u16 = 80;
 
 impl ScanPane {
     /// What the choice does, for the status line.
     pub fn describe(self) -> &'static str {
         match self {
-            Self::Beside => "last scan: beside the map where the map has 100 columns, else the map alone",
+            Self::Beside => "last scan: beside the map where the map has 80 columns (a 120-column terminal), else the map alone",
             Self::Instead => "last scan: in the map's place",
             Self::Off => "last scan: not shown",
         }

@@ -56,31 +56,24 @@ impl MapLabels {
         ctx.print(x, y, line);
     }
 
-    /// Prints `line` at (x, y) when its cells are free; otherwise beside the point: right,
-    /// left, above, below, then the diagonals; where it went, or None (nothing printed) when all
-    /// are taken.
+    /// Prints `line` at (x, y) when its cells are free; otherwise beside the point (see
+    /// [`Self::beside`]); where it went, or None (nothing printed) when all are taken.
     pub fn near(&mut self, ctx: &mut Context, x: f64, y: f64, line: TextLine<'static>) -> Option<(f64, f64)> {
-        let (c, r) = self.cell(x, y);
-        let w = line.width() as f64;
-        let spots = [
-            (0.0, 0.0),
-            (1.0, 0.0),
-            (-w, 0.0),
-            (0.0, -1.0),
-            (0.0, 1.0),
-            (1.0, -1.0),
-            (-w, -1.0),
-            (1.0, 1.0),
-            (-w, 1.0),
-        ];
-        self.put(ctx, spots.map(|(dc, dr)| (c + dc, r + dr)), w, line)
+        self.put(ctx, (x, y), true, line)
     }
 
-    /// Prints `line` beside the point (x, y), never on it (the point holds a mark already).
+    /// Prints `line` beside the point (x, y), never on it (the point holds a mark already):
+    /// right, left, above, below, then the diagonals.
     pub fn beside(&mut self, ctx: &mut Context, x: f64, y: f64, line: TextLine<'static>) -> Option<(f64, f64)> {
+        self.put(ctx, (x, y), false, line)
+    }
+
+    /// Prints at the first free spot around (x, y) (on it first when `on`); where it went (lab
+    /// nm), or None when none was free.
+    fn put(&mut self, ctx: &mut Context, (x, y): (f64, f64), on: bool, line: TextLine<'static>) -> Option<(f64, f64)> {
         let (c, r) = self.cell(x, y);
         let w = line.width() as f64;
-        let spots = [
+        let around = [
             (1.0, 0.0),
             (-w, 0.0),
             (0.0, -1.0),
@@ -90,12 +83,8 @@ impl MapLabels {
             (1.0, 1.0),
             (-w, 1.0),
         ];
-        self.put(ctx, spots.map(|(dc, dr)| (c + dc, r + dr)), w, line)
-    }
-
-    /// Prints at the first free spot; where it went (lab nm), or None when none was free.
-    fn put<const N: usize>(&mut self, ctx: &mut Context, spots: [(f64, f64); N], w: f64, line: TextLine<'static>) -> Option<(f64, f64)> {
-        let b = self.placer.place(spots.map(|(c, r)| LabelBox::at(c, r, w, 1.0)))?;
+        let spots = on.then_some((0.0, 0.0)).into_iter().chain(around);
+        let b = self.placer.place(spots.map(|(dc, dr)| LabelBox::at(c + dc, r + dr, w, 1.0)))?;
         let (x, y) = self.world(b.x0, b.y0);
         ctx.print(x, y, line);
         Some((x, y))

@@ -30,11 +30,14 @@ pub fn draw(f: &mut Frame, area: Rect, app: &App) {
         } else {
             "No scan yet."
         };
-        let block = Block::bordered().title(" Last scan ").border_style(app.theme.label());
+        let block = Block::bordered().title(" Scan ").border_style(app.theme.label());
         f.render_widget(Paragraph::new(why).wrap(Wrap { trim: true }).block(block), area);
         return;
     };
-    let block = Block::bordered().title(title(p)).border_style(app.theme.label());
+    let block = Block::bordered()
+        .title(title(p))
+        .title_bottom(" ● moiety  + goal  × tip ")
+        .border_style(app.theme.label());
     let inner = block.inner(area);
     f.render_widget(block, area);
     let Some(fit) = Fit::new(&p.image.frame, inner) else { return };
@@ -50,7 +53,7 @@ fn title(p: &ScanPreview) -> String {
         String::new()
     };
     format!(
-        " Last scan: {} ({}) · {:.1} × {:.1} nm, {}×{} px{turned} · ● moiety + goal × tip ",
+        " Scan {} ({}) · {:.1}×{:.1} nm · {}×{} px{turned} ",
         p.image.channel, p.image.unit, fr.size_nm.0, fr.size_nm.1, fr.pixels.0, fr.pixels.1
     )
 }
