@@ -182,7 +182,7 @@ fn version_3_is_written_compressed_and_versions_1_and_2_are_still_read() {
 /// memory), and a FIFO in the table's place (refused, not waited on).
 #[test]
 fn padded_oversized_and_non_regular_table_files_are_refused_up_front() {
-    let (input, dir, path, bytes, mut a) = saved();
+    let (input, tmp, path, bytes, mut a) = saved();
     let expect = a.table_header();
     let check = |p: &Path| mamstm::learn::qtable::QTable::check_file(p, &expect);
 
@@ -202,7 +202,7 @@ fn padded_oversized_and_non_regular_table_files_are_refused_up_front() {
 
     #[cfg(unix)]
     {
-        let fifo = dir.path().join("fifo.bin");
+        let fifo = tmp.path().join("fifo.bin");
         assert!(std::process::Command::new("mkfifo").arg(&fifo).status().unwrap().success());
         let (tx, rx) = std::sync::mpsc::channel();
         let (input2, fifo2) = (input.clone(), fifo.clone());
@@ -217,5 +217,5 @@ fn padded_oversized_and_non_regular_table_files_are_refused_up_front() {
         assert!(e.contains("not a regular file"), "{e}");
     }
     #[cfg(not(unix))]
-    let _ = input; // the FIFO case is Unix's
+    let _ = (input, tmp); // the FIFO case is Unix's
 }
