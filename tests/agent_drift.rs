@@ -1,6 +1,6 @@
 //! Non-stationarity (issue 16): the response model changes mid-run (the fixed points move, as a
-//! tip change would do) and each agent goes on learning. Figures for docs/agents.md;
-//! `#[ignore]`: run with `cargo test --release --test agent_drift -- --ignored --nocapture`.
+//! tip change would do) and each agent goes on learning. Figures for docs/agents.md (about 20 s
+//! in release): `cargo test --release --test agent_drift -- --nocapture` prints them.
 //!
 //! Each seed trains `BEFORE` manipulations on the default model, then `AFTER` on the moved one,
 //! validating (10 greedy squares, frozen agent, the bench's streams) every `EVERY` manipulations
@@ -65,7 +65,6 @@ fn mean(v: &[usize]) -> f64 {
 }
 
 #[test]
-#[ignore]
 fn agents_recover_when_the_fixed_points_move() {
     let p = Protocol::default();
     let square = Square::new(p.side_nm, 0.3);
@@ -94,5 +93,19 @@ fn agents_recover_when_the_fixed_points_move() {
         for k in 0..points {
             println!("{kind}: {:>6} | {:>7.1} | {:>7.1}", k * EVERY, shifted[k], fresh[k]);
         }
+        // What the figures stand on (docs/agents.md, measured: paper 142.6 → 155.5 → 145.0,
+        // model 48.6 → 74.0 → 46.9): the change costs the agent that learnt the old model, and it
+        // goes on learning on the new one. Either failing makes the table meaningless.
+        assert!(
+            shifted[0] > before,
+            "{kind}: the moved fixed points cost nothing ({before:.1} → {:.1})",
+            shifted[0]
+        );
+        assert!(
+            shifted[points - 1] < shifted[0],
+            "{kind}: no recovery after {AFTER} manipulations ({:.1} → {:.1})",
+            shifted[0],
+            shifted[points - 1]
+        );
     }
 }
