@@ -18,6 +18,7 @@ pub mod keymap;
 pub mod launch;
 pub mod launcher;
 pub mod learn;
+pub mod plain_file;
 pub mod preflight;
 pub mod runs;
 pub mod session;

@@ -25,9 +25,11 @@ pub fn short_num(v: f64) -> String {
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let name = path.file_name().ok_or_else(|| std::io::Error::other("no file name"))?;
-    let tmp = dir.join(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
+    let tmp = dir.join(format!(".{}.tmp-{}-{:016x}", name.to_string_lossy(), std::process::id(), unpredictable()));
     let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
+        // A new file of its own (O_EXCL / CREATE_NEW: never an existing file, never through a
+        // link) under a name nobody can guess, so no one can plant the temporary beforehand.
+        let mut f = std::fs::OpenOptions::new().write(true).create_new(true).open(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;
         drop(f);
@@ -42,6 +44,17 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+/// 64 bits nobody else can predict: std's hash keys come from the operating system's random
+/// source. Not the session's seeded RNG, whose draws must replay; a temporary's name never
+/// affects a run.
+fn unpredictable() -> u64 {
+    use std::hash::BuildHasher;
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    std::collections::hash_map::RandomState::new().hash_one(nanos)
 }
 
 /// `rename(from, to)`, retried with growing pauses for up to `budget` while the error is one a
@@ -75,12 +88,29 @@ pub fn rename_retrying(from: &Path, to: &Path, budget: Duration) -> std::io::Res
 /// Largest text file read (input.json, mamstm.toml, goals, mask files): far above any real one.
 pub const MAX_TEXT_BYTES: u64 = 64 << 20;
 
-/// Reads at most `cap` bytes of a file; a longer one (or a device such as /dev/zero, whose
-/// length says nothing) is refused with `InvalidData`, "larger than …", instead of filling memory.
+/// Reads at most `cap` bytes of a regular file (a FIFO or a device is refused at once, see
+/// [`crate::plain_file::input`]); a longer one is refused with `InvalidData`, "larger than …",
+/// instead of filling memory.
 pub fn read_capped(path: &Path, cap: u64) -> std::io::Result<Vec<u8>> {
+    read_at_most(crate::plain_file::input(path)?, cap)
+}
+
+/// [`read_capped`] of a fixed name in a run directory: a link there is refused, not followed
+/// (see [`crate::plain_file::member`]).
+pub fn read_member(path: &Path, cap: u64) -> std::io::Result<Vec<u8>> {
+    read_at_most(crate::plain_file::member(path)?, cap)
+}
+
+/// [`read_member`] at [`MAX_TEXT_BYTES`], as UTF-8 text.
+pub fn read_member_text(path: &Path) -> std::io::Result<String> {
+    utf8(read_member(path, MAX_TEXT_BYTES)?)
+}
+
+/// At most `cap` bytes of an open file, or `InvalidData` when it holds more.
+fn read_at_most(f: std::fs::File, cap: u64) -> std::io::Result<Vec<u8>> {
     use std::io::Read;
     let mut bytes = Vec::new();
-    std::fs::File::open(path)?.take(cap + 1).read_to_end(&mut bytes)?;
+    f.take(cap + 1).read_to_end(&mut bytes)?;
     if bytes.len() as u64 > cap {
         return Err(std::io::Error::new(
             std::io::ErrorKind::InvalidData,
@@ -92,8 +122,12 @@ pub fn read_capped(path: &Path, cap: u64) -> std::io::Result<Vec<u8>> {
 
 /// [`read_capped`] at [`MAX_TEXT_BYTES`], as UTF-8 text.
 pub fn read_text(path: &Path) -> std::io::Result<String> {
-    String::from_utf8(read_capped(path, MAX_TEXT_BYTES)?)
-        .map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidData, "stream did not contain valid UTF-8"))
+    utf8(read_capped(path, MAX_TEXT_BYTES)?)
+}
+
+/// Bytes as UTF-8 text, or `InvalidData`.
+fn utf8(bytes: Vec<u8>) -> std::io::Result<String> {
+    String::from_utf8(bytes).map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidData, "stream did not contain valid UTF-8"))
 }
 
 /// Whether a rename failure is the transient kind: Windows' ERROR_ACCESS_DENIED (5) and
@@ -114,6 +148,27 @@ mod tests {
         atomic_write(&p, b"two").unwrap();
         assert_eq!(std::fs::read(&p).unwrap(), b"two");
         assert_eq!(std::fs::read_dir(t.path()).unwrap().count(), 1);
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_temporary_planted_at_the_old_predictable_name_is_never_written_through() {
+        // `.status.json.tmp-<pid>` planted as a link made atomic_write overwrite its target.
+        let t = tempfile::tempdir().unwrap();
+        let victim = t.path().join("victim");
+        std::fs::write(&victim, b"root's file").unwrap();
+        let p = t.path().join("status.json");
+        let planted = t.path().join(format!(".status.json.tmp-{}", std::process::id()));
+        std::os::unix::fs::symlink(&victim, &planted).unwrap();
+        atomic_write(&p, b"new").unwrap();
+        atomic_write(&p, b"newer").unwrap();
+        assert_eq!(std::fs::read(&victim).unwrap(), b"root's file");
+        assert_eq!(std::fs::read(&p).unwrap(), b"newer");
+        assert_eq!(
+            std::fs::read_dir(t.path()).unwrap().count(),
+            3,
+            "victim, link, status.json: no temporary left"
+        );
     }
 
     /// Windows: a target held open without FILE_SHARE_DELETE refuses the rename until released.

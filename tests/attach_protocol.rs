@@ -110,7 +110,7 @@ fn a_host_of_another_protocol_is_refused_in_one_line() {
             w.write_all(format!("{hello}\n").as_bytes()).await.unwrap();
             tokio::time::sleep(Duration::from_secs(1)).await;
         });
-        client::attach_conn(Box::new(a), true).await.unwrap_err()
+        client::attach_conn(Box::new(a), true, None).await.unwrap_err()
     });
     assert!(
         err.contains("protocol 2") && err.contains("speaks protocol 1") && !err.contains('\n'),
@@ -228,7 +228,7 @@ fn the_attached_ui_detaches_on_q_and_shows_a_lost_connection() {
             let _ = r.read_line(&mut rest).await;
             (r, w)
         });
-        let remote = client::attach_conn(Box::new(a), true).await.unwrap();
+        let remote = client::attach_conn(Box::new(a), true, None).await.unwrap();
         let mut handle = remote.handle;
         let draw = |link: &client::Link, handle: &mamstm::session::SessionHandle| {
             let mut app = App::new(handle.snapshots.borrow().clone(), &Settings::default(), Bindings::default());

@@ -147,7 +147,7 @@ fn an_endless_file_is_refused_not_read_until_memory_runs_out() {
         c.current_dir(t.path()).args(&args);
         let o = output_within(c, Duration::from_secs(60));
         let e = one_error_line(&o);
-        assert!(e.contains(name) && e.contains("larger than"), "{args:?}: {e}");
+        assert!(e.contains(name) && e.contains("not a regular file"), "{args:?}: {e}");
     }
 }
 

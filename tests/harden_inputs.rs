@@ -254,7 +254,7 @@ fn load_q_of_a_directory_says_so() {
     std::fs::create_dir(t.path().join("tables")).unwrap();
     let o = mamstm(t.path(), &["run", "--headless", "--fast", "--max-steps", "1", "--load-q", "tables"]);
     let e = one_error_line(&o);
-    assert!(e.contains("tables: is a directory, expected a Q-table file"), "{e}");
+    assert!(e.contains("tables: is a directory") && e.contains("expected a Q-table file"), "{e}");
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -66,7 +66,11 @@ fn unwritable_run_directory_is_an_error_before_the_instrument() {
 #[cfg(unix)]
 #[test]
 fn dev_full_is_a_clear_storage_full_error() {
-    let mut log = mamstm::session::journal::lines::LineLog::open(Path::new("/dev/full")).unwrap();
+    // A device is no journal file (LineLog::open refuses it): the sink is opened by hand.
+    let full = Path::new("/dev/full");
+    assert!(mamstm::session::journal::lines::LineLog::open(full).is_err(), "a device as a journal");
+    let f = std::fs::OpenOptions::new().append(true).open(full).unwrap();
+    let mut log = mamstm::session::journal::lines::LineLog::with_sink(full, Box::new(f), 0);
     let e = log.append("{\"schema\":1}").unwrap_err();
     assert_eq!(e.kind(), std::io::ErrorKind::StorageFull, "{e}");
 }

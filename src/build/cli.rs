@@ -229,15 +229,14 @@ fn open_new(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Opened> 
     let dir = journal.dir().path.clone();
     cfg.run_dir = Some(dir.clone());
     eprintln!("run directory: {}", dir.display());
-    std::fs::copy(path, dir.join(STRUCTURE_COPY)).with_context(|| format!("copy the structure into {}", dir.display()))?;
+    let text = crate::util::read_text(path).with_context(|| format!("read {}", path.display()))?;
+    crate::util::atomic_write(&dir.join(STRUCTURE_COPY), text.as_bytes()).with_context(|| format!("copy the structure into {}", dir.display()))?;
     let (director, report) = BuildDirector::new(structure, params(args, radius, frame), Some(dir.join(BUILD_JOURNAL))).map_err(anyhow::Error::msg)?;
     if settings.instrument.kind == InstrumentKind::Sim {
         // The simulated surface, so a build cut off before its first plan resumes on it.
         let at: Vec<(f64, f64)> = blocks.iter().map(|b| b.position_nm).collect();
         let line = serde_json::json!({"scatter": {"blocks_nm": at, "species": block_species}});
-        std::fs::OpenOptions::new()
-            .append(true)
-            .open(dir.join(BUILD_JOURNAL))
+        crate::plain_file::member_with(&dir.join(BUILD_JOURNAL), std::fs::OpenOptions::new().append(true))
             .and_then(|mut f| std::io::Write::write_all(&mut f, format!("{line}\n").as_bytes()).and_then(|_| f.sync_data()))
             .with_context(|| format!("write {}", dir.join(BUILD_JOURNAL).display()))?;
     }
@@ -397,7 +396,7 @@ fn finish_report(r: &mut BuildReport, outcome: &Outcome, manipulations: u64, tim
 fn write_outputs(args: &BuildArgs, r: &BuildReport, frame: &ScanFrame, dir: &std::path::Path) {
     let json = r.json();
     let report = dir.join("build-report.json");
-    if let Err(e) = std::fs::write(&report, format!("{json}\n")) {
+    if let Err(e) = crate::util::atomic_write(&report, format!("{json}\n").as_bytes()) {
         eprintln!("error: write {}: {e}", report.display());
     }
     let svg_path = args.svg.clone().unwrap_or_else(|| dir.join("build.svg"));

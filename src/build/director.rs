@@ -104,10 +104,7 @@ impl BuildDirector {
         manipulations: u64,
         time_before_s: f64,
     ) -> Result<(Self, Arc<Mutex<BuildReport>>), String> {
-        let cut = std::fs::OpenOptions::new()
-            .write(true)
-            .open(&journal)
-            .and_then(|f| f.set_len(prev.good_len));
+        let cut = crate::plain_file::member_with(&journal, std::fs::OpenOptions::new().write(true)).and_then(|f| f.set_len(prev.good_len));
         cut.map_err(|e| format!("{}: {e}", journal.display()))?;
         let (mut d, report) = Self::open(structure, p, Some(journal))?;
         (d.reference, d.skipped, d.last_filled) = (prev.reference, prev.skipped.clone(), prev.filled.clone());
@@ -145,10 +142,7 @@ impl BuildDirector {
     fn open(structure: Structure, p: BuildParams, journal: Option<std::path::PathBuf>) -> Result<(Self, Arc<Mutex<BuildReport>>), String> {
         let log = match journal {
             Some(path) => Some(
-                std::fs::OpenOptions::new()
-                    .create(true)
-                    .append(true)
-                    .open(&path)
+                crate::plain_file::member_with(&path, std::fs::OpenOptions::new().create(true).append(true))
                     .map_err(|e| format!("{}: {e}", path.display()))?,
             ),
             None => None,

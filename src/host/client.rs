@@ -65,11 +65,13 @@ type Pending = Arc<Mutex<HashMap<u64, oneshot::Sender<Result<(), String>>>>>;
 /// Connects to the run in `run_dir` and greets it; `watch` = false for one-shot commands.
 pub async fn attach(run_dir: &Path, watch: bool) -> Result<Remote, String> {
     let conn = connect(run_dir).await.map_err(|e| e.to_string())?;
-    attach_conn(conn, watch).await
+    attach_conn(conn, watch, Some(&super::transport::run_id(run_dir))).await
 }
 
-/// Greets an open connection and starts the remote session over it.
-pub async fn attach_conn(conn: Conn, watch: bool) -> Result<Remote, String> {
+/// Greets an open connection and starts the remote session over it; `expect` is the run asked
+/// for, refused when the host greets as another run (a socket planted or linked into the run
+/// directory would otherwise let `ctl … abort` abort the wrong run).
+pub async fn attach_conn(conn: Conn, watch: bool, expect: Option<&str>) -> Result<Remote, String> {
     let (r, mut w) = tokio::io::split(conn);
     let mut r = BufReader::new(r);
     let hello = encode(&ClientMsg::Hello(ClientHello { protocol: PROTOCOL, watch }));
@@ -83,6 +85,12 @@ pub async fn attach_conn(conn: Conn, watch: bool) -> Result<Remote, String> {
         (Ok(other), Ok(())) => return Err(format!("the host did not greet first (sent {other:?})")),
     };
     check_version(hello.protocol, "run's host")?;
+    if let Some(want) = expect.filter(|w| *w != hello.run) {
+        return Err(format!(
+            "the endpoint in run {want} answers as run {} (pid {}): refused, it is another run's (a socket linked or copied into the directory?)",
+            hello.run, hello.pid
+        ));
+    }
     let first = if watch {
         match next(&mut r).await? {
             HostMsg::Snapshot(s) => *s,

@@ -102,10 +102,7 @@ fn own_session(cmd: &mut Command) {
 /// In the host: announces readiness to the parent, then sends stdout and stderr to the log.
 pub fn announce(run_dir: &Path) -> std::io::Result<()> {
     use std::io::Write;
-    let log = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(run_dir.join(super::HOST_LOG))?;
+    let log = crate::plain_file::member_with(&run_dir.join(super::HOST_LOG), std::fs::OpenOptions::new().create(true).append(true))?;
     let mut out = std::io::stdout().lock();
     writeln!(out, "{READY}{}", run_dir.display())?;
     out.flush()?;

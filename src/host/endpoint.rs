@@ -72,7 +72,7 @@ pub async fn serve(hub: Hub, run_dir: &Path) -> std::io::Result<Endpoint> {
     let mut listener = Listener::bind(run_dir).await?;
     let address = listener.path().to_path_buf();
     let id = Identity {
-        run: run_dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+        run: super::transport::run_id(run_dir),
         pid: std::process::id(),
     };
     tracing::info!(target: "mamstm::host", "endpoint at {}", address.display());

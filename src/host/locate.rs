@@ -87,7 +87,7 @@ pub async fn open(run_dir: &Path, watch: bool) -> Result<Remote, String> {
     let conn = super::transport::connect(run_dir)
         .await
         .map_err(|e| not_attachable(run_dir, &e.to_string()))?;
-    super::client::attach_conn(conn, watch)
+    super::client::attach_conn(conn, watch, Some(&super::transport::run_id(run_dir)))
         .await
         .map_err(|e| format!("{}: {e}", run_dir.display()))
 }

@@ -6,6 +6,13 @@ use std::io;
 use std::path::{Path, PathBuf};
 use tokio::io::{AsyncRead, AsyncWrite};
 
+/// The id a run's host greets with: its directory's name (of the canonical path, so `.` or a
+/// trailing separator names the same run).
+pub fn run_id(run_dir: &Path) -> String {
+    let full = std::fs::canonicalize(run_dir).unwrap_or_else(|_| run_dir.to_path_buf());
+    full.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+}
+
 /// Whether the run's endpoint answers a connection now.
 pub fn attachable(run_dir: &Path) -> bool {
     present(run_dir) && answers(run_dir)
@@ -38,12 +45,30 @@ pub fn address(run_dir: &Path) -> PathBuf {
 pub fn present(run_dir: &Path) -> bool {
     #[cfg(unix)]
     {
-        address(run_dir).exists()
+        use std::os::unix::fs::FileTypeExt;
+        // A socket of its own: a link planted at the name would lead to another run's host.
+        std::fs::symlink_metadata(address(run_dir)).is_ok_and(|m| m.file_type().is_socket())
     }
     #[cfg(windows)]
     {
         let _ = run_dir;
         true
+    }
+}
+
+/// Refuses a symbolic link at the socket's name (Unix): the host would refuse to serve through
+/// it and a client would reach whatever run it points to.
+#[cfg(unix)]
+fn refuse_link(path: &Path) -> io::Result<()> {
+    match std::fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_symlink() => Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!(
+                "{}: is a symbolic link; refused: a run's socket is never reached through a link (remove the link)",
+                path.display()
+            ),
+        )),
+        _ => Ok(()),
     }
 }
 
@@ -79,6 +104,7 @@ impl Listener {
         {
             use std::os::unix::fs::PermissionsExt;
             check_len(&path)?;
+            refuse_link(&path)?;
             if path.exists() {
                 if tokio::net::UnixStream::connect(&path).await.is_ok() {
                     return Err(io::Error::new(
@@ -148,6 +174,7 @@ pub async fn connect(run_dir: &Path) -> io::Result<Conn> {
     #[cfg(unix)]
     {
         check_len(&path)?;
+        refuse_link(&path)?;
         Ok(Box::new(tokio::net::UnixStream::connect(&path).await?))
     }
     #[cfg(windows)]
@@ -156,12 +183,38 @@ pub async fn connect(run_dir: &Path) -> io::Result<Conn> {
     }
 }
 
+/// Whether the socket at `path` answers a greeting as run `id` within a second or two (a socket
+/// hard-linked in from another run answers as that run).
+#[cfg(unix)]
+fn greets_as(path: &Path, id: &str) -> bool {
+    use super::protocol::{ClientHello, ClientMsg, HostMsg, PROTOCOL, decode_host, encode};
+    use std::io::{BufRead, Read, Write};
+    let Ok(mut s) = std::os::unix::net::UnixStream::connect(path) else {
+        return false;
+    };
+    let limit = Some(std::time::Duration::from_secs(2));
+    let hello = encode(&ClientMsg::Hello(ClientHello {
+        protocol: PROTOCOL,
+        watch: false,
+    }));
+    if s.set_read_timeout(limit)
+        .and_then(|()| s.set_write_timeout(limit))
+        .and_then(|()| s.write_all(hello.as_bytes()))
+        .is_err()
+    {
+        return false;
+    }
+    let mut line = String::new();
+    let read = std::io::BufReader::new(s.take(64 * 1024)).read_line(&mut line);
+    read.is_ok() && matches!(decode_host(line.trim_end()), Ok(HostMsg::Hello(h)) if h.run == id)
+}
+
 /// Whether the run's endpoint accepts a connection now (blocking, no runtime needed).
 pub fn answers(run_dir: &Path) -> bool {
     let path = address(run_dir);
     #[cfg(unix)]
     {
-        check_len(&path).is_ok() && std::os::unix::net::UnixStream::connect(&path).is_ok()
+        check_len(&path).is_ok() && refuse_link(&path).is_ok() && greets_as(&path, &run_id(run_dir))
     }
     #[cfg(windows)]
     {

@@ -51,7 +51,7 @@ pub fn save(path: &Path, effects: &Effects, header: &TableHeader) -> std::io::Re
 /// Reads a statistics file, refusing one made for another space (naming what differs), a damaged
 /// one (checksum) or one whose values are not finite: one line naming the file.
 pub fn load(path: &Path, expect: &TableHeader) -> Result<Effects, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: cannot open: {e}", path.display()))?;
+    let bytes = crate::util::read_member(path, u64::MAX - 1).map_err(|e| format!("{}: cannot open: {e}", path.display()))?;
     decode(&bytes, expect).map_err(|m| format!("{}: not a valid model-agent statistics file: {m}", path.display()))
 }
 

@@ -192,15 +192,10 @@ fn inflate(compressed: &[u8], raw_len: u64, bad: &dyn Fn(&str) -> String, mut si
 /// Opens a table file for reading: a regular file only (a FIFO would block the open, a device
 /// would never end), with its length.
 fn open_regular(path: &Path) -> Result<(std::fs::File, u64), String> {
-    let kind = |m: &std::fs::Metadata| if m.is_dir() { "a directory" } else { "not a regular file" };
-    match std::fs::metadata(path) {
-        Ok(m) if !m.is_file() => {
-            return Err(format!("{}: is {}, expected a Q-table file (q-<mode>-<n>.bin)", path.display(), kind(&m)));
-        }
-        Err(e) => return Err(format!("{}: cannot open: {e}", path.display())),
-        Ok(_) => {}
-    }
-    let f = std::fs::File::open(path).map_err(|e| format!("{}: cannot open: {e}", path.display()))?;
+    let f = crate::plain_file::input(path).map_err(|e| match e.kind() {
+        std::io::ErrorKind::InvalidInput => format!("{}: {e}; expected a Q-table file (q-<mode>-<n>.bin)", path.display()),
+        _ => format!("{}: cannot open: {e}", path.display()),
+    })?;
     let len = f.metadata().map_err(|e| format!("{}: {e}", path.display()))?.len();
     Ok((f, len))
 }

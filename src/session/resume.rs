@@ -327,7 +327,7 @@ fn stored_species(dir: &RunDir) -> anyhow::Result<Vec<Input>> {
 fn stored_input_named(dir: &RunDir, name: &str) -> anyhow::Result<Input> {
     use crate::config::input::{InputFile, MaskFile};
     let path = dir.file(name);
-    let text = crate::config::read_file(&path)?;
+    let text = crate::util::read_member_text(&path).map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
     let raw: InputFile = crate::config::parse_json(&text).map_err(|e| e.in_file(&path))?;
     let original = raw.mask.clone();
     let mut confined = raw;

@@ -8,8 +8,10 @@ use tracing_subscriber::EnvFilter;
 pub fn init_file_log(path: &Path) -> anyhow::Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)?;
+        crate::plain_file::check_private_dir(dir, "runs directory").map_err(anyhow::Error::msg)?;
     }
-    let file = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
+    // The log sits in the runs directory: never appended to through a link planted there.
+    let file = crate::plain_file::member_with(path, std::fs::OpenOptions::new().create(true).append(true))?;
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
     tracing_subscriber::fmt()
         .with_env_filter(filter)

@@ -75,7 +75,7 @@ pub fn file_stem(species: usize, mode: &str) -> String {
 /// name in the run directory, `q-<mode>-<n>.bin`, one per known mode.
 pub fn read(dir: &RunDir) -> Result<Checkpoint, String> {
     let p = dir.file(CHECKPOINT);
-    let cp: Checkpoint = match std::fs::read(&p) {
+    let cp: Checkpoint = match crate::util::read_member(&p, crate::util::MAX_TEXT_BYTES) {
         Ok(b) => serde_json::from_slice(&b).map_err(|e| format!("{}: {e}", p.display()))?,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Checkpoint::default()),
         Err(e) => return Err(format!("{}: {e}", p.display())),

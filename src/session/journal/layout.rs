@@ -47,6 +47,7 @@ impl RunDir {
             ));
         }
         std::fs::create_dir_all(runs_dir).map_err(|e| bad(runs_dir, e))?;
+        crate::plain_file::check_private_dir(runs_dir, "runs directory")?;
         let path = runs_dir.join(format!("{}-{:04x}", utc_stamp(now_s()), run_id()));
         std::fs::create_dir(&path).map_err(|e| bad(&path, e))?;
         let probe = path.join(".probe");
@@ -61,6 +62,10 @@ impl RunDir {
     /// another process holds it.
     pub fn lock(path: &Path) -> Result<Self, String> {
         let d = Self::open(path)?;
+        crate::plain_file::check_private_dir(path, "run directory")?;
+        if let Some(parent) = std::fs::canonicalize(path).ok().as_deref().and_then(Path::parent) {
+            crate::plain_file::check_private_dir(parent, "runs directory")?;
+        }
         super::lock::hold(&d)?;
         Ok(d)
     }

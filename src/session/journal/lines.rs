@@ -45,9 +45,10 @@ impl std::fmt::Debug for LineLog {
     }
 }
 
-/// Opens `path` for appending, creating it; the caller has cut any torn tail first.
+/// Opens `path` for appending, creating it (never through a link, see
+/// [`crate::plain_file::member_with`]); the caller has cut any torn tail first.
 pub fn open_append(path: &Path) -> io::Result<File> {
-    OpenOptions::new().create(true).append(true).open(path)
+    crate::plain_file::member_with(path, OpenOptions::new().create(true).append(true))
 }
 
 impl LineLog {
@@ -114,7 +115,7 @@ pub struct Lines {
 /// Reads a lines file (absent = empty); invalid UTF-8 is an error naming the line.
 pub fn read_lines(path: &Path) -> Result<Lines, String> {
     let mut bytes = Vec::new();
-    match File::open(path) {
+    match crate::plain_file::member(path) {
         Ok(mut f) => f.read_to_end(&mut bytes).map_err(|e| format!("{}: cannot read: {e}", path.display()))?,
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(Lines::default()),
         Err(e) => return Err(format!("{}: cannot open: {e}", path.display())),
@@ -139,14 +140,14 @@ pub fn read_lines(path: &Path) -> Result<Lines, String> {
 
 /// Cuts a file to `len` bytes durably (drops a torn tail before appending).
 pub fn cut(path: &Path, len: u64) -> io::Result<()> {
-    let f = OpenOptions::new().write(true).open(path)?;
+    let f = crate::plain_file::member_with(path, OpenOptions::new().write(true))?;
     f.set_len(len)?;
     f.sync_data()
 }
 
 /// The last complete line of a file, read from its end (cheap on long journals).
 pub fn last_line(path: &Path) -> Option<String> {
-    let mut f = File::open(path).ok()?;
+    let mut f = crate::plain_file::member(path).ok()?;
     let size = f.metadata().ok()?.len();
     let from = size.saturating_sub(64 * 1024);
     f.seek(SeekFrom::Start(from)).ok()?;

@@ -62,13 +62,8 @@ pub fn hold(dir: &RunDir) -> Result<(), String> {
     }
     let path = dir.file(LOCK);
     let bad = |e: std::io::Error| format!("{}: cannot lock the run: {e}", path.display());
-    let mut f = OpenOptions::new()
-        .read(true)
-        .write(true)
-        .create(true)
-        .truncate(false)
-        .open(&path)
-        .map_err(bad)?;
+    // Never through a link planted at the name (it would truncate the link's target).
+    let mut f = crate::plain_file::member_with(&path, OpenOptions::new().read(true).write(true).create(true)).map_err(bad)?;
     let t0 = Instant::now();
     loop {
         // std's file locks are stable since 1.89; rust-version (1.85) is behind the code base
@@ -113,7 +108,7 @@ fn in_use(dir: &RunDir) -> String {
 pub fn read_holder(dir: &Path) -> Option<Holder> {
     let parse = |p: PathBuf| -> Option<Holder> {
         let mut s = String::new();
-        File::open(p).ok()?.read_to_string(&mut s).ok()?;
+        crate::plain_file::member(&p).ok()?.read_to_string(&mut s).ok()?;
         serde_json::from_str(s.trim()).ok()
     };
     parse(dir.join(LOCK)).or_else(|| parse(dir.join(HOLDER)))
@@ -126,7 +121,7 @@ pub fn is_held(dir: &Path) -> bool {
     if HELD.lock().unwrap_or_else(|p| p.into_inner()).iter().any(|(k, _)| *k == key) {
         return true;
     }
-    let Ok(f) = File::open(dir.join(LOCK)) else {
+    let Ok(f) = crate::plain_file::member(&dir.join(LOCK)) else {
         return false;
     };
     // A shared lock conflicts with the holder's exclusive one; taken, it is dropped at once.

@@ -73,6 +73,6 @@ pub fn write(dir: &RunDir, p: &Plan) -> std::io::Result<()> {
 /// Reads plan.json.
 pub fn read(dir: &RunDir) -> Result<Plan, String> {
     let p = dir.file(PLAN);
-    let b = std::fs::read(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+    let b = crate::util::read_member(&p, crate::util::MAX_TEXT_BYTES).map_err(|e| format!("{}: {e}", p.display()))?;
     serde_json::from_slice(&b).map_err(|e| format!("{}: {e}", p.display()))
 }

@@ -71,7 +71,7 @@ pub fn write(dir: &RunDir, s: &Status) -> std::io::Result<()> {
 /// (JSON whitespace) to the old length so that no block must be allocated.
 fn overwrite_in_place(path: &std::path::Path, json: &[u8]) -> std::io::Result<()> {
     use std::io::{Seek, Write};
-    let mut f = std::fs::OpenOptions::new().write(true).open(path)?;
+    let mut f = crate::plain_file::member_with(path, std::fs::OpenOptions::new().write(true))?;
     let old = f.metadata()?.len() as usize;
     let mut bytes = json.to_vec();
     bytes.resize(bytes.len().max(old), b' ');
@@ -83,7 +83,7 @@ fn overwrite_in_place(path: &std::path::Path, json: &[u8]) -> std::io::Result<()
 /// Reads the status (None when absent).
 pub fn read(dir: &RunDir) -> Result<Option<Status>, String> {
     let p = dir.file(STATUS);
-    match std::fs::read(&p) {
+    match crate::util::read_member(&p, crate::util::MAX_TEXT_BYTES) {
         Ok(b) => serde_json::from_slice(&b).map(Some).map_err(|e| format!("{}: {e}", p.display())),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
         Err(e) => Err(format!("{}: {e}", p.display())),

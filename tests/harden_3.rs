@@ -1,0 +1,212 @@
+//! The third hostile pass (issue 28), through the binary: run directories are untrusted. Links
+//! planted at a run directory's fixed names, runs directories other users can write, a control
+//! socket that leads to another run. Each case failed before its fix (wrote through the link,
+//! accepted the directory, answered for the wrong run).
+#![cfg(unix)]
+mod spawn_common;
+
+mod attach_common;
+mod journal_common;
+
+use journal_common::{bin, mamstm, one_error_line, output_within, small_input};
+use std::os::unix::fs::PermissionsExt;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// A short finished headless run under `dir/runs`: its directory.
+fn short_run(dir: &Path) -> PathBuf {
+    let input = small_input(dir);
+    let o = mamstm(
+        dir,
+        &[
+            "run",
+            "--headless",
+            "--fast",
+            "--max-steps",
+            "3",
+            "--runs-dir",
+            "runs",
+            "--input",
+            input.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(3), "{}", String::from_utf8_lossy(&o.stderr));
+    journal_common::only_run(&dir.join("runs"))
+}
+
+/// A copy of a run directory's regular files (as `cp -a` would make it, less the socket).
+fn copy_run(from: &Path, to: &Path) {
+    std::fs::create_dir(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let t = e.file_type().unwrap();
+        if t.is_file() {
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        } else if t.is_dir() {
+            copy_run(&e.path(), &to.join(e.file_name()));
+        }
+    }
+}
+
+/// `run --resume RUN --headless`, at most three more steps.
+fn resume(dir: &Path, run: &Path) -> std::process::Output {
+    let mut c = bin();
+    c.current_dir(dir)
+        .args(["run", "--headless", "--fast", "--max-steps", "6", "--resume"])
+        .arg(run);
+    output_within(c, Duration::from_secs(120))
+}
+
+#[test]
+fn a_link_at_any_fixed_name_is_refused_and_nothing_outside_is_written() {
+    // `ln -s /some/file tar1/run.lock; mamstm run --resume tar1` emptied /some/file and wrote
+    // the lock's JSON into it; events.jsonl and journal.jsonl as links were appended to.
+    let t = tempfile::tempdir().unwrap();
+    let run = short_run(t.path());
+    let precious = t.path().join("precious.txt");
+    for name in [
+        "run.lock",
+        "events.jsonl",
+        "journal.jsonl",
+        "status.json",
+        "plan.json",
+        "checkpoint.json",
+        "run.lock.holder",
+    ] {
+        std::fs::write(&precious, b"keep me\n").unwrap();
+        let copy = t.path().join(format!("copy-{name}"));
+        copy_run(&run, &copy);
+        // A link to the copy's own file (so every read still parses) and, for the lock, to a file
+        // outside: neither may be written through.
+        let target = if name == "run.lock" {
+            precious.clone()
+        } else {
+            t.path().join(format!("{name}.real"))
+        };
+        if name == "run.lock" {
+            std::fs::remove_file(copy.join(name)).unwrap();
+        } else {
+            std::fs::rename(copy.join(name), &target).unwrap();
+        }
+        let before = std::fs::read(&target).unwrap();
+        std::os::unix::fs::symlink(&target, copy.join(name)).unwrap();
+        let o = resume(t.path(), &copy);
+        let e = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert_eq!(std::fs::read(&target).unwrap(), before, "{name}: written through the link: {e}");
+        if name == "run.lock.holder" {
+            // A copy of the holder line, replaced (never written through) by the rename.
+            assert!(
+                std::fs::symlink_metadata(copy.join(name)).unwrap().is_file(),
+                "{name}: the link is replaced by a file"
+            );
+            continue;
+        }
+        // A resume says what it resumes, then the one error.
+        assert_eq!(o.status.code(), Some(1), "{name}: {e}");
+        let line = e.trim_end().lines().last().unwrap_or_default();
+        assert!(
+            line.starts_with("error: ") && line.contains(name) && line.contains("symbolic link"),
+            "{name}: {e}"
+        );
+        assert!(!e.contains("panicked"), "{e}");
+    }
+    assert_eq!(std::fs::read(&precious).unwrap(), b"keep me\n");
+}
+
+#[test]
+fn host_log_as_a_link_is_refused_under_detach() {
+    // `--resume … --detach` with host.log a link appended the host's lines to the target.
+    let t = tempfile::tempdir().unwrap();
+    let run = short_run(t.path());
+    let outside = t.path().join("outside.log");
+    std::fs::write(&outside, b"mine\n").unwrap();
+    std::os::unix::fs::symlink(&outside, run.join("host.log")).unwrap();
+    let mut c = bin();
+    c.current_dir(t.path())
+        .args(["run", "--detach", "--fast", "--max-steps", "4", "--runs-dir", "runs", "--resume"])
+        .arg(&run);
+    let o = output_within(c, Duration::from_secs(60));
+    assert_ne!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stdout));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("host.log") && e.contains("symbolic link"), "{e}");
+    assert_eq!(std::fs::read(&outside).unwrap(), b"mine\n");
+}
+
+#[test]
+fn a_runs_directory_others_can_write_is_refused_unless_sticky_and_mine() {
+    // Another user planted mamstm.log (and a predictable temporary) in a world-writable runs
+    // directory; the run wrote through them.
+    let t = tempfile::tempdir().unwrap();
+    let input = small_input(t.path());
+    let runs = t.path().join("shared-runs");
+    std::fs::create_dir(&runs).unwrap();
+    let args = |runs: &Path| {
+        let mut c = bin();
+        c.current_dir(t.path())
+            .args(["run", "--headless", "--fast", "--max-steps", "2", "--input"])
+            .arg(&input)
+            .arg("--runs-dir")
+            .arg(runs);
+        c
+    };
+    for mode in [0o777, 0o775] {
+        std::fs::set_permissions(&runs, std::fs::Permissions::from_mode(mode)).unwrap();
+        let e = one_error_line(&output_within(args(&runs), Duration::from_secs(60)));
+        assert!(e.contains("shared-runs") && e.contains("other users can write"), "{mode:o}: {e}");
+        assert_eq!(std::fs::read_dir(&runs).unwrap().count(), 0, "{mode:o}: a run directory was made");
+    }
+    std::fs::set_permissions(&runs, std::fs::Permissions::from_mode(0o1777)).unwrap();
+    let o = output_within(args(&runs), Duration::from_secs(60));
+    assert_eq!(o.status.code(), Some(3), "sticky and mine: {}", String::from_utf8_lossy(&o.stderr));
+    // A run directory made writable by others is refused at resume.
+    let run = journal_common::only_run(&runs);
+    std::fs::set_permissions(&runs, std::fs::Permissions::from_mode(0o755)).unwrap();
+    std::fs::set_permissions(&run, std::fs::Permissions::from_mode(0o777)).unwrap();
+    let e = one_error_line(&resume(t.path(), &run));
+    assert!(e.contains("run directory") && e.contains("other users can write"), "{e}");
+}
+
+#[test]
+fn a_socket_that_leads_to_another_run_is_refused() {
+    // A control.sock linked to another run's socket made `ctl … abort` abort that run and `runs`
+    // show a finished run as attachable.
+    let a = attach_common::Run::detach(&["--fast", "--max-steps", "100000"]);
+    a.wait_journalled(1, 60);
+    let runs = a.dir.path().join("runs");
+    for (i, how) in ["symlink", "hard link"].into_iter().enumerate() {
+        let b = runs.join(format!("20990101T00000{i}Z-beef"));
+        copy_run(&a.path(), &b);
+        let _ = std::fs::remove_file(b.join("control.sock"));
+        if how == "symlink" {
+            std::os::unix::fs::symlink(a.path().join("control.sock"), b.join("control.sock")).unwrap();
+        } else {
+            std::fs::hard_link(a.path().join("control.sock"), b.join("control.sock")).unwrap();
+        }
+        let bid = b.file_name().unwrap().to_str().unwrap().to_string();
+        // `status` may say what the copy's own files tell; it must not report the other run.
+        let o = a.mamstm(&["ctl", &bid, "status"]);
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(!out.contains(&a.id), "{how} status answered for the other run: {out}");
+        let o = a.mamstm(&["ctl", &bid, "abort"]);
+        assert_ne!(o.status.code(), Some(0), "{how} abort: {}", String::from_utf8_lossy(&o.stdout));
+        let e = String::from_utf8_lossy(&o.stderr);
+        // A link is not even connected to (the run is then said to have crashed); a hard link
+        // connects and is refused by the greeting.
+        if how == "hard link" {
+            assert!(e.contains("answers as run") && e.contains(&a.id), "{how} abort: {e}");
+        }
+        assert!(a.host_alive(), "{how}: the other run was aborted");
+        let listing = String::from_utf8_lossy(&a.mamstm(&["runs"]).stdout).into_owned();
+        let row = listing.lines().find(|l| l.contains(&bid)).unwrap_or_else(|| panic!("{listing}"));
+        assert!(!row.trim_end().ends_with("yes"), "{how}: shown attachable: {row}");
+        let own = listing.lines().find(|l| l.contains(&a.id)).unwrap_or_else(|| panic!("{listing}"));
+        assert!(own.trim_end().ends_with("yes"), "the run itself is attachable: {own}");
+    }
+    let o = a.ctl("abort");
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "the run itself still answers: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
