@@ -122,6 +122,129 @@ async fn goals_can_be_added_moved_and_deleted() {
     assert_eq!(task.await.unwrap(), Outcome::Aborted);
 }
 
+/// An observer whose disk is full for plan.json: every save of the goals fails.
+struct GoalsNotSaved;
+
+impl Observer for GoalsNotSaved {
+    fn step(&mut self, _: &StepRecord, _: &Agent) -> Result<(), String> {
+        Ok(())
+    }
+    fn event(&mut self, _: &Event) -> Result<(), String> {
+        Ok(())
+    }
+    fn finish(&mut self, _: &[&Agent], _: &Outcome) -> Result<(), String> {
+        Ok(())
+    }
+    fn goals(&mut self, _: &[MoietyPlan], _: bool) -> Result<(), String> {
+        Err("plan.json: No space left on device".into())
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_goal_edit_that_cannot_be_saved_is_refused_and_undone() {
+    // On a full disk `ctl RUN goal add 5 5` answered "accepted" and the goal was lost at resume.
+    let mut cfg = config(vec![(8.0, 8.0)]);
+    cfg.min_interval = Duration::from_millis(5);
+    let (inst, _h) = instrument(&cfg);
+    let (mut handle, task) = spawn(inst, cfg, GoalsNotSaved);
+    let c = handle.commander();
+    for cmd in [
+        Command::AddGoal((5.0, 5.0)),
+        Command::MoveGoal { index: 0, to_nm: (1.0, 1.0) },
+        Command::DeleteLastGoal,
+    ] {
+        let e = c.send(cmd.clone()).await.unwrap_err();
+        assert!(e.contains("goal edit undone") && e.contains("No space left"), "{cmd:?}: {e}");
+        let s = handle.snapshots.borrow().clone();
+        assert_eq!(s.moieties[0].goals, vec![(8.0, 8.0)], "{cmd:?}: the edit stayed");
+    }
+    c.send(Command::Abort).await.unwrap();
+    assert_eq!(task.await.unwrap(), Outcome::Aborted);
+    let mut warned = false;
+    while let Ok(ev) = handle.events.try_recv() {
+        warned |= matches!(&ev, Event::Warning(w) if w.contains("goal edit undone"));
+    }
+    assert!(warned, "the undone edit is said as a warning");
+}
+
+/// One move of the block at the origin to (2, 0) nm, with a journal whose disk is full for
+/// the first `full` flushes.
+struct FullJournal {
+    full: u32,
+    moved: bool,
+}
+
+impl mamstm::session::director::Director for FullJournal {
+    fn overview(&self) -> mamstm::image::ScanFrame {
+        mamstm::image::ScanFrame::square((0.0, 0.0), 12.0, 96)
+    }
+    fn budget(&self) -> u32 {
+        200
+    }
+    fn next(
+        &mut self,
+        _: &[(mamstm::vision::Detection, usize)],
+        _: Option<&mamstm::session::director::MoveResult>,
+    ) -> mamstm::session::director::Directive {
+        use mamstm::session::director::Directive;
+        if std::mem::replace(&mut self.moved, true) {
+            return Directive::Done {
+                why: "done".into(),
+                notes: vec![],
+                complete: true,
+            };
+        }
+        Directive::Move {
+            plan: MoietyPlan {
+                position_nm: (0.0, 0.0),
+                goals: vec![(2.0, 0.0)],
+            },
+            species: 0,
+            notes: vec![],
+        }
+    }
+    fn flush_journal(&mut self) -> Result<(), String> {
+        if self.full == 0 {
+            return Ok(());
+        }
+        self.full -= 1;
+        Err("build.jsonl: No space left on device".into())
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_build_whose_journal_cannot_be_written_waits_and_goes_on_once_it_can() {
+    // The director only logged its write errors: the build went on with its journal torn.
+    let mut cfg = config(vec![]);
+    cfg.min_interval = Duration::from_millis(5);
+    let (inst, h) = instrument(&cfg);
+    let director = FullJournal { full: 2, moved: false };
+    let (mut handle, task) = mamstm::session::run::spawn_directed(inst, cfg, NoObserver, Some(Box::new(director)));
+    let waiting = |s: &mamstm::session::Snapshot| matches!(&s.status, RunStatus::WaitingForUser(w) if w.contains("build journal not saved"));
+    until(&mut handle, 20, "waiting for the journal", waiting).await;
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    assert_eq!(pulses(&h), 0, "no manipulation while the plan is not journalled");
+    let c = handle.commander();
+    c.send(Command::Resume).await.unwrap();
+    // Still full once more: it waits again, then goes on.
+    until(&mut handle, 20, "waiting again", waiting).await;
+    c.send(Command::Resume).await.unwrap();
+    assert_eq!(task.await.unwrap(), Outcome::Finished);
+    assert!(pulses(&h) > 0);
+    assert!(h.world().is_safe());
+
+    // Headless: the build stops there (its journal is whole lines, so it resumes).
+    let mut cfg = config(vec![]);
+    cfg.interactive = false;
+    let (inst, h) = instrument(&cfg);
+    let (_handle, task) = mamstm::session::run::spawn_directed(inst, cfg, NoObserver, Some(Box::new(FullJournal { full: 1, moved: false })));
+    match task.await.unwrap() {
+        Outcome::Failed(e) => assert!(e.contains("build journal not saved"), "{e}"),
+        o => panic!("{o:?}"),
+    }
+    assert_eq!(pulses(&h), 0);
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn switching_mode_makes_the_next_manipulations_drags() {
     let mut cfg = config(vec![(8.0, 8.0)]);

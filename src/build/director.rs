@@ -3,6 +3,7 @@
 //! shows), the first move of the plan becomes the session's next goal list, and a block that
 //! fails too often in a row is skipped. Every plan is journalled in `build.jsonl`.
 
+use super::build_log::BuildLog;
 use super::plan::{Blocked, Move, Obstacle, Plan, PlanInput, plan};
 use super::report::{BuildReport, Labels, MoveReport};
 use super::route::min_clearance;
@@ -12,7 +13,6 @@ use crate::session::build_view::{BuildView, Interrupt, SiteView};
 use crate::session::director::{Directive, Director, MoveResult};
 use crate::session::run::MoietyPlan;
 use crate::vision::Detection;
-use std::io::Write;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -71,7 +71,7 @@ pub struct BuildDirector {
     keep_out: Vec<(Point, f64)>,
     last_filled: Vec<usize>,
     last_count: Option<usize>,
-    log: Option<std::fs::File>,
+    log: Option<BuildLog>,
     report: Arc<Mutex<BuildReport>>,
     started: Instant,
     /// The build's time before this process (a resumed build), s.
@@ -86,7 +86,7 @@ impl BuildDirector {
     /// A director; `journal` is the run directory's `build.jsonl`, which gets the structure now
     /// and every plan later.
     pub fn new(structure: Structure, p: BuildParams, journal: Option<std::path::PathBuf>) -> Result<(Self, Arc<Mutex<BuildReport>>), String> {
-        let (mut d, report) = Self::open(structure, p, journal)?;
+        let (mut d, report) = Self::open(structure, p, journal.map(|j| (j, None)))?;
         let mut line = journalled(&d.structure);
         line["radius_nm"] = serde_json::json!(d.p.radius_nm);
         d.journal(serde_json::json!({ "structure": line }));
@@ -104,9 +104,7 @@ impl BuildDirector {
         manipulations: u64,
         time_before_s: f64,
     ) -> Result<(Self, Arc<Mutex<BuildReport>>), String> {
-        let cut = crate::plain_file::member_with(&journal, std::fs::OpenOptions::new().write(true)).and_then(|f| f.set_len(prev.good_len));
-        cut.map_err(|e| format!("{}: {e}", journal.display()))?;
-        let (mut d, report) = Self::open(structure, p, Some(journal))?;
+        let (mut d, report) = Self::open(structure, p, Some((journal, Some(prev.good_len))))?;
         (d.reference, d.skipped, d.last_filled) = (prev.reference, prev.skipped.clone(), prev.filled.clone());
         d.last_count = (prev.plans > 0).then_some(prev.blocks.len());
         d.time_before_s = time_before_s;
@@ -138,13 +136,15 @@ impl BuildDirector {
         Ok((d, report))
     }
 
-    /// The director and its report, the journal opened for appending.
-    fn open(structure: Structure, p: BuildParams, journal: Option<std::path::PathBuf>) -> Result<(Self, Arc<Mutex<BuildReport>>), String> {
+    /// The director and its report, the journal opened for appending (cut to its whole lines
+    /// first when their length is given).
+    fn open(
+        structure: Structure,
+        p: BuildParams,
+        journal: Option<(std::path::PathBuf, Option<u64>)>,
+    ) -> Result<(Self, Arc<Mutex<BuildReport>>), String> {
         let log = match journal {
-            Some(path) => Some(
-                crate::plain_file::member_with(&path, std::fs::OpenOptions::new().create(true).append(true))
-                    .map_err(|e| format!("{}: {e}", path.display()))?,
-            ),
+            Some((path, good_len)) => Some(BuildLog::open(&path, good_len)?),
             None => None,
         };
         let report = Arc::new(Mutex::new(BuildReport::default()));
@@ -169,11 +169,16 @@ impl BuildDirector {
         Ok((d, report))
     }
 
+    /// Writes a line of the caller's to build.jsonl now (the simulator's scatter): the file has
+    /// one writer, the director.
+    pub fn record(&mut self, v: serde_json::Value) -> Result<(), String> {
+        self.journal(v);
+        self.log.as_mut().map_or(Ok(()), BuildLog::flush)
+    }
+
     fn journal(&mut self, v: serde_json::Value) {
-        if let Some(f) = &mut self.log
-            && let Err(e) = writeln!(f, "{v}").and_then(|_| f.sync_data())
-        {
-            tracing::error!("build journal: {e}");
+        if let Some(log) = &mut self.log {
+            log.write(v.to_string());
         }
     }
 
@@ -313,6 +318,10 @@ impl Director for BuildDirector {
 
     fn view(&self) -> Option<BuildView> {
         self.view.clone()
+    }
+
+    fn flush_journal(&mut self) -> Result<(), String> {
+        self.log.as_mut().map_or(Ok(()), BuildLog::flush)
     }
 
     fn stopped(&mut self, last: &MoveResult) {

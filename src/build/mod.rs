@@ -3,6 +3,7 @@
 //! the clearance, `plan` orders the moves; execution reuses the session loop.
 
 pub mod assign;
+pub mod build_log;
 pub mod cli;
 pub mod director;
 pub mod plan;

@@ -80,4 +80,9 @@ pub trait Director: Send {
     fn stopped(&mut self, last: &MoveResult) {
         let _ = last;
     }
+    /// Writes what the director's journal still holds back (a full disk): Err with why while
+    /// anything is left, so the session waits before it moves on.
+    fn flush_journal(&mut self) -> Result<(), String> {
+        Ok(())
+    }
 }

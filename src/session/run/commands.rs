@@ -46,22 +46,29 @@ impl<I: Instrument, O: Observer> Session<I, O> {
 
     /// Applies one command and acknowledges it.
     pub(super) async fn apply(&mut self, r: Request) -> Option<Outcome> {
-        let result = self.apply_inner(&r.command).await;
         let edits_goals = matches!(
             r.command,
             Command::AddGoal(_) | Command::DeleteLastGoal | Command::MoveGoal { .. } | Command::GoalFromTip | Command::AddMoiety(_)
         );
-        if edits_goals && result.is_ok() {
-            let plans: Vec<MoietyPlan> = self
-                .moieties
-                .iter()
-                .map(|m| MoietyPlan {
-                    position_nm: (m.pose.x, m.pose.y),
-                    goals: m.goals.clone(),
-                })
-                .collect();
-            if let Err(e) = self.observer.goals(&plans, self.cfg.cyclic) {
-                tracing::error!("journal: goals not saved: {e}");
+        // Placing an unlocated moiety records where it is, a fact of the surface: kept even when
+        // it cannot be saved (a resume locates the moiety again).
+        let placing = matches!(r.command, Command::AddMoiety(_)) && self.unplaced.is_some();
+        let before = edits_goals.then(|| (self.moieties.clone(), self.active));
+        let mut result = self.apply_inner(&r.command).await;
+        if let (Some((moieties, active)), true) = (before, result.is_ok())
+            && let Err(e) = self.save_goals()
+        {
+            if placing {
+                self.emit(Event::Warning(format!(
+                    "the moiety's position could not be saved ({e}); a resume locates it again"
+                )))
+                .await;
+            } else {
+                // Never acknowledge what is not durable: the edit is undone, and said so.
+                (self.moieties, self.active) = (moieties, active);
+                let why = format!("goal edit undone: the goals could not be saved ({e}); the run goes on with the goals it had");
+                self.emit(Event::Warning(why.clone())).await;
+                result = Err(why);
             }
         }
         let abort = (matches!(r.command, Command::Abort) && result.is_ok()) || self.abort_requested;
@@ -69,6 +76,19 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         self.publish();
         let _ = r.ack.send(result);
         abort.then_some(Outcome::Aborted)
+    }
+
+    /// Writes every moiety's position and goals to the run's plan (plan.json), durably.
+    fn save_goals(&mut self) -> Result<(), String> {
+        let plans: Vec<MoietyPlan> = self
+            .moieties
+            .iter()
+            .map(|m| MoietyPlan {
+                position_nm: (m.pose.x, m.pose.y),
+                goals: m.goals.clone(),
+            })
+            .collect();
+        self.observer.goals(&plans, self.cfg.cyclic)
     }
 
     pub(super) async fn apply_inner(&mut self, c: &Command) -> Result<(), String> {

@@ -95,8 +95,13 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             let director = self.director.as_mut()?;
             let (plan, notes) = match director.next(&seen, last.as_ref()) {
                 Directive::Done { why, notes, complete } => {
+                    let flushed = director.flush_journal();
                     for n in notes {
                         self.emit(note(n)).await;
+                    }
+                    if let Err(e) = flushed {
+                        self.emit(Event::Warning(format!("the build's last lines are not in its journal ({e})")))
+                            .await;
                     }
                     self.stopped_short = !complete;
                     if !complete {
@@ -114,6 +119,9 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             for n in notes {
                 self.emit(note(n)).await;
             }
+            if let Some(o) = self.wait_for_build_journal().await {
+                return Some(o);
+            }
             let p = plan.position_nm;
             self.moieties = vec![Moiety {
                 pose: Pose {
@@ -130,7 +138,8 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             }];
             (self.active, self.move_steps) = (0, 0);
             if let Err(e) = self.observer.goals(std::slice::from_ref(&plan), false) {
-                tracing::error!("journal: goals not saved: {e}");
+                // A build resumes from build.jsonl, not plan.json: said, not fatal.
+                self.emit(Event::Warning(format!("plan.json not updated for the next move ({e})"))).await;
             }
             match self.find(p).await {
                 Ok(Some((pose, c))) => {
@@ -153,6 +162,24 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         Some(Outcome::Failed(format!(
             "{MAX_UNFOUND} moves in a row found no block where the overview showed one: the overview and the detection disagree"
         )))
+    }
+
+    /// Before a move: the build's journal holds every plan so far, or the session waits in the
+    /// safe state until the user has freed space and resumes (the lines are written then);
+    /// headless, the build stops there, its journal whole lines only, so it resumes.
+    async fn wait_for_build_journal(&mut self) -> Option<Outcome> {
+        loop {
+            let Err(e) = self.director.as_mut()?.flush_journal() else {
+                return None;
+            };
+            let _ = self.inst.safe_state().await;
+            let why = format!("build journal not saved ({e}): free disk space, then resume");
+            self.emit(Event::Warning(why.clone())).await;
+            self.status = crate::session::RunStatus::WaitingForUser(why);
+            if let Some(o) = self.handle_commands().await {
+                return Some(o);
+            }
+        }
     }
 
     /// Every adsorbate of an overview with its species: one species is what it always was;
