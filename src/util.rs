@@ -4,6 +4,12 @@ use std::io::Write;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+/// Seconds as a Duration that never panics: NaN and negatives are zero, anything over 10⁷ s
+/// (four months) is 10⁷ s, so adding it to a timeout cannot overflow either.
+pub fn secs(v: f64) -> Duration {
+    Duration::try_from_secs_f64(v.clamp(0.0, 1e7)).unwrap_or(Duration::ZERO)
+}
+
 /// How long a refused rename is retried on Windows before it is reported.
 pub const RENAME_RETRY: Duration = Duration::from_secs(2);
 

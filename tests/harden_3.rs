@@ -210,3 +210,93 @@ fn a_socket_that_leads_to_another_run_is_refused() {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+// ---------------------------------------------------------------------------------------------
+// Panics, aborts and wrong output (issue 28 §12–§15)
+
+#[test]
+fn a_scatter_that_cannot_fit_is_refused_before_anything_is_allocated() {
+    // `--scatter 18446744073709551615` panicked (capacity overflow), `2147483648` aborted
+    // allocating 64 GiB.
+    let t = tempfile::tempdir().unwrap();
+    let ring = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/structures/ring.toml");
+    small_input(t.path());
+    for n in ["18446744073709551615", "2147483648", "100000"] {
+        let mut c = bin();
+        c.current_dir(t.path())
+            .args(["build", ring, "--headless", "--runs-dir", "runs", "--scatter", n]);
+        let e = one_error_line(&output_within(c, Duration::from_secs(60)));
+        assert!(e.contains("--scatter") && e.contains("at most"), "{n}: {e}");
+    }
+}
+
+#[test]
+fn speeds_that_make_endless_durations_are_refused_naming_the_key() {
+    // lateral.speed_nm_s = 1e-300 passed check and panicked the run (Duration overflow).
+    let t = tempfile::tempdir().unwrap();
+    let input = small_input(t.path());
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&input).unwrap()).unwrap();
+    v["lateral"]["speed_nm_s"] = 1e-300.into();
+    std::fs::write(&input, v.to_string()).unwrap();
+    let e = one_error_line(&mamstm(t.path(), &["check", "--input", input.to_str().unwrap()]));
+    assert!(e.contains("lateral.speed_nm_s") && e.contains("0.01 … 50"), "{e}");
+    let input = small_input(t.path());
+    for (table, key) in [
+        ("[instrument.nanonis]", "instrument.nanonis.move_speed_nm_s"),
+        ("[instrument.createc]", "instrument.createc.move_speed_nm_s"),
+    ] {
+        let cfg = journal_common::config(t.path(), &format!("{table}\nmove_speed_nm_s = 1e-300\n"));
+        let e = one_error_line(&mamstm(
+            t.path(),
+            &["check", "--input", input.to_str().unwrap(), "--config", cfg.to_str().unwrap()],
+        ));
+        assert!(e.contains(key) && e.contains("0.1 … 1000"), "{e}");
+    }
+    let e = one_error_line(&mamstm(t.path(), &["bench", "--input", input.to_str().unwrap(), "--side", "1e300"]));
+    assert!(e.contains("--side") && e.contains("0.5 … 100"), "{e}");
+}
+
+#[test]
+fn a_mask_sweep_that_cannot_tell_a_move_from_noise_is_refused() {
+    // `mask --d-lat 1e-300` "moved" in 153 of 170 drags, 0 mV included.
+    let t = tempfile::tempdir().unwrap();
+    let input = small_input(t.path());
+    for (args, what) in [
+        (vec!["--d-lat", "1e-300"], "d_lat × moved fraction"),
+        (vec!["--repeats", "4294967295"], "--repeats"),
+    ] {
+        let mut a = vec!["mask", "--input", input.to_str().unwrap(), "--out", "m"];
+        a.extend(args);
+        let e = one_error_line(&mamstm(t.path(), &a));
+        assert!(e.contains(what) && e.contains("allowed"), "{e}");
+    }
+}
+
+#[test]
+fn detect_bench_at_the_last_seed_still_scores_every_scene() {
+    // `--seed 18446744073709551615` reported precision/recall/F1 1.000 from zero scenes.
+    let t = tempfile::tempdir().unwrap();
+    let o = mamstm(t.path(), &["detect-bench", "--quick", "--json", "--seed", "18446744073709551615"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for r in v["rows"].as_array().unwrap() {
+        let seen = r["tp"].as_u64().unwrap() + r["fn"].as_u64().unwrap();
+        assert!(seen > 0, "a row scored no adsorbate: {r}");
+    }
+}
+
+#[test]
+fn a_png_that_cannot_be_written_is_an_error() {
+    // `detect --png /dev/full` exited 0 with a 0-byte PNG (the writer was dropped unflushed).
+    let t = tempfile::tempdir().unwrap();
+    let scan = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/scans");
+    let any = std::fs::read_dir(scan)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|x| x == "sxm" || x == "dat"))
+        .expect("a scan in tests/data/scans");
+    let o = mamstm(t.path(), &["detect", any.to_str().unwrap(), "--atoms", "--png", "/dev/full"]);
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stdout));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("/dev/full"), "{e}");
+}

@@ -24,6 +24,12 @@ use geometry::{FixedPoints, Xy, dist, drag_direction_deg, drag_path};
 use tally::{Counts, DragOutcome, classify};
 use track::{Look, Sighting};
 
+/// The least displacement that counts as "moved" (d_lat × moved fraction), nm: ten times the
+/// detector's position error, so that noise never passes for a move.
+pub const MIN_MOVED_NM: f64 = 0.3;
+/// Most drags per (v, z) pair (`--repeats`).
+pub const MAX_REPEATS: u32 = 100;
+
 /// Everything the sweep needs to know.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MaskPlan {
@@ -97,7 +103,16 @@ impl MaskPlan {
         if !(self.moved_fraction > 0.0 && self.moved_fraction <= 1.0) {
             return bad(format!("moved fraction {} must be in (0, 1]", self.moved_fraction));
         }
-        if self.repeats == 0 || self.v_mv.is_empty() || self.z_nm.is_empty() {
+        if self.d_lat_nm * self.moved_fraction < MIN_MOVED_NM {
+            return bad(format!(
+                "d_lat × moved fraction = {} nm (--d-lat, --moved-fraction): allowed: ≥ {MIN_MOVED_NM} nm, so that \"moved\" is a displacement the detection resolves (its position error is ~0.03 nm), not noise",
+                crate::util::short_num(self.d_lat_nm * self.moved_fraction)
+            ));
+        }
+        if !(1..=MAX_REPEATS).contains(&self.repeats) {
+            return bad(format!("--repeats {}: allowed: 1 … {MAX_REPEATS}", self.repeats));
+        }
+        if self.v_mv.is_empty() || self.z_nm.is_empty() {
             return bad("at least one repeat and one (v, z) pair are needed".into());
         }
         if let Some(v) = self.v_mv.iter().find(|v| v.abs() > limits.max_bias_mV) {

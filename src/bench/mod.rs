@@ -105,7 +105,11 @@ pub fn check(input: &Input, p: &Protocol) -> anyhow::Result<()> {
     anyhow::ensure!(p.every > 0, "--every must be at least 1");
     anyhow::ensure!(p.runs > 0, "--runs must be at least 1");
     anyhow::ensure!(p.cap > 0, "--cap must be at least 1");
-    anyhow::ensure!(p.side_nm.is_finite() && p.side_nm > 0.0, "--side must be > 0");
+    anyhow::ensure!(
+        p.side_nm.is_finite() && (0.5..=100.0).contains(&p.side_nm),
+        "--side {}: allowed: 0.5 … 100 nm",
+        crate::util::short_num(p.side_nm)
+    );
     anyhow::ensure!(
         p.max_actions <= input.actions_for(input.raw.mode).len(),
         "--max-actions {} exceeds |A| = {} ({} mode)",

@@ -231,7 +231,8 @@ fn open_new(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Opened> 
     eprintln!("run directory: {}", dir.display());
     let text = crate::util::read_text(path).with_context(|| format!("read {}", path.display()))?;
     crate::util::atomic_write(&dir.join(STRUCTURE_COPY), text.as_bytes()).with_context(|| format!("copy the structure into {}", dir.display()))?;
-    let (mut director, report) = BuildDirector::new(structure, params(args, radius, frame), Some(dir.join(BUILD_JOURNAL))).map_err(anyhow::Error::msg)?;
+    let (mut director, report) =
+        BuildDirector::new(structure, params(args, radius, frame), Some(dir.join(BUILD_JOURNAL))).map_err(anyhow::Error::msg)?;
     if settings.instrument.kind == InstrumentKind::Sim {
         // The simulated surface, so a build cut off before its first plan resumes on it.
         let at: Vec<(f64, f64)> = blocks.iter().map(|b| b.position_nm).collect();

@@ -10,6 +10,13 @@ const TRIES: usize = 20_000;
 /// `n` positions inside `bounds` [x0, y0, x1, y1], each at least `apart` nm from the others and
 /// from every point of `avoid` (sites, the reference), drawn from the seed's scatter stream.
 pub fn scatter(n: usize, bounds: [f64; 4], avoid: &[(f64, f64)], apart: f64, seed: u64) -> Result<Vec<(f64, f64)>, String> {
+    let most = most_that_fit(bounds, apart);
+    if n > most {
+        return Err(format!(
+            "{n} blocks: at most {most} fit {apart:.1} nm apart (clearance_nm + goal radius) in [{:.1}, {:.1}] × [{:.1}, {:.1}] nm; allowed: at most {most} blocks (--scatter)",
+            bounds[0], bounds[2], bounds[1], bounds[3]
+        ));
+    }
     let mut rng = stream(seed, Purpose::Scatter);
     let mut out: Vec<(f64, f64)> = Vec::with_capacity(n);
     for k in 0..n {
@@ -36,6 +43,16 @@ pub fn scatter(n: usize, bounds: [f64; 4], avoid: &[(f64, f64)], apart: f64, see
         }
     }
     Ok(out)
+}
+
+/// An upper bound of how many points fit `apart` nm from each other in `bounds`: discs of
+/// diameter `apart` about them lie in the bounds grown by apart/2 and cover at most the densest
+/// packing's share of it, π/(2√3). So `--scatter` is refused before anything is allocated.
+fn most_that_fit(bounds: [f64; 4], apart: f64) -> usize {
+    let a = apart.max(1e-3);
+    let area = (bounds[2] - bounds[0] + a).max(0.0) * (bounds[3] - bounds[1] + a).max(0.0);
+    let densest = std::f64::consts::PI / (2.0 * 3f64.sqrt());
+    (densest * area / (std::f64::consts::PI * a * a / 4.0)).floor().min(1e6) as usize
 }
 
 /// Blocks per species for `sites_per_species` (the number of sites of each species): one more
@@ -153,7 +170,12 @@ mod tests {
                 assert!((q.0 - p.0).hypot(q.1 - p.1) >= 3.0);
             }
         }
-        let e = scatter(500, b, &avoid, 3.0, 7).unwrap_err();
-        assert!(e.starts_with("500 blocks: only") && e.contains("allowed: at most"), "{e}");
+        let e = scatter(60, b, &avoid, 3.0, 7).unwrap_err();
+        assert!(e.starts_with("60 blocks: only") && e.contains("allowed: at most"), "{e}");
+        // Beyond what any packing fits: refused before a try (or an allocation) is made.
+        for n in [500, usize::MAX] {
+            let e = scatter(n, b, &avoid, 3.0, 7).unwrap_err();
+            assert!(e.starts_with(&format!("{n} blocks: at most 67 fit")), "{e}");
+        }
     }
 }

@@ -76,6 +76,16 @@ impl fmt::Display for ConfigError {
 
 impl std::error::Error for ConfigError {}
 
+/// Fails unless `v` is finite and within `lo … hi` (a key that makes a duration: no value
+/// can overflow one), naming the key, the range and its unit.
+pub fn within(key: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<(), ConfigError> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(ConfigError::field(key, crate::util::short_num(v), &format!("{lo} … {hi} {unit}")))
+    }
+}
+
 /// Fails unless `v` is finite and > 0, naming the key.
 pub fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v > 0.0 {

@@ -298,7 +298,7 @@ impl NanonisSettings {
         if !(self.z_to_nm.is_finite() && self.z_to_nm != 0.0) {
             return Err(ConfigError::field("instrument.nanonis.z_to_nm", self.z_to_nm, "finite and non-zero"));
         }
-        positive("instrument.nanonis.move_speed_nm_s", self.move_speed_nm_s)?;
+        super::within("instrument.nanonis.move_speed_nm_s", self.move_speed_nm_s, 0.1, 1000.0, "nm/s")?;
         if !(1..=1000).contains(&self.poll_ms) {
             return Err(ConfigError::field("instrument.nanonis.poll_ms", self.poll_ms, "1 … 1000"));
         }

@@ -92,7 +92,13 @@ impl InputFile {
         positive("vertical.t_max_s", self.vertical.t_max_s)?;
         check_range("vertical.t_max_s", self.vertical.t_max_s, 0.0, 10.0, "0 < t_max_s <= 10")?;
         positive("vertical.i_max_pA", self.vertical.i_max_pA)?;
-        positive("lateral.speed_nm_s", self.lateral.speed_nm_s)?;
+        super::within(
+            "lateral.speed_nm_s",
+            self.lateral.speed_nm_s,
+            0.01,
+            super::envelope::HARD_MAX_DRAG_SPEED_NM_S,
+            "nm/s",
+        )?;
         check_range("lateral.offset_factor", self.lateral.offset_factor, 0.0, 10.0, "0 <= offset_factor <= 10")?;
         positive("moiety.length_nm", self.moiety.length_nm)?;
         positive("moiety.width_nm", self.moiety.width_nm)?;

@@ -204,7 +204,7 @@ impl<I: Instrument> Instrument for Guarded<I> {
             .await
             .unwrap_or_else(|_| Err(timeout("tip_position", t)))?;
         self.check_pulse(tip, &pulse)?;
-        let t = self.timeout + Duration::from_secs_f64(pulse.duration_s);
+        let t = self.timeout + crate::util::secs(pulse.duration_s);
         tokio::time::timeout(t, self.inner.pulse(pulse))
             .await
             .unwrap_or_else(|_| Err(timeout("pulse", t)))
@@ -212,7 +212,7 @@ impl<I: Instrument> Instrument for Guarded<I> {
 
     async fn drag(&mut self, drag: DragSpec) -> InstrumentResult<Trace> {
         self.check_drag(&drag)?;
-        let t = self.timeout + Duration::from_secs_f64(drag.length_nm() / drag.speed_nm_s * 1.5) + self.ramp_time() * 2;
+        let t = self.timeout + crate::util::secs(drag.length_nm() / drag.speed_nm_s * 1.5) + self.ramp_time() * 2;
         tokio::time::timeout(t, self.inner.drag(drag))
             .await
             .unwrap_or_else(|_| Err(timeout("drag", t)))

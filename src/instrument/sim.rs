@@ -13,7 +13,6 @@ use crate::sim::rng::{Purpose, stream};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use std::sync::{Arc, Mutex, MutexGuard};
-use std::time::Duration;
 
 /// One moiety on the simulated surface.
 #[derive(Debug, Clone, PartialEq)]
@@ -216,7 +215,7 @@ impl SimInstrument {
         let mut left = secs * self.time_scale;
         while left > 0.0 {
             let step = left.min(0.02);
-            tokio::time::sleep(Duration::from_secs_f64(step)).await;
+            tokio::time::sleep(crate::util::secs(step)).await;
             left -= step;
         }
     }

@@ -69,7 +69,8 @@ impl Row {
 /// The markdown header of [`Row::markdown`].
 pub const HEADER: &str = "| set | profile | spacing (d) | pixel nm | SNR | precision | recall | F1 | RMSE nm | CRB nm | merged |\n|---|---|---|---|---|---|---|---|---|---|---|";
 
-/// Scores `images` scenes of condition `c` (seeds `seed..seed + images`) with the detector set
+/// Scores `images` scenes of condition `c` (seeds `seed`, `seed + 1`, …, wrapping past 2⁶⁴ − 1
+/// so that every seed scores as many scenes) with the detector set
 /// for the profile's expected moiety; matches within min(0.3 d, 0.4 × spacing × d).
 pub fn run(c: &Condition, seed: u64, images: u64) -> Score {
     let e = c.profile.expected();
@@ -77,7 +78,7 @@ pub fn run(c: &Condition, seed: u64, images: u64) -> Score {
     let d = c.profile.size_nm();
     let radius = (0.3 * d).min(0.4 * c.spacing * d);
     let mut total = Score::default();
-    for s in seed..seed + images {
+    for s in (0..images).map(|i| seed.wrapping_add(i)) {
         let sc = scene(c, s);
         let found: Vec<(f64, f64)> = detect_all(&sc.image, &p).iter().map(|d| (d.frame_x_nm, d.frame_y_nm)).collect();
         total.add(&score(&sc.truth, &found, radius));

@@ -25,14 +25,14 @@ pub fn write_png(img: &ScanImage, detections: &[Detection], path: &Path) -> anyh
     }
     let canvas = Canvas { rgb: &mut rgb, w, h };
     mark(canvas, img, detections, scale as f64);
-    let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w as u32, h as u32);
+    // Encoded in memory, then written in one call whose every error is seen: a writer dropped
+    // unflushed hid a full disk (exit 0 with a 0-byte PNG).
+    let mut bytes = Vec::new();
+    let mut enc = png::Encoder::new(&mut bytes, w as u32, h as u32);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
-    enc.write_header()?
-        .write_image_data(&rgb)
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(())
+    enc.write_header()?.write_image_data(&rgb).context("encoding the PNG")?;
+    std::fs::write(path, &bytes).with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// Plane- and line-levelled values stretched between the 0.5 % and 99.5 % quantiles, one byte a

@@ -52,7 +52,22 @@ impl Prepared {
     }
 }
 
-/// Prepares `img`; `None` when it is too small to hold a feature.
+/// Least peak-to-peak height of a levelled scan that can hold an adsorbate, nm (0.1 pm: far
+/// below any STM's Z noise, far above float rounding).
+pub const MIN_CONTRAST_NM: f64 = 1e-4;
+/// Least noise the thresholds assume, nm (0.01 pm): a noiseless scan's σ is not zero.
+const MIN_SIGMA_NM: f64 = 1e-5;
+
+/// Peak-to-peak of the finite values.
+fn contrast(v: &[f64]) -> f64 {
+    let (lo, hi) = v
+        .iter()
+        .filter(|x| x.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| (lo.min(x), hi.max(x)));
+    if hi >= lo { hi - lo } else { 0.0 }
+}
+
+/// Prepares `img`; `None` when it is too small or too flat to hold a feature.
 pub fn prepare(img: &ScanImage, p: &DetectParams) -> Option<Prepared> {
     let (nx, ny) = (img.width(), img.height());
     if nx < 3 || ny < 3 || img.data.len() != nx * ny {
@@ -71,6 +86,11 @@ pub fn prepare(img: &ScanImage, p: &DetectParams) -> Option<Prepared> {
     let pix = (px * bin.0 as f64, py * bin.1 as f64);
     let blur = |v: &[f64]| level::smooth(v, bx, by, (p.smooth_nm / pix.0, p.smooth_nm / pix.1));
     let first = blur(&binned(&level::level(&z, nx, ny, None), nx, bin, (bx, by)));
+    if contrast(&first) < MIN_CONTRAST_NM {
+        // A flat (saturated, clipped, synthetic) scan has no adsorbates: its float rounding
+        // would otherwise be "significant" against a noise of zero.
+        return None;
+    }
     let (sign, features) = polarity_and_mask(&first, None, p);
     let grow = ((0.3 * p.expected.width_nm / pix.0.min(pix.1)).round() as usize).max(1);
     let grown = segment::dilate(&features, bx, by, grow);
@@ -82,7 +102,9 @@ pub fn prepare(img: &ScanImage, p: &DetectParams) -> Option<Prepared> {
     streak::repair_columns(&mut second, bx, by, raw_sigma, min_run);
     let streak_rows = streak_bins.iter().flat_map(|&r| r * bin.1..(r + 1) * bin.1).collect();
     let smoothed = blur(&second);
-    let sigma = level::robust_sigma(&smoothed, Some(&grown)).max(1e-12 * fill.abs().max(1e-30));
+    let sigma = level::robust_sigma(&smoothed, Some(&grown))
+        .max(1e-12 * fill.abs().max(1e-30))
+        .max(MIN_SIGMA_NM);
     let sign = if p.polarity == Polarity::Auto {
         polarity_and_mask(&smoothed, Some(&grown), p).0
     } else {
@@ -90,7 +112,7 @@ pub fn prepare(img: &ScanImage, p: &DetectParams) -> Option<Prepared> {
     };
     let v: Vec<f64> = second.iter().map(|x| sign * x).collect();
     let (mf, mf_sigma, deepest) = matched_filter(&v, (bx, by), pix, &grown, p);
-    let mf_sigma = mf_sigma.max(1e-12 * fill.abs().max(1e-30));
+    let mf_sigma = mf_sigma.max(1e-12 * fill.abs().max(1e-30)).max(MIN_SIGMA_NM);
     let z = significance::threshold_z(p.false_alarms, bx * by);
     let mf_floor = (z * mf_sigma).max(deepest);
 

@@ -157,3 +157,34 @@ fn depressions_are_found_with_auto_polarity() {
     assert!(d.height < 0.0 && (d.x_nm - 0.2).hypot(d.y_nm - 0.3) < 0.05, "{d:?}");
     assert!(wrap_deg(d.orientation_deg.unwrap() - 45.0).abs() < 5.0, "{d:?}");
 }
+
+#[test]
+fn a_scan_without_contrast_has_no_adsorbates() {
+    // A flat 2048² scan gave 3 phantom detections (heights ~1e-13 nm), 4096² gave 88: a
+    // saturated or clipped Z channel is realistic.
+    for (n, level) in [(256usize, 0.0f32), (2048, 1.7), (1024, -350.0)] {
+        let img = crate::image::ScanImage {
+            frame: ScanFrame::square((0.0, 0.0), 40.0, n),
+            channel: "Z".into(),
+            unit: "nm".into(),
+            data: vec![level; n * n],
+        };
+        let p = DetectParams::for_moiety(1.5, 1.0, false);
+        assert!(detect_all(&img, &p).is_empty(), "{n}² at {level} nm");
+    }
+    // One adsorbate on an otherwise flat, noiseless scan is still found.
+    let frame = ScanFrame::square((0.0, 0.0), 10.0, 100);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let pose = Pose {
+        x: 0.0,
+        y: 0.0,
+        theta_deg: 0.0,
+    };
+    let noise = Noise {
+        white_pm: 0.0,
+        line_pm: 0.0,
+        tilt_pm_per_nm: [0.0, 0.0],
+    };
+    let img = render(&frame, &[moiety(pose)], &[], &noise, &mut rng);
+    assert_eq!(detect_all(&img, &DetectParams::for_moiety(1.5, 1.0, false)).len(), 1);
+}

@@ -362,7 +362,7 @@ impl Backend {
             speed_nm_s,
             drag,
         });
-        Ok((Reply::Empty, wait.then(|| Duration::from_secs_f64(secs))))
+        Ok((Reply::Empty, wait.then(|| crate::util::secs(secs))))
     }
 
     async fn feedback(&mut self, on: bool) -> Answer {
@@ -417,7 +417,7 @@ impl Backend {
             bias_v: v,
             trace,
         });
-        Ok((Reply::Empty, (wait == 1).then(|| Duration::from_secs_f64(width_s as f64))))
+        Ok((Reply::Empty, (wait == 1).then(|| crate::util::secs(width_s as f64))))
     }
 
     fn current_a(&self) -> f32 {

@@ -157,7 +157,7 @@ impl NanonisInstrument {
     /// The I_max watch's interval: Current.Get returns the value published once per acquisition
     /// period, so reading faster than that reads the same value again.
     fn watch_interval(&self) -> Duration {
-        let tap = Duration::from_secs_f64(self.acq_period_s.unwrap_or(0.0));
+        let tap = crate::util::secs(self.acq_period_s.unwrap_or(0.0));
         self.poll().max(tap)
     }
 }
@@ -187,7 +187,7 @@ async fn move_and_wait(c: &mut Connection, to_nm: (f64, f64), speed_nm_s: f64, p
     })
     .await?;
     let dist = (to_nm.0 - start.0).hypot(to_nm.1 - start.1);
-    let budget = Duration::from_secs_f64(dist / speed_nm_s * 1.5) + c.timeout();
+    let budget = crate::util::secs(dist / speed_nm_s * 1.5) + c.timeout();
     let t0 = Instant::now();
     loop {
         if let Reply::Xy(x, y) = c.call(&Command::FolMeXYPosGet { wait: 0 }).await?
@@ -395,7 +395,7 @@ impl Instrument for NanonisInstrument {
 
     async fn tip_position(&mut self) -> InstrumentResult<(f64, f64)> {
         // The newest published position (wait = 1: up to two acquisition periods).
-        let t = self.main.timeout() + Duration::from_secs_f64(2.0 * self.acq_period_s.unwrap_or(0.0));
+        let t = self.main.timeout() + crate::util::secs(2.0 * self.acq_period_s.unwrap_or(0.0));
         match self.main.call_within(&Command::FolMeXYPosGet { wait: 1 }, t).await? {
             Reply::Xy(x, y) => Ok((x / M_PER_NM, y / M_PER_NM)),
             r => Err(unexpected("FolMe.XYPosGet", &r)),
