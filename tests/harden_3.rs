@@ -300,3 +300,96 @@ fn a_png_that_cannot_be_written_is_an_error() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("/dev/full"), "{e}");
 }
+
+// ---------------------------------------------------------------------------------------------
+// Clients that misbehave (issue 28 §8, §9)
+
+/// Open descriptors of a process.
+fn fds(pid: i32) -> usize {
+    std::fs::read_dir(format!("/proc/{pid}/fd")).map_or(0, |d| d.count())
+}
+
+/// Resident memory of a process, KiB.
+fn rss_kib(pid: i32) -> u64 {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+    s.lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.split_whitespace().next()?.parse().ok())
+        .unwrap_or(0)
+}
+
+#[test]
+fn watchers_that_leave_give_their_descriptors_back_and_the_host_has_a_client_limit() {
+    // `attach ID --json | head -1` thirty times on a paused run took the host from 16 to 54
+    // descriptors, kept until the next write.
+    let run = attach_common::Run::detach(&["--fast", "--max-steps", "100000"]);
+    run.wait_journalled(1, 60);
+    assert_eq!(run.ctl("pause").status.code(), Some(0));
+    std::thread::sleep(Duration::from_millis(300));
+    let before = fds(run.pid);
+    for _ in 0..30 {
+        let mut c = run.client();
+        c.hello(true);
+        c.next();
+    }
+    let until = std::time::Instant::now() + Duration::from_secs(10);
+    while fds(run.pid) > before + 2 && std::time::Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(fds(run.pid) <= before + 2, "descriptors {before} → {}", fds(run.pid));
+    // More clients than the limit at once: the extra ones are told so, the run still answers.
+    let mut held = Vec::new();
+    for _ in 0..mamstm::host::endpoint::MAX_CLIENTS {
+        let mut c = run.client();
+        c.hello(true);
+        held.push(c);
+    }
+    let mut extra = run.client();
+    let first = extra.next().expect("a refusal");
+    assert!(first["error"].as_str().is_some_and(|e| e.contains("clients are connected")), "{first}");
+    drop(held);
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(run.ctl("resume").status.code(), Some(0));
+}
+
+#[test]
+fn a_client_that_sends_without_reading_cannot_grow_the_host() {
+    // set_epsilon for 20 s took the host from 9.8 MB to 2.9 GB RSS and host.log to 96 MB.
+    use std::io::Write;
+    // The small input: its table is touched in full at once, so RSS measures the host alone.
+    let dir = tempfile::tempdir().unwrap();
+    let input = small_input(dir.path()).display().to_string();
+    let args = [
+        "run",
+        "--detach",
+        "--input",
+        &input,
+        "--runs-dir",
+        "runs",
+        "--fast",
+        "--max-steps",
+        "100000",
+    ];
+    let run = attach_common::Run::started(dir, &args);
+    run.wait_journalled(1, 60);
+    std::thread::sleep(Duration::from_millis(500));
+    let before = rss_kib(run.pid);
+    let c = run.client();
+    let mut s = c.stream.try_clone().unwrap();
+    s.set_write_timeout(Some(Duration::from_millis(100))).unwrap();
+    let _ = s.write_all(b"{\"hello\":{\"protocol\":1,\"watch\":true}}\n");
+    let line = b"{\"command\":{\"id\":1,\"command\":{\"set_epsilon\":0.2}}}\n".repeat(64);
+    let until = std::time::Instant::now() + Duration::from_secs(4);
+    let mut sent = 0usize;
+    while std::time::Instant::now() < until {
+        if s.write_all(&line).is_ok() {
+            sent += 64;
+        }
+    }
+    let after = rss_kib(run.pid);
+    let log = std::fs::metadata(run.path().join("host.log")).map_or(0, |m| m.len());
+    assert!(after < before + 30 * 1024, "RSS {before} → {after} KiB after {sent} commands");
+    assert!(log < 1 << 20, "host.log {log} bytes after {sent} commands");
+    drop(c);
+    assert_eq!(run.ctl("abort").status.code(), Some(0));
+}

@@ -121,6 +121,10 @@ pub fn status_line(run: &str, s: &Snapshot) -> String {
     line
 }
 
+/// How long `ctl` waits for a command's answer: the session takes commands between
+/// manipulations, and one manipulation with its scans can take a minute on a real instrument.
+const ACK: std::time::Duration = std::time::Duration::from_secs(180);
+
 /// Runs `mamstm ctl`.
 pub fn run(args: &CtlArgs) -> anyhow::Result<ExitCode> {
     let req = match parse(&args.command) {
@@ -151,13 +155,20 @@ pub fn run(args: &CtlArgs) -> anyhow::Result<ExitCode> {
             Request::Command(c) => c,
         };
         let name = command.name();
-        match remote.handle.commander().send(command).await {
-            Ok(()) => {
+        match tokio::time::timeout(ACK, remote.handle.commander().send(command)).await {
+            Ok(Ok(())) => {
                 println!("{name}: accepted by run {run}");
                 Ok(ExitCode::SUCCESS)
             }
-            Err(why) => {
+            Ok(Err(why)) => {
                 eprintln!("{name}: refused by run {run}: {why}");
+                Ok(ExitCode::FAILURE)
+            }
+            Err(_) => {
+                eprintln!(
+                    "{name}: no answer from run {run} within {} s; it may still apply it (`mamstm ctl {run} status`)",
+                    ACK.as_secs()
+                );
                 Ok(ExitCode::FAILURE)
             }
         }

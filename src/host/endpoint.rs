@@ -16,6 +16,11 @@ use tokio::sync::{mpsc, oneshot, watch};
 const WRITE_TIMEOUT: Duration = Duration::from_secs(5);
 /// After the session ended, how long a writer waits for a client's last acks.
 const LAST_LINES: Duration = Duration::from_millis(300);
+/// Commands of one client on their way to the session at once; its further lines wait unread
+/// (a client that sends without reading cannot grow the host).
+const IN_FLIGHT: u32 = 8;
+/// Clients served at once; more are refused in one line (each holds a descriptor).
+pub const MAX_CLIENTS: usize = 64;
 
 /// Who the host is, for the greeting.
 #[derive(Debug, Clone)]
@@ -81,6 +86,14 @@ pub async fn serve(hub: Hub, run_dir: &Path) -> std::io::Result<Endpoint> {
     let task = tokio::spawn(async move {
         loop {
             match listener.accept().await {
+                Ok(Ok(mut conn)) if count.load(Ordering::SeqCst) >= MAX_CLIENTS => {
+                    tracing::warn!(target: "mamstm::host", "refused a client: {MAX_CLIENTS} are connected");
+                    tokio::spawn(async move {
+                        let why = format!("refused: {MAX_CLIENTS} clients are connected to this run already");
+                        let _ = write(&mut conn, &encode(&HostMsg::Error(why))).await;
+                        let _ = conn.shutdown().await;
+                    });
+                }
                 Ok(Ok(conn)) => {
                     tokio::spawn(connection(hub.clone(), conn, id.clone(), Counted::new(&count)));
                 }
@@ -162,17 +175,39 @@ async fn connection(hub: Hub, conn: Conn, id: Identity, counted: Counted) {
             return;
         }
     }
+    let (gone_tx, gone) = oneshot::channel();
     tokio::spawn(async move {
-        writer(w, queue, watching.then_some(encoded), kill).await;
+        writer(w, queue, watching.then_some(encoded), kill, gone).await;
         drop(counted);
     });
-    commands(&hub, &mut r, &own, watching).await;
+    let in_flight = Arc::new(tokio::sync::Semaphore::new(IN_FLIGHT as usize));
+    commands(&hub, &mut r, &own, watching, &in_flight).await;
+    // The client stopped sending (it left, or half-closed after its command): once its last
+    // acks are queued, the writer sends them and closes, so no descriptor is kept for a client
+    // that is gone until the next line fails to reach it.
+    let _ = in_flight.acquire_many(IN_FLIGHT).await;
+    let _ = gone_tx.send(());
 }
 
 /// Takes the client's commands to the session until it leaves.
-async fn commands<R: tokio::io::AsyncBufRead + Unpin>(hub: &Hub, r: &mut R, own: &mpsc::Sender<Line>, watching: bool) {
+async fn commands<R: tokio::io::AsyncBufRead + Unpin>(
+    hub: &Hub,
+    r: &mut R,
+    own: &mpsc::Sender<Line>,
+    watching: bool,
+    in_flight: &Arc<tokio::sync::Semaphore>,
+) {
     loop {
-        let line = match read_line(r, MAX_CLIENT_LINE).await {
+        // At most IN_FLIGHT commands of this client at once: the next line is read only then.
+        let Ok(permit) = in_flight.clone().acquire_owned().await else {
+            return;
+        };
+        // A client its writer gave up on (it stopped reading) is not read from either.
+        let read = tokio::select! {
+            l = read_line(r, MAX_CLIENT_LINE) => l,
+            () = own.closed() => return,
+        };
+        let line = match read {
             Ok(Some(l)) => l,
             Ok(None) => return,
             Err(e) => {
@@ -196,7 +231,7 @@ async fn commands<R: tokio::io::AsyncBufRead + Unpin>(hub: &Hub, r: &mut R, own:
         };
         let (ack, rx) = oneshot::channel();
         let name = c.command.name();
-        tracing::info!(target: "mamstm::host", "command from a client: {:?}", c.command);
+        tracing::debug!(target: "mamstm::host", "command from a client: {:?}", c.command);
         let sent = hub.commands.send(Request { command: c.command, ack }).await;
         let (own, snaps) = (own.clone(), hub.snapshots.clone());
         tokio::spawn(async move {
@@ -205,7 +240,7 @@ async fn commands<R: tokio::io::AsyncBufRead + Unpin>(hub: &Hub, r: &mut R, own:
                 Err(_) => Err("the session has ended".into()),
             };
             if let Err(e) = &result {
-                tracing::info!(target: "mamstm::host", "{name} refused: {e}");
+                tracing::debug!(target: "mamstm::host", "{name} refused: {e}");
             }
             if watching {
                 // The session published before it acknowledged: the effect travels ahead of the ack.
@@ -213,6 +248,7 @@ async fn commands<R: tokio::io::AsyncBufRead + Unpin>(hub: &Hub, r: &mut R, own:
                 let _ = own.send(encode(&HostMsg::Snapshot(Box::new((*s).clone()))).into()).await;
             }
             let _ = own.send(encode(&HostMsg::Ack(Ack { id: c.id, result })).into()).await;
+            drop(permit);
         });
     }
 }
@@ -224,10 +260,21 @@ async fn writer(
     mut queue: mpsc::Receiver<Line>,
     mut encoded: Option<watch::Receiver<Line>>,
     mut kill: oneshot::Receiver<String>,
+    mut gone: oneshot::Receiver<()>,
 ) {
     loop {
         let line: Line = tokio::select! {
             biased;
+            g = &mut gone, if !gone.is_terminated() => {
+                if g.is_ok() {
+                    // The client left: what is queued for it now (its acks), then close.
+                    while let Ok(l) = queue.try_recv() {
+                        if write(&mut w, &l).await.is_err() { break; }
+                    }
+                    break;
+                }
+                continue;
+            }
             k = &mut kill => {
                 match k {
                     Ok(why) => {

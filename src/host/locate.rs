@@ -84,13 +84,30 @@ pub async fn open(run_dir: &Path, watch: bool) -> Result<Remote, String> {
     }
     // A connection refused (or a pipe not found) means no process serves the run: say what the
     // run directory tells; a refusal after connecting (another user, another version) is the host's.
-    let conn = super::transport::connect(run_dir)
+    let silent = || {
+        format!(
+            "{}: no greeting from the run's host within {} s (it is overloaded or out of descriptors?)",
+            run_dir.display(),
+            GREETING.as_secs()
+        )
+    };
+    let conn = tokio::time::timeout(GREETING, super::transport::connect(run_dir))
         .await
+        .map_err(|_| silent())?
         .map_err(|e| not_attachable(run_dir, &e.to_string()))?;
-    super::client::attach_conn(conn, watch, Some(&super::transport::run_id(run_dir)))
-        .await
-        .map_err(|e| format!("{}: {e}", run_dir.display()))
+    // A host that accepts nothing (at its descriptor limit) leaves a connection in the
+    // kernel's queue unanswered: never wait for it for ever.
+    tokio::time::timeout(
+        GREETING,
+        super::client::attach_conn(conn, watch, Some(&super::transport::run_id(run_dir))),
+    )
+    .await
+    .map_err(|_| silent())?
+    .map_err(|e| format!("{}: {e}", run_dir.display()))
 }
+
+/// How long a client waits to be connected and greeted.
+pub const GREETING: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// The runs whose endpoints answer, oldest first.
 pub fn live(runs_dir: &Path) -> Vec<RunSummary> {
