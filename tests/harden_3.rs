@@ -393,3 +393,52 @@ fn a_client_that_sends_without_reading_cannot_grow_the_host() {
     drop(c);
     assert_eq!(run.ctl("abort").status.code(), Some(0));
 }
+
+// ---------------------------------------------------------------------------------------------
+// Outputs that overwrite (issue 28 §7)
+
+#[test]
+fn sim_server_record_never_truncates_an_existing_file() {
+    let t = tempfile::tempdir().unwrap();
+    let rec = t.path().join("transcript.jsonl");
+    std::fs::write(&rec, b"yesterday's session\n").unwrap();
+    let mut c = bin();
+    c.current_dir(t.path())
+        .args(["sim-server", "--port", "0", "--ports", "1", "--record"])
+        .arg(&rec);
+    let o = output_within(c, Duration::from_secs(30));
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--record"));
+    assert_eq!(std::fs::read(&rec).unwrap(), b"yesterday's session\n");
+}
+
+#[test]
+fn build_svg_never_names_a_file_the_build_reads() {
+    // `--svg` could overwrite the structure file or an input through its name or a link.
+    let t = tempfile::tempdir().unwrap();
+    let input = small_input(t.path());
+    let ring = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/structures/ring.toml")).unwrap();
+    std::fs::write(t.path().join("ring.svg"), &ring).unwrap();
+    std::os::unix::fs::symlink(&input, t.path().join("link.svg")).unwrap();
+    std::fs::hard_link(&input, t.path().join("hard.svg")).unwrap();
+    let before = std::fs::read(&input).unwrap();
+    for svg in ["ring.svg", "link.svg", "hard.svg"] {
+        let mut c = bin();
+        c.current_dir(t.path()).args([
+            "build",
+            "ring.svg",
+            "--headless",
+            "--fast",
+            "--max-steps",
+            "1",
+            "--runs-dir",
+            "runs",
+            "--svg",
+            svg,
+        ]);
+        let e = one_error_line(&output_within(c, Duration::from_secs(60)));
+        assert!(e.contains("--svg") && e.contains("a file the build reads"), "{svg}: {e}");
+    }
+    assert_eq!(std::fs::read(&input).unwrap(), before);
+    assert_eq!(std::fs::read_to_string(t.path().join("ring.svg")).unwrap(), ring);
+}

@@ -341,7 +341,7 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
 /// build stopped short, 130 aborted, 1 on an error.
 pub fn run(args: &BuildArgs) -> anyhow::Result<ExitCode> {
     let f = &args.flags;
-    check_svg_path(args.svg.as_deref())?;
+    check_svg_path(args.svg.as_deref(), &protected_files(args))?;
     if f.detach {
         return crate::host::detach::spawn();
     }
@@ -399,7 +399,8 @@ fn write_outputs(args: &BuildArgs, r: &BuildReport, frame: &ScanFrame, dir: &std
         eprintln!("error: write {}: {e}", report.display());
     }
     let svg_path = args.svg.clone().unwrap_or_else(|| dir.join("build.svg"));
-    let svg = std::fs::write(&svg_path, r.svg(inner(frame, 0.0)));
+    // Written beside and renamed over: a link at the name is replaced, never written through.
+    let svg = crate::util::atomic_write(&svg_path, r.svg(inner(frame, 0.0)).as_bytes());
     if let Err(e) = &svg {
         eprintln!("error: write {}: {e} (the SVG of the final positions)", svg_path.display());
     }
@@ -413,10 +414,53 @@ fn write_outputs(args: &BuildArgs, r: &BuildReport, frame: &ScanFrame, dir: &std
     }
 }
 
-/// `--svg FILE` is checked before the build starts: it is overwritten at the end, so it must be
-/// an SVG (never the journal, the structure or an input file) in a directory that exists.
-fn check_svg_path(svg: Option<&std::path::Path>) -> anyhow::Result<()> {
+/// The files a build reads, which `--svg` must never name: the structure, its species' inputs,
+/// input.json, the config, and on a resume every file of the run directory.
+fn protected_files(args: &BuildArgs) -> Vec<std::path::PathBuf> {
+    let c = &args.flags.common;
+    let mut out = vec![c.input.clone(), c.config.clone()];
+    if let Some(s) = &args.structure {
+        out.push(s.clone());
+        if let Ok(st) = Structure::load(s) {
+            out.extend(st.inputs.into_iter().flatten());
+        }
+    }
+    if let Some(dir) = &args.resume {
+        out.extend(std::fs::read_dir(dir).into_iter().flatten().flatten().map(|e| e.path()));
+    }
+    out
+}
+
+/// Whether two paths name one file: the same canonical path, or (Unix) the same inode, so a
+/// link or a second hard link to it counts.
+fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
+    let (Ok(ca), Ok(cb)) = (std::fs::canonicalize(a), std::fs::canonicalize(b)) else {
+        return false;
+    };
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        if let (Ok(ma), Ok(mb)) = (std::fs::metadata(a), std::fs::metadata(b))
+            && (ma.dev(), ma.ino()) == (mb.dev(), mb.ino())
+        {
+            return true;
+        }
+    }
+    ca == cb
+}
+
+/// `--svg FILE` is checked before the build starts: it is replaced at the end, so it must be
+/// an SVG (never the journal, the structure or an input file, by name, link or hard link) in a
+/// directory that exists.
+fn check_svg_path(svg: Option<&std::path::Path>, protected: &[std::path::PathBuf]) -> anyhow::Result<()> {
     let Some(p) = svg else { return Ok(()) };
+    if let Some(f) = protected.iter().find(|f| same_file(p, f)) {
+        bail!(
+            "--svg {}: is {}, a file the build reads; allowed: a new .svg file",
+            p.display(),
+            f.display()
+        );
+    }
     let is_svg = p.extension().is_some_and(|e| e.eq_ignore_ascii_case("svg"));
     if !is_svg {
         bail!(

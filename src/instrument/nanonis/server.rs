@@ -138,7 +138,12 @@ impl SimServer {
     pub async fn start(ip: IpAddr, ports: &[u16], sim: SimInstrument, dialect: Dialect, record: Option<PathBuf>) -> anyhow::Result<Self> {
         let record_file = match record {
             Some(p) => Some(StdMutex::new(
-                std::fs::File::create(&p).with_context(|| format!("--record {}", p.display()))?,
+                // A new file only, as `run --record`: an earlier transcript is never lost.
+                std::fs::OpenOptions::new()
+                    .write(true)
+                    .create_new(true)
+                    .open(&p)
+                    .with_context(|| format!("--record {}: a new file is needed (an existing one is never overwritten)", p.display()))?,
             )),
             None => None,
         };
