@@ -442,3 +442,50 @@ fn build_svg_never_names_a_file_the_build_reads() {
     assert_eq!(std::fs::read(&input).unwrap(), before);
     assert_eq!(std::fs::read_to_string(t.path().join("ring.svg")).unwrap(), ring);
 }
+
+// ---------------------------------------------------------------------------------------------
+// FIFOs (issue 28 §10)
+
+/// Makes a FIFO at `p`.
+fn mkfifo(p: &Path) {
+    let c = std::ffi::CString::new(p.to_str().unwrap()).unwrap();
+    // SAFETY: a valid NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0, "{}", p.display());
+}
+
+#[test]
+fn fifos_given_as_files_or_planted_in_run_directories_never_hang() {
+    // `--goals`, `--overview`, a structure's `inputs` and FIFOs at a run directory's fixed names
+    // hung the tool — `runs` and `attach` for every user of the runs directory.
+    let t = tempfile::tempdir().unwrap();
+    let run = short_run(t.path());
+    for name in ["journal.jsonl", "status.json", "run.lock", "events.jsonl"] {
+        let copy = t.path().join("runs").join(format!("20990101T000000Z-{:04x}", name.len()));
+        copy_run(&run, &copy);
+        std::fs::remove_file(copy.join(name)).unwrap();
+        mkfifo(&copy.join(name));
+    }
+    for args in [vec!["runs", "--runs-dir", "runs"], vec!["attach", "--runs-dir", "runs"]] {
+        let mut c = bin();
+        c.current_dir(t.path()).args(&args);
+        let o = output_within(c, Duration::from_secs(60));
+        assert!(!String::from_utf8_lossy(&o.stderr).contains("panicked"), "{args:?}");
+    }
+    mkfifo(&t.path().join("fifo"));
+    for flag in ["--goals", "--overview", "--load-q"] {
+        let mut c = bin();
+        c.current_dir(t.path())
+            .args(["run", "--headless", "--fast", "--max-steps", "1", "--runs-dir", "fresh", flag, "fifo"]);
+        let e = one_error_line(&output_within(c, Duration::from_secs(60)));
+        assert!(e.contains("fifo") && e.contains("not a regular file"), "{flag}: {e}");
+    }
+    let ring = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/structures/fig1.toml")).unwrap();
+    let s = t.path().join("s.toml");
+    std::fs::write(&s, ring.replace("adatom.json", "fifo")).unwrap();
+    let mut c = bin();
+    c.current_dir(t.path())
+        .args(["build", "s.toml", "--headless", "--fast", "--runs-dir", "fresh"]);
+    let e = one_error_line(&output_within(c, Duration::from_secs(60)));
+    assert!(e.contains("fifo") && e.contains("not a regular file"), "{e}");
+    assert!(!t.path().join("fresh").exists(), "a run directory was made");
+}

@@ -132,3 +132,23 @@ fn createc_pixel_data_beyond_the_cap_is_refused_before_inflating() {
     let e = refused(&detect(&f), &f, "too large");
     assert!(e.contains("Num.X × Num.Y"), "{e}");
 }
+
+#[test]
+fn a_scan_declaring_more_pixels_than_any_session_takes_is_refused_before_inflating() {
+    // A 5 MB .dat declaring 16000 × 16000 pixels (zeros compress ~1000:1) reached 5.5 GB and ran
+    // for minutes, through `detect` and `--overview` alike.
+    let t = tempfile::tempdir().unwrap();
+    let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::fast());
+    z.write_all(&vec![0u8; 64 << 20]).unwrap();
+    let f = createc(t.path(), "10", 16000, 16000, Some(z.finish().unwrap()));
+    journal_common::small_input(t.path());
+    let e = refused(&detect(&f), &f, "too large");
+    assert!(e.contains("Num.X × Num.Y = 16000 × 16000") && e.contains("at most 16777216"), "{e}");
+    let o = bin()
+        .current_dir(t.path())
+        .args(["run", "--headless", "--fast", "--max-steps", "1", "--overview", f.to_str().unwrap()])
+        .output_retry()
+        .unwrap();
+    assert!(err(&o).contains("at most 16777216"), "{}", err(&o));
+    assert!(!t.path().join("runs").exists(), "a run directory was made");
+}

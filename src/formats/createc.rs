@@ -2,7 +2,7 @@
 //! stream of little-endian float32 in DAC units: one leading non-pixel float, then
 //! channels × Num.Y × Num.X, then trailing floats that are not pixels.
 
-use super::{Channel, Direction, Format, Problem, Scan, ScanDirection, Setpoint, check_data_size, check_frame, num, orient, pixels};
+use super::{Channel, Direction, Format, Problem, Scan, ScanDirection, Setpoint, check_data_size, check_frame, check_pixels, num, orient, pixels};
 use crate::image::{ScanFrame, ScanImage};
 use std::io::Read;
 
@@ -21,6 +21,7 @@ pub fn parse(bytes: &[u8]) -> Result<Scan, Problem> {
     let header = parse_header(&cp1252(&bytes[..end]));
     let h = Header(&header);
     let (nx, ny) = (pixels("Num.X", h.get("Num.X")?)?, pixels("Num.Y", h.get("Num.Y")?)?);
+    check_pixels(nx, ny, "Num.X × Num.Y")?;
     let n_chan = h.num("Channels")?;
     if !(1.0..=64.0).contains(&n_chan) || n_chan.fract() != 0.0 {
         return Err(Problem::BadValue {

@@ -228,6 +228,22 @@ fn check_frame(f: &ScanFrame, keys: [&str; 3]) -> Result<(), Problem> {
     Ok(())
 }
 
+/// Most pixels of one image (4096 × 4096; one side may be up to 16 384 pixels long): far above any
+/// scan a manipulation session takes, and what the detector handles in seconds. A header that
+/// declares more is refused before anything is inflated or allocated.
+pub const MAX_PIXELS: usize = 4096 * 4096;
+
+/// Refuses an image of more than [`MAX_PIXELS`] pixels; `key` names the header's size key.
+fn check_pixels(nx: usize, ny: usize, key: &str) -> Result<(), Problem> {
+    if nx.saturating_mul(ny) > MAX_PIXELS {
+        return Err(Problem::TooLarge(format!(
+            "{key} = {nx} × {ny} = {} pixels, a scan may have at most {MAX_PIXELS} (4096 × 4096)",
+            nx.saturating_mul(ny)
+        )));
+    }
+    Ok(())
+}
+
 /// Refuses pixel data larger than [`MAX_DATA_BYTES`] before anything is allocated for it.
 fn check_data_size(floats: u128, what: &str) -> Result<usize, Problem> {
     let bytes = floats.saturating_mul(4);

@@ -1,6 +1,8 @@
 //! Nanonis `.sxm`: `:KEY:` header lines, `:SCANIT_END:`, bytes 0x1A 0x04, then float32 frames.
 
-use super::{Channel, Direction, Format, Problem, Scan, ScanDirection, Setpoint, check_data_size, check_frame, num, orient, pixels, to_nm};
+use super::{
+    Channel, Direction, Format, Problem, Scan, ScanDirection, Setpoint, check_data_size, check_frame, check_pixels, num, orient, pixels, to_nm,
+};
 use crate::image::{ScanFrame, ScanImage};
 
 /// The first bytes of every `.sxm` file.
@@ -31,6 +33,7 @@ fn build(header: Vec<(String, String)>, data: &[u8]) -> Result<Scan, Problem> {
     let get = |k: &str| value(&header, k).ok_or_else(|| Problem::MissingKey(k.into()));
     let big_endian = endianness(get("SCANIT_TYPE")?)?;
     let (nx, ny) = pair(get("SCAN_PIXELS")?, "SCAN_PIXELS", pixels)?;
+    check_pixels(nx, ny, "SCAN_PIXELS")?;
     let (w, h) = pair(get("SCAN_RANGE")?, "SCAN_RANGE", num)?;
     if w <= 0.0 || h <= 0.0 {
         return Err(Problem::BadValue {
