@@ -71,6 +71,36 @@ fn points(v: &Value) -> Vec<Point> {
 
 /// Most blocks (movable and skipped) a plan line may hold.
 const MAX_BLOCKS: usize = 1000;
+/// Most plans a build journal may number (a build re-plans after each of its moves).
+const MAX_PLANS: u64 = 1_000_000;
+/// Largest |coordinate| of a journalled position, nm (the scanner's whole range, generously).
+const MAX_NM: f64 = 1e6;
+/// Longest build time a plan line may carry, s (ten years).
+const MAX_TIME_S: f64 = 3.2e8;
+
+/// Refuses a position no instrument reaches (not finite, beyond ±[`MAX_NM`]).
+fn check_points(key: &str, v: &[Point]) -> Result<(), String> {
+    match v
+        .iter()
+        .find(|p| !(p.0.is_finite() && p.1.is_finite() && p.0.abs() <= MAX_NM && p.1.abs() <= MAX_NM))
+    {
+        Some(p) => Err(format!("{key}: ({}, {}) nm: allowed: finite, within ±{MAX_NM} nm", p.0, p.1)),
+        None => Ok(()),
+    }
+}
+
+/// The sites of the journalled structure (None before its line).
+fn site_count(p: &Previous) -> Option<usize> {
+    p.structure.as_ref()?.get("sites_nm")?.as_array().map(Vec::len)
+}
+
+/// Refuses a site index the structure does not have.
+fn check_site(p: &Previous, key: &str, site: usize) -> Result<(), String> {
+    match site_count(p) {
+        Some(n) if site >= n => Err(format!("{key} = {site}: allowed: 0 … {} (the structure's sites)", n.saturating_sub(1))),
+        _ => Ok(()),
+    }
+}
 
 /// Reads `build.jsonl`; an error names the file and the line.
 pub fn read(path: &Path) -> Result<Previous, String> {
@@ -108,23 +138,38 @@ pub fn read(path: &Path) -> Result<Previous, String> {
 /// One `{"plan": …}` line: the move that ended before it, then the state it saw.
 fn take_plan(p: &mut Previous, plan: &Value) -> Result<(), String> {
     if let (Some(last), Some((_, site))) = (plan.get("last_move").filter(|v| !v.is_null()), p.moving) {
+        let count = last["manipulations"].as_u64().and_then(|n| u32::try_from(n).ok());
         p.moves.push(MoveReport {
             site,
-            manipulations: last["manipulations"].as_u64().ok_or("last_move.manipulations: not a count")? as u32,
+            manipulations: count.ok_or("last_move.manipulations: not a count (0 … 2³² − 1)")?,
             reached: last["reached"].as_bool().unwrap_or(false),
             why: last["why"].as_str().unwrap_or_default().to_string(),
         });
     }
-    p.plans = plan["n"]
-        .as_u64()
-        .and_then(|n| u32::try_from(n).ok())
-        .ok_or("plan.n: not a count (0 … 2³² − 1)")?;
+    let n = plan["n"].as_u64().filter(|&n| n > u64::from(p.plans) && n <= MAX_PLANS);
+    p.plans = n.ok_or_else(|| {
+        format!(
+            "plan.n = {}: allowed: {} … {MAX_PLANS}, after the plans before it",
+            plan["n"],
+            p.plans + 1
+        )
+    })? as u32;
     p.last_plan_time = plan["time_s"].as_f64().zip(plan["at_s"].as_f64());
+    if let Some((t, at)) = p.last_plan_time
+        && !((0.0..=MAX_TIME_S).contains(&t) && at.is_finite() && at >= 0.0)
+    {
+        return Err(format!(
+            "plan.time_s = {t}, at_s = {at}: allowed: 0 … {MAX_TIME_S} s and a time since 1970"
+        ));
+    }
     p.reference = point(&plan["reference_nm"]);
+    check_points("plan.reference_nm", p.reference.as_slice())?;
     let fixed = points(&plan["fixed_nm"]);
+    check_points("plan.fixed_nm", &fixed)?;
     // The reference is the first fixed adsorbate; the rest are skipped blocks.
     p.skipped = fixed.into_iter().skip(usize::from(p.reference.is_some())).collect();
     let movable = points(&plan["blocks_nm"]);
+    check_points("plan.blocks_nm", &movable)?;
     // A build's overview holds tens of blocks; a tampered file must not make planning endless.
     if movable.len() + p.skipped.len() > MAX_BLOCKS {
         return Err(format!(
@@ -133,21 +178,36 @@ fn take_plan(p: &mut Previous, plan: &Value) -> Result<(), String> {
         ));
     }
     let labels = |key: &str, n: usize| -> Vec<usize> {
-        let v: Vec<usize> = plan[key]
-            .as_array()
-            .map(|a| a.iter().map(|k| k.as_u64().unwrap_or(0) as usize).collect())
-            .unwrap_or_default();
+        // A species beyond the build's most is no species: read as 0, as a missing label is.
+        let species = |k: &Value| {
+            k.as_u64()
+                .filter(|&k| k < crate::session::journal::layout::MAX_SPECIES as u64)
+                .unwrap_or(0) as usize
+        };
+        let v: Vec<usize> = plan[key].as_array().map(|a| a.iter().map(species).collect()).unwrap_or_default();
         if v.len() == n { v } else { vec![0; n] }
     };
     p.block_species = labels("block_species", movable.len());
     p.block_species.extend(labels("skipped_species", p.skipped.len()));
     p.blocks = movable.into_iter().chain(p.skipped.iter().copied()).collect();
     let first = &plan["moves"][0];
-    p.moving = point(&first["from_nm"]).zip(first["site"].as_u64().map(|s| s as usize));
+    p.moving = point(&first["from_nm"]).zip(first["site"].as_u64().map(|s| usize::try_from(s).unwrap_or(usize::MAX)));
+    if let Some((from, site)) = p.moving {
+        check_points("plan.moves[0].from_nm", &[from])?;
+        check_site(p, "plan.moves[0].site", site)?;
+    }
     p.filled = plan["filled"]
         .as_array()
-        .map(|a| a.iter().filter_map(|f| f.get(0)?.as_u64()).map(|s| s as usize).collect())
+        .map(|a| {
+            a.iter()
+                .filter_map(|f| f.get(0)?.as_u64())
+                .map(|s| usize::try_from(s).unwrap_or(usize::MAX))
+                .collect()
+        })
         .unwrap_or_default();
+    for &s in &p.filled {
+        check_site(p, "plan.filled", s)?;
+    }
     Ok(())
 }
 
@@ -217,6 +277,30 @@ mod tests {
         assert!(e.contains("build.jsonl: missing or empty: not a build's run directory"), "{e}");
         std::fs::write(t.path().join(BUILD_JOURNAL), "{\"plan\": {\"n\": \"x\"}}\n").unwrap();
         let e = read(&t.path().join(BUILD_JOURNAL)).unwrap_err();
-        assert!(e.contains("line 1: plan.n: not a count"), "{e}");
+        assert!(e.contains("line 1: plan.n = \"x\": allowed: 1 …"), "{e}");
+    }
+
+    #[test]
+    fn a_tampered_journal_is_refused_naming_the_line_and_the_key() {
+        // plan n 4294967295 wrapped to 0, a site index of 2⁶⁴ − 1 and `time_s: -1e308` reached
+        // the report unchecked.
+        let t = tempfile::tempdir().unwrap();
+        let path = t.path().join(BUILD_JOURNAL);
+        let head = r#"{"structure":{"sites_nm":[[0,0],[3,0]]}}"#;
+        let plan = |body: &str| format!(r#"{head}{}{{"plan":{{{body}}}}}{}"#, "\n", "\n");
+        for (body, key) in [
+            (r#""n":4294967295"#, "plan.n = 4294967295"),
+            (r#""n":1,"moves":[{"site":18446744073709551615,"from_nm":[1,1]}]"#, "plan.moves[0].site"),
+            (r#""n":1,"filled":[[7,0]]"#, "plan.filled = 7"),
+            (r#""n":1,"time_s":-1e308,"at_s":5.0"#, "plan.time_s"),
+            (r#""n":1,"blocks_nm":[[1e300,0]]"#, "plan.blocks_nm"),
+        ] {
+            std::fs::write(&path, plan(body)).unwrap();
+            let e = read(&path).unwrap_err();
+            assert!(e.contains("line 2: ") && e.contains(key) && e.contains("allowed"), "{body}: {e}");
+        }
+        let twice = format!("{head}\n{{\"plan\":{{\"n\":1}}}}\n{{\"plan\":{{\"n\":1}}}}\n");
+        std::fs::write(&path, twice).unwrap();
+        assert!(read(&path).unwrap_err().contains("line 3: plan.n = 1"), "numbers only go up");
     }
 }
