@@ -81,11 +81,18 @@ pub fn run(args: &AttachArgs) -> anyhow::Result<ExitCode> {
         let log = runs_dir.join("mamstm.log");
         crate::ui::logging::init_file_log(&log).with_context(|| format!("log file {}", log.display()))?;
         let link = remote.link.clone();
+        let last = remote.handle.snapshots.clone();
         let reason = crate::ui::run_tui_with(remote.handle, &settings, Some(link.clone())).await?;
         tracing::info!(target: "mamstm::ui", "attach ended: {reason:?}, link {:?}", link.state());
         Ok(match link.state() {
             LinkState::Connected => {
-                println!("detached from run {}; it goes on (`mamstm attach {}` to come back)", link.run, link.run);
+                // A paused run does not "go on": it waits for a resume.
+                let how = match last.borrow().status {
+                    crate::session::RunStatus::Paused => "it stays paused",
+                    crate::session::RunStatus::WaitingForUser(_) => "it waits for the user",
+                    _ => "it goes on",
+                };
+                println!("detached from run {}; {how} (`mamstm attach {}` to come back)", link.run, link.run);
                 ExitCode::SUCCESS
             }
             LinkState::Ended => ExitCode::SUCCESS,
