@@ -196,14 +196,14 @@ fn open_run(args: &RunArgs, tui: bool) -> anyhow::Result<(Input, Settings, Sessi
         let (input, settings, mut cfg, run) = resumed(args, dir, tui)?;
         precheck(&args.flags, &settings)?;
         let r = cfg.resume.as_ref().expect("resumed sets it");
-        eprintln!(
+        crate::util::note_line(&format!(
             "resuming {}: {} manipulations, {} goals reached, {} records replayed after the checkpoint",
             run.path.display(),
             r.manipulations,
             r.goals_reached,
             r.replayed
-        );
-        r.notes.iter().for_each(|n| eprintln!("resume: {n}"));
+        ));
+        r.notes.iter().for_each(|n| crate::util::note_line(&format!("resume: {n}")));
         let journal = Journal::reopen(run, &cfg).map_err(anyhow::Error::msg)?;
         cfg.run_dir = Some(journal.dir().path.clone());
         return Ok((input, settings, cfg, journal));
@@ -216,7 +216,7 @@ fn open_run(args: &RunArgs, tui: bool) -> anyhow::Result<(Input, Settings, Sessi
     let mut cfg = session_config(args, &input, &settings, tui)?;
     let journal = Journal::create(std::path::Path::new(&settings.journal.runs_dir), &cfg).map_err(anyhow::Error::msg)?;
     cfg.run_dir = Some(journal.dir().path.clone());
-    eprintln!("run directory: {}", journal.dir().path.display());
+    crate::util::note_line(&format!("run directory: {}", journal.dir().path.display()));
     Ok((input, settings, cfg, journal))
 }
 
@@ -285,7 +285,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
         && !f.host
         && let Some(dir) = &run_dir
     {
-        eprintln!("{}", end_summary(&ended, dir));
+        crate::util::note_line(&end_summary(&ended, dir));
     }
     Ok(match ended.outcome {
         Outcome::Finished => std::process::ExitCode::SUCCESS,

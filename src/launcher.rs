@@ -345,7 +345,7 @@ async fn drive<I: crate::instrument::Instrument + 'static>(inst: Guarded<I>, l: 
             }
             Err(e) => {
                 tracing::warn!("not attachable: cannot host the endpoint: {e}");
-                eprintln!("warning: this run cannot be attached: {e}");
+                crate::util::note_line(&format!("warning: this run cannot be attached: {e}"));
                 None
             }
         },

@@ -10,6 +10,13 @@ pub fn secs(v: f64) -> Duration {
     Duration::try_from_secs_f64(v.clamp(0.0, 1e7)).unwrap_or(Duration::ZERO)
 }
 
+/// A line on stderr that never panics: a session's notes are not worth a crash when stderr is
+/// a full disk (a detached host's host.log) or closed (`2>/dev/full`).
+pub fn note_line(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "{line}");
+}
+
 /// How long a refused rename is retried on Windows before it is reported.
 pub const RENAME_RETRY: Duration = Duration::from_secs(2);
 

@@ -489,3 +489,69 @@ fn fifos_given_as_files_or_planted_in_run_directories_never_hang() {
     assert!(e.contains("fifo") && e.contains("not a regular file"), "{e}");
     assert!(!t.path().join("fresh").exists(), "a run directory was made");
 }
+
+// ---------------------------------------------------------------------------------------------
+// Found by this stop's own hostile pass
+
+#[test]
+fn a_linked_images_directory_and_structure_copy_are_refused_and_stderr_on_a_full_disk_is_no_crash() {
+    let t = tempfile::tempdir().unwrap();
+    let run = short_run(t.path());
+    // `images` as a link: the scans went to its target.
+    let outside = t.path().join("elsewhere");
+    std::fs::create_dir(&outside).unwrap();
+    let _ = std::fs::remove_dir_all(run.join("images"));
+    std::os::unix::fs::symlink(&outside, run.join("images")).unwrap();
+    let cfg = journal_common::config(t.path(), "[journal]\nsave_images = true\n");
+    let mut c = bin();
+    c.current_dir(t.path())
+        .args(["run", "--headless", "--fast", "--max-steps", "5", "--config"])
+        .arg(&cfg)
+        .arg("--resume")
+        .arg(&run);
+    let o = output_within(c, Duration::from_secs(120));
+    assert_eq!(o.status.code(), Some(3), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read_dir(&outside).unwrap().count(), 0, "scans written through the link");
+    // The session's notes on a stderr that cannot be written: exit 3 as usual, not a panic (101).
+    let input = small_input(t.path());
+    let mut c = bin();
+    c.current_dir(t.path())
+        .args(["run", "--headless", "--fast", "--max-steps", "2", "--runs-dir", "full", "--input"])
+        .arg(&input)
+        .stderr(std::fs::File::options().write(true).open("/dev/full").unwrap());
+    let status = c.status().unwrap();
+    assert_eq!(status.code(), Some(3), "stderr on /dev/full");
+    // A build's structure copy as a link is refused on resume.
+    let ring = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/structures/ring.toml");
+    let mut c = bin();
+    c.current_dir(t.path())
+        .args(["build", ring, "--headless", "--fast", "--max-steps", "2", "--runs-dir", "b"]);
+    let _ = output_within(c, Duration::from_secs(120));
+    let b = journal_common::only_run(&t.path().join("b"));
+    let copy = b.join("structure.toml");
+    std::fs::rename(&copy, t.path().join("real.toml")).unwrap();
+    std::os::unix::fs::symlink(t.path().join("real.toml"), &copy).unwrap();
+    let mut c = bin();
+    c.current_dir(t.path())
+        .args(["build", "--headless", "--fast", "--max-steps", "2", "--resume"])
+        .arg(&b);
+    let o = output_within(c, Duration::from_secs(60));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(e.contains("structure.toml") && e.contains("symbolic link"), "{e}");
+}
+
+#[test]
+fn connections_that_never_say_hello_do_not_hold_the_clients_places() {
+    // 64 connections without a hello held every place for good: `ctl abort` was refused.
+    let run = attach_common::Run::detach(&["--fast", "--max-steps", "100000"]);
+    run.wait_journalled(1, 60);
+    let silent: Vec<_> = (0..mamstm::host::endpoint::MAX_CLIENTS)
+        .map(|_| std::os::unix::net::UnixStream::connect(run.path().join("control.sock")).unwrap())
+        .collect();
+    std::thread::sleep(Duration::from_secs(11));
+    let o = run.ctl("status");
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    drop(silent);
+    assert_eq!(run.ctl("abort").status.code(), Some(0));
+}

@@ -283,7 +283,11 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
     );
     r.state.goals_reached = r.state.goals_reached.max(kept);
     let time_before_s = prev.time_before_s(last_activity);
-    let copy = r.dir.file(STRUCTURE_COPY);
+    // The run directory's copy: never read through a link planted at its name.
+    let copy = r
+        .dir
+        .member(STRUCTURE_COPY)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", r.dir.file(STRUCTURE_COPY).display()))?;
     let structure = Structure::load(&copy)?;
     check_copy(&copy, &structure, prev.structure.as_ref())?;
     let sites = structure.lab_sites(None);

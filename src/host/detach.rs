@@ -159,7 +159,7 @@ pub async fn host(
             RunStatus::Failed(w) => w.clone(),
             s => s.label().to_string(),
         };
-        eprintln!("error: the session stopped before it was up: {why}");
+        crate::util::note_line(&format!("error: the session stopped before it was up: {why}"));
         return ended(task.await);
     }
     let Some(dir) = run_dir else {
@@ -174,7 +174,7 @@ pub async fn host(
     tracing::info!(target: "mamstm::host", "detached run up in {}", dir.display());
     tokio::select! {
         sig = crate::signals::termination() => {
-            eprintln!("{sig}: aborting, bringing the instrument to the safe state");
+            crate::util::note_line(&format!("{sig}: aborting, bringing the instrument to the safe state"));
             let _ = commander.send(C::Abort).await;
             ended(task.await)
         }

@@ -19,6 +19,8 @@ const LAST_LINES: Duration = Duration::from_millis(300);
 /// Commands of one client on their way to the session at once; its further lines wait unread
 /// (a client that sends without reading cannot grow the host).
 const IN_FLIGHT: u32 = 8;
+/// How long a new connection may take to say hello.
+const HELLO_DUE: Duration = Duration::from_secs(10);
 /// Clients served at once; more are refused in one line (each holds a descriptor).
 pub const MAX_CLIENTS: usize = 64;
 
@@ -145,7 +147,8 @@ async fn greet<R: tokio::io::AsyncBufRead + Unpin>(r: &mut R, w: &mut WriteHalf<
 async fn connection(hub: Hub, conn: Conn, id: Identity, counted: Counted) {
     let (r, mut w) = tokio::io::split(conn);
     let mut r = BufReader::new(r);
-    let Some(watching) = greet(&mut r, &mut w).await else {
+    // A hello is due at once: a connection that never greets must not hold a client's place.
+    let Ok(Some(watching)) = tokio::time::timeout(HELLO_DUE, greet(&mut r, &mut w)).await else {
         let _ = w.shutdown().await;
         return;
     };

@@ -420,8 +420,14 @@ impl Observer for Journal {
         }
         let k = if self.scans_since.0 == n { self.scans_since.1 + 1 } else { 0 };
         self.scans_since = (n, k);
-        let path = self.dir.file("images").join(format!("m{n:06}-{k}.f32"));
-        std::fs::create_dir_all(path.parent().expect("has a parent")).map_err(|e| io_err(&path, e))?;
+        let dir = self.dir.file("images");
+        let path = dir.join(format!("m{n:06}-{k}.f32"));
+        match std::fs::symlink_metadata(&dir) {
+            // A directory of its own only: a link planted at `images` would take the scans elsewhere.
+            Ok(m) if !m.is_dir() => return Err(format!("{}: is not a directory of its own (a link?); scans are not saved", dir.display())),
+            Ok(_) => {}
+            Err(_) => std::fs::create_dir(&dir).map_err(|e| io_err(&dir, e))?,
+        }
         crate::util::atomic_write(&path, &crate::image::encode_f32(image)).map_err(|e| io_err(&path, e))
     }
 

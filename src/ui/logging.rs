@@ -16,6 +16,9 @@ pub fn init_file_log(path: &Path) -> anyhow::Result<()> {
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_ansi(false)
+        // Its own write errors would go to stderr with eprintln!, which panics when stderr is
+        // host.log on a full disk: a log line that cannot be written is lost, nothing more.
+        .log_internal_errors(false)
         .with_writer(Mutex::new(file))
         .try_init()
         .map_err(|e| anyhow::anyhow!("cannot start the log: {e}"))
