@@ -42,7 +42,9 @@ enum Links {
 /// The open and its checks, on the opened handle.
 fn open(path: &Path, opts: &mut OpenOptions, links: Links, writes: bool) -> io::Result<File> {
     flags(opts, links);
-    let f = opts.open(path).map_err(|e| if is_link_refusal(&e) { link_error() } else { e })?;
+    let f = opts
+        .open(path)
+        .map_err(|e| if is_link_refusal(&e) { link_error() } else { explain(path, e) })?;
     let m = f.metadata()?;
     #[cfg(windows)]
     {
@@ -54,15 +56,7 @@ fn open(path: &Path, opts: &mut OpenOptions, links: Links, writes: bool) -> io::
         }
     }
     if !m.is_file() {
-        let what = if m.is_dir() {
-            "a directory"
-        } else {
-            "not a regular file (a FIFO, socket or device?)"
-        };
-        return Err(io::Error::new(
-            io::ErrorKind::InvalidInput,
-            format!("is {what}; only regular files are opened"),
-        ));
+        return Err(not_regular(&m));
     }
     #[cfg(unix)]
     {
@@ -77,6 +71,25 @@ fn open(path: &Path, opts: &mut OpenOptions, links: Links, writes: bool) -> io::
     }
     let _ = writes;
     Ok(f)
+}
+
+/// The refusal of what is not a regular file.
+fn not_regular(m: &std::fs::Metadata) -> io::Error {
+    let what = if m.is_dir() {
+        "a directory"
+    } else {
+        "not a regular file (a FIFO, socket or device?)"
+    };
+    io::Error::new(io::ErrorKind::InvalidInput, format!("is {what}; only regular files are opened"))
+}
+
+/// A failed open said plainly where the path is a directory (Windows refuses to open one with
+/// "Access denied"); any other error as it is.
+fn explain(path: &Path, e: io::Error) -> io::Error {
+    match std::fs::symlink_metadata(path) {
+        Ok(m) if m.is_dir() => not_regular(&m),
+        _ => e,
+    }
 }
 
 /// Open flags: never block on a FIFO (Unix `O_NONBLOCK`, cleared again once the file is known to

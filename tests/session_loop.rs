@@ -126,15 +126,6 @@ async fn goals_can_be_added_moved_and_deleted() {
 struct GoalsNotSaved;
 
 impl Observer for GoalsNotSaved {
-    fn step(&mut self, _: &StepRecord, _: &Agent) -> Result<(), String> {
-        Ok(())
-    }
-    fn event(&mut self, _: &Event) -> Result<(), String> {
-        Ok(())
-    }
-    fn finish(&mut self, _: &[&Agent], _: &Outcome) -> Result<(), String> {
-        Ok(())
-    }
     fn goals(&mut self, _: &[MoietyPlan], _: bool) -> Result<(), String> {
         Err("plan.json: No space left on device".into())
     }

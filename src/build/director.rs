@@ -5,11 +5,12 @@
 
 use super::build_log::BuildLog;
 use super::plan::{Blocked, Move, Obstacle, Plan, PlanInput, plan};
+use super::plan_view::{initial_view, label_species, view_of};
 use super::report::{BuildReport, Labels, MoveReport};
 use super::route::min_clearance;
 use super::structure::Structure;
 use crate::image::ScanFrame;
-use crate::session::build_view::{BuildView, Interrupt, SiteView};
+use crate::session::build_view::{BuildView, Interrupt};
 use crate::session::director::{Directive, Director, MoveResult};
 use crate::session::run::MoietyPlan;
 use crate::vision::Detection;
@@ -493,57 +494,6 @@ pub fn journalled(s: &Structure) -> serde_json::Value {
         "sites_nm": s.sites_nm, "reference_nm": s.reference_nm, "species": s.species,
         "clearance_nm": s.clearance_nm, "order": s.order,
     })
-}
-
-/// Before the first plan: the sites where the structure file puts them, all open, so
-/// front-ends show a build (and send its commands) from the start.
-fn initial_view(structure: &Structure) -> BuildView {
-    let sites = structure.lab_sites(None);
-    let none = Plan {
-        filled: vec![],
-        moves: vec![],
-        unassigned: vec![],
-        blocked: None,
-    };
-    let mut view = view_of(&none, &sites, &[], 0);
-    label_species(&mut view, structure, None);
-    view
-}
-
-/// A mixed build's view names the species of every site and of the moving block.
-fn label_species(view: &mut BuildView, structure: &Structure, moving: Option<usize>) {
-    if structure.species_names.len() > 1 {
-        for (v, &k) in view.sites.iter_mut().zip(&structure.site_species) {
-            v.species = k;
-        }
-        (view.species, view.moving_species) = (structure.species_names.clone(), moving);
-    }
-}
-
-/// The plan as front-ends draw it.
-fn view_of(plan: &Plan, sites: &[Point], skipped: &[Point], n_plan: u32) -> BuildView {
-    let filled: Vec<usize> = plan.filled.iter().map(|f| f.0).collect();
-    let first = plan.moves.first();
-    BuildView {
-        sites: sites
-            .iter()
-            .enumerate()
-            .map(|(i, &at_nm)| SiteView {
-                at_nm,
-                filled: filled.contains(&i),
-                species: 0,
-            })
-            .collect(),
-        links: plan.moves.iter().map(|m| (m.from_nm, m.site)).collect(),
-        route: first
-            .map(|m| std::iter::once(m.from_nm).chain(m.path_nm.iter().copied()).collect())
-            .unwrap_or_default(),
-        current_site: first.map(|m| m.site),
-        skipped: skipped.to_vec(),
-        plans: n_plan,
-        species: vec![],
-        moving_species: None,
-    }
 }
 
 /// Every other moiety of the overview with the least distance the moving block may come to it:

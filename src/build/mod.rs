@@ -7,6 +7,7 @@ pub mod build_log;
 pub mod cli;
 pub mod director;
 pub mod plan;
+pub mod plan_view;
 pub mod report;
 pub mod resume;
 pub mod route;

@@ -9,12 +9,18 @@ use crate::learn::Agent;
 
 /// What the loop hands to an observer (the journal) after each step and event.
 pub trait Observer: Send {
-    /// A manipulation was done and learnt from.
-    fn step(&mut self, record: &StepRecord, agent: &Agent) -> Result<(), String>;
-    /// An event happened.
-    fn event(&mut self, event: &Event) -> Result<(), String>;
-    /// The session ends: final checkpoints.
-    fn finish(&mut self, agents: &[&Agent], outcome: &Outcome) -> Result<(), String>;
+    /// A manipulation was done and learnt from. Default: keep nothing.
+    fn step(&mut self, _record: &StepRecord, _agent: &Agent) -> Result<(), String> {
+        Ok(())
+    }
+    /// An event happened. Default: keep nothing.
+    fn event(&mut self, _event: &Event) -> Result<(), String> {
+        Ok(())
+    }
+    /// The session ends: final checkpoints. Default: keep nothing.
+    fn finish(&mut self, _agents: &[&Agent], _outcome: &Outcome) -> Result<(), String> {
+        Ok(())
+    }
     /// The goals changed (a goal added, moved or deleted, a moiety added): the moieties with
     /// their current position and whole goal lists. Default: keep nothing.
     fn goals(&mut self, _moieties: &[MoietyPlan], _cyclic: bool) -> Result<(), String> {
@@ -33,14 +39,4 @@ pub trait Observer: Send {
 #[derive(Debug, Default)]
 pub struct NoObserver;
 
-impl Observer for NoObserver {
-    fn step(&mut self, _: &StepRecord, _: &Agent) -> Result<(), String> {
-        Ok(())
-    }
-    fn event(&mut self, _: &Event) -> Result<(), String> {
-        Ok(())
-    }
-    fn finish(&mut self, _: &[&Agent], _: &Outcome) -> Result<(), String> {
-        Ok(())
-    }
-}
+impl Observer for NoObserver {}
