@@ -86,7 +86,7 @@ pub async fn open(run_dir: &Path, watch: bool) -> Result<Remote, String> {
     // run directory tells; a refusal after connecting (another user, another version) is the host's.
     let silent = || {
         format!(
-            "{}: no greeting from the run's host within {} s (it is overloaded or out of descriptors?)",
+            "{}: no greeting (or first snapshot) from the run's host within {} s (it is overloaded or out of descriptors?)",
             run_dir.display(),
             GREETING.as_secs()
         )
