@@ -174,7 +174,7 @@ impl BuildDirector {
     /// one writer, the director.
     pub fn record(&mut self, v: serde_json::Value) -> Result<(), String> {
         self.journal(v);
-        self.log.as_mut().map_or(Ok(()), BuildLog::flush)
+        self.flush_journal()
     }
 
     fn journal(&mut self, v: serde_json::Value) {
