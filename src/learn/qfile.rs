@@ -99,14 +99,23 @@ pub fn save_values(path: &Path, header: &TableHeader, values: &[f32]) -> std::io
     let mut crc = crc32fast::Hasher::new();
     // The fastest level: zeros compress as well, and a checkpoint must not hold the writer long.
     let mut lz = flate2::write::DeflateEncoder::new(buf, flate2::Compression::fast());
-    let mut row = Vec::with_capacity(n_actions * 4);
-    for s in 0..n_states {
-        row.clear();
-        for a in 0..n_actions {
-            row.extend_from_slice(&values[a * n_states + s].to_le_bytes());
+    // Transposed in tiles of TILE states × TILE actions, small enough for the first-level cache:
+    // a state at a time strides through the whole table for every value.
+    const TILE: usize = 64;
+    let mut block = vec![0u8; TILE * n_actions * 4];
+    for s0 in (0..n_states).step_by(TILE) {
+        let len = TILE.min(n_states - s0);
+        for a0 in (0..n_actions).step_by(TILE) {
+            for k in 0..len {
+                for a in a0..(a0 + TILE).min(n_actions) {
+                    let at = (k * n_actions + a) * 4;
+                    block[at..at + 4].copy_from_slice(&values[a * n_states + s0 + k].to_le_bytes());
+                }
+            }
         }
-        crc.update(&row);
-        lz.write_all(&row)?;
+        let bytes = &block[..len * n_actions * 4];
+        crc.update(bytes);
+        lz.write_all(bytes)?;
     }
     let mut buf = lz.finish()?;
     buf.extend_from_slice(&crc.finalize().to_le_bytes());
