@@ -8,7 +8,9 @@
 //! in the plain `cargo test --release`, and fail (not skip) when asked for without the exe.
 #![cfg(unix)]
 
+#[path = "suite/journal_common/mod.rs"]
 mod journal_common;
+#[path = "suite/spawn_common/mod.rs"]
 mod spawn_common;
 
 use journal_common::{assert_consecutive, records, small_input, status_state};

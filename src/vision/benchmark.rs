@@ -1,6 +1,6 @@
 //! The detection benchmark (docs/detection.md): the conditions of the table, scoring the
 //! detector on seeded scenes of each, and the Cramér–Rao bound of the position error that every
-//! row is compared with. `mamstm detect-bench` and tests/detect_bench.rs both run it.
+//! row is compared with. `mamstm detect-bench` and tests/suite/detect_bench.rs both run it.
 
 use super::scenes::{Artefacts, Condition, Profile, scene};
 use super::score::{Score, score};

@@ -1,7 +1,6 @@
 //! docs/structures/adatom.json, the adatom species of a mixed build: a valid input for both
 //! modes, adatom-sized and round, and it learns on the simulator (vertical and lateral).
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use mamstm::config::input::Input;
 use std::path::{Path, PathBuf};

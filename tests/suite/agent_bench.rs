@@ -2,8 +2,7 @@
 //! runs both agents on the same seeds and writes the side-by-side files; the model agent beats
 //! the paper's at a small budget (fixed seeds: exact, not flaky).
 
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use mamstm::bench::protocol::Protocol;
 use mamstm::bench::{Config, bench};

@@ -2,10 +2,7 @@
 //! carry its statistics (e-<mode>-<n>.bin), and a resume rebuilds exactly the state the journal
 //! implies; a damaged statistics file is one error line naming it.
 
-mod journal_common;
-mod spawn_common;
-
-use journal_common::*;
+use crate::journal_common::*;
 use mamstm::config::agent_kind::AgentKind;
 use mamstm::config::input::{Input, Mode};
 use mamstm::learn::Agent;

@@ -1,7 +1,6 @@
 //! The Action Space Mask routine end to end on the simulator: scans, detection, drags, verdicts,
 //! the written files, the safety envelope and the stop at a pick-up on a non-simulator.
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use mamstm::asm::{AsmError, Headless, MaskHooks, MaskPlan, Pickup, PickupAction, Progress, cli::simulated, measure_mask, output};
 use mamstm::config::input::Input;

@@ -2,10 +2,9 @@
 //! its clients, is paused and resumed from outside, survives a frozen client, reports its own
 //! crash, and answers protocol errors without stopping.
 #![cfg(unix)]
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
-mod attach_common;
+use crate::attach_common;
 
 use attach_common::{Run, bin, snapshot_status};
 use serde_json::Value;

@@ -2,13 +2,10 @@
 //! protocol: a goal added by one shows in the other's snapshot, and an abort from `ctl` ends
 //! in the safe state, checked on the command stream the server recorded.
 #![cfg(unix)]
-mod sim_server_common;
-mod spawn_common;
+use crate::sim_server_common;
 use sim_server_common::Server;
 
-mod attach_common;
-
-use attach_common::Run;
+use crate::attach_common::Run;
 use std::path::Path;
 
 /// A sim-server on two consecutive free ports; returns it with the first port.

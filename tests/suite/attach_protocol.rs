@@ -2,8 +2,7 @@
 //! never stop the session; a host of another protocol version is refused in one line; another
 //! user is refused by the socket's mode and, with the mode opened up, by the peer-uid check.
 #![cfg(unix)]
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use mamstm::host::{client, endpoint, hub::Hub};
 use mamstm::session::Command;

@@ -1,6 +1,5 @@
 //! `mamstm bench` from the binary: same seed → identical curve.csv; the files exist and parse.
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use mamstm::config::input::{InputFile, MaskFile};
 use std::path::{Path, PathBuf};

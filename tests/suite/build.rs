@@ -2,9 +2,8 @@
 //! the infinity symbol of Fig 1 reach every site within the goal radius; a block knocked off
 //! mid-build is re-planned and the build still finishes; the same in lateral mode; bad input
 //! gives one clear error line.
-mod spawn_common;
-use spawn_common::Retry;
-mod build_common;
+use crate::build_common;
+use crate::spawn_common::Retry;
 
 use mamstm::config::input::Input;
 use mamstm::instrument::safety::Guarded;

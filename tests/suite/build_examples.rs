@@ -2,8 +2,7 @@
 //! `--fast`, the repository's input.json): every site filled within the goal radius, exit 0. A new
 //! example is picked up by itself. (line.toml once stopped with "no safe plan": a move strayed
 //! into a filled site's clearance and the fixed order was then walled in; see docs/build.md.)
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use mamstm::build::structure::Structure;
 use serde_json::Value;

@@ -1,10 +1,9 @@
 //! `mamstm build` starts through the launcher `mamstm run` uses: `instrument.kind = createc`
 //! is opened (or refused) exactly as for `run`, and `--detach` puts a build in the background
 //! where `ctl` reaches it and it finishes on its own.
-mod spawn_common;
-use spawn_common::Retry;
 #[cfg(unix)]
-mod attach_common;
+use crate::attach_common;
+use crate::spawn_common::Retry;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -2,8 +2,7 @@
 //! manipulation limit, or by SIGTERM mid-move, continues in the same run directory — the same
 //! structure, the plans numbered on, the journal consecutive, the agent's table carried over —
 //! and finishes with every site filled. Flags that would change the build are refused.
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};

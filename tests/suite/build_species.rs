@@ -3,9 +3,8 @@
 //! simulator's ground truth, not the build's own report), each with its own agent, mask and mode
 //! (vertical, lateral, or one of each), a resume that gives every species its table back, and
 //! one clear line for inputs that cannot make a mixed build.
-mod spawn_common;
-use spawn_common::Retry;
-mod build_common;
+use crate::build_common;
+use crate::spawn_common::Retry;
 
 use mamstm::instrument::safety::Guarded;
 use mamstm::session::run::{NoObserver, Outcome, spawn_directed};

@@ -1,7 +1,7 @@
 //! Steering a build on the session's command channel: `SkipBlock` leaves the moving block where
 //! it is (an obstacle from then on) and goes on with the next, `Replan` stops the move and plans
 //! again; the plan travels in the snapshot (`Snapshot::build`). Both are refused outside a build.
-mod build_common;
+use crate::build_common;
 
 use mamstm::build::report::BuildReport;
 use mamstm::config::input::Input;

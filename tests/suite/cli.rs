@@ -1,8 +1,7 @@
 //! The command line through the real binary: --version, --help of every subcommand,
 //! `check --explain` against docs/input.md, `run` without a terminal, headless runs (text and
 //! JSON lines, step limit, goals file, seeds) and their error messages.
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};

@@ -1,8 +1,7 @@
 //! `mamstm check` on the fixture files under tests/fixtures/, through the real binary: a valid
 //! input.json gives the right summary; every invalid input.json or config gives one exact error
 //! line naming the file, the key path, the value and what is allowed — no panic, no backtrace.
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};

@@ -2,8 +2,7 @@
 //! `.dat` and the live image put every adsorbate in the same place), `DATA.SCAN` flat or 2-D,
 //! transitional scan status 1, the Z-limit withdraw, and the rehearsal `transport = "fake"`
 //! through the binary.
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use mamstm::config::createc::{CreatecApi, CreatecSettings};
 use mamstm::config::input::InputFile;

@@ -1,9 +1,8 @@
 //! The CreaTec driver on its own over the fake STMAFM: positions reach STMAFM as the right
 //! pixels, failures still restore feedback and imaging conditions, limits refuse before any
 //! call, and on Linux `kind = "createc"` stops `mamstm run` with one line before anything else.
-mod spawn_common;
 #[cfg(unix)] // its process-spawning tests are Unix-only
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use mamstm::config::createc::{CreatecApi, CreatecSettings};
 use mamstm::config::input::InputFile;

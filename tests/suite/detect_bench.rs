@@ -4,10 +4,9 @@
 //! `mamstm detect-bench` does:
 //! `cargo test --release --test detect_bench -- --ignored --nocapture`.
 
-mod spawn_common;
+use crate::spawn_common::Retry;
 use mamstm::vision::benchmark::{HEADER, Row, atoms, ghost_far, run, table};
 use mamstm::vision::scenes::{Condition, Profile};
-use spawn_common::Retry;
 
 fn row(c: &Condition, seed: u64) -> Row {
     let r = Row {

@@ -1,7 +1,6 @@
 //! The detector in physical units: the corral of adatoms, the same surface at two pixel
 //! sizes, streaks, and the `mamstm detect` size flags.
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use mamstm::image::{ScanFrame, ScanImage};
 use mamstm::vision::scenes::{Artefacts, Condition, Profile, scene};

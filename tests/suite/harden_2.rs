@@ -1,13 +1,10 @@
 //! The second hostile pass over the binary: config values of the simulated instrument and the
 //! imaging frame, files that never end, the sim-server's moves and its request record. Each case
 //! failed before its fix (panicked, hung, or grew without bound).
-mod spawn_common;
 #[cfg(unix)] // the process-spawning tests are Unix-only
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
-mod journal_common;
-
-use journal_common::*;
+use crate::journal_common::*;
 use std::path::Path;
 use std::process::Output;
 #[cfg(unix)]

@@ -3,10 +3,9 @@
 //! socket that leads to another run. Each case failed before its fix (wrote through the link,
 //! accepted the directory, answered for the wrong run).
 #![cfg(unix)]
-mod spawn_common;
 
-mod attach_common;
-mod journal_common;
+use crate::attach_common;
+use crate::journal_common;
 
 use journal_common::{bin, mamstm, one_error_line, output_within, small_input};
 use std::os::unix::fs::PermissionsExt;

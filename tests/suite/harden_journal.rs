@@ -2,10 +2,7 @@
 //! it and nothing outside is deleted; a journal shorter than its checkpoint is refused with the
 //! numbers; a headless run on a full disk says what really happens and leaves status.json true.
 
-mod journal_common;
-mod spawn_common;
-
-use journal_common::*;
+use crate::journal_common::*;
 use mamstm::config::input::Input;
 use mamstm::config::settings::Settings;
 use mamstm::instrument::safety::Guarded;

@@ -3,10 +3,9 @@
 //! abort on a huge allocation, a panic or a frame of "inf × inf nm". The files are synthesised
 //! here (a 32 × 32 frame with one Gaussian bump) so that each case differs from a valid file in
 //! one header value.
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
-mod journal_common;
+use crate::journal_common;
 
 use journal_common::{bin, err};
 use std::io::Write;

@@ -1,9 +1,8 @@
 //! A lapped goal list whose goals are all reached without a manipulation (one goal, laps 0) must
 //! neither spin nor ignore an abort: headless it ends, interactive it waits for new goals, and an
 //! abort ends it at once (issue 30 §1). In-process sessions and the real binary.
-mod spawn_common;
 #[cfg(unix)] // its process-spawning tests are Unix-only
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use mamstm::config::input::Input;
 use mamstm::config::settings::Settings;

@@ -3,10 +3,7 @@
 //! write is held on its thread until the session has made the instrument safe), and the run
 //! still ends with a complete checkpoint.
 
-mod journal_common;
-mod spawn_common;
-
-use journal_common::*;
+use crate::journal_common::*;
 use mamstm::config::input::Input;
 use mamstm::config::settings::Settings;
 use mamstm::instrument::safety::Guarded;

@@ -1,12 +1,9 @@
 //! Journal faults: an unwritable run directory, a disk that fills mid-run, torn and malformed
 //! journal lines, resume with a changed space, resume after a clean end or an abort.
-mod spawn_common;
 #[cfg(unix)]
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
-mod journal_common;
-
-use journal_common::*;
+use crate::journal_common::*;
 use mamstm::config::input::Input;
 use mamstm::config::settings::Settings;
 use mamstm::instrument::safety::Guarded;

@@ -1,9 +1,6 @@
 //! Goals edited during a run (the TUI's goal editing) are journalled: a resume continues with them.
 
-mod journal_common;
-mod spawn_common;
-
-use journal_common::{mamstm, small_input};
+use crate::journal_common::{mamstm, small_input};
 use mamstm::config::input::Input;
 use mamstm::config::settings::Settings;
 use mamstm::instrument::safety::Guarded;

@@ -1,9 +1,6 @@
 //! `[journal] save_images = true` keeps every scan of a run, readable back as images.
 
-mod journal_common;
-mod spawn_common;
-
-use journal_common::{config, mamstm, only_run, records, small_input};
+use crate::journal_common::{config, mamstm, only_run, records, small_input};
 
 #[test]
 fn every_scan_is_saved_and_reads_back() {

@@ -1,13 +1,11 @@
 //! kill -9 at random moments of a run against `mamstm sim-server` (a separate process that
 //! records every command): after each kill the journal parses, resumes, and holds one record per
 //! completed manipulation (the one in flight may be lost).
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
-mod journal_common;
-mod sim_server_common;
+use crate::sim_server_common;
 
-use journal_common::*;
+use crate::journal_common::*;
 use mamstm::config::input::Input;
 use mamstm::session::journal::layout::RunDir;
 use mamstm::session::journal::plan;

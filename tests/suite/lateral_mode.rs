@@ -1,8 +1,7 @@
 //! Lateral mode out of the box (issue 19): the default input.json switched to lateral reaches its
 //! goals, a moiety dropped mid-drag is found on the path, a picked-up moiety is put back by the
 //! simulator and the run goes on, and a mask not measured for lateral manipulation is warned of.
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -3,10 +3,7 @@
 //! goal lies beyond d_max: the bin-centre goal would give another reward, or nothing in lateral
 //! mode), and the journal holds the same values as stdout.
 
-mod journal_common;
-mod spawn_common;
-
-use journal_common::*;
+use crate::journal_common::*;
 
 /// The JSON step records a headless run printed on stdout.
 fn steps(stdout: &[u8]) -> Vec<serde_json::Value> {

@@ -3,9 +3,8 @@
 //! for the user (or stop a headless run with the list); the demonstration square is refused on a
 //! real instrument before a run directory exists. In process against an in-process sim-server,
 //! and through the binary against a `mamstm sim-server` process.
-mod sim_server_common;
-mod spawn_common;
-use spawn_common::Retry;
+use crate::sim_server_common;
+use crate::spawn_common::Retry;
 
 use mamstm::config::input::Input;
 use mamstm::config::settings::Settings;

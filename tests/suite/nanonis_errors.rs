@@ -3,9 +3,8 @@
 //! the error information"), a failed command carries its zero-valued return values before the
 //! error section — for every command of the subset — and non-finite arguments are refused with
 //! a Nanonis-style error, never executed. Our driver reads both layouts and never sends a NaN.
-mod spawn_common;
 #[cfg(unix)] // its process-spawning tests are Unix-only
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use mamstm::instrument::InstrumentError;
 use mamstm::instrument::nanonis::client::Connection;

@@ -2,10 +2,7 @@
 //! drive letters (on Windows: the temporary directory is `C:\…`), and the one clear error for a
 //! Windows path whose backslashes a TOML or JSON string turned into control characters.
 
-mod journal_common;
-mod spawn_common;
-
-use journal_common::*;
+use crate::journal_common::*;
 use std::path::Path;
 
 /// The path as a Windows user writes it: backslashes on Windows, as is elsewhere.

@@ -1,10 +1,9 @@
 //! `mamstm preflight` through the binary against a separate `mamstm sim-server` process: both
 //! signal generations pass, read-only (the server's record holds no command that changes
 //! anything), and each injected fault fails with exit 1 naming the cause (issue 23 §13).
-mod sim_server_common;
-mod spawn_common;
+use crate::sim_server_common;
+use crate::spawn_common::Retry;
 use sim_server_common::Server;
-use spawn_common::Retry;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

@@ -1,8 +1,7 @@
 //! Bias and setpoint go in steps on both instruments — imaging changes, drags, the safe state —
 //! and every current a drag commands is within `safety.max_drag_current_pA` and the hard 100 nA
 //! (issue 23 §10, §11). Checked on what reached the (simulated) controller.
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use mamstm::config::envelope::SafetySettings;
 use mamstm::config::settings::Settings;

@@ -1,12 +1,9 @@
 //! One process per run (issue 12.1), through the binary: simultaneous resumes of one run (one
 //! wins, the others are refused naming the holder, the journal stays parseable and resumable), a
 //! binary copied under another name, and a status.json naming a live process that holds no lock.
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
-mod journal_common;
-
-use journal_common::*;
+use crate::journal_common::*;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};

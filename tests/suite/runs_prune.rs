@@ -1,10 +1,7 @@
 //! Disk (issue 30 §6): a run's size in `mamstm runs`, `runs --prune` by age and by total size —
 //! never a run in use, never through a symbolic link — and `runs` outside a project directory.
-mod spawn_common;
 
-mod journal_common;
-
-use journal_common::*;
+use crate::journal_common::*;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
 

@@ -1,7 +1,6 @@
 //! The readers and the detector on real instrument files in `tests/data/scans` (provenance and
 //! licences beside them).
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use mamstm::formats::{self, Direction, Format, ScanDirection};
 use mamstm::vision::{DetectParams, detect_all};

@@ -1,7 +1,6 @@
 //! The session loop on the simulated instrument, end to end through rendered images and the
 //! detector: goals, commands, aborts, safety refusals, lost moieties, panics.
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use mamstm::config::input::{Input, Mode};
 use mamstm::config::settings::Settings;

@@ -1,10 +1,9 @@
 //! SIGINT, SIGTERM and SIGHUP abort a headless run safely: checked from outside, on the command
 //! stream a separate `mamstm sim-server` process recorded (the "microscope" outlives the run).
 #![cfg(unix)]
-mod sim_server_common;
-mod spawn_common;
+use crate::sim_server_common;
+use crate::spawn_common::Retry;
 use sim_server_common::Server;
-use spawn_common::Retry;
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};

@@ -1,7 +1,7 @@
 //! The TUI's plan view of a build: sites filled / open, block → site lines, the route under way,
 //! `k of n sites`, and the skip / re-plan keys (bound in config, listed in the help).
 
-mod tui_common;
+use crate::tui_common;
 
 use mamstm::config::settings::Settings;
 use mamstm::session::Command;

@@ -1,13 +1,11 @@
 //! Key tests: the real loop over a fake session, driven by synthetic key presses.
 
-mod tui_common;
-
+use crate::tui_common::{ch, drive, key};
 use mamstm::config::input::Mode;
 use mamstm::session::{Command, RunStatus};
 use mamstm::ui::ExitReason;
 use mamstm::ui::fake::demo_snapshot;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
-use tui_common::{ch, drive, key};
 
 const SMALL: (u16, u16) = (80, 24);
 

@@ -1,6 +1,6 @@
 //! Screen tests: full frames at 80×24 and 160×48 (insta), ASM colours, small terminals, help.
 
-mod tui_common;
+use crate::tui_common;
 
 use mamstm::config::mask_file::Verdict;
 use mamstm::session::snapshot::MaskCell;

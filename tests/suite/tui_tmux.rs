@@ -6,8 +6,7 @@
 //! where a missing tmux is a failure (a skipped end-to-end test must not pass as green).
 //! Unix only: tmux is a Unix program (docs/windows.md lists the exceptions).
 #![cfg(unix)]
-mod spawn_common;
-use spawn_common::Retry;
+use crate::spawn_common::Retry;
 
 use std::path::PathBuf;
 use std::process::{Command, Output};

@@ -4,7 +4,7 @@
 //!
 //! The constants are those of the `.dat` headers (`DAC-Type=20bit`, `Dacto[A]xy`, `GainX`,
 //! `Xpiezoconst` in Å/V, `FBLogIset` with `GainPre 10^`, `DX/DDeltaX`) and are checked against
-//! real files in `tests/createc_units.rs`.
+//! real files in `tests/suite/createc_units.rs`.
 
 use crate::image::ScanFrame;
 
