@@ -194,9 +194,31 @@ impl AsmError {
 /// whatever happens. A sweep stopped by a hook (or a headless pick-up) returns what it measured,
 /// with `stopped` set.
 pub async fn measure_mask<I: Instrument>(inst: &mut Guarded<I>, plan: &MaskPlan, hooks: &mut impl MaskHooks) -> Result<MaskFileDoc, AsmError> {
+    measure_mask_until(inst, plan, hooks, std::future::pending()).await
+}
+
+/// [`measure_mask`] that ends as soon as `stop` completes (an Abort): the drag or scan under way
+/// is dropped where it is, the instrument goes to its safe state, and the pairs measured so far
+/// are returned with `stopped` set to what `stop` says.
+pub async fn measure_mask_until<I: Instrument>(
+    inst: &mut Guarded<I>,
+    plan: &MaskPlan,
+    hooks: &mut impl MaskHooks,
+    stop: impl Future<Output = String>,
+) -> Result<MaskFileDoc, AsmError> {
     plan.check(inst.limits())?;
     let mut sweep = Sweep::new(plan, plan.look(inst.limits()));
-    let result = sweep.run(inst, hooks).await;
+    let ended = tokio::select! {
+        r = sweep.run(inst, hooks) => Ended::Ran(r),
+        why = stop => Ended::Stopped(why),
+    };
+    let result = match ended {
+        Ended::Ran(r) => r,
+        Ended::Stopped(why) => {
+            sweep.stopped = Some(format!("{why} after {} of {} pairs", sweep.pairs.len(), plan.pairs()));
+            Ok(())
+        }
+    };
     let safe = inst.safe_state().await;
     let doc = sweep.doc();
     match result.and(safe.map_err(Failure::from)) {
@@ -206,6 +228,14 @@ pub async fn measure_mask<I: Instrument>(inst: &mut Guarded<I>, plan: &MaskPlan,
             partial: Box::new(doc),
         }),
     }
+}
+
+/// How the sweep's future ended: by itself, or cut by the caller's stop.
+enum Ended {
+    /// It ran to its end (or its failure).
+    Ran(Result<(), Failure>),
+    /// `stop` completed first; what it said.
+    Stopped(String),
 }
 
 /// The state of one sweep.
@@ -292,6 +322,9 @@ impl<'p> Sweep<'p> {
         for repeat in 0..self.plan.repeats {
             let rec = self.drag_once(inst, v, z, repeat).await?;
             hooks.on_drag(&rec);
+            // An instrument that never waits (the simulator at full speed) would otherwise give a
+            // caller's stop no chance to run before the whole sweep is done.
+            tokio::task::yield_now().await;
             counts.add(rec.outcome);
             if rec.outcome == DragOutcome::PickedUp {
                 break;

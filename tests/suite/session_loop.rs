@@ -621,3 +621,53 @@ async fn on_a_real_instrument_an_asm_pickup_waits_for_the_user_to_re_prepare() {
     assert_eq!(task.await.unwrap(), Outcome::Aborted);
     assert!(h.world().is_safe());
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn abort_mid_drag_of_the_asm_sweep_reaches_the_safe_state_before_the_drag_ends() {
+    // Issue 28 §19: the abort used to wait for the pair under way (its drags and scans).
+    let runs = tempfile::tempdir().unwrap();
+    let mut cfg = config(vec![(8.0, 8.0)]);
+    cfg.settings.journal.runs_dir = runs.path().display().to_string();
+    cfg.input.raw.lateral.speed_nm_s = 0.05; // a sweep drag lasts tens of simulated seconds
+    let mut inst = sim_instrument(&cfg.input, &cfg.settings, &cfg.moieties, cfg.seed, false);
+    let h = inst.handle();
+    inst.set_time_scale(0.05); // a twentieth of real time: scans well under a second, drags ~2 s
+    cfg.redeposit = Some(std::sync::Arc::new(h.clone()) as std::sync::Arc<dyn mamstm::instrument::recovery::Redeposit>);
+    let guarded = Guarded::new(inst, cfg.settings.safety.clone(), Duration::from_secs(30));
+    let (handle, task) = spawn(guarded, cfg, NoObserver);
+    let c = handle.commander();
+    c.send(Command::Pause).await.unwrap();
+    c.try_send(Command::MeasureMask).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !h.log().iter().any(|c| matches!(c, SimCall::Drag(_))) {
+        assert!(Instant::now() < deadline, "no sweep drag started");
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(100)).await; // well inside the drag
+    assert!(!h.world().is_safe(), "mid-drag: feedback off, tip approached");
+    let t0 = Instant::now();
+    c.send(Command::Abort).await.unwrap();
+    while !h.world().is_safe() {
+        assert!(t0.elapsed() < Duration::from_secs(10), "never reached the safe state");
+        tokio::time::sleep(Duration::from_millis(1)).await;
+    }
+    eprintln!("abort mid-sweep-drag → safe state in {:?}", t0.elapsed());
+    assert_eq!(task.await.unwrap(), Outcome::Aborted);
+    let log = h.log();
+    let drag = log.iter().rposition(|c| matches!(c, SimCall::Drag(_))).unwrap();
+    assert!(!log[drag..].contains(&SimCall::DragDone), "the drag was cut short: {:?}", &log[drag..]);
+    assert!(log[drag..].contains(&SimCall::SafeState));
+    assert!(
+        !log[drag..].iter().any(|c| matches!(c, SimCall::Scan(_))),
+        "no scan after the abort: {:?}",
+        &log[drag..]
+    );
+    // What was measured is kept, and says why it stopped.
+    let mask = std::fs::read_dir(runs.path())
+        .unwrap()
+        .flatten()
+        .map(|e| e.path().join("mask.json"))
+        .find(|p| p.exists());
+    let text = std::fs::read_to_string(mask.expect("mask.json written")).unwrap();
+    assert!(text.contains("aborted by the user"), "{text}");
+}

@@ -9,31 +9,39 @@ use crate::asm::{DragRecord, MaskHooks};
 use crate::config::mask_file::PairRecord;
 use crate::instrument::recovery::Redeposit;
 use std::ops::ControlFlow;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
+use tokio::sync::Notify;
 
 impl<I: Instrument, O: Observer> Session<I, O> {
     /// Runs the ASM sweep around the active moiety, writes mask.json, and finds the moiety again.
+    /// An Abort stops the sweep at once, mid-drag or mid-scan, as during a manipulation.
     pub(super) async fn measure_mask(&mut self) -> Result<(), String> {
-        use crate::asm::{MaskPlan, measure_mask, output};
+        use crate::asm::{MaskPlan, measure_mask_until, output};
         let pose = self.moieties[self.active].pose;
         let mut plan = MaskPlan::from_input(&self.cfg.input, &self.cfg.settings, 5.0);
         plan.start_nm = Some((pose.x, pose.y));
         let before = self.status.clone();
-        let redeposit = self.cfg.redeposit.clone().map(|h| (h, self.active));
+        let (inbox, arrived) = (Mutex::new(VecDeque::new()), Notify::new());
         let mut hooks = SessionHooks {
             snap: &mut self.snap,
             snapshots: &self.snapshots,
-            commands: &mut self.commands,
+            inbox: &inbox,
+            arrived: &arrived,
             deferred: &mut self.deferred,
             events: &self.events,
-            redeposit,
+            redeposit: self.cfg.redeposit.clone().map(|h| (h, self.active)),
             moiety: self.active,
             drags: Vec::new(),
-            aborted: false,
         };
-        let result = measure_mask(&mut self.inst, &plan, &mut hooks).await;
-        let (drags, aborted) = (std::mem::take(&mut hooks.drags), hooks.aborted);
+        let aborted = AtomicBool::new(false);
+        let stop = abort_from(&mut self.commands, &inbox, &arrived, &aborted);
+        let result = measure_mask_until(&mut self.inst, &plan, &mut hooks, stop).await;
+        let drags = std::mem::take(&mut hooks.drags);
+        // Commands that came after the sweep's last look at its inbox wait with the others.
+        self.deferred.extend(inbox.lock().unwrap_or_else(|e| e.into_inner()).drain(..));
         self.status = before;
-        self.abort_requested |= aborted;
+        self.abort_requested |= aborted.into_inner();
         let doc = match &result {
             Ok(d) => d,
             Err(e) => e.partial().ok_or_else(|| format!("mask: {e}"))?,
@@ -50,6 +58,10 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             dir.display()
         );
         self.emit(Event::Info(msg)).await;
+        if self.abort_requested {
+            // The session ends in its safe state; nothing more goes to the instrument.
+            return result.map(|_| ()).map_err(|e| format!("mask: {e}"));
+        }
         // The sweep shuttled the moiety: look for it where the last drag left it.
         let last = drags.iter().rev().find_map(|d| d.to_nm).unwrap_or((pose.x, pose.y));
         match self.find(last).await.map_err(|e| e.to_string())? {
@@ -60,6 +72,26 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             None => self.status = RunStatus::WaitingForUser("ASM done; the moiety was not found again: point at it (R) and resume".into()),
         }
         result.map(|_| ()).map_err(|e| format!("mask: {e}"))
+    }
+}
+
+/// Reads the session's commands while the sweep runs: completes at the first Abort (acknowledged at
+/// once, `aborted` set); every other command goes to the sweep's inbox.
+async fn abort_from(commands: &mut mpsc::Receiver<Request>, inbox: &Mutex<VecDeque<Request>>, arrived: &Notify, aborted: &AtomicBool) -> String {
+    loop {
+        match commands.recv().await {
+            Some(r) if r.command == Command::Abort => {
+                let _ = r.ack.send(Ok(()));
+                aborted.store(true, Ordering::Relaxed);
+                return "aborted by the user".into();
+            }
+            Some(r) => {
+                inbox.lock().unwrap_or_else(|e| e.into_inner()).push_back(r);
+                arrived.notify_one();
+            }
+            // No front-end left to send one: the sweep runs to its end.
+            None => std::future::pending::<()>().await,
+        }
     }
 }
 
@@ -117,8 +149,10 @@ pub(super) struct SessionHooks<'a> {
     pub snap: &'a mut Snapshot,
     /// Where snapshots go.
     pub snapshots: &'a watch::Sender<Arc<Snapshot>>,
-    /// Commands in: Abort stops the sweep, Resume answers a pick-up; others wait.
-    pub commands: &'a mut mpsc::Receiver<Request>,
+    /// Commands other than Abort, as they arrive (Abort itself ends the sweep: [`abort_from`]).
+    pub inbox: &'a Mutex<VecDeque<Request>>,
+    /// Told when a command reaches the inbox.
+    pub arrived: &'a Notify,
     /// Commands to apply after the sweep.
     pub deferred: &'a mut VecDeque<Request>,
     /// Events out.
@@ -129,8 +163,6 @@ pub(super) struct SessionHooks<'a> {
     pub moiety: usize,
     /// Every drag (for drags.csv).
     pub drags: Vec<DragRecord>,
-    /// An Abort arrived.
-    pub aborted: bool,
 }
 
 impl SessionHooks<'_> {
@@ -138,20 +170,9 @@ impl SessionHooks<'_> {
         let _ = self.snapshots.send(Arc::new(self.snap.clone()));
     }
 
-    /// Takes queued commands: acknowledges Abort (and remembers it), defers the rest.
-    fn drain(&mut self) {
-        while let Ok(r) = self.commands.try_recv() {
-            self.take(r);
-        }
-    }
-
-    fn take(&mut self, r: Request) {
-        if r.command == Command::Abort {
-            self.aborted = true;
-            let _ = r.ack.send(Ok(()));
-        } else {
-            self.deferred.push_back(r);
-        }
+    /// The next command in the inbox, if any.
+    fn next(&self) -> Option<Request> {
+        self.inbox.lock().unwrap_or_else(|e| e.into_inner()).pop_front()
     }
 }
 
@@ -169,12 +190,10 @@ impl MaskHooks for SessionHooks<'_> {
         }
         self.snap.status = RunStatus::Measuring(format!("measuring the Action Space Mask: {} of {} pairs", at.done, at.total));
         self.publish();
-        self.drain();
-        if self.aborted {
-            ControlFlow::Break(())
-        } else {
-            ControlFlow::Continue(())
+        while let Some(r) = self.next() {
+            self.deferred.push_back(r);
         }
+        ControlFlow::Continue(())
     }
 
     fn on_pickup(&mut self, p: &Pickup) -> impl std::future::Future<Output = PickupAction> + Send {
@@ -199,27 +218,17 @@ impl MaskHooks for SessionHooks<'_> {
             ));
             let _ = self.events.try_send(Event::PickedUp { moiety: self.moiety });
             self.publish();
-            while let Some(r) = self.commands.recv().await {
-                match r.command {
-                    Command::Resume => {
+            // Until Resume; an Abort ends the whole sweep from outside (abort_from).
+            loop {
+                match self.next() {
+                    Some(r) if r.command == Command::Resume => {
                         let _ = r.ack.send(Ok(()));
                         return PickupAction::Resume;
                     }
-                    _ => {
-                        self.take_now(r);
-                        if self.aborted {
-                            return PickupAction::Stop;
-                        }
-                    }
+                    Some(r) => self.deferred.push_back(r),
+                    None => self.arrived.notified().await,
                 }
             }
-            PickupAction::Stop
         }
-    }
-}
-
-impl SessionHooks<'_> {
-    fn take_now(&mut self, r: Request) {
-        self.take(r);
     }
 }
