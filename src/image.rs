@@ -31,7 +31,12 @@ impl ScanFrame {
 
     /// Lab coordinates (nm) of a point given in frame coordinates (nm from the lower-left corner).
     pub fn to_lab(&self, fx: f64, fy: f64) -> (f64, f64) {
-        let (x, y) = crate::geom::rotate((fx - self.size_nm.0 / 2.0, fy - self.size_nm.1 / 2.0), self.angle_deg);
+        self.to_lab_by(crate::geom::Rotation::of(self.angle_deg), fx, fy)
+    }
+
+    /// [`Self::to_lab`] with the frame's rotation taken once by the caller (a whole image of points).
+    pub fn to_lab_by(&self, rotation: crate::geom::Rotation, fx: f64, fy: f64) -> (f64, f64) {
+        let (x, y) = rotation.apply((fx - self.size_nm.0 / 2.0, fy - self.size_nm.1 / 2.0));
         (self.centre_nm.0 + x, self.centre_nm.1 + y)
     }
 

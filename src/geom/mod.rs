@@ -11,14 +11,40 @@ pub type Xy = (f64, f64);
 
 /// Rotates `v` counter-clockwise by `deg` degrees: R(deg)·v.
 pub fn rotate(v: Xy, deg: f64) -> Xy {
-    let (s, c) = deg.to_radians().sin_cos();
-    (c * v.0 - s * v.1, s * v.0 + c * v.1)
+    Rotation::of(deg).apply(v)
 }
 
 /// Rotates `v` clockwise by `deg` degrees: R(−deg)·v, the inverse of [`rotate`].
 pub fn unrotate(v: Xy, deg: f64) -> Xy {
-    let (s, c) = deg.to_radians().sin_cos();
-    (c * v.0 + s * v.1, -s * v.0 + c * v.1)
+    Rotation::of(deg).invert(v)
+}
+
+/// A rotation by a fixed angle with its sine and cosine taken once, for the many points of an
+/// image (the same bits as [`rotate`] and [`unrotate`], which go through it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rotation {
+    sin: f64,
+    cos: f64,
+}
+
+impl Rotation {
+    /// The rotation by `deg` degrees counter-clockwise.
+    pub fn of(deg: f64) -> Self {
+        let (sin, cos) = deg.to_radians().sin_cos();
+        Self { sin, cos }
+    }
+
+    /// R(deg)·v.
+    pub fn apply(self, v: Xy) -> Xy {
+        let (s, c) = (self.sin, self.cos);
+        (c * v.0 - s * v.1, s * v.0 + c * v.1)
+    }
+
+    /// R(−deg)·v.
+    pub fn invert(self, v: Xy) -> Xy {
+        let (s, c) = (self.sin, self.cos);
+        (c * v.0 + s * v.1, -s * v.0 + c * v.1)
+    }
 }
 
 /// The unit vector R(deg)·e_x.

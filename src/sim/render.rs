@@ -1,6 +1,6 @@
 //! Simulated constant-current STM images: moieties, reference adsorbates, tilt, line and white noise.
 
-use crate::geom::Pose;
+use crate::geom::{Pose, Rotation};
 use crate::image::{ScanFrame, ScanImage};
 use rand_distr::{Distribution, Normal};
 
@@ -62,11 +62,16 @@ impl Noise {
 
 /// Height (nm) of one moiety at lab point (x, y).
 pub fn moiety_height(m: &RenderMoiety, x: f64, y: f64) -> f64 {
+    height_by(m, Rotation::of(m.pose.theta_deg), x, y)
+}
+
+/// [`moiety_height`] with the moiety's rotation taken once for a whole image.
+fn height_by(m: &RenderMoiety, rotation: Rotation, x: f64, y: f64) -> f64 {
     let (dx, dy) = (x - m.pose.x, y - m.pose.y);
     if m.isotropic {
         return ADATOM_NM * gauss2(dx, dy, m.width_nm / 3.5, m.width_nm / 3.5);
     }
-    let (u, v) = m.pose.to_frame((dx, dy));
+    let (u, v) = rotation.invert((dx, dy));
     let (off, sl, sw) = (m.length_nm / 4.0, m.length_nm / 6.0, m.width_nm / 3.5);
     HEAD_NM * gauss2(u - off, v, sl, sw) + TAIL_NM * gauss2(u + off, v, sl, sw)
 }
@@ -81,14 +86,17 @@ pub fn render(frame: &ScanFrame, moieties: &[RenderMoiety], references_nm: &[(f6
     let white = Normal::new(0.0, noise.white_pm * 1e-3).expect("finite σ");
     let line = Normal::new(0.0, noise.line_pm * 1e-3).expect("finite σ");
     let mut data = Vec::with_capacity(nx * ny);
+    // Sines and cosines once per image, not once per pixel (they were a tenth of a simulated run).
+    let turn = Rotation::of(frame.angle_deg);
+    let turns: Vec<Rotation> = moieties.iter().map(|m| Rotation::of(m.pose.theta_deg)).collect();
     for row in 0..ny {
         let offset = line.sample(rng);
         for col in 0..nx {
             let (fx, fy) = frame.pixel_centre(col, row);
-            let (x, y) = frame.to_lab(fx, fy);
+            let (x, y) = frame.to_lab_by(turn, fx, fy);
             let mut z = offset + white.sample(rng);
             z += 1e-3 * (noise.tilt_pm_per_nm[0] * fx + noise.tilt_pm_per_nm[1] * fy);
-            z += moieties.iter().map(|m| moiety_height(m, x, y)).sum::<f64>();
+            z += moieties.iter().zip(&turns).map(|(m, &r)| height_by(m, r, x, y)).sum::<f64>();
             z += references_nm
                 .iter()
                 .map(|&(rx, ry)| REFERENCE_NM * gauss2(x - rx, y - ry, REFERENCE_SIGMA_NM, REFERENCE_SIGMA_NM))

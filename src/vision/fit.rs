@@ -23,13 +23,17 @@ pub struct Lobes {
 
 const NP: usize = 9;
 
-fn model(q: &[f64; NP], x: f64, y: f64) -> f64 {
+/// The model for parameters `q`, as a function of the frame point (the axis's sine and cosine
+/// taken once).
+fn model(q: &[f64; NP]) -> impl Fn(f64, f64) -> f64 + use<> {
     let [cx, cy, th, d, sl, sw, a1, a2, b] = *q;
     let (s, c) = th.sin_cos();
-    let (dx, dy) = (x - cx, y - cy);
-    let (u, v) = (c * dx + s * dy, -s * dx + c * dy);
-    let g = |uu: f64| (-0.5 * ((uu / sl).powi(2) + (v / sw).powi(2))).exp();
-    b + a1 * g(u - d) + a2 * g(u + d)
+    move |x, y| {
+        let (dx, dy) = (x - cx, y - cy);
+        let (u, v) = (c * dx + s * dy, -s * dx + c * dy);
+        let g = |uu: f64| (-0.5 * ((uu / sl).powi(2) + (v / sw).powi(2))).exp();
+        b + a1 * g(u - d) + a2 * g(u + d)
+    }
 }
 
 /// Fits from an initial guess (centre, axis angle, half separation, σ along, σ across, amplitude).

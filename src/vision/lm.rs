@@ -4,14 +4,22 @@
 /// Pixel samples: frame coordinates (nm) and value.
 pub type Samples = [(f64, f64, f64)];
 
-/// Sum of squared residuals of `model` over the samples.
-pub fn cost<const N: usize>(q: &[f64; N], data: &Samples, model: &impl Fn(&[f64; N], f64, f64) -> f64) -> f64 {
-    data.iter().map(|&(x, y, z)| (model(q, x, y) - z).powi(2)).sum()
+/// Sum of squared residuals of the model with parameters `q` over the samples.
+pub fn cost<const N: usize, M: Fn(f64, f64) -> f64>(q: &[f64; N], data: &Samples, model: &impl Fn(&[f64; N]) -> M) -> f64 {
+    let at = model(q);
+    data.iter().map(|&(x, y, z)| (at(x, y) - z).powi(2)).sum()
 }
 
 /// Minimises the squared residuals from `q` (at most `iters` steps); returns the parameters and
-/// the final residual sum of squares.
-pub fn minimise<const N: usize>(mut q: [f64; N], data: &Samples, model: impl Fn(&[f64; N], f64, f64) -> f64, iters: usize) -> ([f64; N], f64) {
+/// the final residual sum of squares. `model(q)` gives the model's value at a frame point for
+/// parameters `q`: what does not depend on the point (a sine, a cosine) is worked out once there,
+/// not once per sample.
+pub fn minimise<const N: usize, M: Fn(f64, f64) -> f64>(
+    mut q: [f64; N],
+    data: &Samples,
+    model: impl Fn(&[f64; N]) -> M,
+    iters: usize,
+) -> ([f64; N], f64) {
     let mut c0 = cost(&q, data, &model);
     let mut lambda = 1e-3;
     for _ in 0..iters {
@@ -47,17 +55,24 @@ pub fn minimise<const N: usize>(mut q: [f64; N], data: &Samples, model: impl Fn(
 }
 
 #[allow(clippy::needless_range_loop)] // index loops read as the matrix algebra they are
-fn normal_equations<const N: usize>(q: &[f64; N], data: &Samples, model: &impl Fn(&[f64; N], f64, f64) -> f64) -> ([[f64; N]; N], [f64; N]) {
+fn normal_equations<const N: usize, M: Fn(f64, f64) -> f64>(
+    q: &[f64; N],
+    data: &Samples,
+    model: &impl Fn(&[f64; N]) -> M,
+) -> ([[f64; N]; N], [f64; N]) {
     let mut jtj = [[0.0; N]; N];
     let mut jtr = [0.0; N];
     let h: [f64; N] = std::array::from_fn(|k| 1e-6 * q[k].abs().max(1e-2));
+    let at = model(q);
+    // The model with each parameter in turn nudged by its step, for the numeric Jacobian.
+    let nudged: [M; N] = std::array::from_fn(|k| {
+        let mut p = *q;
+        p[k] += h[k];
+        model(&p)
+    });
     for &(x, y, z) in data {
-        let m = model(q, x, y);
-        let j: [f64; N] = std::array::from_fn(|k| {
-            let mut p = *q;
-            p[k] += h[k];
-            (model(&p, x, y) - m) / h[k]
-        });
+        let m = at(x, y);
+        let j: [f64; N] = std::array::from_fn(|k| (nudged[k](x, y) - m) / h[k]);
         for a in 0..N {
             jtr[a] += j[a] * (m - z);
             for b in a..N {

@@ -25,9 +25,10 @@ impl Round {
     }
 }
 
-fn model(q: &[f64; 5], x: f64, y: f64) -> f64 {
+/// The round model for parameters `q`, as a function of the frame point.
+fn model(q: &[f64; 5]) -> impl Fn(f64, f64) -> f64 + use<> {
     let [cx, cy, s, a, b] = *q;
-    b + a * (-0.5 * ((x - cx).powi(2) + (y - cy).powi(2)) / (s * s)).exp()
+    move |x, y| b + a * (-0.5 * ((x - cx).powi(2) + (y - cy).powi(2)) / (s * s)).exp()
 }
 
 /// Fits from `start` with σ₀ and amplitude₀; `None` unless the fit stays plausible: positive

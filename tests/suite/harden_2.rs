@@ -482,9 +482,13 @@ mod server {
     async fn the_request_record_keeps_only_the_most_recent_requests() {
         // Every request used to be kept in memory for the server's life: a client polling
         // Bias.Get grew the server by ~100 bytes a request (167 MB in 15 s of polling).
+        // The bound the server keeps is RECORD_KEEP; a hundredth of it is tried here (under wine
+        // each round trip costs ~0.6 ms, and 100 500 of them took a minute).
         let server = server().await;
+        let keep = RECORD_KEEP / 100;
+        server.handle().keep_records(keep);
         let mut s = TcpStream::connect(server.addrs()[0]).await.unwrap();
-        let n = RECORD_KEEP + 500;
+        let n = keep + 500;
         let get = request_frame("Bias.Get", &[]);
         let batch = 500;
         let mut reply = [0u8; 40 + 4 + 8];
@@ -497,7 +501,7 @@ mod server {
         let set = Command::BiasSet { v: 0.25 };
         assert_eq!(call(&mut s, &set).await, None);
         let recs = server.handle().records();
-        assert_eq!(recs.len(), RECORD_KEEP);
+        assert_eq!(recs.len(), keep);
         assert_eq!(recs.last().unwrap().name, "Bias.Set", "the newest request is kept");
     }
 }

@@ -96,6 +96,8 @@ struct Shared {
     backend: Mutex<Backend>,
     world: SimHandle,
     record: StdMutex<std::collections::VecDeque<Recorded>>,
+    /// How many requests `record` keeps ([`RECORD_KEEP`] unless a test sets fewer).
+    record_keep: AtomicUsize,
     record_file: Option<StdMutex<std::fs::File>>,
     faults: StdMutex<Vec<Fault>>,
     t0: Instant,
@@ -110,6 +112,10 @@ impl ServerHandle {
     /// The requests received so far, oldest first: all of them, or the last [`RECORD_KEEP`].
     pub fn records(&self) -> Vec<Recorded> {
         self.0.record.lock().unwrap_or_else(|p| p.into_inner()).iter().cloned().collect()
+    }
+    /// Keeps only the last `n` requests from now on (a test of the bound need not send 100 000).
+    pub fn keep_records(&self, n: usize) {
+        self.0.record_keep.store(n.max(1), Ordering::Relaxed);
     }
     /// Adds a one-shot fault.
     pub fn inject(&self, f: Fault) {
@@ -152,6 +158,7 @@ impl SimServer {
             backend: Mutex::new(Backend::new(sim, dialect)),
             world,
             record: StdMutex::new(std::collections::VecDeque::new()),
+            record_keep: AtomicUsize::new(RECORD_KEEP),
             record_file,
             faults: StdMutex::new(Vec::new()),
             t0: Instant::now(),
@@ -302,7 +309,8 @@ fn record(shared: &Shared, conn: usize, name: &str, command: Option<Command>) {
         let _ = writeln!(f.lock().unwrap_or_else(|p| p.into_inner()), "{line}");
     }
     let mut kept = shared.record.lock().unwrap_or_else(|p| p.into_inner());
-    if kept.len() == RECORD_KEEP {
+    let keep = shared.record_keep.load(Ordering::Relaxed);
+    while kept.len() >= keep {
         kept.pop_front();
     }
     kept.push_back(r);
