@@ -177,7 +177,7 @@ fn resumed(args: &RunArgs, dir: &std::path::Path, tui: bool) -> anyhow::Result<(
     if let Some((flag, _)) = plan_flags.iter().find(|f| f.1) {
         bail!("{flag} cannot be combined with --resume: the run continues with its own plan.json, tables, agent and seed");
     }
-    if dir.join(crate::build::resume::BUILD_JOURNAL).exists() {
+    if dir.join(crate::session::journal::layout::BUILD_JOURNAL).exists() {
         bail!("{} is a build: continue it with `mamstm build --resume {}`", dir.display(), dir.display());
     }
     let r = crate::session::resume::prepare(dir, &args.flags.common.input, &args.flags.common.config)?;
@@ -252,7 +252,7 @@ fn end_summary(ended: &crate::launcher::Ended, dir: &std::path::Path) -> String 
         ended.session_s
     );
     if ended.outcome != Outcome::Finished {
-        line.push_str(&format!("; continue with: mamstm run --resume {}", dir.display()));
+        line.push_str(&format!("; continue with: {}", crate::session::journal::layout::resume_command(dir)));
     }
     line
 }

@@ -17,6 +17,34 @@ pub fn note_line(line: &str) {
     let _ = writeln!(std::io::stderr(), "{line}");
 }
 
+/// The value this process was given for a long flag (`--flag V` or `--flag=V`), before any `--`.
+pub fn flag_value(args: impl Iterator<Item = std::ffi::OsString>, flag: &str) -> Option<String> {
+    let mut args = args.skip(1).map(|a| a.to_string_lossy().into_owned());
+    let with_eq = format!("{flag}=");
+    while let Some(a) = args.next() {
+        if a == "--" {
+            break;
+        }
+        if a == flag {
+            return args.next();
+        }
+        if let Some(v) = a.strip_prefix(&with_eq) {
+            return Some(v.to_string());
+        }
+    }
+    None
+}
+
+/// `s` as one word for a POSIX shell: as it is when plain, else in single quotes.
+pub fn shell_word(s: &str) -> String {
+    let plain = !s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || "/._-+:=,@%".contains(c));
+    if plain {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
+}
+
 /// How long a refused rename is retried on Windows before it is reported.
 pub const RENAME_RETRY: Duration = Duration::from_secs(2);
 
@@ -152,6 +180,20 @@ fn retryable(e: &std::io::Error) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_flag_value_is_found_in_both_spellings_and_not_after_a_double_dash() {
+        let args = |v: &[&str]| v.iter().map(std::ffi::OsString::from).collect::<Vec<_>>().into_iter();
+        assert_eq!(
+            flag_value(args(&["mamstm", "run", "--config", "a b.toml"]), "--config").as_deref(),
+            Some("a b.toml")
+        );
+        assert_eq!(flag_value(args(&["mamstm", "--input=x.json"]), "--input").as_deref(), Some("x.json"));
+        assert_eq!(flag_value(args(&["mamstm", "--", "--input", "x"]), "--input"), None);
+        assert_eq!(flag_value(args(&["mamstm", "--inputs", "x"]), "--input"), None);
+        assert_eq!(shell_word("runs/2026-ab"), "runs/2026-ab");
+        assert_eq!(shell_word("it's here"), "'it'\\''s here'");
+    }
 
     #[test]
     fn atomic_write_replaces_and_leaves_no_temporary() {

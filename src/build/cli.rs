@@ -3,7 +3,7 @@
 
 use super::director::{BuildDirector, BuildParams};
 use super::report::BuildReport;
-use super::resume::{self, BUILD_JOURNAL, STRUCTURE_COPY};
+use super::resume::{self, STRUCTURE_COPY};
 use super::scatter::{scatter_species, share};
 use super::species;
 use super::structure::Structure;
@@ -12,6 +12,7 @@ use crate::config::settings::{InstrumentKind, Settings};
 use crate::image::ScanFrame;
 use crate::launcher::{Launch, SessionFlags, launch, precheck};
 use crate::session::journal::Journal;
+use crate::session::journal::layout::BUILD_JOURNAL;
 use crate::session::run::{MoietyPlan, Outcome, SessionConfig};
 use anyhow::{Context, bail};
 use clap::Args;

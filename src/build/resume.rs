@@ -10,8 +10,6 @@ use std::path::Path;
 /// A lab position, nm.
 type Point = (f64, f64);
 
-/// The build journal's file name in the run directory.
-pub const BUILD_JOURNAL: &str = "build.jsonl";
 /// The structure's copy in the run directory.
 pub const STRUCTURE_COPY: &str = "structure.toml";
 
@@ -228,6 +226,7 @@ pub fn surface(prev: &Previous, moved_since: bool, last_seen: Option<Point>) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::session::journal::layout::BUILD_JOURNAL;
 
     const JOURNAL: &str = r#"{"structure":{"sites_nm":[[0,0],[3,0]]}}
 {"plan":{"n":1,"reference_nm":[-9.0,-6.0],"sites_nm":[[0,0],[3,0]],"blocks_nm":[[5,5],[6,6]],"fixed_nm":[[-9.0,-6.0]],"filled":[],"moves":[{"block":0,"site":0,"from_nm":[5,5],"path_nm":[[0,0]]}],"unassigned":[],"blocked":null,"last_move":null}}

@@ -89,8 +89,7 @@ fn final_status(dir: &std::path::Path) -> Option<String> {
         crate::session::journal::layout::utc_human(s.last_activity_s)
     );
     if matches!(s.state.as_str(), "crashed" | "aborted" | "step_limit" | "failed") {
-        let cmd = if dir.join("build.jsonl").is_file() { "build" } else { "run" };
-        line.push_str(&format!("; continue with `mamstm {cmd} --resume {}`", dir.display()));
+        line.push_str(&format!("; continue with `{}`", crate::session::journal::layout::resume_command(dir)));
     }
     Some(line)
 }

@@ -62,13 +62,11 @@ pub fn not_attachable(run_dir: &Path, err: &str) -> String {
     let id = run_dir
         .file_name()
         .map_or_else(|| run_dir.display().to_string(), |n| n.to_string_lossy().into_owned());
-    // A build continues with its own command (its structure and plans are in build.jsonl).
-    let cmd = if run_dir.join("build.jsonl").is_file() { "build" } else { "run" };
     match summarize(run_dir).map(|s| s.state) {
         Some(s) if s == "crashed" => format!(
-            "run {id} crashed (its process is gone, {} manipulations journalled): continue it with `mamstm {cmd} --resume {}`",
+            "run {id} crashed (its process is gone, {} manipulations journalled): continue it with `{}`",
             summarize(run_dir).map_or(0, |s| s.manipulations),
-            run_dir.display()
+            crate::session::journal::layout::resume_command(run_dir)
         ),
         Some(s) if s != "running" && s != "unknown" => {
             format!("run {id} has ended ({s}): nothing runs there to attach to or steer")

@@ -261,8 +261,8 @@ impl Journal {
             } else {
                 // Nobody can resume a headless run: say what really happens.
                 format!(
-                    "record {n} is lost: a headless run cannot wait for space, it stops in the safe state; `mamstm run --resume {}` continues after record {}",
-                    self.dir.path.display(),
+                    "record {n} is lost: a headless run cannot wait for space, it stops in the safe state; `{}` continues after record {}",
+                    layout::resume_command(&self.dir.path),
                     n - 1
                 )
             };

@@ -554,3 +554,46 @@ fn connections_that_never_say_hello_do_not_hold_the_clients_places() {
     drop(silent);
     assert_eq!(run.ctl("abort").status.code(), Some(0));
 }
+
+/// Issue 28 §21: a resume hint carries the `--config` it was given, and works as printed.
+#[test]
+fn a_resume_hint_repeats_the_config_it_was_given_and_resumes_as_printed() {
+    let t = tempfile::tempdir().unwrap();
+    let conf = t.path().join("conf");
+    std::fs::create_dir(&conf).unwrap();
+    journal_common::small_input(&conf);
+    journal_common::config(&conf, "[journal]\nruns_dir = \"runs\"\n");
+    let first = [
+        "run",
+        "--headless",
+        "--fast",
+        "--max-steps",
+        "5",
+        "--config",
+        "conf/mamstm.toml",
+        "--input",
+        "conf/input.json",
+    ];
+    let o = journal_common::mamstm(t.path(), &first);
+    assert_eq!(o.status.code(), Some(3), "{}", journal_common::err(&o));
+    let run = journal_common::only_run(&t.path().join("runs"));
+    let id = run.file_name().unwrap().to_string_lossy().into_owned();
+    let o = journal_common::mamstm(t.path(), &["ctl", &id, "status", "--config", "conf/mamstm.toml"]);
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    let hint = out
+        .split("continue with `")
+        .nth(1)
+        .and_then(|s| s.split('`').next())
+        .unwrap_or_else(|| panic!("no hint: {out}"));
+    assert!(
+        hint.starts_with("mamstm run --resume runs/") && hint.ends_with(" --config conf/mamstm.toml"),
+        "{hint}"
+    );
+    let mut args: Vec<&str> = hint.split_whitespace().skip(1).collect();
+    args.extend(["--input", "conf/input.json", "--headless", "--fast", "--max-steps", "8"]);
+    let o = journal_common::mamstm(t.path(), &args);
+    assert_eq!(o.status.code(), Some(3), "{}", journal_common::err(&o));
+    let recs = journal_common::records(&run);
+    journal_common::assert_consecutive(&recs);
+    assert_eq!(recs.len(), 5 + 8, "the run went on from record 5, for --max-steps 8 more");
+}

@@ -27,6 +27,22 @@ pub fn species_input(k: usize) -> String {
 pub const CONFIG: &str = "config.toml";
 /// Moieties, goals, laps, seed.
 pub const PLAN: &str = "plan.json";
+/// A build's own journal (its plans and moves, beside the session's); its presence marks a build.
+pub const BUILD_JOURNAL: &str = "build.jsonl";
+
+/// The command that continues the run in `dir`: `mamstm run|build --resume DIR`, with this
+/// process's own `--config` and `--input` when it was given them (a resume without them would
+/// read the defaults: other safety limits, or an input.json whose spaces differ).
+pub fn resume_command(dir: &Path) -> String {
+    let cmd = if dir.join(BUILD_JOURNAL).is_file() { "build" } else { "run" };
+    let mut line = format!("mamstm {cmd} --resume {}", crate::util::shell_word(&dir.display().to_string()));
+    for flag in ["--config", "--input"] {
+        if let Some(v) = crate::util::flag_value(std::env::args_os(), flag) {
+            line.push_str(&format!(" {flag} {}", crate::util::shell_word(&v)));
+        }
+    }
+    line
+}
 
 /// A run directory.
 #[derive(Debug, Clone, PartialEq, Eq)]
