@@ -208,6 +208,10 @@ impl App {
         if snapshot.status.is_final() {
             self.question = None;
             self.paused_for_question = false;
+            // "aborting: reaching the safe state…" has happened: the status line says how it ended.
+            if self.message.as_deref().is_some_and(|m| m.contains("aborting")) {
+                self.message = None;
+            }
         }
         self.view.fitted = Some(crate::ui::viewport::refit(&snapshot, self.view.fitted));
         self.scan = ScanPreview::update(self.scan.take(), snapshot.image.as_ref());

@@ -175,9 +175,14 @@ fn another_user_is_refused() {
     let (received, _ep) = rt.block_on(host(dir.path()));
     let sock = dir.path().join("control.sock");
     assert_eq!(std::fs::metadata(&sock).unwrap().permissions().mode() & 0o777, 0o600);
+    // The other user runs a copy beside the run: the checkout may lie under a directory only
+    // its owner can enter (a fresh clone under `mktemp -d`), and then target/ is out of its reach.
+    let exe = dir.path().join("mamstm");
+    std::fs::copy(env!("CARGO_BIN_EXE_mamstm"), &exe).unwrap();
+    std::fs::set_permissions(&exe, std::fs::Permissions::from_mode(0o755)).unwrap();
     let ctl = |words: &[&str]| {
         use std::os::unix::process::CommandExt;
-        std::process::Command::new(env!("CARGO_BIN_EXE_mamstm"))
+        std::process::Command::new(&exe)
             .uid(uid)
             .current_dir("/")
             .arg("ctl")

@@ -278,55 +278,7 @@ fn a_closed_output_pipe_neither_kills_the_sim_server_nor_leaves_attach_json_runn
 mod tui {
     use super::*;
 
-    struct Tmux(String);
-
-    impl Tmux {
-        fn run(&self, args: &[&str]) -> Output {
-            std::process::Command::new("tmux")
-                .arg("-L")
-                .arg(&self.0)
-                .args(args)
-                .output_retry()
-                .expect("running tmux")
-        }
-
-        fn pane(&self) -> String {
-            String::from_utf8_lossy(&self.run(&["capture-pane", "-p", "-t", "t"]).stdout).into_owned()
-        }
-
-        /// Waits until the pane shows `what`; panics with the pane after `secs`.
-        fn wait_for(&self, what: &str, secs: u64) -> String {
-            let until = Instant::now() + Duration::from_secs(secs);
-            loop {
-                let pane = self.pane();
-                if pane.contains(what) {
-                    return pane;
-                }
-                assert!(Instant::now() < until, "waited {secs} s for {what:?}; the pane shows:\n{pane}");
-                std::thread::sleep(Duration::from_millis(100));
-            }
-        }
-    }
-
-    impl Drop for Tmux {
-        fn drop(&mut self) {
-            let _ = self.run(&["kill-server"]);
-        }
-    }
-
-    /// Whether tmux runs here (SKIPPED when not; a failure under CI=true).
-    fn tmux_available() -> bool {
-        let ok = std::process::Command::new("tmux")
-            .arg("-V")
-            .output_retry()
-            .is_ok_and(|o| o.status.success());
-        let ci = std::env::var("CI").is_ok_and(|v| v == "true" || v == "1");
-        assert!(ok || !ci, "tmux is not installed, and CI=true");
-        if !ok {
-            eprintln!("SKIPPED: tmux is not installed");
-        }
-        ok
-    }
+    use crate::tmux_common::{Tmux, tmux_available};
 
     #[test]
     fn pasted_text_is_not_typed_as_keys() {
@@ -338,7 +290,9 @@ mod tui {
         }
         let t = tempfile::tempdir().unwrap();
         let input = small_input(t.path());
-        let tmux = Tmux(format!("mamstm-paste-{}", std::process::id()));
+        let tmux = Tmux {
+            socket: format!("mamstm-paste-{}", std::process::id()),
+        };
         let cmd = format!(
             "cd {} && {} run --max-steps 100000 --input {}; echo EXIT=$?; sleep 60",
             t.path().display(),
@@ -376,7 +330,9 @@ mod tui {
         }
         let t = tempfile::tempdir().unwrap();
         let input = small_input(t.path());
-        let tmux = Tmux(format!("mamstm-sigint-{}", std::process::id()));
+        let tmux = Tmux {
+            socket: format!("mamstm-sigint-{}", std::process::id()),
+        };
         let shell = "env -i PATH=/usr/bin:/bin TERM=xterm-256color PS1='READY$ ' bash --norc --noprofile";
         assert!(
             tmux.run(&["new-session", "-d", "-s", "t", "-x", "120", "-y", "40", shell])

@@ -9,6 +9,7 @@ mod build_common;
 mod journal_common;
 mod sim_server_common;
 mod spawn_common;
+mod tmux_common;
 mod tui_common;
 
 // One module per feature.

@@ -108,6 +108,11 @@ async fn abort_asks_then_sends_abort_and_shows_the_safe_state() {
     let d = drive(demo_snapshot(), SMALL, vec![ch('x'), ch('y')]).await;
     assert_eq!(d.received, vec![Command::Pause, Command::Abort]);
     assert!(d.screen.contains("aborted: instrument in the safe state"), "{}", d.screen);
+    assert!(
+        !d.screen.contains("aborting"),
+        "issue 28 §21: 'aborting' left standing after the abort\n{}",
+        d.screen
+    );
     assert_eq!(d.reason, ExitReason::InputClosed, "the UI stays after an abort");
     // Paused by the user before: the question leaves it paused.
     let d = drive(demo_snapshot(), SMALL, vec![ch('p'), ch('x'), ch('n')]).await;

@@ -7,75 +7,17 @@
 //! Unix only: tmux is a Unix program (docs/windows.md lists the exceptions).
 #![cfg(unix)]
 use crate::spawn_common::Retry;
+use crate::tmux_common::{Tmux, tmux_available, under_ci};
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::Command;
 use std::time::{Duration, Instant};
-
-struct Tmux {
-    socket: String,
-}
-
-impl Tmux {
-    fn run(&self, args: &[&str]) -> Output {
-        Command::new("tmux")
-            .arg("-L")
-            .arg(&self.socket)
-            .args(args)
-            .output_retry()
-            .expect("running tmux")
-    }
-
-    fn pane(&self) -> String {
-        String::from_utf8_lossy(&self.run(&["capture-pane", "-p", "-t", "t"]).stdout).into_owned()
-    }
-
-    fn keys(&self, keys: &[&str]) {
-        let mut args = vec!["send-keys", "-t", "t"];
-        args.extend_from_slice(keys);
-        assert!(self.run(&args).status.success());
-    }
-
-    /// Waits until the pane shows `what`; panics with the pane after `secs`.
-    fn wait_for(&self, what: &str, secs: u64) -> String {
-        let until = Instant::now() + Duration::from_secs(secs);
-        loop {
-            let pane = self.pane();
-            if pane.contains(what) {
-                return pane;
-            }
-            assert!(Instant::now() < until, "waited {secs} s for {what:?}; the pane shows:\n{pane}");
-            std::thread::sleep(Duration::from_millis(100));
-        }
-    }
-}
-
-impl Drop for Tmux {
-    fn drop(&mut self) {
-        let _ = self.run(&["kill-server"]);
-    }
-}
 
 fn demo_binary() -> Option<PathBuf> {
     // target/<profile>/deps/tui_tmux-… → target/<profile>/examples/tui_demo
     let exe = std::env::current_exe().ok()?;
     let bin = exe.parent()?.parent()?.join("examples").join("tui_demo");
     bin.exists().then_some(bin)
-}
-
-/// Whether the run is CI's (`CI=true`), where nothing may be skipped.
-fn under_ci() -> bool {
-    std::env::var("CI").is_ok_and(|v| v == "true" || v == "1")
-}
-
-/// Whether tmux runs here (says SKIPPED when not; fails under CI).
-fn tmux_available() -> bool {
-    let ok = Command::new("tmux").arg("-V").output_retry().is_ok_and(|o| o.status.success());
-    assert!(ok || !under_ci(), "tmux is not installed, and CI=true: .ci/run must install it");
-    if !ok {
-        eprintln!("SKIPPED: tmux is not installed");
-    }
-    ok
 }
 
 /// The demo binary when tmux and the example are both there (says SKIPPED when not).
@@ -94,20 +36,14 @@ fn demo_or_skip() -> Option<PathBuf> {
 #[test]
 fn tui_in_tmux_pauses_quits_and_leaves_a_usable_shell() {
     let Some(bin) = demo_or_skip() else { return };
-    let tmux = Tmux {
-        socket: format!("mamstm-test-{}", std::process::id()),
-    };
+    let tmux = Tmux::shell_in("test", &std::env::temp_dir(), (100, 30));
     let log = std::env::temp_dir().join(format!("mamstm-tui-tmux-{}.log", std::process::id()));
-    let shell = "env -i PATH=/usr/bin:/bin TERM=xterm-256color PS1='READY$ ' bash --norc --noprofile";
-    assert!(
-        tmux.run(&["new-session", "-d", "-s", "t", "-x", "100", "-y", "30", shell])
-            .status
-            .success()
-    );
-    tmux.wait_for("READY$", 5);
     tmux.keys(&[&format!("MAMSTM_TUI_LOG={} {}", log.display(), bin.display()), "Enter"]);
 
-    let screen = tmux.wait_for("status running", 10);
+    tmux.wait_for("status running", 10);
+    // The pane is read while the first frame may still be being drawn (seen on a loaded
+    // machine): wait for its last line, the key bar, too.
+    let screen = tmux.wait_for("p pause", 10);
     assert!(screen.contains("Surface (nm)") && screen.contains("p pause"), "{screen}");
     tmux.keys(&["p"]);
     let screen = tmux.wait_for("status paused", 5);
@@ -168,28 +104,7 @@ fn real_binary_in_tmux_pause_mode_abort_quit() {
     let root = env!("CARGO_MANIFEST_DIR");
     let dir = std::env::temp_dir().join(format!("mamstm-tmux-real-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let tmux = Tmux {
-        socket: format!("mamstm-real-{}", std::process::id()),
-    };
-    let shell = "env -i PATH=/usr/bin:/bin TERM=xterm-256color PS1='READY$ ' bash --norc --noprofile";
-    assert!(
-        tmux.run(&[
-            "new-session",
-            "-d",
-            "-s",
-            "t",
-            "-x",
-            "100",
-            "-y",
-            "30",
-            "-c",
-            dir.to_str().unwrap(),
-            shell
-        ])
-        .status
-        .success()
-    );
-    tmux.wait_for("READY$", 5);
+    let tmux = Tmux::shell_in("real", &dir, (100, 30));
     let cmd = format!(
         "{} run --input {root}/input.json --config {root}/config/mamstm.toml; echo EXIT=$?",
         env!("CARGO_BIN_EXE_mamstm")
@@ -266,13 +181,7 @@ fn detach_then_attach_in_tmux_q_detaches_x_aborts() {
     let dir = std::env::temp_dir().join(format!("mamstm-tmux-attach-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let _guard = HostGuard(dir.clone());
-    let tmux = Tmux {
-        socket: format!("mamstm-attach-{}", std::process::id()),
-    };
-    let shell = "env -i PATH=/usr/bin:/bin TERM=xterm-256color PS1='READY$ ' bash --norc --noprofile";
-    let size = ["-x", "100", "-y", "30", "-c", dir.to_str().unwrap(), shell];
-    assert!(tmux.run(&[&["new-session", "-d", "-s", "t"][..], &size[..]].concat()).status.success());
-    tmux.wait_for("READY$", 5);
+    let tmux = Tmux::shell_in("attach", &dir, (100, 30));
     let files = format!("--input {root}/input.json --config {root}/config/mamstm.toml");
     tmux.keys(&[&format!("{bin} run --detach {files}; echo DETACH=$?"), "Enter"]);
     let pane = tmux.wait_for("DETACH=0", 20);
@@ -374,25 +283,7 @@ fn lateral_demo_in_tmux_runs_500_manipulations_without_waiting() {
     let root = env!("CARGO_MANIFEST_DIR");
     let dir = std::env::temp_dir().join(format!("mamstm-tmux-lateral-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let tmux = Tmux {
-        socket: format!("mamstm-lateral-{}", std::process::id()),
-    };
-    let shell = "env -i PATH=/usr/bin:/bin TERM=xterm-256color PS1='READY$ ' bash --norc --noprofile";
-    let new = [
-        "new-session",
-        "-d",
-        "-s",
-        "t",
-        "-x",
-        "100",
-        "-y",
-        "30",
-        "-c",
-        dir.to_str().unwrap(),
-        shell,
-    ];
-    assert!(tmux.run(&new).status.success());
-    tmux.wait_for("READY$", 5);
+    let tmux = Tmux::shell_in("lateral", &dir, (100, 30));
     let cmd = format!(
         "{} run --fast --input {root}/input.json --config {root}/config/mamstm.toml; echo EXIT=$?",
         env!("CARGO_BIN_EXE_mamstm")
@@ -444,13 +335,7 @@ fn build_in_tmux_shows_the_plan_skip_replan_abort() {
     let dir = std::env::temp_dir().join(format!("mamstm-tmux-build-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let _guard = HostGuard(dir.clone());
-    let tmux = Tmux {
-        socket: format!("mamstm-build-{}", std::process::id()),
-    };
-    let shell = "env -i PATH=/usr/bin:/bin TERM=xterm-256color PS1='READY$ ' bash --norc --noprofile";
-    let size = ["-x", "160", "-y", "48", "-c", dir.to_str().unwrap(), shell];
-    assert!(tmux.run(&[&["new-session", "-d", "-s", "t"][..], &size[..]].concat()).status.success());
-    tmux.wait_for("READY$", 5);
+    let tmux = Tmux::shell_in("build", &dir, (160, 48));
     let cmd = format!(
         "{} build {root}/docs/structures/ring.toml --input {root}/input.json --config {root}/config/mamstm.toml; echo EXIT=$?",
         env!("CARGO_BIN_EXE_mamstm")
@@ -517,25 +402,7 @@ fn a_hung_up_tui_build_exits_130_when_a_signal_ends_it() {
         let cfg = std::fs::read_to_string(format!("{root}/config/mamstm.toml")).unwrap();
         let cfg = cfg.replace("on_hangup = \"continue\"", &format!("on_hangup = \"{policy}\""));
         std::fs::write(dir.join("cfg.toml"), cfg).unwrap();
-        let tmux = Tmux {
-            socket: format!("mamstm-hup-{policy}-{}", std::process::id()),
-        };
-        let shell = "env -i PATH=/usr/bin:/bin TERM=xterm-256color PS1='READY$ ' bash --norc --noprofile";
-        let started = tmux.run(&[
-            "new-session",
-            "-d",
-            "-s",
-            "t",
-            "-x",
-            "100",
-            "-y",
-            "30",
-            "-c",
-            dir.to_str().unwrap(),
-            shell,
-        ]);
-        assert!(started.status.success());
-        tmux.wait_for("READY$", 5);
+        let tmux = Tmux::shell_in(&format!("hup-{policy}"), &dir, (100, 30));
         let cmd = format!(
             "{} build {root}/docs/structures/ring.toml --input {root}/input.json --config cfg.toml; echo EXIT=$?",
             env!("CARGO_BIN_EXE_mamstm")
@@ -573,17 +440,7 @@ fn one_goal_until_stopped_waits_and_aborts_in_tmux() {
     let dir = std::env::temp_dir().join(format!("mamstm-tmux-idle-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(dir.join("g1.toml"), "goals_nm = [[1.5, 0.0]]\n").unwrap();
-    let tmux = Tmux {
-        socket: format!("mamstm-idle-{}", std::process::id()),
-    };
-    let shell = "env -i PATH=/usr/bin:/bin TERM=xterm-256color PS1='READY$ ' bash --norc --noprofile";
-    let d = dir.to_str().unwrap();
-    assert!(
-        tmux.run(&["new-session", "-d", "-s", "t", "-x", "120", "-y", "40", "-c", d, shell])
-            .status
-            .success()
-    );
-    tmux.wait_for("READY$", 5);
+    let tmux = Tmux::shell_in("idle", &dir, (120, 40));
     let cmd = format!(
         "{} run --goals g1.toml --laps 0 --fast --input {root}/input.json --config {root}/config/mamstm.toml; echo EXIT=$?",
         env!("CARGO_BIN_EXE_mamstm")
@@ -605,4 +462,33 @@ fn one_goal_until_stopped_waits_and_aborts_in_tmux() {
     tmux.keys(&["q"]);
     tmux.wait_for("EXIT=0", 10);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue 28 §18: a TUI run ended by SIGTERM or by a SIGINT from outside (`kill -INT`, not a typed
+/// Ctrl-C, which is a key) says it was interrupted: exit 130, as headless.
+#[test]
+fn a_tui_run_ended_by_sigterm_or_sigint_exits_130() {
+    if !tmux_available() {
+        return;
+    }
+    let root = env!("CARGO_MANIFEST_DIR");
+    for (name, sig) in [("term", libc::SIGTERM), ("int", libc::SIGINT)] {
+        let dir = std::env::temp_dir().join(format!("mamstm-tmux-sig{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let _guard = HostGuard(dir.clone());
+        let tmux = Tmux::shell_in(&format!("sig{name}"), &dir, (100, 30));
+        let cmd = format!(
+            "{} run --input {root}/input.json --runs-dir runs; echo EXIT=$?",
+            env!("CARGO_BIN_EXE_mamstm")
+        );
+        tmux.keys(&[&cmd, "Enter"]);
+        let pid = run_pid(&dir, 20);
+        tmux.wait_for("running", 20);
+        // SAFETY: signalling the process this test started.
+        unsafe { libc::kill(pid, sig) };
+        let pane = tmux.wait_for("EXIT=1", 20);
+        assert!(pane.contains("EXIT=130"), "{name}: {pane}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
