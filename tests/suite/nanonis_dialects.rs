@@ -16,7 +16,7 @@ use mamstm::instrument::nanonis::signals::{Generation, Signals};
 use mamstm::instrument::{Channel, Instrument, InstrumentError};
 use std::time::Duration;
 
-const TIMEOUT: Duration = Duration::from_millis(800);
+const TIMEOUT: Duration = Duration::from_millis(2000); // generous: CI runs these under wine on 2 loaded cores
 
 async fn server(d: Dialect) -> SimServer {
     SimServer::start("127.0.0.1".parse().unwrap(), &[0, 0], default_sim(7), d, None)

@@ -13,7 +13,9 @@ use mamstm::instrument::safety::Guarded;
 use mamstm::instrument::{Channel, DragSpec, Instrument, InstrumentError, PulseSpec};
 use std::time::{Duration, Instant};
 
-const TIMEOUT: Duration = Duration::from_millis(400);
+// Long enough for a loaded CI machine under wine (a 400 ms bound once expired before a dropped
+// connection was seen); the stall test waits it out once.
+const TIMEOUT: Duration = Duration::from_millis(2000);
 
 async fn setup() -> (SimServer, NanonisInstrument) {
     let server = SimServer::start("127.0.0.1".parse().unwrap(), &[0, 0], default_sim(7), Dialect::default(), None)
