@@ -358,7 +358,9 @@ async fn drive<I: crate::instrument::Instrument + 'static>(inst: Guarded<I>, l: 
         front_end(handle, rx, task, l.settings, l.flags).await
     };
     if let Some(e) = endpoint {
-        e.finish(Duration::from_secs(2)).await;
+        // Returns as soon as every client has its last lines; the bound is a stuck client's
+        // write timeout and more (2 s once cut a loaded host's final snapshot off).
+        e.finish(Duration::from_secs(6)).await;
     }
     let (outcome, signalled) = ended?;
     let s = snaps.borrow();

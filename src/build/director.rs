@@ -123,15 +123,14 @@ impl BuildDirector {
             r.manipulations_per_move = prev.moves.iter().filter(|m| m.reached).map(|m| m.manipulations).collect();
             r.skipped_nm = prev.skipped.iter().map(|s| [s.0, s.1]).collect();
             r.plans = prev.plans;
-            let under_way = manipulations.saturating_sub(prev.manipulations());
-            if let (Some((_, site)), true) = (prev.moving, under_way > 0) {
-                r.moves.push(MoveReport {
-                    site,
-                    manipulations: under_way as u32,
-                    reached: false,
-                    why: "interrupted (resumed)".into(),
-                });
-            }
+        }
+        // A move cut off without its end line (kill -9, power): its manipulations are the ones
+        // the run journalled beyond the moves that ended. Journalled now, so a later resume does
+        // not merge it with the next one.
+        let under_way = manipulations.saturating_sub(prev.manipulations());
+        if let (Some(site), true) = (prev.under_way, under_way > 0) {
+            let m = u32::try_from(under_way).unwrap_or(u32::MAX);
+            d.end_move(site, m, false, "interrupted (resumed)");
         }
         d.journal(serde_json::json!({"resume": {"after_plan": prev.plans, "manipulations": manipulations}}));
         Ok((d, report))
@@ -183,6 +182,25 @@ impl BuildDirector {
         }
     }
 
+    /// A move that ended (reached, failed, skipped, interrupted): one entry of the report's
+    /// `moves` and one `{"move_end": …}` line of build.jsonl, which `--resume` reads back.
+    fn end_move(&mut self, site: usize, manipulations: u32, reached: bool, why: &str) {
+        self.journal(serde_json::json!({"move_end": {
+            "site": site, "manipulations": manipulations, "reached": reached, "why": why,
+        }}));
+        let mut r = self.report.lock().unwrap_or_else(|p| p.into_inner());
+        r.moves.push(MoveReport {
+            site,
+            manipulations,
+            reached,
+            why: why.into(),
+        });
+        if reached {
+            r.manipulations_per_move.push(manipulations);
+        }
+        r.manipulations = r.moves.iter().map(|m| u64::from(m.manipulations)).sum();
+    }
+
     /// Takes the reference out of the detections and follows it (drift).
     fn follow_reference(&mut self, pos: &mut Vec<(Point, usize)>, notes: &mut Vec<String>) {
         let Some(r) = self.reference else { return };
@@ -204,15 +222,10 @@ impl BuildDirector {
         let Some((site, from)) = self.current.take() else { return };
         let near = |p: (f64, f64), q: (f64, f64)| (p.0 - q.0).hypot(p.1 - q.1) < SAME_BLOCK_NM;
         let k = self.fails.iter().position(|f| near(f.0, from));
-        let mut r = self.report.lock().unwrap_or_else(|p| p.into_inner());
-        r.moves.push(MoveReport {
-            site,
-            manipulations: last.manipulations,
-            reached: last.reached,
-            why: last.why.clone(),
-        });
+        self.end_move(site, last.manipulations, last.reached, &last.why);
+        let report = self.report.clone();
+        let mut r = report.lock().unwrap_or_else(|p| p.into_inner());
         if last.reached {
-            r.manipulations_per_move.push(last.manipulations);
             notes.push(format!("build: site {site} reached in {} manipulations", last.manipulations));
             if let Some(k) = k {
                 self.fails.remove(k);
@@ -326,9 +339,10 @@ impl Director for BuildDirector {
     }
 
     fn stopped(&mut self, last: &MoveResult) {
-        let (Some((_, from)), Some(at)) = (self.current, last.last_nm) else {
-            return;
-        };
+        let Some((site, from)) = self.current.take() else { return };
+        // The move ends here; a resume starts the next from a new plan.
+        self.end_move(site, last.manipulations, false, &last.why);
+        let Some(at) = last.last_nm else { return };
         let mut r = self.report.lock().unwrap_or_else(|p| p.into_inner());
         let mut blocks: Vec<Point> = r.blocks_nm.iter().map(|b| (b[0], b[1])).collect();
         let d = |b: &Point| (b.0 - from.0).hypot(b.1 - from.1);
@@ -355,13 +369,9 @@ impl Director for BuildDirector {
             why: what.why().into(),
             ..last.clone()
         });
-        let mut r = self.report.lock().unwrap_or_else(|p| p.into_inner());
-        r.moves.push(MoveReport {
-            site,
-            manipulations: last.manipulations,
-            reached: false,
-            why: what.why().into(),
-        });
+        self.end_move(site, last.manipulations, false, what.why());
+        let report = self.report.clone();
+        let mut r = report.lock().unwrap_or_else(|p| p.into_inner());
         match what {
             Interrupt::Skip => {
                 // Left where it is, avoided from now on, like a block that failed too often.
@@ -453,6 +463,7 @@ impl Director for BuildDirector {
             m.path_nm.len() - 1
         ));
         self.current = Some((m.site, m.from_nm));
+        self.journal(serde_json::json!({"move_start": {"plan": n_plan, "site": m.site, "from_nm": m.from_nm}}));
         self.keep_out = keep_out(m, &blocks.at, &fixed, self.structure.clearance_nm);
         Directive::Move {
             plan: MoietyPlan {

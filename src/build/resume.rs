@@ -28,8 +28,15 @@ pub struct Previous {
     pub blocks: Vec<Point>,
     /// The species of each of `blocks` (a mixed build; all 0 otherwise).
     pub block_species: Vec<usize>,
-    /// The move under way: its block's start and its site.
+    /// The block the last plan set moving: its start and its site (the simulator puts it back
+    /// where the last manipulation left it).
     pub moving: Option<(Point, usize)>,
+    /// The site of a move that started and has no end line (cut off by a kill); in journals
+    /// without move lines, the last plan's move.
+    pub under_way: Option<usize>,
+    /// The journal has `move_start` / `move_end` lines (the plans' `last_move` is then not read:
+    /// it repeats the end line before it).
+    pub move_lines: bool,
     /// Sites filled at the last plan.
     pub filled: Vec<usize>,
     /// Bytes of complete lines (a torn last line is cut before appending).
@@ -117,6 +124,10 @@ pub fn read(path: &Path) -> Result<Previous, String> {
             take_plan(&mut p, plan).map_err(|m| bad(&m))?;
         } else if let (Some(s), None) = (v.get("structure"), &p.structure) {
             p.structure = Some(s.clone());
+        } else if let Some(m) = v.get("move_start") {
+            take_move_start(&mut p, m).map_err(|m| bad(&m))?;
+        } else if let Some(m) = v.get("move_end") {
+            take_move_end(&mut p, m).map_err(|m| bad(&m))?;
         } else if let Some(s) = v.get("scatter") {
             let at = points(&s["blocks_nm"]);
             if at.len() > MAX_BLOCKS {
@@ -133,16 +144,47 @@ pub fn read(path: &Path) -> Result<Previous, String> {
     Ok(p)
 }
 
-/// One `{"plan": …}` line: the move that ended before it, then the state it saw.
+/// A site index of a line, checked against the structure.
+fn site_of(p: &Previous, key: &str, v: &Value) -> Result<usize, String> {
+    let site = v.as_u64().map(|s| usize::try_from(s).unwrap_or(usize::MAX));
+    let site = site.ok_or_else(|| format!("{key} = {v}: allowed: a site index"))?;
+    check_site(p, key, site)?;
+    Ok(site)
+}
+
+/// One `{"move_start": {"plan", "site", "from_nm"}}` line: a move under way until its end line.
+fn take_move_start(p: &mut Previous, m: &Value) -> Result<(), String> {
+    let site = site_of(p, "move_start.site", &m["site"])?;
+    check_points("move_start.from_nm", point(&m["from_nm"]).as_slice())?;
+    (p.move_lines, p.under_way) = (true, Some(site));
+    Ok(())
+}
+
+/// One `{"move_end": {"site", "manipulations", "reached", "why"}}` line: a move of the report.
+fn take_move_end(p: &mut Previous, m: &Value) -> Result<(), String> {
+    let site = site_of(p, "move_end.site", &m["site"])?;
+    p.moves.push(move_report(site, m, "move_end")?);
+    (p.move_lines, p.under_way) = (true, None);
+    Ok(())
+}
+
+/// How a move ended, from a `move_end` line or a plan's `last_move`.
+fn move_report(site: usize, m: &Value, key: &str) -> Result<MoveReport, String> {
+    let count = m["manipulations"].as_u64().and_then(|n| u32::try_from(n).ok());
+    Ok(MoveReport {
+        site,
+        manipulations: count.ok_or_else(|| format!("{key}.manipulations = {}: allowed: 0 … 2³² − 1", m["manipulations"]))?,
+        reached: m["reached"].as_bool().unwrap_or(false),
+        why: m["why"].as_str().unwrap_or_default().chars().take(500).collect(),
+    })
+}
+
+/// One `{"plan": …}` line: the move that ended before it (journals without move lines), then
+/// the state it saw.
 fn take_plan(p: &mut Previous, plan: &Value) -> Result<(), String> {
-    if let (Some(last), Some((_, site))) = (plan.get("last_move").filter(|v| !v.is_null()), p.moving) {
-        let count = last["manipulations"].as_u64().and_then(|n| u32::try_from(n).ok());
-        p.moves.push(MoveReport {
-            site,
-            manipulations: count.ok_or("last_move.manipulations: not a count (0 … 2³² − 1)")?,
-            reached: last["reached"].as_bool().unwrap_or(false),
-            why: last["why"].as_str().unwrap_or_default().to_string(),
-        });
+    let last = plan.get("last_move").filter(|v| !v.is_null());
+    if let (Some(last), Some((_, site)), false) = (last, p.moving, p.move_lines) {
+        p.moves.push(move_report(site, last, "last_move")?);
     }
     let n = plan["n"].as_u64().filter(|&n| n > u64::from(p.plans) && n <= MAX_PLANS);
     p.plans = n.ok_or_else(|| {
@@ -193,6 +235,9 @@ fn take_plan(p: &mut Previous, plan: &Value) -> Result<(), String> {
     if let Some((from, site)) = p.moving {
         check_points("plan.moves[0].from_nm", &[from])?;
         check_site(p, "plan.moves[0].site", site)?;
+    }
+    if !p.move_lines {
+        p.under_way = p.moving.map(|m| m.1);
     }
     p.filled = plan["filled"]
         .as_array()
@@ -253,6 +298,33 @@ mod tests {
         let s = surface(&p, true, Some((4.0, 2.0)));
         assert_eq!(s, vec![(0.1, 0.0), (4.0, 2.0), (7.0, -7.0)], "the moving block where it was left");
         assert_eq!(surface(&p, false, Some((4.0, 2.0))), p.blocks);
+    }
+
+    #[test]
+    fn move_lines_give_the_moves_and_the_one_under_way() {
+        let t = tempfile::tempdir().unwrap();
+        let path = t.path().join(BUILD_JOURNAL);
+        let lines = [
+            r#"{"structure":{"sites_nm":[[0,0],[3,0]]}}"#,
+            r#"{"plan":{"n":1,"moves":[{"site":0,"from_nm":[5,5]}],"last_move":null}}"#,
+            r#"{"move_start":{"plan":1,"site":0,"from_nm":[5,5]}}"#,
+            r#"{"move_end":{"site":0,"manipulations":7,"reached":false,"why":"interrupted: aborted"}}"#,
+            r#"{"resume":{"after_plan":1,"manipulations":7}}"#,
+            // last_move repeats the end line before it: not counted twice.
+            r#"{"plan":{"n":2,"moves":[{"site":1,"from_nm":[6,6]}],"last_move":{"reached":false,"why":"x","manipulations":7}}}"#,
+            r#"{"move_start":{"plan":2,"site":1,"from_nm":[6,6]}}"#,
+        ];
+        std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+        let p = read(&path).unwrap();
+        assert_eq!(p.moves.len(), 1, "{:?}", p.moves);
+        assert_eq!((p.moves[0].manipulations, p.moves[0].why.as_str()), (7, "interrupted: aborted"));
+        assert_eq!((p.under_way, p.moving), (Some(1), Some(((6.0, 6.0), 1))));
+        std::fs::write(&path, lines[..4].join("\n") + "\n").unwrap();
+        assert_eq!(read(&path).unwrap().under_way, None, "ended: nothing under way");
+        let bad = format!("{}\n{}\n", lines[0], r#"{"move_end":{"site":9,"manipulations":1}}"#);
+        std::fs::write(&path, bad).unwrap();
+        let e = read(&path).unwrap_err();
+        assert!(e.contains("line 2: move_end.site = 9: allowed: 0 … 1"), "{e}");
     }
 
     #[test]

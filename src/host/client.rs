@@ -139,6 +139,7 @@ async fn read_host(
     pending: Pending,
     link: Link,
 ) {
+    let mut ended_said = false;
     let why = loop {
         let line = match read_line(&mut r, MAX_HOST_LINE).await {
             Ok(Some(l)) => l,
@@ -150,6 +151,9 @@ async fn read_host(
                 snaps.send_replace(Arc::new(*s));
             }
             Ok(HostMsg::Event(e)) => {
+                // The session's last word: a close after it is the end, even if the final
+                // snapshot did not make it out of a loaded host before it exited.
+                ended_said |= matches!(e, Event::Aborted | Event::Finished);
                 let _ = events.try_send(e);
             }
             Ok(HostMsg::Step(s)) => {
@@ -168,7 +172,7 @@ async fn read_host(
             Err(e) => tracing::warn!(target: "mamstm::attach", "{e}"),
         }
     };
-    let ended = snaps.borrow().status.is_final();
+    let ended = ended_said || snaps.borrow().status.is_final();
     link.set(match (why, ended) {
         (None, true) => LinkState::Ended,
         (None, false) => LinkState::Lost("the host closed the connection".into()),

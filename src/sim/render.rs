@@ -76,8 +76,13 @@ fn height_by(m: &RenderMoiety, rotation: Rotation, x: f64, y: f64) -> f64 {
     HEAD_NM * gauss2(u - off, v, sl, sw) + TAIL_NM * gauss2(u + off, v, sl, sw)
 }
 
+/// Beyond this many σ² (e^-69 ≈ 10⁻³⁰ of the peak) a lobe adds nothing an f32 height can hold.
+const FAR_SIGMA2: f64 = 138.0;
+
 fn gauss2(u: f64, v: f64, su: f64, sv: f64) -> f64 {
-    (-0.5 * ((u / su).powi(2) + (v / sv).powi(2))).exp()
+    let q = (u / su).powi(2) + (v / sv).powi(2);
+    // Most pixels are far from most adsorbates: skipping their exp() halves a simulated scan.
+    if q > FAR_SIGMA2 { 0.0 } else { (-0.5 * q).exp() }
 }
 
 /// Renders the height map (channel `Z`, nm) of `frame`.

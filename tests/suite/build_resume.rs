@@ -124,10 +124,9 @@ fn a_build_stopped_at_its_limit_resumes_and_finishes() {
     assert_resumed_and_complete(t.path(), &run, &out, before);
     let b = last_json(&out);
     let moves = b["moves"].as_array().unwrap();
-    assert!(
-        moves.iter().any(|m| m["why"] == "interrupted (resumed)"),
-        "the move under way at the limit: {b}"
-    );
+    let cut: Vec<&Value> = moves.iter().filter(|m| m["why"] == "interrupted: the manipulation limit").collect();
+    assert_eq!(cut.len(), 1, "the move under way at the limit, once: {b}");
+    assert_eq!(first["moves"].as_array().unwrap().last(), Some(cut[0]), "the first report ends with it");
     // The time counts both segments: at least the first one's.
     let (t1, t2) = (first["time_s"].as_f64().unwrap(), b["time_s"].as_f64().unwrap());
     assert!(t1 > 0.0 && t2 >= t1, "time_s {t1} s, then {t2} s after the resume");
@@ -262,4 +261,93 @@ fn a_build_cut_off_before_its_first_plan_resumes_on_the_surface_it_scattered() {
     let b = last_json(&out);
     assert_eq!(b["filled"].as_u64(), Some(8), "{b}");
     assert_eq!(b["blocks_nm"].as_array().unwrap().len(), 9, "the scattered blocks, none lost: {b}");
+}
+
+/// Lines of a run's journal.jsonl.
+fn journalled(run: &Path) -> u64 {
+    std::fs::read_to_string(run.join("journal.jsonl")).map_or(0, |t| t.lines().count() as u64)
+}
+
+/// A build cut again and again — at its manipulation limit, by kill -9 mid-move (and by SIGTERM
+/// on Unix) — reports every move once: one entry per interruption, the entries' manipulations
+/// adding up to the journal's records; build.jsonl ends every move it starts. (After 16 kills
+/// the report once showed 14 moves, the interrupted ones merged into one, and a move cut by the
+/// limit was missing while its manipulations were counted.)
+#[test]
+fn a_build_interrupted_again_and_again_reports_every_move_once() {
+    let t = tempfile::tempdir().unwrap();
+    let input = crate::journal_common::small_input(t.path());
+    let input = input.to_str().unwrap();
+    let ring = repo("docs/structures/ring.toml");
+    let headless = ["--headless", "--fast", "--json", "--input", input];
+    let out = mamstm(t.path())
+        .arg("build")
+        .arg(&ring)
+        .args(["--runs-dir", "runs", "--max-steps", "15"])
+        .args(headless)
+        .output_retry()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3), "{}", String::from_utf8_lossy(&out.stderr));
+    let name = run_dir(&String::from_utf8_lossy(&out.stderr));
+    let run = t.path().join(&name);
+    let mut kills = 0;
+    for k in 0..4u64 {
+        let before = journalled(&run);
+        let mut child = mamstm(t.path())
+            .args(["build", "--resume", &name])
+            .args(headless)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn_retry()
+            .unwrap();
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(120);
+        while journalled(&run) < before + 4 + 3 * k && child.try_wait().unwrap().is_none() {
+            assert!(std::time::Instant::now() < until, "resume {k} made no manipulations");
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
+        // The last segment on Unix ends by SIGTERM (a move ended as aborted), the others by kill -9.
+        #[cfg(unix)]
+        if k == 3 {
+            // SAFETY: a signal to the child this test started.
+            unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+            assert_eq!(child.wait().unwrap().code(), Some(130));
+            continue;
+        }
+        child.kill().unwrap();
+        child.wait().unwrap();
+        kills += 1;
+    }
+    let out = mamstm(t.path()).args(["build", "--resume", &name]).args(headless).output_retry().unwrap();
+    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(matches!(out.status.code(), Some(0 | 3)), "{stderr}\n{stdout}");
+    let b = last_json(&stdout);
+    let moves = b["moves"].as_array().unwrap();
+    let sum: u64 = moves.iter().map(|m| m["manipulations"].as_u64().unwrap()).sum();
+    assert_eq!(b["manipulations"].as_u64(), Some(journalled(&run)), "{b}");
+    assert_eq!(sum, journalled(&run), "the moves' manipulations add up to the journal's: {b}");
+    let why = |w: &str| moves.iter().filter(|m| m["why"] == w).count();
+    assert_eq!(why("interrupted: the manipulation limit"), 1, "{b}");
+    assert!(
+        why("interrupted (resumed)") >= 1 && why("interrupted (resumed)") <= kills,
+        "{kills} kills: {b}"
+    );
+    if cfg!(unix) {
+        assert_eq!(why("interrupted: aborted"), 1, "the SIGTERM: {b}");
+    }
+    // build.jsonl: every move started is ended once (a resume may find one cut off before its
+    // first manipulation, which has nothing to report).
+    let text = std::fs::read_to_string(run.join("build.jsonl")).unwrap();
+    let (mut open, mut ends) = (false, 0);
+    for l in text.lines().map(|l| serde_json::from_str::<Value>(l).unwrap()) {
+        if l.get("move_start").is_some() {
+            assert!(!open, "a move started while another was under way: {text}");
+            open = true;
+        } else if l.get("move_end").is_some() {
+            assert!(open, "a move ended that never started: {text}");
+            (open, ends) = (false, ends + 1);
+        } else if l.get("resume").is_some() {
+            open = false;
+        }
+    }
+    assert_eq!(ends, moves.len(), "one end line per move of the report");
 }

@@ -204,8 +204,15 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             Ok(o) => o,
             Err(msg) => Outcome::Failed(format!("internal error (panic): {msg}")),
         };
-        if matches!(outcome, Outcome::StepLimit | Outcome::Aborted) && !self.moieties.is_empty() {
-            let last = self.result(false, "stopped".into());
+        // A move cut short is a move of the build's report (and of its journal) like any other.
+        let cut = match &outcome {
+            Outcome::StepLimit => Some("interrupted: the manipulation limit".to_string()),
+            Outcome::Aborted => Some("interrupted: aborted".to_string()),
+            Outcome::Failed(e) => Some(format!("interrupted: {e}")),
+            Outcome::Finished => None,
+        };
+        if let (Some(why), false) = (cut, self.moieties.is_empty()) {
+            let last = self.result(false, why);
             if let Some(d) = self.director.as_mut() {
                 d.stopped(&last);
             }
