@@ -11,6 +11,7 @@ pub mod qtable;
 pub mod reward;
 pub mod space;
 pub mod transition;
+pub mod zero_runs;
 
 pub use agent::{Agent, Choice};
 pub use transition::Transition;

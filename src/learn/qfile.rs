@@ -1,27 +1,32 @@
-//! The Q-table file: `MAMSTMQT`, a version, a JSON header naming the space it was made for, the
-//! values in state-major order `Q[s][a]` as little-endian f32, then a checksum of the values.
+//! The Q-table file: `MAMSTMQT`, a version, a JSON header naming the space it was made for, then
+//! the values and a checksum.
 //!
-//! Version 3 (written): the values as one raw DEFLATE stream (`flate2`, its pure-Rust backend,
-//! already used for .sxm images: no new dependency), preceded by their raw length (u64 LE) and
-//! followed by the CRC-32 of the raw values (u32 LE). A paper-size table is mostly zeros (the
-//! states and actions never tried) and shrinks to a small fraction of its 151 MiB.
-//! Version 2: the raw values, CRC-32 trailer (`crc32fast`). Version 1: raw values, byte-wise
-//! FNV-1a 64 trailer (u64 LE). Both are still read.
+//! Version 4 (written): the values in the agent's action-major order `Q[a][s]` as zero runs
+//! ([`super::zero_runs`]), preceded by their count (u64 LE) and followed by the CRC-32 of count
+//! and runs (u32 LE). A table is mostly zeros (the actions never tried lie in whole columns), so
+//! a checkpoint costs what was learnt: a paper-size table's 151 MiB took ~0.3 s to transpose and
+//! DEFLATE; its runs are a pass over memory.
+//! Version 3: the values in state-major order `Q[s][a]` as one raw DEFLATE stream (`flate2`)
+//! after their raw length (u64 LE), CRC-32 of the raw values after. Version 2: the raw values,
+//! state-major, CRC-32 trailer (`crc32fast`). Version 1: the same with a byte-wise FNV-1a 64
+//! trailer (u64 LE). All are still read.
 
 use super::qtable::QTable;
-use std::io::{Read, Write};
+use std::io::Read;
 use std::path::Path;
 
 /// Magic bytes of a Q-table file.
 pub const MAGIC: &[u8; 8] = b"MAMSTMQT";
-/// Format version written: 3 = DEFLATE-compressed values, CRC-32 of the raw values.
-pub const VERSION: u32 = 3;
+/// Format version written: 4 = zero runs in action-major order, CRC-32 of the runs.
+pub const VERSION: u32 = 4;
+/// State-major values in one DEFLATE stream, CRC-32 of the raw values: still read.
+pub const VERSION_DEFLATE: u32 = 3;
 /// Raw values with a CRC-32 trailer: still read.
 pub const VERSION_RAW: u32 = 2;
 /// The first version, FNV-1a 64 trailer: still read.
 pub const VERSION_FNV: u32 = 1;
 /// The versions this build reads, for messages.
-const READS: &str = "1, 2 and 3";
+const READS: &str = "1, 2, 3 and 4";
 
 /// FNV-1a 64-bit hash (stable across platforms and versions, unlike `std`'s hasher).
 pub fn fnv1a(bytes: &[u8]) -> u64 {
@@ -78,9 +83,7 @@ impl TableHeader {
     }
 }
 
-/// Writes action-major values `q[a][s]` of `header`'s space atomically as a version-3 file: the
-/// values are transposed and compressed a state at a time, so the file is never whole in memory
-/// uncompressed.
+/// Writes action-major values `q[a][s]` of `header`'s space atomically as a version-4 file.
 pub fn save_values(path: &Path, header: &TableHeader, values: &[f32]) -> std::io::Result<()> {
     let (n_states, n_actions) = (header.n_states, header.n_actions);
     if values.len() != n_states * n_actions {
@@ -95,31 +98,34 @@ pub fn save_values(path: &Path, header: &TableHeader, values: &[f32]) -> std::io
     buf.extend_from_slice(&VERSION.to_le_bytes());
     buf.extend_from_slice(&(json.len() as u32).to_le_bytes());
     buf.extend_from_slice(&json);
-    buf.extend_from_slice(&((values.len() * 4) as u64).to_le_bytes());
-    let mut crc = crc32fast::Hasher::new();
-    // The fastest level: zeros compress as well, and a checkpoint must not hold the writer long.
-    let mut lz = flate2::write::DeflateEncoder::new(buf, flate2::Compression::fast());
-    // Transposed in tiles of TILE states × TILE actions, small enough for the first-level cache:
-    // a state at a time strides through the whole table for every value.
-    const TILE: usize = 64;
-    let mut block = vec![0u8; TILE * n_actions * 4];
-    for s0 in (0..n_states).step_by(TILE) {
-        let len = TILE.min(n_states - s0);
-        for a0 in (0..n_actions).step_by(TILE) {
-            for k in 0..len {
-                for a in a0..(a0 + TILE).min(n_actions) {
-                    let at = (k * n_actions + a) * 4;
-                    block[at..at + 4].copy_from_slice(&values[a * n_states + s0 + k].to_le_bytes());
-                }
-            }
-        }
-        let bytes = &block[..len * n_actions * 4];
-        crc.update(bytes);
-        lz.write_all(bytes)?;
-    }
-    let mut buf = lz.finish()?;
-    buf.extend_from_slice(&crc.finalize().to_le_bytes());
+    let data_at = buf.len();
+    buf.extend_from_slice(&(values.len() as u64).to_le_bytes());
+    super::zero_runs::encode(values, &mut buf);
+    let crc = crc32fast::hash(&buf[data_at..]);
+    buf.extend_from_slice(&crc.to_le_bytes());
     crate::util::atomic_write(path, &buf)
+}
+
+/// The runs of a version-4 file (after its header: count, runs, CRC-32) decoded into `out`,
+/// action-major: the runs must cover the table and end where the checksum starts (which says
+/// what is wrong with a cut or padded file), then the checksum must match.
+fn decode_runs(rest: &[u8], out: &mut [f32], bad: &dyn Fn(&str) -> String) -> Result<(), String> {
+    let count = rest.get(..8).ok_or_else(|| bad("truncated values"))?;
+    let count = u64::from_le_bytes(count.try_into().expect("8 bytes"));
+    if count != out.len() as u64 {
+        return Err(bad(&format!("size: {count} values stated, expected {}", out.len())));
+    }
+    let used = 8 + super::zero_runs::decode(&rest[8..], out).map_err(|e| bad(&format!("{e} (damaged file)")))?;
+    match rest.len().checked_sub(used + 4) {
+        None => return Err(bad("truncated values (no checksum)")),
+        Some(0) => {}
+        Some(k) => return Err(bad(&format!("{k} bytes between the compressed values and the checksum"))),
+    }
+    let trailer: [u8; 4] = rest[used..].try_into().expect("4 bytes");
+    if u32::from_le_bytes(trailer) != crc32fast::hash(&rest[..used]) {
+        return Err(bad("checksum mismatch (damaged file)"));
+    }
+    Ok(())
 }
 
 /// The parts of a table file after its fixed start: version, header, and where the values begin.
@@ -215,7 +221,8 @@ fn open_regular(path: &Path) -> Result<(std::fs::File, u64), String> {
 fn longest(h: &Head) -> u64 {
     let raw = (h.header.n_states * h.header.n_actions * 4) as u64;
     match h.version {
-        VERSION => h.data_at as u64 + 8 + raw + 5 * (raw / 16_383 + 1) + 1024 + 4,
+        VERSION => h.data_at as u64 + 8 + super::zero_runs::longest(raw / 4) + 4,
+        VERSION_DEFLATE => h.data_at as u64 + 8 + raw + 5 * (raw / 16_383 + 1) + 1024 + 4,
         VERSION_RAW => h.data_at as u64 + raw + 4,
         _ => h.data_at as u64 + raw + 8,
     }
@@ -260,6 +267,11 @@ impl QTable {
             return Err(format!("{}: made for another space: {diff}", path.display()));
         }
         if h.version == VERSION {
+            // The values decoded and dropped: a table the run could not load is refused here.
+            let rest = read_rest(f, len, &h, &bad)?;
+            return load_runs(&rest, &h.header, expect.n_pos, &bad).map(drop);
+        }
+        if h.version == VERSION_DEFLATE {
             // Small on disk: read the rest and stream the decoded values through the checksum.
             let rest = read_rest(f, len, &h, &bad)?;
             let raw_len = raw_len_of(&rest, 0, &h.header, &bad)?;
@@ -299,12 +311,15 @@ impl QTable {
         if let Some(diff) = h.header.differs_from(expect) {
             return Err(format!("{}: made for another space: {diff}", path.display()));
         }
-        // After the header: the values (and for version 3 their raw length first).
+        // After the header: the values (and for versions 3 and 4 their length first).
         let rest = read_rest(f, len, &h, &bad)?;
         let header = h.header;
+        if h.version == VERSION {
+            return load_runs(&rest, &header, expect.n_pos, &bad);
+        }
         let n = header.n_states * header.n_actions;
         let inflated;
-        let data: &[u8] = if h.version == VERSION {
+        let data: &[u8] = if h.version == VERSION_DEFLATE {
             let raw_len = raw_len_of(&rest, 0, &header, &bad)?;
             let mut out = Vec::with_capacity(raw_len as usize);
             inflate(&rest[8..], raw_len, &bad, |c| out.extend_from_slice(c))?;
@@ -342,4 +357,23 @@ impl QTable {
             }
         })
     }
+}
+
+/// A version-4 table from the bytes after its header.
+fn load_runs(rest: &[u8], header: &TableHeader, n_pos: usize, bad: &dyn Fn(&str) -> String) -> Result<QTable, String> {
+    let (n_s, n_a) = (header.n_states, header.n_actions);
+    let mut decoded = Ok(());
+    let t = QTable::filled(n_s, n_a / n_pos, n_pos, |q| {
+        decoded = decode_runs(rest, q, bad).and_then(|()| match q.iter().position(|v| !v.is_finite()) {
+            // A checksum proves the bytes were not damaged, not that a writer was sane.
+            Some(k) => Err(bad(&format!(
+                "Q(s = {}, a = {}) = {}: every value must be finite",
+                k % n_s,
+                k / n_s,
+                q[k]
+            ))),
+            None => Ok(()),
+        });
+    })?;
+    decoded.map(|()| t)
 }

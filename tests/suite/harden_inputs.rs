@@ -211,37 +211,51 @@ fn a_table_of_nans_with_a_valid_checksum_is_refused_at_load() {
     let table = table_of_a_short_run(t.path());
     let written = std::fs::read(&table).unwrap();
     let hlen = u32::from_le_bytes(written[12..16].try_into().unwrap()) as usize;
-    // Version 3: header, raw length, the values as DEFLATE, a CRC-32 of the raw values — all
-    // valid, the values all NaN.
     let at = 16 + hlen;
-    let raw_len = u64::from_le_bytes(written[at..at + 8].try_into().unwrap()) as usize;
-    let raw: Vec<u8> = std::iter::repeat_n(f32::NAN.to_le_bytes(), raw_len / 4).flatten().collect();
-    let mut b = written[..at + 8].to_vec();
+    // Version 4 as written: the count, then the values as zero runs (here one run of NaNs), a
+    // CRC-32 of count and runs — all valid, the values all NaN.
+    let n = u64::from_le_bytes(written[at..at + 8].try_into().unwrap()) as usize;
+    let mut runs = written[at..at + 8].to_vec();
+    runs.extend_from_slice(&0u32.to_le_bytes());
+    runs.extend_from_slice(&(n as u32).to_le_bytes());
+    runs.extend(std::iter::repeat_n(f32::NAN.to_le_bytes(), n).flatten());
+    let mut v4 = written[..at].to_vec();
+    v4.extend_from_slice(&runs);
+    v4.extend_from_slice(&crc32fast::hash(&runs).to_le_bytes());
+    // Version 3: header, raw length, the values as DEFLATE, a CRC-32 of the raw values.
+    let raw: Vec<u8> = std::iter::repeat_n(f32::NAN.to_le_bytes(), n).flatten().collect();
+    let mut v3 = written[..at].to_vec();
+    v3[8..12].copy_from_slice(&3u32.to_le_bytes());
+    v3.extend_from_slice(&((4 * n) as u64).to_le_bytes());
     let mut z = flate2::write::DeflateEncoder::new(Vec::new(), flate2::Compression::fast());
     std::io::Write::write_all(&mut z, &raw).unwrap();
-    b.extend_from_slice(&z.finish().unwrap());
-    b.extend_from_slice(&crc32fast::hash(&raw).to_le_bytes());
-    let nan = t.path().join("nan.bin");
-    std::fs::write(&nan, &b).unwrap();
-    let o = mamstm(
-        t.path(),
-        &[
+    v3.extend_from_slice(&z.finish().unwrap());
+    v3.extend_from_slice(&crc32fast::hash(&raw).to_le_bytes());
+    for (version, bytes) in [(4, v4), (3, v3)] {
+        let nan = t.path().join("nan.bin");
+        std::fs::write(&nan, &bytes).unwrap();
+        let runs = format!("runs-{version}");
+        let args = [
             "run",
             "--headless",
             "--fast",
             "--max-steps",
             "2",
             "--runs-dir",
-            "runs2",
+            &runs,
             "--load-q",
             "nan.bin",
-        ],
-    );
-    // The session reports its failure on stdout (headless lines), the run directory on stderr.
-    let e = format!("{}{}", String::from_utf8_lossy(&o.stdout), err(&o));
-    assert_eq!(o.status.code(), Some(1), "{e}");
-    assert!(e.contains("nan.bin") && e.contains("every value must be finite"), "{e}");
-    assert!(!e.contains("panicked"), "{e}");
+        ];
+        let o = mamstm(t.path(), &args);
+        // The session reports its failure on stdout (headless lines), the run directory on stderr.
+        let e = format!("{}{}", String::from_utf8_lossy(&o.stdout), err(&o));
+        assert_eq!(o.status.code(), Some(1), "version {version}: {e}");
+        assert!(
+            e.contains("nan.bin") && e.contains("every value must be finite"),
+            "version {version}: {e}"
+        );
+        assert!(!e.contains("panicked"), "{e}");
+    }
 }
 
 #[test]

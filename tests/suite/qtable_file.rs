@@ -132,49 +132,78 @@ fn raw_file(a: &Agent, version: u32) -> Vec<u8> {
     b
 }
 
+/// Version 3, written by hand: the state-major values in one raw DEFLATE stream after their
+/// length, CRC-32 of the raw values.
+fn deflated_file(a: &Agent) -> Vec<u8> {
+    use std::io::Write;
+    let json = serde_json::to_vec(&a.table_header()).unwrap();
+    let mut b = b"MAMSTMQT".to_vec();
+    b.extend_from_slice(&3u32.to_le_bytes());
+    b.extend_from_slice(&(json.len() as u32).to_le_bytes());
+    b.extend_from_slice(&json);
+    let values: Vec<u8> = a.q.to_state_major().iter().flat_map(|v| v.to_le_bytes()).collect();
+    b.extend_from_slice(&(values.len() as u64).to_le_bytes());
+    let mut z = flate2::write::DeflateEncoder::new(b, flate2::Compression::fast());
+    z.write_all(&values).unwrap();
+    let mut b = z.finish().unwrap();
+    b.extend_from_slice(&crc32fast::hash(&values).to_le_bytes());
+    b
+}
+
+/// The values of a version-4 file by the format's definition: count, then runs of (zeros,
+/// literals, literal values) in action-major order, then the CRC-32 of count and runs.
+fn runs_of(bytes: &[u8]) -> Vec<f32> {
+    let hlen = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    let body = &bytes[16 + hlen..bytes.len() - 4];
+    assert_eq!(bytes[bytes.len() - 4..], crc32fast::hash(body).to_le_bytes(), "CRC-32 of count and runs");
+    let count = u64::from_le_bytes(body[..8].try_into().unwrap()) as usize;
+    let word = |at: usize| u32::from_le_bytes(body[at..at + 4].try_into().unwrap()) as usize;
+    let (mut v, mut at) = (Vec::new(), 8);
+    while v.len() < count {
+        let (zeros, literals) = (word(at), word(at + 4));
+        v.resize(v.len() + zeros, 0.0);
+        v.extend((0..literals).map(|k| f32::from_bits(word(at + 8 + 4 * k) as u32)));
+        at += 8 + 4 * literals;
+    }
+    assert_eq!((v.len(), at), (count, body.len()), "the runs cover the table exactly");
+    v
+}
+
 #[test]
-fn version_3_is_written_compressed_and_versions_1_and_2_are_still_read() {
-    use std::io::Read;
+fn version_4_is_written_as_zero_runs_and_versions_1_to_3_are_still_read() {
     let input = small(2.0, vec![[600.0, 0.2], [-700.0, 0.3]]);
     let a = trained(&input);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("q.bin");
     a.save_table(&path).unwrap();
     let bytes = std::fs::read(&path).unwrap();
-    assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), 3, "version written");
-    // The layout by its definition: header, raw length, one DEFLATE stream, CRC-32 of the raw values.
-    let hlen = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
-    let at = 16 + hlen;
-    let raw_len = u64::from_le_bytes(bytes[at..at + 8].try_into().unwrap()) as usize;
-    let values = 4 * input.states.len() * input.actions.len();
-    assert_eq!(raw_len, values);
-    let mut raw = Vec::new();
-    flate2::read::DeflateDecoder::new(&bytes[at + 8..bytes.len() - 4])
-        .read_to_end(&mut raw)
-        .unwrap();
-    let expected: Vec<u8> = a.q.to_state_major().iter().flat_map(|v| v.to_le_bytes()).collect();
-    assert_eq!(raw, expected, "state-major little-endian f32");
-    assert_eq!(bytes[bytes.len() - 4..], crc32fast::hash(&raw).to_le_bytes(), "CRC-32 of the raw values");
+    assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), 4, "version written");
+    let (n_s, n_a) = (input.states.len(), input.actions.len());
+    let state_major = a.q.to_state_major();
+    let action_major: Vec<f32> = (0..n_a * n_s).map(|k| state_major[(k % n_s) * n_a + k / n_s]).collect();
+    assert_eq!(runs_of(&bytes), action_major, "action-major little-endian f32");
+    let values = 4 * n_s * n_a;
     assert!(bytes.len() < values / 2, "{} bytes on disk for {values} of values", bytes.len());
     // The older formats load to the same table; each refuses its own damage.
     let old = dir.path().join("old.bin");
-    for version in [1, 2] {
-        std::fs::write(&old, raw_file(&a, version)).unwrap();
+    for version in [1, 2, 3] {
+        let file = |v| if v == 3 { deflated_file(&a) } else { raw_file(&a, v) };
+        std::fs::write(&old, file(version)).unwrap();
         let mut b = Agent::new(&input, Mode::Vertical, 9);
         b.load_table(&old).unwrap();
         assert_eq!(a.q.to_state_major(), b.q.to_state_major(), "version {version}");
         mamstm::learn::qtable::QTable::check_file(&old, &b.table_header()).unwrap();
-        let mut damaged = raw_file(&a, version);
-        let i = damaged.len() - 20;
+        let mut damaged = file(version);
+        let i = damaged.len() - 2;
         damaged[i] ^= 1;
         std::fs::write(&old, damaged).unwrap();
         assert!(b.load_table(&old).unwrap_err().contains("checksum mismatch"), "version {version}");
     }
     let mut future = raw_file(&a, 2);
-    future[8] = 4;
+    future[8] = 5;
     std::fs::write(&old, future).unwrap();
     let e = Agent::new(&input, Mode::Vertical, 9).load_table(&old).unwrap_err();
-    assert!(e.contains("format version 4, this build reads 1, 2 and 3"), "{e}");
+    assert!(e.contains("format version 5, this build reads 1, 2, 3 and 4"), "{e}");
 }
 
 /// Hostile files (third pass): bytes hidden between the compressed values and the checksum, a
