@@ -156,6 +156,42 @@ fn clean_line(line: &str) -> String {
 /// Runs the program; errors print as one line without a backtrace.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    quiet_stdout_failures();
+    // `println!` panics when stdout fails (a full disk, a closed pipe with SIGPIPE ignored):
+    // that is one error line and exit 1, never a panic's message and 101.
+    match std::panic::catch_unwind(move || dispatch(cli)) {
+        Ok(code) => code,
+        Err(p) => match stdout_failure(p.as_ref()) {
+            Some(why) => {
+                eprintln!("error: {why}");
+                ExitCode::FAILURE
+            }
+            None => std::panic::resume_unwind(p),
+        },
+    }
+}
+
+/// The standard library's panic message when printing to stdout failed.
+const STDOUT_FAILED: &str = "failed printing to stdout";
+
+/// What failed, when a panic is `println!`'s on a failing stdout.
+fn stdout_failure(payload: &(dyn std::any::Any + Send)) -> Option<String> {
+    let text = (payload.downcast_ref::<String>().map(String::as_str)).or(payload.downcast_ref::<&str>().copied())?;
+    text.strip_prefix(STDOUT_FAILED).map(|e| format!("cannot write to stdout{e}"))
+}
+
+/// Keeps the default panic report for every panic but a failing stdout's (said in one line).
+fn quiet_stdout_failures() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if stdout_failure(info.payload()).is_none() {
+            default(info);
+        }
+    }));
+}
+
+/// Runs the command the line names.
+fn dispatch(cli: Cli) -> ExitCode {
     if matches!(
         cli.command,
         Some(

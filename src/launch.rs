@@ -263,6 +263,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
     if f.detach {
         return crate::host::detach::spawn();
     }
+    // From here a signal aborts the session once it runs, never a half-made run directory.
+    crate::signals::catch_early();
     // A detached run is a TUI run without its terminal: someone can attach to answer it.
     f.check_terminal("run")?;
     let interactive = f.interactive();

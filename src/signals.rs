@@ -18,6 +18,90 @@ pub enum Request {
     HangupFatal,
 }
 
+/// A request that came before any [`Listener`]: 0 none, else its index + 1 in [`EARLY_KINDS`].
+static EARLY: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
+
+/// What an early request was, by its index in [`EARLY`] − 1.
+#[cfg(unix)]
+const EARLY_KINDS: [(&str, Request); 3] = [
+    ("interrupt", Request::Terminate),
+    ("SIGTERM", Request::Terminate),
+    ("SIGHUP", Request::Hangup),
+];
+/// What an early request was, by its index in [`EARLY`] − 1.
+#[cfg(windows)]
+const EARLY_KINDS: [(&str, Request); 3] = [
+    ("interrupt", Request::Terminate),
+    ("Ctrl-Break", Request::Terminate),
+    ("console closed", Request::HangupFatal),
+];
+
+/// From now until the first [`Listener`] takes over, a termination request is recorded instead
+/// of taking the default action: one that arrives while the run directory is made (before any
+/// front-end listens) would otherwise end the process and leave the directory half made. The
+/// first listener reports it at once. Called by `run` and `build` before their run directory.
+pub fn catch_early() {
+    early::catch();
+}
+
+/// The request recorded before the first listener, taken (once).
+fn take_early() -> Option<(&'static str, Request)> {
+    early::release();
+    let k = EARLY.swap(0, std::sync::atomic::Ordering::SeqCst);
+    EARLY_KINDS.get(usize::from(k).checked_sub(1)?).copied()
+}
+
+#[cfg(unix)]
+mod early {
+    use super::EARLY;
+    use std::sync::Mutex;
+
+    /// The recording actions, removed when a listener takes over.
+    static IDS: Mutex<Vec<signal_hook_registry::SigId>> = Mutex::new(Vec::new());
+
+    pub fn catch() {
+        let mut ids = IDS.lock().unwrap_or_else(|p| p.into_inner());
+        for (k, sig) in [(1u8, libc::SIGINT), (2, libc::SIGTERM), (3, libc::SIGHUP)] {
+            // SAFETY: the action stores to an atomic only, which is async-signal-safe.
+            let id = unsafe { signal_hook_registry::register(sig, move || EARLY.store(k, std::sync::atomic::Ordering::SeqCst)) };
+            ids.extend(id.ok());
+        }
+    }
+
+    pub fn release() {
+        for id in IDS.lock().unwrap_or_else(|p| p.into_inner()).drain(..) {
+            signal_hook_registry::unregister(id);
+        }
+    }
+}
+
+#[cfg(windows)]
+mod early {
+    use super::EARLY;
+    use std::sync::atomic::Ordering;
+    use windows_sys::Win32::System::Console::{CTRL_C_EVENT, CTRL_CLOSE_EVENT, SetConsoleCtrlHandler};
+
+    unsafe extern "system" fn record(kind: u32) -> windows_sys::core::BOOL {
+        let k = match kind {
+            CTRL_C_EVENT => 1,
+            CTRL_CLOSE_EVENT => 3,
+            _ => 2, // Ctrl-Break, log-off, shutdown
+        };
+        EARLY.store(k, Ordering::SeqCst);
+        1
+    }
+
+    pub fn catch() {
+        // SAFETY: registers a handler that only stores to an atomic.
+        unsafe { SetConsoleCtrlHandler(Some(record), 1) };
+    }
+
+    pub fn release() {
+        // SAFETY: removes the handler `catch` added (a no-op when it was never added).
+        unsafe { SetConsoleCtrlHandler(Some(record), 0) };
+    }
+}
+
 /// Resolves with the signal's name when the process is asked to stop (headless front-end).
 pub async fn termination() -> &'static str {
     match Listener::new(true) {
@@ -48,6 +132,8 @@ pub struct Listener {
     logoff: tokio::signal::windows::CtrlLogoff,
     #[cfg(windows)]
     shutdown: tokio::signal::windows::CtrlShutdown,
+    /// A request from before this listener ([`catch_early`]), reported first.
+    early: Option<(&'static str, Request)>,
 }
 
 impl Listener {
@@ -60,6 +146,7 @@ impl Listener {
             int: if with_ctrl_c { Some(signal(SignalKind::interrupt())?) } else { None },
             term: signal(SignalKind::terminate())?,
             hup: signal(SignalKind::hangup())?,
+            early: take_early(),
         })
     }
 
@@ -73,12 +160,16 @@ impl Listener {
             close: ctrl_close()?,
             logoff: ctrl_logoff()?,
             shutdown: ctrl_shutdown()?,
+            early: take_early(),
         })
     }
 
     /// The next termination request and its name.
     #[cfg(unix)]
     pub async fn next(&mut self) -> (&'static str, Request) {
+        if let Some(e) = self.early.take() {
+            return e;
+        }
         let int = async {
             match &mut self.int {
                 Some(s) => s.recv().await,
@@ -95,6 +186,9 @@ impl Listener {
     /// The next termination request and its name.
     #[cfg(windows)]
     pub async fn next(&mut self) -> (&'static str, Request) {
+        if let Some(e) = self.early.take() {
+            return e;
+        }
         let c = async {
             match &mut self.c {
                 Some(s) => s.recv().await,

@@ -350,6 +350,8 @@ pub fn run(args: &BuildArgs) -> anyhow::Result<ExitCode> {
     if f.detach {
         return crate::host::detach::spawn();
     }
+    // From here a signal aborts the session once it runs, never a half-made run directory.
+    crate::signals::catch_early();
     f.check_terminal("build STRUCTURE")?;
     let o = match (&args.resume, &args.structure) {
         (Some(dir), _) => open_resumed(args, dir)?,

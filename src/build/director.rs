@@ -105,6 +105,13 @@ impl BuildDirector {
         manipulations: u64,
         time_before_s: f64,
     ) -> Result<(Self, Arc<Mutex<BuildReport>>), String> {
+        if prev.manipulations() > manipulations {
+            return Err(format!(
+                "{}: its moves took {} manipulations, but the run's journal holds {manipulations}: not this run's build journal, or edited",
+                journal.display(),
+                prev.manipulations()
+            ));
+        }
         let (mut d, report) = Self::open(structure, p, Some((journal, Some(prev.good_len))))?;
         (d.reference, d.skipped, d.last_filled) = (prev.reference, prev.skipped.clone(), prev.filled.clone());
         d.last_count = (prev.plans > 0).then_some(prev.blocks.len());

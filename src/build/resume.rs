@@ -37,6 +37,8 @@ pub struct Previous {
     /// The journal has `move_start` / `move_end` lines (the plans' `last_move` is then not read:
     /// it repeats the end line before it).
     pub move_lines: bool,
+    /// The plan whose move has started (a plan starts one move at most).
+    started: Option<u32>,
     /// Sites filled at the last plan.
     pub filled: Vec<usize>,
     /// Bytes of complete lines (a torn last line is cut before appending).
@@ -124,6 +126,9 @@ pub fn read(path: &Path) -> Result<Previous, String> {
             take_plan(&mut p, plan).map_err(|m| bad(&m))?;
         } else if let (Some(s), None) = (v.get("structure"), &p.structure) {
             p.structure = Some(s.clone());
+        } else if v.get("resume").is_some() {
+            // That resume ended the move it found cut off (or there was nothing to end).
+            p.under_way = None;
         } else if let Some(m) = v.get("move_start") {
             take_move_start(&mut p, m).map_err(|m| bad(&m))?;
         } else if let Some(m) = v.get("move_end") {
@@ -152,17 +157,29 @@ fn site_of(p: &Previous, key: &str, v: &Value) -> Result<usize, String> {
     Ok(site)
 }
 
-/// One `{"move_start": {"plan", "site", "from_nm"}}` line: a move under way until its end line.
+/// One `{"move_start": {"plan", "site", "from_nm"}}` line: a move of the last plan (one a plan),
+/// under way until its end line.
 fn take_move_start(p: &mut Previous, m: &Value) -> Result<(), String> {
     let site = site_of(p, "move_start.site", &m["site"])?;
     check_points("move_start.from_nm", point(&m["from_nm"]).as_slice())?;
-    (p.move_lines, p.under_way) = (true, Some(site));
+    if p.under_way.is_some() && p.move_lines {
+        return Err("move_start: a move is under way (its move_end is missing)".into());
+    }
+    if m["plan"].as_u64() != Some(u64::from(p.plans)) || p.started == Some(p.plans) {
+        return Err(format!("move_start.plan = {}: allowed: {}, the last plan, once", m["plan"], p.plans));
+    }
+    (p.move_lines, p.under_way, p.started) = (true, Some(site), Some(p.plans));
     Ok(())
 }
 
-/// One `{"move_end": {"site", "manipulations", "reached", "why"}}` line: a move of the report.
+/// One `{"move_end": {"site", "manipulations", "reached", "why"}}` line: the end of the move
+/// under way, a move of the report.
 fn take_move_end(p: &mut Previous, m: &Value) -> Result<(), String> {
     let site = site_of(p, "move_end.site", &m["site"])?;
+    // Under way: since its move_start, or (a journal begun by an older mamstm) its plan's move.
+    if p.under_way != Some(site) {
+        return Err(format!("move_end.site = {site}: no move to it is under way (its move_start is missing)"));
+    }
     p.moves.push(move_report(site, m, "move_end")?);
     (p.move_lines, p.under_way) = (true, None);
     Ok(())
@@ -174,7 +191,9 @@ fn move_report(site: usize, m: &Value, key: &str) -> Result<MoveReport, String> 
     Ok(MoveReport {
         site,
         manipulations: count.ok_or_else(|| format!("{key}.manipulations = {}: allowed: 0 … 2³² − 1", m["manipulations"]))?,
-        reached: m["reached"].as_bool().unwrap_or(false),
+        reached: m["reached"]
+            .as_bool()
+            .ok_or_else(|| format!("{key}.reached = {}: allowed: true or false", m["reached"]))?,
         why: m["why"].as_str().unwrap_or_default().chars().take(500).collect(),
     })
 }
@@ -325,6 +344,33 @@ mod tests {
         std::fs::write(&path, bad).unwrap();
         let e = read(&path).unwrap_err();
         assert!(e.contains("line 2: move_end.site = 9: allowed: 0 … 1"), "{e}");
+        // Tampered: an end line twice, an end for another site, a start for an old plan or a
+        // second start in one plan, a `reached` that is not a boolean.
+        for (k, line, key) in [
+            (4, lines[3], "line 5: move_end.site = 0: no move to it is under way"),
+            (
+                3,
+                r#"{"move_end":{"site":1,"manipulations":7,"reached":false}}"#,
+                "line 4: move_end.site = 1",
+            ),
+            (
+                2,
+                r#"{"move_start":{"plan":0,"site":0,"from_nm":[5,5]}}"#,
+                "line 3: move_start.plan = 0: allowed: 1",
+            ),
+            (3, lines[2], "line 4: move_start: a move is under way"),
+            (
+                3,
+                r#"{"move_end":{"site":0,"manipulations":7,"reached":"yes"}}"#,
+                "line 4: move_end.reached = \"yes\": allowed: true or false",
+            ),
+        ] {
+            let mut v: Vec<&str> = lines[..k].to_vec();
+            v.push(line);
+            std::fs::write(&path, v.join("\n") + "\n").unwrap();
+            let e = read(&path).unwrap_err();
+            assert!(e.contains(key), "{key}: {e}");
+        }
     }
 
     #[test]

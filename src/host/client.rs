@@ -14,6 +14,8 @@ use std::sync::{Arc, Mutex};
 use tokio::io::{AsyncWriteExt, BufReader, ReadHalf};
 use tokio::sync::{mpsc, oneshot, watch};
 
+/// How long a host may take to greet (and, when watching, to send its snapshot).
+const GREETING_DUE: std::time::Duration = std::time::Duration::from_secs(10);
 /// Room for the replayed events plus live ones before the front-end reads them.
 const EVENTS_QUEUE: usize = 2048;
 
@@ -77,7 +79,11 @@ pub async fn attach_conn(conn: Conn, watch: bool, expect: Option<&str>) -> Resul
     let hello = encode(&ClientMsg::Hello(ClientHello { protocol: PROTOCOL, watch }));
     // A host that refuses us (another user) may close before reading: its reason still waits.
     let sent = w.write_all(hello.as_bytes()).await;
-    let hello = match (next(&mut r).await, sent) {
+    // The whole greeting is due at once: a host that trickles bytes must not hold `ctl` or
+    // `runs` for minutes, one read timeout at a time.
+    let due = tokio::time::Instant::now() + GREETING_DUE;
+    let late = || format!("the host did not greet within {} s", GREETING_DUE.as_secs());
+    let hello = match (tokio::time::timeout_at(due, next(&mut r)).await.map_err(|_| late())?, sent) {
         (Ok(HostMsg::Hello(h)), Ok(())) => h,
         (Ok(HostMsg::Error(e)), _) => return Err(e),
         (Ok(_) | Err(_), Err(e)) => return Err(format!("sending the greeting: {e}")),
@@ -92,7 +98,7 @@ pub async fn attach_conn(conn: Conn, watch: bool, expect: Option<&str>) -> Resul
         ));
     }
     let first = if watch {
-        match next(&mut r).await? {
+        match tokio::time::timeout_at(due, next(&mut r)).await.map_err(|_| late())?? {
             HostMsg::Snapshot(s) => *s,
             other => return Err(format!("the host sent {other:?} instead of the snapshot")),
         }

@@ -104,8 +104,8 @@ pub fn announce(run_dir: &Path) -> std::io::Result<()> {
     use std::io::Write;
     let log = crate::plain_file::member_with(&run_dir.join(super::HOST_LOG), std::fs::OpenOptions::new().create(true).append(true))?;
     let mut out = std::io::stdout().lock();
-    writeln!(out, "{READY}{}", run_dir.display())?;
-    out.flush()?;
+    // A parent gone (killed, its SSH link dropped) cannot read this: the run goes on anyway.
+    let _ = writeln!(out, "{READY}{}", run_dir.display()).and_then(|()| out.flush());
     redirect(&log)
 }
 

@@ -287,3 +287,62 @@ fn a_detached_run_that_cannot_start_exits_1_with_the_reason() {
     assert!(err.contains("did not start") && err.contains("cannot connect to Nanonis"), "{err}");
     assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
 }
+
+/// A `run --detach` whose parent dies before the host announces itself (killed, or the SSH link
+/// dropped right after the command): the host's announcement hit a closed pipe and it aborted
+/// the run after 0–1 manipulations (hostile pass, stop 27). The run goes on.
+#[test]
+fn a_detached_run_goes_on_when_its_parent_dies_before_the_announcement() {
+    let t = tempfile::tempdir().unwrap();
+    let (input, config) = (attach_common::input(), attach_common::config());
+    let mut parent = bin()
+        .current_dir(t.path())
+        .args([
+            "run",
+            "--detach",
+            "--fast",
+            "--max-steps",
+            "100000",
+            "--input",
+            &input,
+            "--config",
+            &config,
+        ])
+        .args(["--runs-dir", "runs"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn_retry()
+        .unwrap();
+    // The moment the host makes its run directory it has not announced yet.
+    let until = Instant::now() + Duration::from_secs(60);
+    let dir = loop {
+        let found = std::fs::read_dir(t.path().join("runs"))
+            .ok()
+            .and_then(|d| d.flatten().map(|e| e.path()).find(|p| p.is_dir()));
+        if let Some(d) = found {
+            break d;
+        }
+        assert!(Instant::now() < until, "no run directory");
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    parent.kill().unwrap();
+    parent.wait().unwrap();
+    drop(parent.stdout.take()); // the pipe's last reader gone
+    let holder = loop {
+        if let Some(h) = mamstm::session::journal::lock::read_holder(&dir) {
+            break h;
+        }
+        assert!(Instant::now() < until, "the host never took the lock");
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    let id = dir.file_name().unwrap().to_string_lossy().into_owned();
+    let run = Run {
+        dir: t,
+        id,
+        pid: holder.pid as i32,
+    };
+    run.wait_journalled(10, 60);
+    let status = String::from_utf8_lossy(&run.ctl("status").stdout).into_owned();
+    assert!(status.contains("running"), "{status}");
+    assert_eq!(run.ctl("abort").status.code(), Some(0));
+}

@@ -237,6 +237,31 @@ fn a_closed_output_pipe_ends_a_command_quietly_not_with_a_panic() {
     assert!(out.join("mask.json").exists(), "the sweep was lost");
 }
 
+/// A full stdout (`> /dev/full`) or a pipe closed under a command that ignores SIGPIPE (build):
+/// one error line and exit 1, never a panic's message and 101 (hostile pass, stop 27).
+#[cfg(target_os = "linux")]
+#[test]
+fn a_full_stdout_is_one_error_line_not_a_panic() {
+    let t = tempfile::tempdir().unwrap();
+    let input = small_input(t.path());
+    std::fs::create_dir(t.path().join("runs")).unwrap();
+    let i = input.to_str().unwrap();
+    let ring = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/structures/ring.toml");
+    let build = ["build", ring, "--headless", "--fast", "--max-steps", "2", "--input", i, "--runs-dir", "b"];
+    for args in [&["runs"][..], &["check", "--input", i], &build] {
+        let full = std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap();
+        let o = bin().current_dir(t.path()).args(args).stdout(full).output_retry().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        let last = err.lines().last().unwrap_or("");
+        assert!(
+            last.starts_with("error: cannot write to stdout: No space left on device"),
+            "{args:?}: {err}"
+        );
+    }
+}
+
 #[cfg(unix)]
 #[test]
 fn a_closed_output_pipe_neither_kills_the_sim_server_nor_leaves_attach_json_running() {

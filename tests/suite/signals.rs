@@ -111,3 +111,55 @@ fn sigterm_aborts_into_the_safe_state() {
 fn sighup_aborts_a_headless_run_into_the_safe_state() {
     abort_with(libc::SIGHUP, "SIGHUP", 2);
 }
+
+/// Issue 28 §18: a signal in the first tens of milliseconds took the default action and left a
+/// half-made run directory (only run.lock, or status.json still "running", or none `runs` could
+/// list). Now each try either dies before its run directory exists, or makes the whole directory
+/// and ends it aborted, exit 130.
+#[test]
+fn a_signal_during_start_up_never_leaves_a_half_made_run_directory() {
+    use std::os::unix::process::ExitStatusExt;
+    let t = tempfile::tempdir().unwrap();
+    let input = crate::journal_common::small_input(t.path());
+    let ring = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/structures/ring.toml");
+    let (mut made, mut before) = (0, 0);
+    for k in 0..24u64 {
+        let runs = format!("runs-{k}");
+        let mut c = Command::new(BIN);
+        c.current_dir(t.path()).stdout(Stdio::null()).stderr(Stdio::null()).stdin(Stdio::null());
+        if k % 3 == 2 {
+            c.args(["build", ring]);
+        } else {
+            c.arg("run");
+        }
+        c.args(["--headless", "--fast", "--runs-dir", &runs, "--input"]).arg(&input);
+        let mut child = c.spawn_retry().unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(8 * (k / 3)));
+        let signal = [libc::SIGTERM, libc::SIGHUP, libc::SIGINT][k as usize % 3];
+        // SAFETY: a signal to the child this test started.
+        unsafe { libc::kill(child.id() as i32, signal) };
+        let status = child.wait().unwrap();
+        let dirs: Vec<PathBuf> = std::fs::read_dir(t.path().join(&runs))
+            .map(|d| d.flatten().map(|e| e.path()).filter(|p| p.is_dir()).collect())
+            .unwrap_or_default();
+        if status.signal().is_some() {
+            assert!(dirs.is_empty(), "try {k}: killed by {status}, yet left {dirs:?}");
+            before += 1;
+            continue;
+        }
+        assert_eq!(status.code(), Some(130), "try {k} (signal {signal})");
+        assert_eq!(dirs.len(), 1, "try {k}: {dirs:?}");
+        let st: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dirs[0].join("status.json")).unwrap()).unwrap();
+        assert_eq!(st["state"], "aborted", "try {k}: {st}");
+        let listed = Command::new(BIN)
+            .current_dir(t.path())
+            .args(["runs", "--runs-dir", &runs])
+            .output()
+            .unwrap();
+        let listed = String::from_utf8_lossy(&listed.stdout);
+        assert!(listed.contains("aborted") && !listed.contains("crashed"), "try {k}: {listed}");
+        made += 1;
+    }
+    eprintln!("24 signals during start-up: {before} before main took them, {made} aborted runs");
+    assert!(made > 0, "no try reached its run directory");
+}

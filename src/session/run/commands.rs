@@ -252,6 +252,10 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     /// within the goal radius of each other) would lap for ever without touching the instrument:
     /// a full lap of such reaches ends that moiety's list instead.
     pub(super) async fn advance_goals(&mut self) -> bool {
+        // A plan without moieties (a run directory cut off before its first move) has nothing to do.
+        if self.moieties.is_empty() {
+            return false;
+        }
         let radius = self.cfg.input.raw.goal.radius_nm;
         for _ in 0..=self.moieties.len() {
             let mut idle_reaches = 0usize;
