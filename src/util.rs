@@ -14,7 +14,21 @@ pub fn secs(v: f64) -> Duration {
 /// a full disk (a detached host's host.log) or closed (`2>/dev/full`).
 pub fn note_line(line: &str) {
     use std::io::Write;
-    let _ = writeln!(std::io::stderr(), "{line}");
+    let _ = writeln!(std::io::stderr(), "{}", printable(line));
+}
+
+/// `s` safe for a terminal: control characters escaped (`\u{1b}`), so a run directory's name or
+/// a status.json from someone else cannot move the cursor, retitle the window or clear the screen.
+pub fn printable(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
 }
 
 /// The value this process was given for a long flag (`--flag V` or `--flag=V`), before any `--`.

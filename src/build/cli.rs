@@ -317,7 +317,7 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
     (cfg.seed, cfg.resume, cfg.species) = (r.seed, Some(r.state), r.species);
     eprintln!(
         "resuming build {}: {total} manipulations, {} plans, {} of {} sites filled at the last one",
-        r.dir.path.display(),
+        crate::util::printable(&r.dir.path.display().to_string()),
         prev.plans,
         prev.filled.len(),
         sites.len()

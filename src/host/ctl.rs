@@ -139,7 +139,7 @@ pub fn run(args: &CtlArgs) -> anyhow::Result<ExitCode> {
         && let Some(line) = final_status(&dir)
     {
         // Nothing serves the run any more: its directory still says how it ended.
-        println!("{line}");
+        println!("{}", crate::util::printable(&line));
         return Ok(ExitCode::SUCCESS);
     }
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
@@ -148,7 +148,7 @@ pub fn run(args: &CtlArgs) -> anyhow::Result<ExitCode> {
         let run = remote.link.run.clone();
         let command = match req {
             Request::Status => {
-                println!("{}", status_line(&run, &remote.handle.snapshots.borrow()));
+                println!("{}", crate::util::printable(&status_line(&run, &remote.handle.snapshots.borrow())));
                 return Ok(ExitCode::SUCCESS);
             }
             Request::Command(c) => c,

@@ -184,8 +184,8 @@ pub fn run(args: &RunsArgs) -> anyhow::Result<()> {
         };
         println!(
             "{:<28} {:<10} {:>13} {:>6} {:>9}  {:<20}  {attach}",
-            r.id,
-            r.state,
+            crate::util::printable(&r.id),
+            crate::util::printable(&r.state),
             r.manipulations,
             r.goals_reached,
             human_size(r.size_bytes),

@@ -597,3 +597,31 @@ fn a_resume_hint_repeats_the_config_it_was_given_and_resumes_as_printed() {
     journal_common::assert_consecutive(&recs);
     assert_eq!(recs.len(), 5 + 8, "the run went on from record 5, for --max-steps 8 more");
 }
+
+/// Terminal escapes planted in a run directory (its status.json's state, its name) reached the
+/// terminal raw through `runs` and `ctl ID status` (hostile pass, stop 27): now escaped.
+#[test]
+fn escapes_planted_in_a_run_directory_never_reach_the_terminal() {
+    let t = tempfile::tempdir().unwrap();
+    journal_common::small_input(t.path());
+    let o = journal_common::mamstm(t.path(), &["run", "--headless", "--fast", "--max-steps", "1", "--runs-dir", "runs"]);
+    assert_eq!(o.status.code(), Some(3), "{}", journal_common::err(&o));
+    let mut run = journal_common::only_run(&t.path().join("runs"));
+    let status = run.join("status.json");
+    let text = std::fs::read_to_string(&status).unwrap();
+    let planted = text.replace("\"step_limit\"", "\"\\u001b]0;pwn\\u0007\\u001b[2Jfinished\"");
+    assert_ne!(planted, text, "{text}");
+    std::fs::write(&status, planted).unwrap();
+    if cfg!(unix) {
+        let renamed = run.with_file_name(format!("{}-\u{1b}[31m", run.file_name().unwrap().to_string_lossy()));
+        std::fs::rename(&run, &renamed).unwrap();
+        run = renamed;
+    }
+    let id = run.file_name().unwrap().to_string_lossy().into_owned();
+    for args in [vec!["runs", "--runs-dir", "runs"], vec!["ctl", &id, "status", "--runs-dir", "runs"]] {
+        let o = journal_common::mamstm(t.path(), &args);
+        let out = format!("{}{}", String::from_utf8_lossy(&o.stdout), journal_common::err(&o));
+        assert!(!out.contains('\u{1b}') && !out.contains('\u{7}'), "{args:?}: {out:?}");
+        assert!(out.contains("\\u{1b}"), "{args:?}: the escape is shown, escaped: {out:?}");
+    }
+}
