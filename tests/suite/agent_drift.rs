@@ -1,6 +1,7 @@
 //! Non-stationarity (issue 16): the response model changes mid-run (the fixed points move, as a
-//! tip change would do) and each agent goes on learning. Figures for docs/agents.md (about 20 s
-//! in release): `cargo test --release --test agent_drift -- --nocapture` prints them.
+//! tip change would do) and each agent goes on learning. The quick test checks the claim on two
+//! seeds; docs/agents.md's table is the ignored `the_drift_table` (about 35 s in release:
+//! `cargo test --release --test suite -- --ignored --nocapture agent_drift::`).
 //!
 //! Each seed trains `BEFORE` manipulations on the default model, then `AFTER` on the moved one,
 //! validating (10 greedy squares, frozen agent, the bench's streams) every `EVERY` manipulations
@@ -64,48 +65,89 @@ fn mean(v: &[usize]) -> f64 {
     v.iter().sum::<usize>() as f64 / v.len() as f64
 }
 
-#[test]
-fn agents_recover_when_the_fixed_points_move() {
+/// M per square on the moved model: before the change (old model), then every `every` of `after`
+/// manipulations for the agent that learnt the old model and (with `fresh`) a fresh one.
+struct Drift {
+    before: f64,
+    shifted: Vec<f64>,
+    fresh: Vec<f64>,
+}
+
+fn drift(kind: AgentKind, seeds: u64, before_n: usize, after: usize, every: usize, with_fresh: bool) -> Drift {
     let p = Protocol::default();
     let square = Square::new(p.side_nm, 0.3);
-    for kind in AgentKind::ALL {
-        let a = input_with(kind, "input.json");
-        let b = input_with(kind, "docs/environments/fixed-points-moved.json");
-        let [ma, mb] = [&a, &b].map(|i| ResponseModel::new(i.raw.simulation.clone(), i.raw.moiety.isotropic));
-        let world = |m| World::new(&a, m);
-        let (wa, wb) = (world(&ma), world(&mb));
-        let points = AFTER / EVERY + 1;
-        let (mut shifted, mut fresh, mut before) = (vec![0.0; points], vec![0.0; points], 0.0);
-        for seed in 1..=SEEDS {
-            let mut t = Trainee::new(&a, seed);
-            t.train(&wa, &square, BEFORE);
-            before += mean(&validate(&t.agent, &wa, &square, &p, seed)) / SEEDS as f64;
-            let mut f = Trainee::new(&b, seed);
-            for k in 0..points {
-                shifted[k] += mean(&validate(&t.agent, &wb, &square, &p, seed)) / SEEDS as f64;
-                fresh[k] += mean(&validate(&f.agent, &wb, &square, &p, seed)) / SEEDS as f64;
-                t.train(&wb, &square, EVERY);
-                f.train(&wb, &square, EVERY);
+    let a = input_with(kind, "input.json");
+    let b = input_with(kind, "docs/environments/fixed-points-moved.json");
+    let [ma, mb] = [&a, &b].map(|i| ResponseModel::new(i.raw.simulation.clone(), i.raw.moiety.isotropic));
+    let (wa, wb) = (World::new(&a, &ma), World::new(&a, &mb));
+    let points = after / every + 1;
+    let mut d = Drift {
+        before: 0.0,
+        shifted: vec![0.0; points],
+        fresh: vec![0.0; points],
+    };
+    for seed in 1..=seeds {
+        let mut t = Trainee::new(&a, seed);
+        t.train(&wa, &square, before_n);
+        d.before += mean(&validate(&t.agent, &wa, &square, &p, seed)) / seeds as f64;
+        let mut f = Trainee::new(&b, seed);
+        for k in 0..points {
+            d.shifted[k] += mean(&validate(&t.agent, &wb, &square, &p, seed)) / seeds as f64;
+            if with_fresh {
+                d.fresh[k] += mean(&validate(&f.agent, &wb, &square, &p, seed)) / seeds as f64;
+            }
+            if k + 1 < points {
+                t.train(&wb, &square, every);
+                if with_fresh {
+                    f.train(&wb, &square, every);
+                }
             }
         }
-        println!("{kind}: M on the old model after {BEFORE} manipulations: {before:.1}");
+    }
+    d
+}
+
+/// What the figures stand on: the change costs the agent that learnt the old model, and it goes
+/// on learning on the new one. Either failing makes the table in docs/agents.md meaningless.
+fn assert_cost_and_recovery(kind: AgentKind, d: &Drift, after: usize) {
+    let last = d.shifted.len() - 1;
+    assert!(
+        d.shifted[0] > d.before,
+        "{kind}: the moved fixed points cost nothing ({:.1} → {:.1})",
+        d.before,
+        d.shifted[0]
+    );
+    assert!(
+        d.shifted[last] < d.shifted[0],
+        "{kind}: no recovery after {after} manipulations ({:.1} → {:.1})",
+        d.shifted[0],
+        d.shifted[last]
+    );
+}
+
+/// The claim on two seeds and 3000 manipulations after the change, without the fresh agents (a
+/// fifth of the table's cost; the table itself is the ignored test below).
+#[test]
+fn agents_recover_when_the_fixed_points_move() {
+    for kind in AgentKind::ALL {
+        let d = drift(kind, 2, BEFORE, 3000, 3000, false);
+        println!("{kind}: before {:.1}, after the change {:?}", d.before, d.shifted);
+        assert_cost_and_recovery(kind, &d, 3000);
+    }
+}
+
+/// docs/agents.md's table (5 seeds, 6000 + 6000 manipulations, fresh agents beside): about 35 s.
+#[test]
+#[ignore = "prints docs/agents.md's drift table; run with --ignored --nocapture"]
+fn the_drift_table() {
+    for kind in AgentKind::ALL {
+        let d = drift(kind, SEEDS, BEFORE, AFTER, EVERY, true);
+        println!("{kind}: M on the old model after {BEFORE} manipulations: {:.1}", d.before);
         println!("{kind}: manipulations after the change | M (agent that learnt the old model) | M (fresh agent)");
-        for k in 0..points {
-            println!("{kind}: {:>6} | {:>7.1} | {:>7.1}", k * EVERY, shifted[k], fresh[k]);
+        for k in 0..d.shifted.len() {
+            println!("{kind}: {:>6} | {:>7.1} | {:>7.1}", k * EVERY, d.shifted[k], d.fresh[k]);
         }
-        // What the figures stand on (docs/agents.md, measured: paper 142.6 → 155.5 → 145.0,
-        // model 48.6 → 74.0 → 46.9): the change costs the agent that learnt the old model, and it
-        // goes on learning on the new one. Either failing makes the table meaningless.
-        assert!(
-            shifted[0] > before,
-            "{kind}: the moved fixed points cost nothing ({before:.1} → {:.1})",
-            shifted[0]
-        );
-        assert!(
-            shifted[points - 1] < shifted[0],
-            "{kind}: no recovery after {AFTER} manipulations ({:.1} → {:.1})",
-            shifted[0],
-            shifted[points - 1]
-        );
+        // Measured: paper 142.6 → 155.5 → 145.0, model 48.6 → 74.0 → 46.9.
+        assert_cost_and_recovery(kind, &d, AFTER);
     }
 }

@@ -1,11 +1,12 @@
 //! Key tests: the real loop over a fake session, driven by synthetic key presses.
 
-use crate::tui_common::{ch, drive, key};
+use crate::tui_common::{ch, drive, drive_paced, key};
 use mamstm::config::input::Mode;
 use mamstm::session::{Command, RunStatus};
 use mamstm::ui::ExitReason;
 use mamstm::ui::fake::demo_snapshot;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
+use std::time::Duration;
 
 const SMALL: (u16, u16) = (80, 24);
 
@@ -207,12 +208,13 @@ async fn holding_zoom_stays_within_bounds_and_the_cursor_still_moves() {
     for (key_char, ok) in [('+', (|z: f64| z <= 1e4) as fn(f64) -> bool), ('-', |z: f64| z >= 0.01)] {
         let mut keys = vec![ch(key_char); 100];
         keys.extend([ch('g'), key(KeyCode::Enter), key(KeyCode::Right), key(KeyCode::Enter)]);
-        let d = drive(demo_snapshot(), SMALL, keys).await;
+        // A held key repeats every few ms; the goal keys at the end send commands of their own.
+        let d = drive_paced(demo_snapshot(), SMALL, keys, Duration::from_millis(2)).await;
         let [Command::AddGoal(a), Command::AddGoal(b)] = d.received.as_slice() else {
             panic!("{key_char}: {:?}", d.received)
         };
         assert!(b.0.is_finite() && b.0 > a.0 && b.1 == a.1, "{key_char}: {a:?} → {b:?}");
-        let d = drive(demo_snapshot(), SMALL, vec![ch(key_char); 100]).await;
+        let d = drive_paced(demo_snapshot(), SMALL, vec![ch(key_char); 100], Duration::from_millis(2)).await;
         let at = d.screen.find("zoom ×").map(|i| i + "zoom ×".len()).expect("zoom in the title");
         let digits: String = d.screen[at..].chars().take_while(|c| c.is_ascii_digit() || *c == '.').collect();
         let zoom: f64 = digits.parse().unwrap_or_else(|_| panic!("zoom {digits:?}"));

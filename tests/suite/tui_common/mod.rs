@@ -79,6 +79,11 @@ pub struct Driven {
 /// Runs the real loop over a fake session, feeding `keys` with pauses so the session answers
 /// each one before the next; the input ends after the last key (unless the UI quit first).
 pub async fn drive(snapshot: Snapshot, size: (u16, u16), keys: Vec<KeyEvent>) -> Driven {
+    drive_paced(snapshot, size, keys, Duration::from_millis(40)).await
+}
+
+/// [`drive`] with `pause` between keys (a held key repeats faster than the session answers).
+pub async fn drive_paced(snapshot: Snapshot, size: (u16, u16), keys: Vec<KeyEvent>, pause: Duration) -> Driven {
     let (mut handle, fake) = fake::spawn(snapshot);
     let mut app = App::new(handle.snapshots.borrow().clone(), &Settings::default(), Bindings::default());
     app.theme = Theme::new(true);
@@ -89,7 +94,7 @@ pub async fn drive(snapshot: Snapshot, size: (u16, u16), keys: Vec<KeyEvent>) ->
             if tx.send(Input::Term(Event::Key(k))).await.is_err() {
                 return;
             }
-            tokio::time::sleep(Duration::from_millis(40)).await;
+            tokio::time::sleep(pause).await;
         }
         tokio::time::sleep(Duration::from_millis(100)).await;
     });
