@@ -186,6 +186,38 @@ mod tests {
         assert_eq!(r, Err(NoRoute { obstacle: 0 }), "too near the target");
     }
 
+    /// Whether a path from `from` to `to` keeps `room` from every obstacle, by breadth-first
+    /// search over a 0.1 nm grid of [`B`] (cells whose centre keeps `room`, 8-neighbours; a step
+    /// of 0.14 nm cannot cut past an obstacle by more than 0.07 nm).
+    fn grid_path(from: (f64, f64), to: (f64, f64), obs: &[(f64, f64)], room: f64) -> bool {
+        const H: f64 = 0.1;
+        let n = ((B[2] - B[0]) / H) as i64;
+        let cell = |p: (f64, f64)| (((p.0 - B[0]) / H).round() as i64, ((p.1 - B[1]) / H).round() as i64);
+        let free = |(i, j): (i64, i64)| {
+            let p = (B[0] + i as f64 * H, B[1] + j as f64 * H);
+            (0..=n).contains(&i) && (0..=n).contains(&j) && obs.iter().all(|o| (o.0 - p.0).hypot(o.1 - p.1) >= room)
+        };
+        let (start, goal) = (cell(from), cell(to));
+        if !free(start) || !free(goal) {
+            return false;
+        }
+        let mut seen = vec![false; ((n + 1) * (n + 1)) as usize];
+        let mut queue = std::collections::VecDeque::from([start]);
+        seen[(start.0 * (n + 1) + start.1) as usize] = true;
+        while let Some((i, j)) = queue.pop_front() {
+            if (i, j) == goal {
+                return true;
+            }
+            for (di, dj) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
+                let c = (i + di, j + dj);
+                if free(c) && !std::mem::replace(&mut seen[(c.0 * (n + 1) + c.1) as usize], true) {
+                    queue.push_back(c);
+                }
+            }
+        }
+        false
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(200))]
         /// Every planned path keeps the clearance from every obstacle and ends on the target.
@@ -193,12 +225,23 @@ mod tests {
         fn routes_keep_clearance(obs in prop::collection::vec((-12.0..12.0f64, -12.0..12.0f64), 0..10), c in 1.0..3.0f64) {
             let (from, to) = ((-15.0, -15.0), (15.0, 15.0));
             let obs: Vec<_> = obs.into_iter().filter(|o| (o.0 - from.0).hypot(o.1 - from.1) >= c).collect();
-            if let Ok(p) = route(from, to, &obs, c, 0.3, B) {
-                prop_assert_eq!(*p.last().unwrap(), to);
-                for o in &obs {
-                    let end = (o.0 - to.0).hypot(o.1 - to.1);
-                    prop_assert!(end >= c - 0.3);
-                    prop_assert!(min_clearance(from, &p, *o) >= c.min(end) - 1e-9);
+            match route(from, to, &obs, c, 0.3, B) {
+                Ok(p) => {
+                    prop_assert_eq!(*p.last().unwrap(), to);
+                    for o in &obs {
+                        let end = (o.0 - to.0).hypot(o.1 - to.1);
+                        prop_assert!(end >= c - 0.3);
+                        prop_assert!(min_clearance(from, &p, *o) >= c.min(end) - 1e-9);
+                    }
+                }
+                // No route is claimed: a search of its own on a grid must find none with room to
+                // spare, else routing gave up on a clear way. The waypoints lie on octagons at
+                // 1.15 × the clearance (docs/build.md: corridors barely wider than the clearance
+                // can be missed), so the room asked is 1.25 × the clearance + 0.2 nm.
+                Err(NoRoute { obstacle }) => {
+                    prop_assert!(obstacle < obs.len());
+                    let room = 1.25 * c + 0.2;
+                    prop_assert!(!grid_path(from, to, &obs, room), "no route claimed, but a way keeping {room:.2} nm exists");
                 }
             }
         }

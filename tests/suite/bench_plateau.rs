@@ -33,7 +33,16 @@ fn spearman(a: &[f64], b: &[f64]) -> f64 {
     cov / var
 }
 
-fn diagnose(alpha: f64, seed: u64) {
+/// What one diagnosis measured at the start state.
+struct Diagnosis {
+    corr_tries: f64,
+    greedy_tries: u32,
+    greedy_ed: f64,
+    best_tries: u32,
+    best_ed: f64,
+}
+
+fn diagnose(alpha: f64, seed: u64) -> Diagnosis {
     let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/input.json"));
     let mut file = Input::load(path).unwrap().raw;
     file.q_learning.alpha = alpha;
@@ -87,13 +96,33 @@ fn diagnose(alpha: f64, seed: u64) {
         expected(best)
     );
     assert!(tried.len() >= 4000);
+    Diagnosis {
+        corr_tries: spearman(&q, &n),
+        greedy_tries: tries[greedy],
+        greedy_ed: expected(greedy),
+        best_tries: tries[best],
+        best_ed: expected(best),
+    }
 }
 
 #[test]
 #[ignore = "a measurement for docs/bench.md (about 10 s per line)"]
 fn why_the_paper_agent_plateaus() {
     for seed in [1, 2] {
-        diagnose(0.001, seed);
-        diagnose(1.0, seed);
+        // docs/bench.md's claim: with the paper's α, Q ranks by tries; the greedy action is
+        // tried thousands of times although a better one was tried and left.
+        let paper = diagnose(0.001, seed);
+        assert!(paper.corr_tries > 0.3, "seed {seed}: rank corr(Q, tries) {:.2}", paper.corr_tries);
+        assert!(
+            paper.greedy_tries > 100 * paper.best_tries.max(1) && paper.greedy_ed > paper.best_ed + 0.2,
+            "seed {seed}: greedy {} tries, E d' {:.2} nm; best tried {} tries, E d' {:.2} nm",
+            paper.greedy_tries,
+            paper.greedy_ed,
+            paper.best_tries,
+            paper.best_ed
+        );
+        // With α = 1 the values forget the count.
+        let one = diagnose(1.0, seed);
+        assert!(one.corr_tries < 0.2, "seed {seed}, α = 1: rank corr(Q, tries) {:.2}", one.corr_tries);
     }
 }

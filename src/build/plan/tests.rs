@@ -30,7 +30,28 @@ fn ring(n: usize, r: f64) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// Replays a plan and checks every leg against every other moiety where it is at that time.
+/// The least distance from `o` to the legs `from` → path, by sampling every leg each 0.005 nm
+/// (independent of the planner's own segment distance).
+fn sampled_clearance(from: (f64, f64), path: &[(f64, f64)], o: (f64, f64)) -> f64 {
+    let mut a = from;
+    let mut best = f64::INFINITY;
+    for &b in path {
+        let steps = ((b.0 - a.0).hypot(b.1 - a.1) / 0.005).ceil().max(1.0) as usize;
+        for k in 0..=steps {
+            let t = k as f64 / steps as f64;
+            let p = (a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1));
+            best = best.min((o.0 - p.0).hypot(o.1 - p.1));
+        }
+        a = b;
+    }
+    best
+}
+
+/// Replays a plan and checks docs/build.md's rules on every leg against every other moiety
+/// where it is at that time: the move ends on its site; it passes no moiety closer than
+/// `clearance_nm`, but for one that is closer already where the block starts or at the site
+/// (then no closer than that); no moiety stands closer to the site than the clearance less a
+/// goal radius of slack.
 fn check_plan(p: &PlanInput, plan: &Plan) -> Result<(), TestCaseError> {
     let mut at = p.blocks.to_vec();
     for m in &plan.moves {
@@ -42,8 +63,10 @@ fn check_plan(p: &PlanInput, plan: &Plan) -> Result<(), TestCaseError> {
             let site = p.sites[m.site];
             let end = (o.0 - site.0).hypot(o.1 - site.1);
             prop_assert!(end >= p.clearance_nm - p.radius_nm, "{:?} too near site {}", o, m.site);
-            let c = min_clearance(m.from_nm, &m.path_nm, o);
-            prop_assert!(c >= p.clearance_nm.min(start).min(end) - 1e-9, "move {:?} passes {:?} at {} nm", m, o, c);
+            let least = p.clearance_nm.min(start).min(end);
+            let c = sampled_clearance(m.from_nm, &m.path_nm, o);
+            // The sampling's own error is below 0.0025 nm.
+            prop_assert!(c >= least - 0.003, "move {:?} passes {:?} at {} nm (allowed {} nm)", m, o, c, least);
         }
         at[m.block] = p.sites[m.site];
     }
@@ -280,8 +303,9 @@ proptest! {
         let p = input(&sites, &blocks, &fixed);
         let plan = plan(&p);
         check_plan(&p, &plan)?;
-        if let Some(b) = plan.blocked {
-            prop_assert!(b.site < sites.len());
-        }
+        // Blocks 2.5 nm apart and off the sites, one fixed adsorbate far out: a safe order
+        // exists, and the plan fills every site it has a block for.
+        prop_assert!(plan.blocked.is_none(), "blocked: {:?}", plan.blocked);
+        prop_assert_eq!(plan.filled.len() + plan.moves.len(), sites.len().min(blocks.len()));
     }
 }
