@@ -6,6 +6,7 @@
 
 pub mod asm;
 pub mod bench;
+pub mod blocking;
 pub mod build;
 pub mod cli;
 pub mod config;

@@ -78,6 +78,11 @@ pub fn short_num(v: f64) -> String {
 /// editor, a virus scanner) has the target open without sharing deletion; see docs/windows.md
 /// for the durability each system gives.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    crate::blocking::off_runtime(|| write_then_rename(path, bytes))
+}
+
+/// [`atomic_write`]'s steps, on the calling thread.
+fn write_then_rename(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let name = path.file_name().ok_or_else(|| std::io::Error::other("no file name"))?;
     let tmp = dir.join(format!(".{}.tmp-{}-{:016x}", name.to_string_lossy(), std::process::id(), unpredictable()));

@@ -164,6 +164,23 @@ fn run_oracle(input: &Input, model: &ResponseModel, p: &Protocol, seed: u64) -> 
     oracle::validate(&world, &square, p, seed)
 }
 
+/// Most seeds one bench runs (each is a whole learning curve, minutes at paper size).
+const MAX_SEEDS: usize = 1000;
+
+/// `seed, seed + 1, …` (`count` of them), refused when they would run past u64::MAX (they
+/// wrapped to an empty range and the bench reported figures from no run).
+fn seed_list(seed: u64, count: usize) -> anyhow::Result<Vec<u64>> {
+    anyhow::ensure!((1..=MAX_SEEDS).contains(&count), "--seeds {count}: allowed: 1 … {MAX_SEEDS}");
+    let last = seed.checked_add(count as u64 - 1);
+    anyhow::ensure!(
+        last.is_some(),
+        "--seed {seed} with --seeds {count}: the seeds run from --seed to --seed + {}; allowed: --seed ≤ {}",
+        count - 1,
+        u64::MAX - (count as u64 - 1)
+    );
+    Ok((0..count as u64).map(|k| seed + k).collect())
+}
+
 /// Runs the selected benchmark.
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     let (mut input, _) = crate::config::load(&args.common)?;
@@ -175,10 +192,9 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         println!("{r}");
         return Ok(());
     }
-    anyhow::ensure!(args.seeds > 0, "--seeds must be at least 1");
     let cfg = Config {
         protocol: args.protocol(),
-        seeds: (0..args.seeds as u64).map(|k| args.seed + k).collect(),
+        seeds: seed_list(args.seed, args.seeds)?,
         // At most one Q-table per core: more threads would only add memory.
         threads: args.threads.unwrap_or(usize::MAX).clamp(1, pool::cores()),
         oracle: !args.no_oracle,

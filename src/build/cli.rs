@@ -272,6 +272,12 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
     let mut settings = r.settings;
     precheck(f, &settings)?;
     let prev = resume::read(&r.dir.file(BUILD_JOURNAL)).map_err(anyhow::Error::msg)?;
+    if prev.torn_bytes > 0 {
+        r.state.notes.push(format!(
+            "{BUILD_JOURNAL}: dropped a torn last line ({} bytes, cut off mid-write when the process died)",
+            prev.torn_bytes
+        ));
+    }
     // Read before the journal reopens (which starts a new segment's status).
     let status = crate::session::journal::status::read(&r.dir).ok().flatten();
     let last_activity = status.as_ref().map(|s| s.last_activity_s);
@@ -303,6 +309,11 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
         let s = resume::surface(&prev, total > prev.manipulations(), last_seen);
         s.into_iter().zip(prev.block_species.iter().copied()).collect()
     };
+    if settings.instrument.kind == InstrumentKind::Sim {
+        let apart = structure.clearance_nm + r.input.raw.goal.radius_nm;
+        super::scatter::check_count(surface.len(), inner(&frame, 2.0), apart)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", r.dir.file(BUILD_JOURNAL).display()))?;
+    }
     let (blocks, block_species) = sim_blocks(surface);
     if structure.species_names.len().max(1) != 1 + r.species.len() {
         bail!(
@@ -322,6 +333,9 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
         prev.filled.len(),
         sites.len()
     );
+    if let Some(state) = &cfg.resume {
+        state.notes.iter().for_each(|n| crate::util::note_line(&format!("resume: {n}")));
+    }
     let journal = Journal::reopen(r.dir, &cfg).map_err(anyhow::Error::msg)?;
     let dir = journal.dir().path.clone();
     cfg.run_dir = Some(dir.clone());

@@ -3,7 +3,7 @@
 //! from. The agent's tables and counters come back through the session's own resume.
 
 use super::report::MoveReport;
-use crate::session::journal::lines::read_lines;
+use crate::session::journal::lines::read_lines_capped;
 use serde_json::Value;
 use std::path::Path;
 
@@ -43,6 +43,8 @@ pub struct Previous {
     pub filled: Vec<usize>,
     /// Bytes of complete lines (a torn last line is cut before appending).
     pub good_len: u64,
+    /// Bytes of a torn last line (a kill mid-write), dropped: the resume says so.
+    pub torn_bytes: u64,
     /// The build's time at the last plan, s, and when that plan was made (Unix s): a resumed
     /// build's report counts the time of every segment.
     pub last_plan_time: Option<(f64, f64)>,
@@ -109,14 +111,19 @@ fn check_site(p: &Previous, key: &str, site: usize) -> Result<(), String> {
     }
 }
 
+/// Longest line of build.jsonl read: a plan of [`MAX_BLOCKS`] blocks and as many sites is
+/// under 200 KiB.
+const MAX_LINE: usize = 1 << 20;
+
 /// Reads `build.jsonl`; an error names the file and the line.
 pub fn read(path: &Path) -> Result<Previous, String> {
-    let l = read_lines(path)?;
+    let l = read_lines_capped(path, crate::util::MAX_TEXT_BYTES, MAX_LINE)?;
     if l.lines.is_empty() {
         return Err(format!("{}: missing or empty: not a build's run directory", path.display()));
     }
     let mut p = Previous {
         good_len: l.good_len,
+        torn_bytes: l.torn_bytes,
         ..Default::default()
     };
     for (i, line) in l.lines.iter().enumerate() {
@@ -304,6 +311,7 @@ mod tests {
         std::fs::write(&path, JOURNAL).unwrap();
         let p = read(&path).unwrap();
         assert_eq!(p.plans, 2, "the torn third line is left out");
+        assert_eq!(p.torn_bytes, "{\"plan\":{\"n\":3,".len() as u64, "and its bytes are told");
         assert_eq!(p.good_len as usize, JOURNAL.rfind('\n').unwrap() + 1);
         assert_eq!(p.moves.len(), 1);
         assert_eq!((p.moves[0].site, p.moves[0].manipulations, p.moves[0].reached), (0, 12, true));
@@ -317,6 +325,16 @@ mod tests {
         let s = surface(&p, true, Some((4.0, 2.0)));
         assert_eq!(s, vec![(0.1, 0.0), (4.0, 2.0), (7.0, -7.0)], "the moving block where it was left");
         assert_eq!(surface(&p, false, Some((4.0, 2.0))), p.blocks);
+    }
+
+    #[test]
+    fn a_line_beyond_a_mebibyte_is_refused_before_it_is_parsed() {
+        let t = tempfile::tempdir().unwrap();
+        let path = t.path().join(BUILD_JOURNAL);
+        let long = format!("{{\"note\":\"{}\"}}\n", "x".repeat(MAX_LINE));
+        std::fs::write(&path, format!("{}\n{long}", JOURNAL.lines().next().unwrap())).unwrap();
+        let e = read(&path).unwrap_err();
+        assert!(e.contains("line 2:") && e.contains("allowed: at most 1024 KiB a line"), "{e}");
     }
 
     #[test]

@@ -45,6 +45,18 @@ pub fn scatter(n: usize, bounds: [f64; 4], avoid: &[(f64, f64)], apart: f64, see
     Ok(out)
 }
 
+/// Refuses more simulated blocks than `--scatter` could have placed in `bounds` (a tampered
+/// build.jsonl brought 1000 back where 48 fit).
+pub fn check_count(n: usize, bounds: [f64; 4], apart: f64) -> Result<(), String> {
+    let most = most_that_fit(bounds, apart);
+    match n > most {
+        true => Err(format!(
+            "{n} simulated blocks: allowed: at most {most}, as many as --scatter can place {apart:.1} nm apart"
+        )),
+        false => Ok(()),
+    }
+}
+
 /// An upper bound of how many points fit `apart` nm from each other in `bounds`: discs of
 /// diameter `apart` about them lie in the bounds grown by apart/2 and cover at most the densest
 /// packing's share of it, π/(2√3). So `--scatter` is refused before anything is allocated.

@@ -38,7 +38,7 @@ impl ConfigError {
         Self {
             file: None,
             key: key.into(),
-            value: value.to_string(),
+            value: compact(value.to_string()),
             allowed: allowed.into(),
         }
     }
@@ -58,6 +58,14 @@ impl ConfigError {
     pub fn in_file(mut self, file: &Path) -> Self {
         self.file.get_or_insert_with(|| file.display().to_string());
         self
+    }
+}
+
+/// A number as written short: `1e308` is shown so, not as its 309 digits.
+fn compact(value: String) -> String {
+    match value.parse::<f64>() {
+        Ok(v) if value.len() > 24 => crate::util::short_num(v),
+        _ => value,
     }
 }
 

@@ -286,7 +286,7 @@ impl NanonisSettings {
             return Err(ConfigError::field("instrument.nanonis.host", "\"\"", "a host name or address"));
         }
         if self.port == 0 {
-            return Err(ConfigError::field("instrument.nanonis.port", 0, "1 … 65535"));
+            return Err(ConfigError::field("instrument.nanonis.port", 0, PORT));
         }
         if self.control_port == 0 || self.control_port == self.port {
             return Err(ConfigError::field(
@@ -300,7 +300,7 @@ impl NanonisSettings {
         }
         super::within("instrument.nanonis.move_speed_nm_s", self.move_speed_nm_s, 0.1, 1000.0, "nm/s")?;
         if !(1..=1000).contains(&self.poll_ms) {
-            return Err(ConfigError::field("instrument.nanonis.poll_ms", self.poll_ms, "1 … 1000"));
+            return Err(ConfigError::field("instrument.nanonis.poll_ms", self.poll_ms, POLL_MS));
         }
         for (key, name) in [("z_signal", &self.z_signal), ("current_signal", &self.current_signal)] {
             if name.trim().is_empty() || name.len() > 64 || name.chars().any(char::is_control) {
@@ -423,6 +423,30 @@ pub struct Settings {
     pub memory: MemorySettings,
 }
 
+/// Ranges of the whole-number keys narrower than their type's (said by the check and by a parse
+/// error, a negative or a fraction, alike).
+const MAX_FPS: &str = "1 … 240";
+const PIXELS: &str = "8 … 1024";
+const POLL_MS: &str = "1 … 1000";
+const PORT: &str = "1 … 65535";
+const AT_LEAST_ONE: &str = ">= 1";
+const WHOLE_RANGES: [(&str, &str); 6] = [
+    ("ui.max_fps", MAX_FPS),
+    ("imaging.pixels", PIXELS),
+    ("instrument.nanonis.poll_ms", POLL_MS),
+    ("instrument.nanonis.port", PORT),
+    ("instrument.timeout_ms", AT_LEAST_ONE),
+    ("journal.checkpoint_every", AT_LEAST_ONE),
+];
+
+/// A parse error at a key of [`WHOLE_RANGES`] says the key's range, not only its type's ("≥ 0").
+fn with_range(mut e: ConfigError) -> ConfigError {
+    if let Some((_, range)) = WHOLE_RANGES.iter().find(|(k, _)| *k == e.key) {
+        e.allowed = format!("{}; allowed: {range}", e.allowed.replace("a whole number ≥ 0", "a whole number"));
+    }
+    e
+}
+
 impl Settings {
     /// Reads and validates a config file; a missing default file means the defaults.
     pub fn load(path: &Path, must_exist: bool) -> Result<Self, ConfigError> {
@@ -430,7 +454,7 @@ impl Settings {
             return Ok(Self::default());
         }
         let text = read_file(path)?;
-        let s: Settings = parse_toml(&text).map_err(|e| e.in_file(path))?;
+        let s: Settings = parse_toml(&text).map_err(|e| with_range(e).in_file(path))?;
         s.validate().map_err(|e| e.in_file(path))?;
         Ok(s)
     }
@@ -445,19 +469,26 @@ impl Settings {
             return Err(ConfigError::field("imaging.frame_nm", frame, &allowed));
         }
         if !(8..=1024).contains(&self.imaging.pixels) {
-            return Err(ConfigError::field("imaging.pixels", self.imaging.pixels, "8 … 1024"));
+            return Err(ConfigError::field("imaging.pixels", self.imaging.pixels, PIXELS));
         }
         self.instrument.nanonis.validate()?;
         self.instrument.createc.validate()?;
         if self.instrument.timeout_ms == 0 {
-            return Err(ConfigError::field("instrument.timeout_ms", 0, ">= 1"));
+            return Err(ConfigError::field("instrument.timeout_ms", 0, AT_LEAST_ONE));
         }
         if self.ui.max_fps == 0 || self.ui.max_fps > 240 {
-            return Err(ConfigError::field("ui.max_fps", self.ui.max_fps, "1 … 240"));
+            return Err(ConfigError::field("ui.max_fps", self.ui.max_fps, MAX_FPS));
+        }
+        if self.journal.runs_dir.trim().is_empty() {
+            return Err(ConfigError::field(
+                "journal.runs_dir",
+                "\"\"",
+                "a directory, e.g. \"runs\" (an empty one would put run directories anywhere)",
+            ));
         }
         super::path_text("journal.runs_dir", &self.journal.runs_dir)?;
         if self.journal.checkpoint_every == 0 {
-            return Err(ConfigError::field("journal.checkpoint_every", 0, ">= 1"));
+            return Err(ConfigError::field("journal.checkpoint_every", 0, AT_LEAST_ONE));
         }
         let physical = super::memory::physical_mib().floor();
         if self.memory.max_qtable_mib as f64 > physical {

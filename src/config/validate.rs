@@ -16,6 +16,22 @@ fn check_range(key: &str, v: f64, lo: f64, hi: f64, allowed: &str) -> Result<(),
     }
 }
 
+/// Largest goal radius: a goal 10 nm wide needs no manipulation at the state space's scale.
+const MAX_GOAL_RADIUS_NM: f64 = 10.0;
+/// Largest moiety: the biggest molecules manipulated so are a few nm.
+const MAX_MOIETY_NM: f64 = 20.0;
+/// Largest reward scale factor.
+const MAX_REWARD_SCALE: f64 = 1000.0;
+
+/// Fails unless `v` is finite, > 0 and <= `hi`, naming the key.
+fn check_range_open(key: &str, v: f64, hi: f64, allowed: &str) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 && v <= hi {
+        Ok(())
+    } else {
+        Err(ConfigError::field(key, v, allowed))
+    }
+}
+
 impl InputFile {
     /// Validates every range and builds the spaces; `base` resolves a relative mask path.
     pub fn validate(self, base: &Path) -> Result<Input, ConfigError> {
@@ -88,7 +104,8 @@ impl InputFile {
             return Err(ConfigError::field("q_learning.gamma", q.gamma, "0 <= gamma < 1"));
         }
         check_range("q_learning.q_init", q.q_init, -1000.0, 1000.0, "-1000 <= q_init <= 1000")?;
-        positive("goal.radius_nm", self.goal.radius_nm)?;
+        // Upper bounds too: 1e308 passed, and every goal was reached before a manipulation.
+        check_range_open("goal.radius_nm", self.goal.radius_nm, MAX_GOAL_RADIUS_NM, "0 < radius_nm <= 10 nm")?;
         positive("vertical.t_max_s", self.vertical.t_max_s)?;
         check_range("vertical.t_max_s", self.vertical.t_max_s, 0.0, 10.0, "0 < t_max_s <= 10")?;
         positive("vertical.i_max_pA", self.vertical.i_max_pA)?;
@@ -100,10 +117,10 @@ impl InputFile {
             "nm/s",
         )?;
         check_range("lateral.offset_factor", self.lateral.offset_factor, 0.0, 10.0, "0 <= offset_factor <= 10")?;
-        positive("moiety.length_nm", self.moiety.length_nm)?;
-        positive("moiety.width_nm", self.moiety.width_nm)?;
-        positive("reward.k_move", self.reward.k_move)?;
-        positive("reward.c_prec", self.reward.c_prec)?;
+        check_range_open("moiety.length_nm", self.moiety.length_nm, MAX_MOIETY_NM, "0 < length_nm <= 20 nm")?;
+        check_range_open("moiety.width_nm", self.moiety.width_nm, MAX_MOIETY_NM, "0 < width_nm <= 20 nm")?;
+        check_range_open("reward.k_move", self.reward.k_move, MAX_REWARD_SCALE, "0 < k_move <= 1000")?;
+        check_range_open("reward.c_prec", self.reward.c_prec, MAX_REWARD_SCALE, "0 < c_prec <= 1000")?;
         check_range(
             "reward.lateral_penalty",
             self.reward.lateral_penalty,

@@ -56,7 +56,8 @@ pub fn parse(words: &[String]) -> Result<Request, String> {
             if !(0.0..=1.0).contains(&e) {
                 return Err(format!("epsilon = {e}: allowed 0 … 1"));
             }
-            Command::SetEpsilon(e)
+            // -0 is 0 (it would show as ε -0.00).
+            Command::SetEpsilon(e + 0.0)
         }
         ["goal", "add", _, _] => Command::AddGoal((number(words.get(2), "goal add x")?, number(words.get(3), "goal add y")?)),
         ["goal", "delete"] => Command::DeleteLastGoal,
@@ -188,6 +189,10 @@ mod tests {
         assert_eq!(parse(&words("status")), Ok(Request::Status));
         assert_eq!(parse(&words("mode lateral")), Ok(Request::Command(Command::SetMode(Mode::Lateral))));
         assert_eq!(parse(&words("epsilon 0.25")), Ok(Request::Command(Command::SetEpsilon(0.25))));
+        let Ok(Request::Command(Command::SetEpsilon(z))) = parse(&words("epsilon -0")) else {
+            panic!("-0 parses")
+        };
+        assert!(z == 0.0 && z.is_sign_positive(), "epsilon -0 is 0, not {z:?}");
         assert_eq!(parse(&words("goal add 1.5 -2")), Ok(Request::Command(Command::AddGoal((1.5, -2.0)))));
         assert_eq!(parse(&words("goal delete")), Ok(Request::Command(Command::DeleteLastGoal)));
         assert_eq!(parse(&words("moiety 2 -1.5")), Ok(Request::Command(Command::AddMoiety((2.0, -1.5)))));

@@ -149,6 +149,7 @@ impl Journal {
         }
         wr(CONFIG, toml::to_string(&cfg.settings).map_err(|e| e.to_string())?.as_bytes())?;
         plan::write(&dir, &plan::Plan::of(cfg)).map_err(|e| io_err(&dir.file(layout::PLAN), e))?;
+        layout::record_launch(&dir).map_err(|e| io_err(&dir.file(layout::LAUNCH), e))?;
         let j = Self::open(dir, cfg, Status::running(now_s()), Checkpoint::default())?;
         j.write_status()?;
         Ok(j)
@@ -177,6 +178,7 @@ impl Journal {
         let config_name = format!("config-segment-{}.toml", st.segments);
         let toml = toml::to_string(&cfg.settings).map_err(|e| e.to_string())?;
         crate::util::atomic_write(&dir.file(&config_name), toml.as_bytes()).map_err(|e| io_err(&dir.file(&config_name), e))?;
+        layout::record_launch(&dir).map_err(|e| io_err(&dir.file(layout::LAUNCH), e))?;
         let cp = checkpoint::read(&dir)?;
         remove_unreferenced_tables(&dir, &cp);
         let mut j = Self::open(dir, cfg, st, cp)?;
@@ -279,7 +281,7 @@ impl Journal {
     fn checkpoint(&mut self, agent: &Agent) -> Result<(), String> {
         let k = agent.slot();
         let n = self.learnt[k];
-        checkpoint::save(&self.dir, &mut self.cp, agent, n).map_err(|e| format!("checkpoint: {}", io_err(&self.dir.path, e)))?;
+        checkpoint::save(&self.dir, &mut self.cp, agent, n).map_err(|e| format!("checkpoint: {e}"))?;
         self.saved[k] = n;
         self.dirty[k] = false;
         Ok(())

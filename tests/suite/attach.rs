@@ -159,6 +159,11 @@ fn a_client_that_stops_reading_is_dropped_and_the_run_keeps_its_pace() {
     assert!(end, "the dropped client's connection stayed open");
     assert!(ok(&run.ctl("abort"), "ctl abort").contains("accepted"));
     run.wait_host_gone(15);
+    // Issue 28: host.log took a line per manipulation at INFO (2.7 MB a night); they are at debug.
+    let log = std::fs::read_to_string(&log).unwrap();
+    let n = run.journalled();
+    let steps = log.lines().filter(|l| l.contains("manipulation ") && l.contains(": reward ")).count();
+    assert!(n > 20 && steps == 0, "{steps} of {n} manipulations logged:\n{log}");
 }
 
 #[test]

@@ -110,9 +110,19 @@ fn a_build_stopped_at_its_limit_resumes_and_finishes() {
         st["goals_reached"].as_u64().unwrap()
     };
     let goals_before = goals(&run);
+    // A line torn by a kill mid-write is dropped, and the resume says so (it was silent).
+    let bj = t.path().join(&run).join("build.jsonl");
+    let mut f = std::fs::OpenOptions::new().append(true).open(&bj).unwrap();
+    let torn = b"{\"plan\":{\"n\":99,";
+    std::io::Write::write_all(&mut f, torn).unwrap();
+    drop(f);
     let (code, out, err) = build(t.path(), &["--resume", &run]);
     assert_eq!(code, Some(0), "{err}\n{out}");
     assert!(err.contains("resuming build") && err.contains("60 manipulations"), "{err}");
+    assert!(
+        err.contains(&format!("build.jsonl: dropped a torn last line ({} bytes", torn.len())),
+        "{err}"
+    );
     // Goals (sites and waypoints) reached count on across the resume, not from the last move.
     let reached = first["moves"].as_array().unwrap().iter().filter(|m| m["reached"] == true).count() as u64;
     assert!(goals_before >= reached, "{goals_before} goals before, {reached} moves reached");
@@ -350,4 +360,32 @@ fn a_build_interrupted_again_and_again_reports_every_move_once() {
         }
     }
     assert_eq!(ends, moves.len(), "one end line per move of the report");
+}
+
+#[test]
+fn a_plan_with_more_blocks_than_the_scatter_placed_is_refused() {
+    // A tampered build.jsonl brought back 1000 simulated blocks where `--scatter` fits 48.
+    let t = tempfile::tempdir().unwrap();
+    let ring = repo("docs/structures/ring.toml");
+    let (code, out, err) = build(t.path(), &[ring.to_str().unwrap(), "--runs-dir", "runs", "--max-steps", "3"]);
+    assert_eq!(code, Some(3), "{err}\n{out}");
+    let run = run_dir(&err);
+    let bj = t.path().join(&run).join("build.jsonl");
+    let text = std::fs::read_to_string(&bj).unwrap();
+    let crowded: Vec<String> = text
+        .lines()
+        .map(|l| {
+            let mut v: Value = serde_json::from_str(l).unwrap();
+            if let Some(p) = v.get_mut("plan") {
+                let blocks: Vec<Value> = (0..999).map(|k| serde_json::json!([-15.0 + 0.03 * k as f64, 14.0])).collect();
+                p["blocks_nm"] = Value::Array(blocks);
+                p["block_species"] = Value::Array(vec![0.into(); 999]);
+            }
+            v.to_string()
+        })
+        .collect();
+    std::fs::write(&bj, crowded.join("\n") + "\n").unwrap();
+    let (code, out, err) = build(t.path(), &["--resume", &run]);
+    assert_eq!(code, Some(1), "{err}\n{out}");
+    assert!(err.contains("build.jsonl") && err.contains("simulated blocks: allowed: at most"), "{err}");
 }

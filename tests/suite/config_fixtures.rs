@@ -205,6 +205,7 @@ fn every_input_fixture_is_pinned() {
         "d_max_off_grid.json",
         "epsilon_above_one.json",
         "gamma_one.json",
+        "goal_radius_huge.json",
         "goal_radius_negative.json",
         "i_max_above_safety.json",
         "mask_beyond_safety.json",
@@ -358,7 +359,13 @@ fn gamma_one() {
 
 #[test]
 fn negative_goal_radius() {
-    assert_input_error("goal_radius_negative.json", "goal.radius_nm = -1: allowed: > 0");
+    assert_input_error("goal_radius_negative.json", "goal.radius_nm = -1: allowed: 0 < radius_nm <= 10 nm");
+}
+
+#[test]
+fn input_goal_radius_huge_is_refused_and_said_short() {
+    // 1e308 passed (every goal reached before a manipulation) and was printed as 309 digits.
+    assert_input_error("goal_radius_huge.json", "goal.radius_nm = 1e308: allowed: 0 < radius_nm <= 10 nm");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -544,4 +551,20 @@ fn config_syntax_error_gives_line_and_column() {
     let path = fixture("config/syntax_error.toml");
     let line = check_error(&fixture("input/valid.json"), &path);
     assert!(line.contains("line 3"), "{line}");
+}
+
+#[test]
+fn config_negative_frame_rate_names_the_range() {
+    assert_config_error(
+        "max_fps_negative.toml",
+        "ui.max_fps: invalid value: integer `-1`, expected a whole number at line 3, column 11 (`max_fps = -1`); allowed: 1 … 240",
+    );
+}
+
+#[test]
+fn config_empty_runs_dir() {
+    assert_config_error(
+        "runs_dir_empty.toml",
+        "journal.runs_dir = \"\": allowed: a directory, e.g. \"runs\" (an empty one would put run directories anywhere)",
+    );
 }

@@ -585,12 +585,15 @@ fn a_resume_hint_repeats_the_config_it_was_given_and_resumes_as_printed() {
         .nth(1)
         .and_then(|s| s.split('`').next())
         .unwrap_or_else(|| panic!("no hint: {out}"));
+    // The flags the run was started with (launch.json), as absolute paths.
+    let abs = |p: &str| std::path::absolute(t.path().join(p)).unwrap().display().to_string();
     assert!(
-        hint.starts_with("mamstm run --resume runs/") && hint.ends_with(" --config conf/mamstm.toml"),
+        hint.starts_with("mamstm run --resume runs/")
+            && hint.ends_with(&format!(" --config {} --input {}", abs("conf/mamstm.toml"), abs("conf/input.json"))),
         "{hint}"
     );
     let mut args: Vec<&str> = hint.split_whitespace().skip(1).collect();
-    args.extend(["--input", "conf/input.json", "--headless", "--fast", "--max-steps", "8"]);
+    args.extend(["--headless", "--fast", "--max-steps", "8"]);
     let o = journal_common::mamstm(t.path(), &args);
     assert_eq!(o.status.code(), Some(3), "{}", journal_common::err(&o));
     let recs = journal_common::records(&run);
@@ -624,4 +627,68 @@ fn escapes_planted_in_a_run_directory_never_reach_the_terminal() {
         assert!(!out.contains('\u{1b}') && !out.contains('\u{7}'), "{args:?}: {out:?}");
         assert!(out.contains("\\u{1b}"), "{args:?}: the escape is shown, escaped: {out:?}");
     }
+}
+
+#[test]
+fn bench_seeds_that_run_past_the_last_seed_are_refused() {
+    // `bench --seed 18446744073709551615 --seeds 2` wrapped: the second seed was 0.
+    let t = tempfile::tempdir().unwrap();
+    let input = concat!(env!("CARGO_MANIFEST_DIR"), "/input.json");
+    for (seeds, says) in [
+        ("2", "--seed 18446744073709551615 with --seeds 2"),
+        ("0", "--seeds 0: allowed: 1 … 1000"),
+        ("1001", "--seeds 1001: allowed: 1 … 1000"),
+    ] {
+        let o = mamstm(t.path(), &["bench", "--input", input, "--seed", "18446744073709551615", "--seeds", seeds]);
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "--seeds {seeds}: {e}");
+        assert!(e.contains(says) && e.contains("allowed") && e.trim().lines().count() == 1, "{e}");
+    }
+}
+
+// §21: a hint printed by another process (ctl, attach, runs) left out the --input the run was
+// started with; run from a directory with another input.json, the resume it gave was refused.
+#[test]
+fn the_resume_hint_of_another_process_names_the_runs_input_and_works_as_given() {
+    let t = tempfile::tempdir().unwrap();
+    let (a, b) = (t.path().join("a"), t.path().join("b"));
+    std::fs::create_dir_all(a.join("inputs")).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    let small = small_input(&a.join("inputs"));
+    let runs = a.join("runs");
+    let o = mamstm(
+        &a,
+        &[
+            "run",
+            "--headless",
+            "--fast",
+            "--max-steps",
+            "2",
+            "--input",
+            "inputs/input.json",
+            "--runs-dir",
+            "runs",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(3), "{}", String::from_utf8_lossy(&o.stderr));
+    let id = std::fs::read_dir(&runs)
+        .unwrap()
+        .flatten()
+        .find(|e| e.path().is_dir())
+        .unwrap()
+        .file_name();
+    let id = id.to_string_lossy().into_owned();
+    // Elsewhere, beside the paper-size input.json: its space differs from the run's.
+    std::fs::copy(concat!(env!("CARGO_MANIFEST_DIR"), "/input.json"), b.join("input.json")).unwrap();
+    let o = mamstm(&b, &["ctl", &id, "status", "--runs-dir", runs.to_str().unwrap()]);
+    let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let hint = text.split('`').nth(1).unwrap_or_else(|| panic!("no hint in {text}"));
+    let abs = std::path::absolute(&small).unwrap();
+    assert!(hint.contains(&format!("--input {}", abs.display())), "{hint}");
+    let words: Vec<&str> = hint.split_whitespace().collect();
+    assert_eq!(words[..2], ["mamstm", "run"], "{hint}");
+    let mut args = words[1..].to_vec();
+    args.extend(["--headless", "--fast", "--max-steps", "3"]);
+    let o = mamstm(&b, &args);
+    assert_eq!(o.status.code(), Some(3), "the hint as given: {}", String::from_utf8_lossy(&o.stderr));
 }

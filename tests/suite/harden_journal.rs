@@ -233,3 +233,103 @@ async fn headless_on_a_full_disk_says_the_record_is_lost_and_status_is_failed() 
         "{cp}"
     );
 }
+
+/// A disk that takes `delay` for every fsync'd append, noting when each one ran.
+struct SlowDisk {
+    file: std::fs::File,
+    delay: Duration,
+    windows: std::sync::Arc<std::sync::Mutex<Vec<(std::time::Instant, std::time::Instant)>>>,
+}
+
+impl Sink for SlowDisk {
+    fn append(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        let t0 = std::time::Instant::now();
+        std::thread::sleep(self.delay);
+        self.file.write_all(bytes)?;
+        self.file.sync_data()?;
+        self.windows.lock().unwrap().push((t0, std::time::Instant::now()));
+        Ok(())
+    }
+    fn size(&mut self) -> std::io::Result<u64> {
+        Ok(self.file.metadata()?.len())
+    }
+    fn truncate(&mut self, len: u64) -> std::io::Result<()> {
+        self.file.set_len(len)
+    }
+}
+
+// Issue 28 §20: on a runtime of one worker, a journal record that takes 250 ms to sync must not
+// stop the other tasks (the control endpoint, the front-end's feed): a ticker beside the session
+// ticks through every slow write. Before, the fsync ran on the worker and the ticker stood still.
+#[tokio::test(flavor = "multi_thread", worker_threads = 1)]
+async fn a_slow_journal_write_leaves_the_runtime_to_the_other_tasks() {
+    let t = tempfile::tempdir().unwrap();
+    let input = Input::load(&small_input(t.path())).unwrap();
+    let settings = Settings::default();
+    let Some(mamstm::cli::Command::Run(args)) =
+        <mamstm::cli::Cli as clap::Parser>::parse_from(["mamstm", "run", "--headless", "--fast", "--max-steps", "3"]).command
+    else {
+        panic!("run parses")
+    };
+    let cfg = mamstm::launch::session_config(&args, &input, &settings, false).unwrap();
+    let mut journal = Journal::create(&t.path().join("runs"), &cfg).unwrap();
+    let file = mamstm::session::journal::lines::open_append(&journal.dir().file("journal.jsonl")).unwrap();
+    let windows = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let delay = Duration::from_millis(250);
+    journal.inject_step_sink(
+        Box::new(SlowDisk {
+            file,
+            delay,
+            windows: windows.clone(),
+        }),
+        0,
+    );
+    let inst = mamstm::launch::sim_instrument(&input, &settings, &cfg.moieties, 1, false);
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let ticker = {
+        let done = done.clone();
+        tokio::spawn(async move {
+            let mut ticks = Vec::new();
+            while !done.load(std::sync::atomic::Ordering::Relaxed) {
+                tokio::time::sleep(Duration::from_millis(10)).await;
+                ticks.push(std::time::Instant::now());
+            }
+            ticks
+        })
+    };
+    let (_h, task) = mamstm::session::run::spawn(Guarded::new(inst, settings.safety.clone(), Duration::from_secs(5)), cfg, journal);
+    let outcome = tokio::time::timeout(Duration::from_secs(60), task).await.expect("the run ends").unwrap();
+    done.store(true, std::sync::atomic::Ordering::Relaxed);
+    let ticks = ticker.await.unwrap();
+    let windows = windows.lock().unwrap().clone();
+    assert_eq!(windows.len(), 3, "{outcome:?}: three records, each through the slow disk");
+    for (i, (a, b)) in windows.iter().enumerate() {
+        let inside = ticks.iter().filter(|t| *t > a && *t < b).count();
+        // 250 ms at 10 ms a tick: ~20 on an idle machine; a held worker gives 0.
+        assert!(inside >= 3, "record {}: the ticker ticked {inside} times during its 250 ms write", i + 1);
+    }
+}
+
+// Issue 28: a checkpoint that could not be written named the run directory, not the file.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_checkpoint_that_cannot_be_written_names_its_file() {
+    let t = tempfile::tempdir().unwrap();
+    let input = Input::load(&small_input(t.path())).unwrap();
+    let mut settings = Settings::default();
+    settings.journal.checkpoint_every = 2;
+    let Some(mamstm::cli::Command::Run(args)) =
+        <mamstm::cli::Cli as clap::Parser>::parse_from(["mamstm", "run", "--headless", "--fast", "--max-steps", "6"]).command
+    else {
+        panic!("run parses")
+    };
+    let cfg = mamstm::launch::session_config(&args, &input, &settings, false).unwrap();
+    let journal = Journal::create(&t.path().join("runs"), &cfg).unwrap();
+    // A directory where checkpoint.json goes: the rename onto it fails.
+    let blocker = journal.dir().file("checkpoint.json");
+    std::fs::create_dir_all(blocker.join("inside")).unwrap();
+    let inst = mamstm::launch::sim_instrument(&input, &settings, &cfg.moieties, 1, false);
+    let (_h, task) = mamstm::session::run::spawn(Guarded::new(inst, settings.safety.clone(), Duration::from_secs(5)), cfg, journal);
+    let outcome = tokio::time::timeout(Duration::from_secs(60), task).await.expect("the run ends").unwrap();
+    let text = format!("{outcome:?}");
+    assert!(text.contains("checkpoint: ") && text.contains(&blocker.display().to_string()), "{text}");
+}

@@ -61,7 +61,7 @@ impl Writer {
             }
             let result = checkpoint::save_values(&dir, &mut cp, &header, species, &buf, effects.as_deref(), through_n)
                 .map(|()| cp)
-                .map_err(|e| format!("checkpoint: {}: {e}", dir.path.display()));
+                .map_err(|e| format!("checkpoint: {e}"));
             (Written { result, slot, through_n }, buf)
         })?;
         self.job = Some(job);

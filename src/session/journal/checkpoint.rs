@@ -118,6 +118,11 @@ pub fn save(dir: &RunDir, cp: &mut Checkpoint, agent: &Agent, through_n: u64) ->
     )
 }
 
+/// An error that names the file it happened to (the kind kept: a full disk stays one).
+fn at(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> std::io::Error + '_ {
+    move |e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display()))
+}
+
 /// [`save`] from a copy of the values (action-major) and of the model agent's statistics file
 /// (None for the paper's agent), as the background writer has them.
 pub fn save_values(
@@ -133,10 +138,10 @@ pub fn save_values(
     let mode = header.mode.clone();
     let stem = file_stem(species, &mode);
     let file = format!("q-{stem}-{through_n:09}.bin");
-    crate::learn::qfile::save_values(&dir.file(&file), header, values)?;
+    crate::learn::qfile::save_values(&dir.file(&file), header, values).map_err(at(&dir.file(&file)))?;
     let effects_file = format!("e-{stem}-{through_n:09}.bin");
     if let Some(bytes) = effects {
-        crate::util::atomic_write(&dir.file(&effects_file), bytes)?;
+        crate::util::atomic_write(&dir.file(&effects_file), bytes).map_err(at(&dir.file(&effects_file)))?;
     }
     let entry = TableRef {
         mode: mode.clone(),
@@ -151,7 +156,7 @@ pub fn save_values(
     cp.tables.retain(|t| t.mode != mode || t.species != species);
     cp.tables.push(entry);
     let json = serde_json::to_vec_pretty(cp).map_err(std::io::Error::other)?;
-    crate::util::atomic_write(&dir.file(CHECKPOINT), &json)?;
+    crate::util::atomic_write(&dir.file(CHECKPOINT), &json).map_err(at(&dir.file(CHECKPOINT)))?;
     // Only now is the old table unreferenced.
     if let Some(o) = old.filter(|o| *o != file) {
         let _ = std::fs::remove_file(dir.file(&o));

@@ -30,15 +30,44 @@ pub const PLAN: &str = "plan.json";
 /// A build's own journal (its plans and moves, beside the session's); its presence marks a build.
 pub const BUILD_JOURNAL: &str = "build.jsonl";
 
-/// The command that continues the run in `dir`: `mamstm run|build --resume DIR`, with this
-/// process's own `--config` and `--input` when it was given them (a resume without them would
-/// read the defaults: other safety limits, or an input.json whose spaces differ).
+/// The `--config` and `--input` the run's last segment was started with, as absolute paths, so
+/// that a hint printed by another process (`ctl`, `attach`, `runs`) names them too.
+pub const LAUNCH: &str = "launch.json";
+
+/// Flags a resume must be given again: without them it reads the defaults (other safety limits,
+/// or an input.json whose spaces differ, which it refuses).
+const RESUME_FLAGS: [&str; 2] = ["--config", "--input"];
+
+/// Writes [`LAUNCH`] from this process's own flags (a run's start, each resume).
+pub fn record_launch(dir: &RunDir) -> std::io::Result<()> {
+    let mut flags = serde_json::Map::new();
+    for flag in RESUME_FLAGS {
+        if let Some(v) = crate::util::flag_value(std::env::args_os(), flag) {
+            let abs = std::path::absolute(&v).unwrap_or_else(|_| PathBuf::from(&v));
+            flags.insert(flag.into(), abs.display().to_string().into());
+        }
+    }
+    let json = serde_json::to_vec_pretty(&flags).map_err(std::io::Error::other)?;
+    crate::util::atomic_write(&dir.file(LAUNCH), &json)
+}
+
+/// The flags [`LAUNCH`] holds (none when it is absent, unreadable or not a map of strings).
+fn launched_with(dir: &Path) -> serde_json::Map<String, serde_json::Value> {
+    let bytes = crate::util::read_member(&dir.join(LAUNCH), 64 << 10).unwrap_or_default();
+    serde_json::from_slice(&bytes).unwrap_or_default()
+}
+
+/// The command that continues the run in `dir`: `mamstm run|build --resume DIR` with the
+/// `--config` and `--input` the run was started with ([`LAUNCH`]), else this process's own.
 pub fn resume_command(dir: &Path) -> String {
     let cmd = if dir.join(BUILD_JOURNAL).is_file() { "build" } else { "run" };
     let mut line = format!("mamstm {cmd} --resume {}", crate::util::shell_word(&dir.display().to_string()));
-    for flag in ["--config", "--input"] {
-        if let Some(v) = crate::util::flag_value(std::env::args_os(), flag) {
-            line.push_str(&format!(" {flag} {}", crate::util::shell_word(&v)));
+    let launched = launched_with(dir);
+    for flag in RESUME_FLAGS {
+        let stored = launched.get(flag).and_then(|v| v.as_str()).map(str::to_string);
+        if let Some(v) = stored.or_else(|| crate::util::flag_value(std::env::args_os(), flag)) {
+            // Read from the run directory: no control character reaches the terminal.
+            line.push_str(&format!(" {flag} {}", crate::util::shell_word(&crate::util::printable(&v))));
         }
     }
     line

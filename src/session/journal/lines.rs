@@ -75,7 +75,12 @@ impl LineLog {
 
     /// Appends one line (without its newline) durably; on failure the file is cut back to its
     /// last complete line so that nothing already written is damaged by a partial write.
+    /// The write and its fsync run off the async runtime ([`crate::blocking`]).
     pub fn append(&mut self, line: &str) -> io::Result<()> {
+        crate::blocking::off_runtime(|| self.append_here(line))
+    }
+
+    fn append_here(&mut self, line: &str) -> io::Result<()> {
         self.repair()?;
         let mut buf = Vec::with_capacity(line.len() + 1);
         buf.extend_from_slice(line.as_bytes());
@@ -114,12 +119,39 @@ pub struct Lines {
 
 /// Reads a lines file (absent = empty); invalid UTF-8 is an error naming the line.
 pub fn read_lines(path: &Path) -> Result<Lines, String> {
-    let mut bytes = Vec::new();
-    match crate::plain_file::member(path) {
-        Ok(mut f) => f.read_to_end(&mut bytes).map_err(|e| format!("{}: cannot read: {e}", path.display()))?,
+    read_lines_capped(path, u64::MAX / 2, usize::MAX)
+}
+
+/// [`read_lines`] of a file of at most `max_bytes`, each line at most `max_line` bytes: a file
+/// or a line beyond them is refused before it fills memory (a tampered build.jsonl held one
+/// line of 400 MB).
+pub fn read_lines_capped(path: &Path, max_bytes: u64, max_line: usize) -> Result<Lines, String> {
+    let f = match crate::plain_file::member(path) {
+        Ok(f) => f,
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(Lines::default()),
         Err(e) => return Err(format!("{}: cannot open: {e}", path.display())),
     };
+    let mut bytes = Vec::new();
+    f.take(max_bytes.saturating_add(1))
+        .read_to_end(&mut bytes)
+        .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    if bytes.len() as u64 > max_bytes {
+        return Err(format!(
+            "{}: larger than {} MiB; allowed: at most {} MiB",
+            path.display(),
+            max_bytes >> 20,
+            max_bytes >> 20
+        ));
+    }
+    if let Some((i, l)) = bytes.split(|&b| b == b'\n').enumerate().find(|(_, l)| l.len() > max_line) {
+        return Err(format!(
+            "{} line {}: {} bytes; allowed: at most {} KiB a line",
+            path.display(),
+            i + 1,
+            l.len(),
+            max_line >> 10
+        ));
+    }
     let good = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
     // Every complete line ends with a newline: split what precedes the last one.
     let body = if good == 0 { &[][..] } else { &bytes[..good - 1] };

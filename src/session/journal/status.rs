@@ -61,10 +61,10 @@ impl Status {
 /// existing file in place instead, so that status.json still tells the truth at the end.
 pub fn write(dir: &RunDir, s: &Status) -> std::io::Result<()> {
     let json = serde_json::to_vec_pretty(s).map_err(std::io::Error::other)?;
-    match crate::util::atomic_write(&dir.file(STATUS), &json) {
+    crate::blocking::off_runtime(|| match crate::util::atomic_write(&dir.file(STATUS), &json) {
         Err(e) if e.kind() == std::io::ErrorKind::StorageFull => overwrite_in_place(&dir.file(STATUS), &json).map_err(|_| e),
         r => r,
-    }
+    })
 }
 
 /// Rewrites a small file within the blocks it already has: the new text, padded with spaces

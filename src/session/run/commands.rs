@@ -215,9 +215,11 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                 if !(0.0..=1.0).contains(e) {
                     return Err(format!("epsilon = {e}: allowed 0 … 1"));
                 }
-                self.epsilon = *e;
+                // -0 (a client's) is 0.
+                let e = *e + 0.0;
+                self.epsilon = e;
                 for a in self.agents.iter_mut().flatten() {
-                    a.set_epsilon(*e);
+                    a.set_epsilon(e);
                 }
             }
         }

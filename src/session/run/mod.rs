@@ -414,7 +414,12 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     }
 
     async fn emit(&mut self, e: Event) {
-        tracing::info!(target: "mamstm::session", "{}", e.describe());
+        // One line a manipulation would grow host.log by megabytes a night: those at debug.
+        if matches!(e, Event::StepDone { .. }) {
+            tracing::debug!(target: "mamstm::session", "{}", e.describe());
+        } else {
+            tracing::info!(target: "mamstm::session", "{}", e.describe());
+        }
         if let Err(err) = self.observer.event(&e) {
             tracing::error!("journal: {err}");
         }
