@@ -12,9 +12,6 @@ use clap::Args;
 use serde::Deserialize;
 use std::path::PathBuf;
 
-/// The simulated instrument (moved to the shared launcher; kept here for its callers).
-pub use crate::launcher::sim_instrument;
-
 /// `mamstm run`.
 #[derive(Debug, Clone, Args)]
 pub struct RunArgs {

@@ -59,12 +59,47 @@ mod early {
     /// The recording actions, removed when a listener takes over.
     static IDS: Mutex<Vec<signal_hook_registry::SigId>> = Mutex::new(Vec::new());
 
+    const SIGNALS: [(u8, libc::c_int); 3] = [(1, libc::SIGINT), (2, libc::SIGTERM), (3, libc::SIGHUP)];
+
     pub fn catch() {
         let mut ids = IDS.lock().unwrap_or_else(|p| p.into_inner());
-        for (k, sig) in [(1u8, libc::SIGINT), (2, libc::SIGTERM), (3, libc::SIGHUP)] {
+        // signal-hook-registry installs its handler before the action is in its table: a signal
+        // in between ran the previous disposition's "default" as nothing, and was lost (1 start
+        // in 15 with SIGTERM at 1 ms). Held pending meanwhile, it arrives once the action is in.
+        // Only the main thread runs this early, so its mask is the process's.
+        let held = Held::block();
+        for (k, sig) in SIGNALS {
             // SAFETY: the action stores to an atomic only, which is async-signal-safe.
             let id = unsafe { signal_hook_registry::register(sig, move || EARLY.store(k, std::sync::atomic::Ordering::SeqCst)) };
             ids.extend(id.ok());
+        }
+        drop(held);
+    }
+
+    /// The three signals blocked on this thread until dropped (then the previous mask again).
+    struct Held(libc::sigset_t);
+
+    impl Held {
+        fn block() -> Self {
+            // SAFETY: sigset_t is plain data; sigemptyset/sigaddset initialise it, and
+            // pthread_sigmask only reads `set` and writes `old`.
+            unsafe {
+                let mut set: libc::sigset_t = std::mem::zeroed();
+                let mut old: libc::sigset_t = std::mem::zeroed();
+                libc::sigemptyset(&mut set);
+                for (_, sig) in SIGNALS {
+                    libc::sigaddset(&mut set, sig);
+                }
+                libc::pthread_sigmask(libc::SIG_BLOCK, &set, &mut old);
+                Held(old)
+            }
+        }
+    }
+
+    impl Drop for Held {
+        fn drop(&mut self) {
+            // SAFETY: restores the mask `block` saved.
+            unsafe { libc::pthread_sigmask(libc::SIG_SETMASK, &self.0, std::ptr::null_mut()) };
         }
     }
 

@@ -18,17 +18,25 @@ pub fn note_line(line: &str) {
 }
 
 /// `s` safe for a terminal: control characters escaped (`\u{1b}`), so a run directory's name or
-/// a status.json from someone else cannot move the cursor, retitle the window or clear the screen.
+/// a status.json from someone else cannot move the cursor, retitle the window or clear the screen;
+/// the invisible format characters too (bidi overrides, zero widths), so that what is shown is
+/// what is there.
 pub fn printable(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
     for c in s.chars() {
-        if c.is_control() {
+        if c.is_control() || invisible(c) {
             out.extend(c.escape_default());
         } else {
             out.push(c);
         }
     }
     out
+}
+
+/// Unicode's invisible format characters that reorder or hide text: bidi embeddings, overrides
+/// and isolates, zero-width spaces and joiners, the word joiner, the byte-order mark.
+fn invisible(c: char) -> bool {
+    matches!(c, '\u{061C}' | '\u{200B}'..='\u{200F}' | '\u{202A}'..='\u{202E}' | '\u{2060}'..='\u{2064}' | '\u{2066}'..='\u{2069}' | '\u{FEFF}')
 }
 
 /// The value this process was given for a long flag (`--flag V` or `--flag=V`), before any `--`.
@@ -199,6 +207,13 @@ fn retryable(e: &std::io::Error) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn printable_escapes_controls_and_invisible_reordering_characters() {
+        assert_eq!(printable("run\u{1b}[2J"), "run\\u{1b}[2J");
+        assert_eq!(printable("a\u{202E}b\u{200B}c"), "a\\u{202e}b\\u{200b}c");
+        assert_eq!(printable("Å 1.5 nm"), "Å 1.5 nm");
+    }
 
     #[test]
     fn a_flag_value_is_found_in_both_spellings_and_not_after_a_double_dash() {

@@ -3,27 +3,15 @@
 //! compare.json, compare.svg (M against new distinct actions) and compare_trained.svg (M against
 //! training manipulations: an agent that rules actions out may try fewer distinct ones).
 
+use super::agent_curve::AgentCurve;
 use super::report::{Report, Summary};
-use super::stats::{self, Row};
+use super::stats;
 use super::{Config, bench, output, svg_compare};
 use crate::config::agent_kind::AgentKind;
 use crate::config::input::Input;
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::Path;
-
-/// One agent's curve with its training manipulations per point.
-#[derive(Debug, Clone)]
-pub struct AgentCurve {
-    /// The agent.
-    pub agent: AgentKind,
-    /// curve.csv's rows.
-    pub rows: Vec<Row>,
-    /// Mean training manipulations (over seeds) before each point.
-    pub trained: Vec<f64>,
-    /// The agent's own summary.
-    pub summary: Summary,
-}
 
 /// Where an agent first reaches the first agent's final level.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

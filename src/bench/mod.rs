@@ -1,5 +1,6 @@
 //! Benchmarks: the learning curve of the paper's Fig 12 and the micro-benchmark of one update.
 
+pub mod agent_curve;
 pub mod compare;
 pub mod micro;
 pub mod oracle;
@@ -100,11 +101,23 @@ pub struct Config {
     pub quiet: bool,
 }
 
+/// Most validation runs per point.
+const MAX_RUNS: usize = 1000;
+/// Most manipulations of one validation run (100 × the paper's cap).
+const MAX_CAP: usize = 100_000;
+/// Largest validation interval, new distinct actions (beyond any action space's size).
+const MAX_EVERY: usize = 1_000_000;
+
 /// Checks that the protocol can finish on this input.
 pub fn check(input: &Input, p: &Protocol) -> anyhow::Result<()> {
-    anyhow::ensure!(p.every > 0, "--every must be at least 1");
-    anyhow::ensure!(p.runs > 0, "--runs must be at least 1");
-    anyhow::ensure!(p.cap > 0, "--cap must be at least 1");
+    // Upper bounds too: --runs 4294967295 aborted allocating 32 GiB, --cap 2^64-1 ran on for ever.
+    let bounded = |flag: &str, v: usize, most: usize| {
+        anyhow::ensure!((1..=most).contains(&v), "{flag} {v}: allowed: 1 … {most}");
+        Ok(())
+    };
+    bounded("--every", p.every, MAX_EVERY)?;
+    bounded("--runs", p.runs, MAX_RUNS)?;
+    bounded("--cap", p.cap, MAX_CAP)?;
     anyhow::ensure!(
         p.side_nm.is_finite() && (0.5..=100.0).contains(&p.side_nm),
         "--side {}: allowed: 0.5 … 100 nm",

@@ -15,7 +15,7 @@
 use super::protocol::Protocol;
 use super::world::{Square, World};
 use crate::config::input::Mode;
-use crate::learn::space::ActionSpace;
+use crate::config::space::ActionSpace;
 use crate::sim::ResponseModel;
 use crate::sim::rng::{Purpose, stream};
 use rand::Rng;

@@ -2,7 +2,7 @@
 //! seeds, or over runs for one seed), the oracle and the cap; x is new distinct actions or
 //! training manipulations. Same hand-written SVG as curve.svg (svg.rs).
 
-use super::compare::AgentCurve;
+use super::agent_curve::AgentCurve;
 use super::svg::{Axes, BOTTOM, H, LEFT, RED, RIGHT, TOP, W, grid_and_ticks, hline};
 use std::fmt::Write as _;
 

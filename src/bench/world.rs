@@ -2,10 +2,10 @@
 //! (a pulse in vertical mode, a drag in lateral mode, input.json `mode`).
 
 use crate::config::input::{Input, Mode};
+use crate::config::space::ActionSpace;
 use crate::geom::Pose;
 use crate::geom::frames::{drag_path, motion};
 use crate::learn::Transition;
-use crate::learn::space::ActionSpace;
 use crate::sim::ResponseModel;
 use rand::Rng;
 

@@ -102,15 +102,12 @@ mod tests {
         let e = b.flush().unwrap_err();
         assert!(e.contains("build.jsonl"), "{e}");
         let l = read_lines(&p).unwrap();
-        assert_eq!((l.lines.len(), l.torn_bytes), (1, 0), "only whole lines on disk");
+        assert_eq!((l.len(), l.torn_bytes), (1, 0), "only whole lines on disk");
         b.flush().unwrap();
         let l = read_lines(&p).unwrap();
-        assert_eq!(l.lines.len(), 3);
-        assert!(
-            l.lines[1].contains("\"n\":1") && l.lines[2].contains("\"n\":2"),
-            "in order: {:?}",
-            l.lines
-        );
-        assert!(l.lines.iter().all(|x| serde_json::from_str::<serde_json::Value>(x).is_ok()));
+        assert_eq!(l.len(), 3);
+        let lines: Vec<&str> = l.iter().collect();
+        assert!(lines[1].contains("\"n\":1") && lines[2].contains("\"n\":2"), "in order: {:?}", lines);
+        assert!(l.iter().all(|x| serde_json::from_str::<serde_json::Value>(x).is_ok()));
     }
 }

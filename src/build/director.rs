@@ -113,7 +113,12 @@ impl BuildDirector {
             ));
         }
         let (mut d, report) = Self::open(structure, p, Some((journal, Some(prev.good_len))))?;
-        (d.reference, d.skipped, d.last_filled) = (prev.reference, prev.skipped.clone(), prev.filled.clone());
+        (d.skipped, d.last_filled) = (prev.skipped.clone(), prev.filled.clone());
+        // Cut off before its first plan, the build still has the structure's reference (it
+        // was taken for a block and dragged into the structure).
+        if prev.plans > 0 {
+            d.reference = prev.reference;
+        }
         d.last_count = (prev.plans > 0).then_some(prev.blocks.len());
         d.time_before_s = time_before_s;
         if let Some(v) = &mut d.view {

@@ -115,10 +115,13 @@ fn check_site(p: &Previous, key: &str, site: usize) -> Result<(), String> {
 /// under 200 KiB.
 const MAX_LINE: usize = 1 << 20;
 
+/// What build.jsonl's lines are.
+const KINDS: &str = "allowed: an object with one of structure, plan, scatter, move_start, move_end, resume";
+
 /// Reads `build.jsonl`; an error names the file and the line.
 pub fn read(path: &Path) -> Result<Previous, String> {
     let l = read_lines_capped(path, crate::util::MAX_TEXT_BYTES, MAX_LINE)?;
-    if l.lines.is_empty() {
+    if l.is_empty() {
         return Err(format!("{}: missing or empty: not a build's run directory", path.display()));
     }
     let mut p = Previous {
@@ -126,7 +129,7 @@ pub fn read(path: &Path) -> Result<Previous, String> {
         torn_bytes: l.torn_bytes,
         ..Default::default()
     };
-    for (i, line) in l.lines.iter().enumerate() {
+    for (i, line) in l.iter().enumerate() {
         let bad = |m: &str| format!("{} line {}: {m}", path.display(), i + 1);
         let v: Value = serde_json::from_str(line).map_err(|e| bad(&format!("not JSON: {e}")))?;
         if let Some(plan) = v.get("plan") {
@@ -151,6 +154,10 @@ pub fn read(path: &Path) -> Result<Previous, String> {
                 .enumerate()
                 .map(|(i, b)| (b, species.get(i).and_then(Value::as_u64).unwrap_or(0) as usize))
                 .collect();
+        } else if v.get("structure").is_none() {
+            // Only the director writes this file: anything else was put there (30 million bare
+            // `1` lines once passed, 13 s and 1.9 GB later).
+            return Err(bad(&format!("not a line of a build journal; {KINDS}")));
         }
     }
     Ok(p)
@@ -325,6 +332,18 @@ mod tests {
         let s = surface(&p, true, Some((4.0, 2.0)));
         assert_eq!(s, vec![(0.1, 0.0), (4.0, 2.0), (7.0, -7.0)], "the moving block where it was left");
         assert_eq!(surface(&p, false, Some((4.0, 2.0))), p.blocks);
+    }
+
+    #[test]
+    fn a_line_of_no_known_kind_is_refused() {
+        let t = tempfile::tempdir().unwrap();
+        let path = t.path().join(BUILD_JOURNAL);
+        std::fs::write(&path, format!("{}\n1\n", JOURNAL.lines().next().unwrap())).unwrap();
+        let e = read(&path).unwrap_err();
+        assert!(
+            e.contains("line 2: not a line of a build journal; allowed: an object with one of structure, plan"),
+            "{e}"
+        );
     }
 
     #[test]

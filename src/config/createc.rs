@@ -1,6 +1,6 @@
 //! `[instrument.createc]`: the CreaTec STMAFM remote interface (a Windows COM server).
 
-use super::{ConfigError, positive};
+use super::error::{ConfigError, positive};
 use serde::{Deserialize, Serialize};
 
 /// Which generation of STMAFM's parameter API the driver speaks.
@@ -82,7 +82,7 @@ impl CreatecSettings {
                 "a COM ProgID such as \"pstmafm.stmafmrem\" (letters, digits, '.', '_')",
             ));
         }
-        super::within("instrument.createc.move_speed_nm_s", self.move_speed_nm_s, 0.1, 1000.0, "nm/s")?;
+        super::error::within("instrument.createc.move_speed_nm_s", self.move_speed_nm_s, 0.1, 1000.0, "nm/s")?;
         if !(self.kappa_per_nm.is_finite() && (1.0..=30.0).contains(&self.kappa_per_nm)) {
             return Err(ConfigError::field("instrument.createc.kappa_per_nm", self.kappa_per_nm, "1 … 30"));
         }

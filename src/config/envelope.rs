@@ -1,8 +1,7 @@
 //! `[safety]`: the envelope enforced below the agent (`instrument::safety::Guarded`), with the
 //! hard outer bounds no config can exceed and the ramp rules for bias and setpoint (docs/safety.md).
 
-use super::ConfigError;
-use super::positive;
+use super::error::{ConfigError, positive};
 use serde::{Deserialize, Serialize};
 
 /// Outer bounds of the safety envelope that no config can exceed (docs/safety.md): the bias

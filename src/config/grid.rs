@@ -1,6 +1,6 @@
 //! A regular grid `min, min + step, …, max` checked in integer units, never with float equality.
 
-use super::ConfigError;
+use super::error::ConfigError;
 
 /// Integer units per physical unit (nm → pm, mV → µV, deg → millideg): grid values must be
 /// multiples of 1/SCALE, which makes `6 × 0.05 == 0.3` an integer comparison.

@@ -2,8 +2,9 @@
 //! (Ramsauer et al. 2024, Tables 1–3). Parsing is strict (unknown keys are errors); validation
 //! turns the raw file into [`Input`] (config/validate.rs), whose grids are known to be consistent.
 
-use super::{ConfigError, parse_json, read_file};
-use crate::learn::space::{ActionSpace, StateSpace};
+use super::error::ConfigError;
+use super::parse::{parse_json, read_file};
+use crate::config::space::{ActionSpace, StateSpace};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 

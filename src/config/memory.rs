@@ -2,7 +2,7 @@
 //! start, with its size and the input.json keys that drive it — never found out by the kernel's
 //! OOM killer or an allocation abort hours into a run.
 
-use super::ConfigError;
+use super::error::ConfigError;
 
 /// Share of physical memory one Q-table may take by default: two modes' tables plus the sweep's
 /// working set then stay within two thirds of the machine.

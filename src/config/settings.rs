@@ -1,7 +1,8 @@
 //! `config/mamstm.toml`: the instrument, safety limits, key bindings, UI and journal settings.
 
 use super::envelope::SafetySettings;
-use super::{ConfigError, parse_toml, positive, read_file};
+use super::error::{ConfigError, positive};
+use super::parse::{parse_toml, read_file};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -298,7 +299,7 @@ impl NanonisSettings {
         if !(self.z_to_nm.is_finite() && self.z_to_nm != 0.0) {
             return Err(ConfigError::field("instrument.nanonis.z_to_nm", self.z_to_nm, "finite and non-zero"));
         }
-        super::within("instrument.nanonis.move_speed_nm_s", self.move_speed_nm_s, 0.1, 1000.0, "nm/s")?;
+        super::error::within("instrument.nanonis.move_speed_nm_s", self.move_speed_nm_s, 0.1, 1000.0, "nm/s")?;
         if !(1..=1000).contains(&self.poll_ms) {
             return Err(ConfigError::field("instrument.nanonis.poll_ms", self.poll_ms, POLL_MS));
         }
@@ -442,7 +443,12 @@ const WHOLE_RANGES: [(&str, &str); 6] = [
 /// A parse error at a key of [`WHOLE_RANGES`] says the key's range, not only its type's ("≥ 0").
 fn with_range(mut e: ConfigError) -> ConfigError {
     if let Some((_, range)) = WHOLE_RANGES.iter().find(|(k, _)| *k == e.key) {
-        e.allowed = format!("{}; allowed: {range}", e.allowed.replace("a whole number ≥ 0", "a whole number"));
+        e.allowed = format!(
+            "{}; allowed: {range}",
+            e.allowed
+                .replace("a whole number ≥ 0", "a whole number")
+                .replace("a whole number 0 … 65535", "a whole number")
+        );
     }
     e
 }
@@ -486,7 +492,7 @@ impl Settings {
                 "a directory, e.g. \"runs\" (an empty one would put run directories anywhere)",
             ));
         }
-        super::path_text("journal.runs_dir", &self.journal.runs_dir)?;
+        super::error::path_text("journal.runs_dir", &self.journal.runs_dir)?;
         if self.journal.checkpoint_every == 0 {
             return Err(ConfigError::field("journal.checkpoint_every", 0, AT_LEAST_ONE));
         }

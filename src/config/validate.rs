@@ -1,10 +1,10 @@
 //! Validation of `input.json`: every range checked, the grids and masks built, so an
 //! [`InputFile`] becomes an [`Input`] whose spaces are known to be consistent.
 
+use super::error::{ConfigError, positive};
 use super::grid::{Closure, Grid, to_units};
 use super::input::{Input, InputFile, MaskFile, MaskOrigin, Mode, benchmark_mask, lateral_mask_warning};
-use super::{ConfigError, positive};
-use crate::learn::space::{ActionSpace, Mask, StateSpace, VzPair};
+use crate::config::space::{ActionSpace, Mask, StateSpace, VzPair};
 use std::path::{Path, PathBuf};
 
 /// Fails unless `lo <= v <= hi` (bounds may be open, see `open`).
@@ -109,7 +109,7 @@ impl InputFile {
         positive("vertical.t_max_s", self.vertical.t_max_s)?;
         check_range("vertical.t_max_s", self.vertical.t_max_s, 0.0, 10.0, "0 < t_max_s <= 10")?;
         positive("vertical.i_max_pA", self.vertical.i_max_pA)?;
-        super::within(
+        super::error::within(
             "lateral.speed_nm_s",
             self.lateral.speed_nm_s,
             0.01,
@@ -211,7 +211,7 @@ impl InputFile {
                 ),
             )),
             MaskFile::Path(s) => {
-                super::path_text("mask", s)?;
+                super::error::path_text("mask", s)?;
                 let path = base.join(s);
                 let in_mask = |e: ConfigError| e.in_file(&path);
                 let list = crate::config::mask_file::moved_pairs_indexed(&path).map_err(|e| in_mask(ConfigError::message(&mkey, e)))?;

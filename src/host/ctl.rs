@@ -54,7 +54,7 @@ pub fn parse(words: &[String]) -> Result<Request, String> {
         ["epsilon", _] => {
             let e = number(words.get(1), "epsilon")?;
             if !(0.0..=1.0).contains(&e) {
-                return Err(format!("epsilon = {e}: allowed 0 … 1"));
+                return Err(format!("epsilon = {}: allowed 0 … 1", crate::util::short_num(e)));
             }
             // -0 is 0 (it would show as ε -0.00).
             Command::SetEpsilon(e + 0.0)
@@ -202,6 +202,10 @@ mod tests {
     #[test]
     fn bad_words_name_the_allowed_ones() {
         assert!(parse(&words("epsilon 2")).unwrap_err().contains("allowed 0 … 1"));
+        assert!(
+            parse(&words("epsilon 1e308")).unwrap_err().starts_with("epsilon = 1e308: allowed"),
+            "said short"
+        );
         assert!(parse(&words("epsilon NaN")).unwrap_err().contains("not a number"));
         assert!(parse(&words("mode diagonal")).unwrap_err().contains("vertical, lateral"));
         assert!(parse(&words("goal add 1")).unwrap_err().contains("goal add X Y"));

@@ -17,7 +17,7 @@ const PIPE_BUSY: i32 = 231;
 /// across runs directories).
 pub fn name(run_dir: &Path) -> PathBuf {
     let full = std::fs::canonicalize(run_dir).unwrap_or_else(|_| run_dir.to_path_buf());
-    let h = crate::learn::qtable::fnv1a(full.to_string_lossy().to_lowercase().as_bytes());
+    let h = crate::learn::qfile::fnv1a(full.to_string_lossy().to_lowercase().as_bytes());
     let id = run_dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     PathBuf::from(format!(r"\\.\pipe\mamstm-{id}-{:08x}", h as u32))
 }

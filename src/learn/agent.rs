@@ -14,12 +14,13 @@
 
 use super::effects::{Effects, WINDOW};
 use super::polar::{Candidate, PolarBinner};
-use super::qtable::{QTable, TableHeader, fnv1a};
+use super::qfile::{TableHeader, fnv1a};
+use super::qtable::QTable;
 use super::reward::Reward;
-use super::space::{ActionSpace, StateSpace};
 use super::transition::{LearnError, Motion, Transition};
 use crate::config::agent_kind::AgentKind;
 use crate::config::input::{Input, Mode};
+use crate::config::space::{ActionSpace, StateSpace};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

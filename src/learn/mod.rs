@@ -1,4 +1,4 @@
-//! The learning engine: spaces and binning, rewards, the Q-table, the ε-greedy agent with
+//! The learning engine: binning, rewards, the Q-table, the ε-greedy agent with
 //! virtual goals, and a plain reference implementation to check the fast one against.
 
 pub mod agent;
@@ -9,7 +9,6 @@ pub mod polar;
 pub mod qfile;
 pub mod qtable;
 pub mod reward;
-pub mod space;
 pub mod transition;
 pub mod zero_runs;
 

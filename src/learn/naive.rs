@@ -7,9 +7,9 @@
 
 use super::agent::Params;
 use super::reward::Reward;
-use super::space::{ActionSpace, StateSpace};
 use super::transition::{Motion, Transition};
 use crate::config::input::Mode;
+use crate::config::space::{ActionSpace, StateSpace};
 use std::collections::HashMap;
 
 /// A plain Q-table learner.

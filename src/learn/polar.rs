@@ -6,7 +6,7 @@
 //! the approximation error — the exact f64 reference decides, so the answer is always the
 //! reference's.
 
-use super::space::StateSpace;
+use crate::config::space::StateSpace;
 
 /// Bins goal vectors (moiety frame, nm) into states, fast.
 #[derive(Debug, Clone)]

@@ -14,8 +14,6 @@
 //! α = 0.001 an update moves a value by a tiny amount, so a falling unique maximum almost always
 //! stays above that bound and stays the maximum: a rescan (121 or 35 values) is rare.
 
-pub use super::qfile::{MAGIC, TableHeader, VERSION, fnv1a};
-
 /// The maximum of a set of values, its tie count, and the value below it: exact with its count
 /// when known (`second_n > 0`), otherwise an upper bound (≤ max) on the largest value below max.
 #[derive(Debug, Clone, Copy, PartialEq)]

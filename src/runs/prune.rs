@@ -100,11 +100,11 @@ fn remove_run(path: &Path) -> Result<(), String> {
     }
     let dir = RunDir::lock(path)?;
     if super::recognised_status(&dir).is_none() {
-        lock::release(&dir);
+        lock::release(&dir.path);
         return Err("no longer recognisably a run directory (status.json): left alone".into());
     }
     let result = remove_locked(path);
-    lock::release(&dir);
+    lock::release(&dir.path);
     let partly = |e: String| format!("partly removed, remove the rest by hand: {e}");
     result.map_err(partly)?;
     #[cfg(not(unix))]

@@ -4,7 +4,7 @@
 //! so learning carries over from move to move.
 
 use super::build_view::{BuildView, Interrupt};
-use super::run::MoietyPlan;
+use super::plan::MoietyPlan;
 use crate::image::ScanFrame;
 use crate::vision::Detection;
 

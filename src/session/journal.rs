@@ -120,7 +120,7 @@ pub struct Journal {
 
 impl Drop for Journal {
     fn drop(&mut self) {
-        lock::release(&self.dir);
+        lock::release(&self.dir.path);
     }
 }
 
@@ -158,7 +158,7 @@ impl Journal {
     /// Reopens a run directory to continue it: cuts torn tails, then appends.
     pub fn reopen(dir: RunDir, cfg: &SessionConfig) -> Result<Self, String> {
         let r = cfg.resume.as_ref().ok_or("reopen without a resume state")?;
-        lock::hold(&dir)?;
+        lock::hold(&dir.path)?;
         for name in [JOURNAL, EVENTS] {
             let p = dir.file(name);
             let l = lines::read_lines(&p)?;

@@ -33,8 +33,10 @@ pub fn read_records(dir: &RunDir, notes: &mut Vec<String>) -> Result<Vec<StepRec
             l.torn_bytes
         ));
     }
-    let mut recs = Vec::with_capacity(l.lines.len());
-    for (i, line) in l.lines.iter().enumerate() {
+    // No capacity from the line count: a file of tiny bad lines would reserve gigabytes before
+    // its first line is refused.
+    let mut recs = Vec::new();
+    for (i, line) in l.iter().enumerate() {
         let bad = |m: String| format!("{} line {}: {m}", p.display(), i + 1);
         let h: Head = serde_json::from_str(line).map_err(|e| bad(format!("not a record: {e}")))?;
         if h.schema != STEP_SCHEMA {
@@ -150,8 +152,7 @@ fn moiety_state(recs: &[&StepRecord], n_goals: usize, radius_nm: f64, cyclic: bo
 /// A mode switch made after the last record (it applies from the next manipulation).
 fn switched_after(dir: &RunDir, n: u64) -> Option<Mode> {
     let l = lines::read_lines(&dir.file(super::journal::layout::EVENTS)).ok()?;
-    l.lines
-        .iter()
+    l.iter()
         .rev()
         .filter_map(|line| serde_json::from_str::<serde_json::Value>(line).ok())
         .filter(|v| v["kind"] == "mode_switched" && v["after_n"].as_u64() == Some(n))

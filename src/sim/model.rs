@@ -1,7 +1,7 @@
 //! Response models of the simulated moiety. Vertical: our reading of the paper's equations
 //! (docs/simulator.md lists every reading). Lateral: our own plausible model (the paper gives none).
 
-use crate::config::ConfigError;
+use crate::config::error::ConfigError;
 use crate::geom::{Pose, wrap_deg};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -79,17 +79,17 @@ impl Default for SimulationFile {
 impl SimulationFile {
     /// Checks every constant.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        crate::config::positive("simulation.sigma_fix_nm", self.sigma_fix_nm)?;
+        crate::config::error::positive("simulation.sigma_fix_nm", self.sigma_fix_nm)?;
         if self.fixed_points_nm.is_empty() {
             return Err(ConfigError::message("simulation.fixed_points_nm", "at least one [x, y] point"));
         }
         if !(self.sigma_noise_nm.is_finite() && self.sigma_noise_nm >= 0.0) {
             return Err(ConfigError::field("simulation.sigma_noise_nm", self.sigma_noise_nm, ">= 0"));
         }
-        crate::config::positive("simulation.rot_sigma_nm", self.rot_sigma_nm)?;
+        crate::config::error::positive("simulation.rot_sigma_nm", self.rot_sigma_nm)?;
         let l = &self.lateral;
-        crate::config::positive("simulation.lateral.v_move_width_mV", l.v_move_width_mV)?;
-        crate::config::positive("simulation.lateral.z_pickup_width_nm", l.z_pickup_width_nm)?;
+        crate::config::error::positive("simulation.lateral.v_move_width_mV", l.v_move_width_mV)?;
+        crate::config::error::positive("simulation.lateral.z_pickup_width_nm", l.z_pickup_width_nm)?;
         if !(0.0..=1.0).contains(&l.drop_probability) {
             return Err(ConfigError::field(
                 "simulation.lateral.drop_probability",

@@ -104,6 +104,16 @@ pub fn run(args: &AttachArgs) -> anyhow::Result<ExitCode> {
     })
 }
 
+/// The end of `attach --json` when stdout fails: the reader went away (`attach --json | head`:
+/// nothing left to follow for, exit 0), or it cannot be written (a full disk: exit 1, said).
+fn output_failed(e: &std::io::Error) -> ExitCode {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
+        return ExitCode::SUCCESS;
+    }
+    eprintln!("error: cannot write to stdout: {e}");
+    ExitCode::FAILURE
+}
+
 /// Prints the run's stream as JSON lines until it ends; exit 0 when the run ended, 1 when the
 /// connection was lost. Ctrl-C only stops the printing.
 async fn follow_json(mut r: Remote) -> ExitCode {
@@ -117,17 +127,16 @@ async fn follow_json(mut r: Remote) -> ExitCode {
             biased;
             _ = &mut stop => break,
             s = r.steps.recv(), if steps_open => match s {
-                Some(s) => if print_step(&mut out, &s, Format::Json).is_err() { return ExitCode::SUCCESS },
+                Some(s) => if let Err(e) = print_step(&mut out, &s, Format::Json) { return output_failed(&e) },
                 None => steps_open = false,
             },
             e = r.handle.events.recv(), if events_open => match e {
-                Some(e) => if print_event(&mut out, &e, Format::Json).is_err() { return ExitCode::SUCCESS },
+                Some(e) => if let Err(e) = print_event(&mut out, &e, Format::Json) { return output_failed(&e) },
                 None => events_open = false,
             },
         }
-        // The reader went away (`attach --json | head`): nothing left to follow for.
-        if out.flush().is_err() {
-            return ExitCode::SUCCESS;
+        if let Err(e) = out.flush() {
+            return output_failed(&e);
         }
     }
     let _ = out.flush();

@@ -8,7 +8,6 @@ pub mod attach;
 pub mod events_log;
 pub mod fake;
 pub mod headless;
-pub use crate::keymap as keys;
 pub mod logging;
 pub mod run;
 pub mod scan_preview;
@@ -36,7 +35,7 @@ pub async fn run_tui(handle: SessionHandle, settings: &Settings) -> anyhow::Resu
 /// [`run_tui`] over a session in this process (`link` None) or attached to another's (`q`
 /// then detaches, and a hang-up or SIGTERM only ends this UI, never the run).
 pub async fn run_tui_with(mut handle: SessionHandle, settings: &Settings, link: Option<crate::host::client::Link>) -> anyhow::Result<ExitReason> {
-    let bindings = keys::Bindings::from_config(&settings.keys)?;
+    let bindings = crate::keymap::Bindings::from_config(&settings.keys)?;
     let mut app = App::new(handle.snapshots.borrow_and_update().clone(), settings, bindings);
     let on_hangup = match link {
         Some(_) => crate::config::settings::OnHangup::Continue,

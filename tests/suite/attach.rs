@@ -157,6 +157,17 @@ fn a_client_that_stops_reading_is_dropped_and_the_run_keeps_its_pace() {
         }
     }
     assert!(end, "the dropped client's connection stayed open");
+    // A stdout that cannot be written (a full disk) is an error, not a quiet exit 0 as a reader
+    // that went away is.
+    let full = std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap();
+    let o = bin()
+        .current_dir(run.dir.path())
+        .args(["attach", &run.id, "--json", "--runs-dir", "runs"])
+        .stdout(full)
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.code() == Some(1) && e.contains("cannot write to stdout"), "{:?}: {e}", o.status);
     assert!(ok(&run.ctl("abort"), "ctl abort").contains("accepted"));
     run.wait_host_gone(15);
     // Issue 28: host.log took a line per manipulation at INFO (2.7 MB a night); they are at debug.

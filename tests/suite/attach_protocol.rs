@@ -211,7 +211,7 @@ fn another_user_is_refused() {
 #[test]
 fn the_attached_ui_detaches_on_q_and_shows_a_lost_connection() {
     use mamstm::config::settings::{OnHangup, Settings};
-    use mamstm::ui::keys::Bindings;
+    use mamstm::keymap::Bindings;
     use mamstm::ui::{App, ExitReason, Input, LoopOptions, run_loop};
     use ratatui::Terminal;
     use ratatui::backend::TestBackend;

@@ -252,25 +252,49 @@ fn resume_refuses_what_would_change_the_build() {
 fn a_build_cut_off_before_its_first_plan_resumes_on_the_surface_it_scattered() {
     // A build killed between its start and its first plan: build.jsonl holds the structure and
     // the simulator's scatter only (made here from a --max-steps 0 run cut back to those lines).
-    let t = tempfile::tempdir().unwrap();
-    let ring = repo("docs/structures/ring.toml");
-    let (_, _, err) = build(t.path(), &[ring.to_str().unwrap(), "--runs-dir", "runs", "--max-steps", "0"]);
-    let run = run_dir(&err);
-    let journal = t.path().join(&run).join("build.jsonl");
-    let text = std::fs::read_to_string(&journal).unwrap();
-    let head: Vec<&str> = text.lines().take(2).collect();
-    assert!(head[0].starts_with("{\"structure\"") && head[1].starts_with("{\"scatter\""), "{text}");
-    let blocks = serde_json::from_str::<Value>(head[1]).unwrap()["scatter"]["blocks_nm"]
-        .as_array()
-        .unwrap()
-        .len();
-    assert_eq!(blocks, 9, "one more block than sites");
-    std::fs::write(&journal, format!("{}\n", head.join("\n"))).unwrap();
-    let (code, out, err) = build(t.path(), &["--resume", &run]);
-    assert_eq!(code, Some(0), "{err}\n{out}");
-    let b = last_json(&out);
-    assert_eq!(b["filled"].as_u64(), Some(8), "{b}");
-    assert_eq!(b["blocks_nm"].as_array().unwrap().len(), 9, "the scattered blocks, none lost: {b}");
+    // line.toml has a reference adsorbate: the resume once took it for a block and dragged it.
+    for name in ["ring", "line"] {
+        let t = tempfile::tempdir().unwrap();
+        let file = repo(&format!("docs/structures/{name}.toml"));
+        let structure = mamstm::build::structure::Structure::load(&file).unwrap();
+        let (_, _, err) = build(t.path(), &[file.to_str().unwrap(), "--runs-dir", "runs", "--max-steps", "0"]);
+        let run = run_dir(&err);
+        let journal = t.path().join(&run).join("build.jsonl");
+        let text = std::fs::read_to_string(&journal).unwrap();
+        let head: Vec<&str> = text.lines().take(2).collect();
+        assert!(head[0].starts_with("{\"structure\"") && head[1].starts_with("{\"scatter\""), "{text}");
+        let blocks = serde_json::from_str::<Value>(head[1]).unwrap()["scatter"]["blocks_nm"]
+            .as_array()
+            .unwrap()
+            .len();
+        let sites = structure.sites_nm.len();
+        assert_eq!(blocks, sites + 1, "{name}: one more block than sites");
+        std::fs::write(&journal, format!("{}\n", head.join("\n"))).unwrap();
+        let (code, out, err) = build(t.path(), &["--resume", &run]);
+        assert_eq!(code, Some(0), "{name}: {err}\n{out}");
+        let b = last_json(&out);
+        assert_eq!(b["filled"].as_u64(), Some(sites as u64), "{name}: {b}");
+        assert_eq!(
+            b["blocks_nm"].as_array().unwrap().len(),
+            sites + 1,
+            "{name}: the scattered blocks, none lost: {b}"
+        );
+        let text = std::fs::read_to_string(&journal).unwrap();
+        for plan in text
+            .lines()
+            .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+            .filter_map(|v| v.get("plan").cloned())
+        {
+            assert_eq!(plan["reference_nm"].is_null(), structure.reference_nm.is_none(), "{name}: {plan}");
+            if let Some(r) = structure.reference_nm {
+                let moved = plan["moves"].as_array().into_iter().flatten().any(|m| {
+                    let f = (m["from_nm"][0].as_f64().unwrap(), m["from_nm"][1].as_f64().unwrap());
+                    (f.0 - r.0).hypot(f.1 - r.1) < 0.5
+                });
+                assert!(!moved, "{name}: the reference adsorbate is moved: {plan}");
+            }
+        }
+    }
 }
 
 /// Lines of a run's journal.jsonl.

@@ -12,7 +12,7 @@ use mamstm::instrument::createc::CreatecInstrument;
 use mamstm::instrument::createc::fake::{FakeHandle, FakeStmafm};
 use mamstm::instrument::createc::transport::{Transport, Value};
 use mamstm::instrument::{Channel, DragSpec, Instrument, InstrumentError, InstrumentResult, PulseSpec};
-use mamstm::launch::sim_instrument;
+use mamstm::launcher::sim_instrument;
 use mamstm::session::run::MoietyPlan;
 use std::path::Path;
 

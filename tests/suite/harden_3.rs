@@ -644,6 +644,17 @@ fn bench_seeds_that_run_past_the_last_seed_are_refused() {
         assert_eq!(o.status.code(), Some(1), "--seeds {seeds}: {e}");
         assert!(e.contains(says) && e.contains("allowed") && e.trim().lines().count() == 1, "{e}");
     }
+    // `--runs 4294967295` aborted allocating 32 GiB; `--cap 2^64-1` ran on for ever.
+    for (flag, v, says) in [
+        ("--runs", "4294967295", "--runs 4294967295: allowed: 1 … 1000"),
+        ("--cap", "18446744073709551615", "--cap 18446744073709551615: allowed: 1 … 100000"),
+        ("--every", "0", "--every 0: allowed: 1 … 1000000"),
+    ] {
+        let o = mamstm(t.path(), &["bench", "--input", input, "--quick", "--out", "b", flag, v]);
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{flag} {v}: {e}");
+        assert!(e.contains(says) && e.trim().lines().count() == 1, "{e}");
+    }
 }
 
 // §21: a hint printed by another process (ctl, attach, runs) left out the --input the run was
@@ -656,20 +667,10 @@ fn the_resume_hint_of_another_process_names_the_runs_input_and_works_as_given() 
     std::fs::create_dir_all(&b).unwrap();
     let small = small_input(&a.join("inputs"));
     let runs = a.join("runs");
-    let o = mamstm(
-        &a,
-        &[
-            "run",
-            "--headless",
-            "--fast",
-            "--max-steps",
-            "2",
-            "--input",
-            "inputs/input.json",
-            "--runs-dir",
-            "runs",
-        ],
-    );
+    let first: Vec<&str> = "run --headless --fast --max-steps 2 --input inputs/input.json --runs-dir runs"
+        .split(' ')
+        .collect();
+    let o = mamstm(&a, &first);
     assert_eq!(o.status.code(), Some(3), "{}", String::from_utf8_lossy(&o.stderr));
     let id = std::fs::read_dir(&runs)
         .unwrap()

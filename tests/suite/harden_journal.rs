@@ -171,6 +171,29 @@ fn a_checkpoint_beyond_the_journal_is_refused() {
 // ---------------------------------------------------------------------------------------------
 // item 8: headless on a full disk
 
+/// The session config of `mamstm run <args>` on the small input in `dir`, with `settings`.
+fn headless_config(dir: &Path, settings: &Settings, args: &[&str]) -> (Input, mamstm::session::setup::SessionConfig) {
+    let input = Input::load(&small_input(dir)).unwrap();
+    let argv = [&["mamstm", "run"][..], args].concat();
+    let Some(mamstm::cli::Command::Run(args)) = <mamstm::cli::Cli as clap::Parser>::parse_from(argv).command else {
+        panic!("run parses")
+    };
+    let cfg = mamstm::launch::session_config(&args, &input, settings, false).unwrap();
+    (input, cfg)
+}
+
+/// Runs a session on the simulator with `journal` until it ends (at most 60 s); its outcome.
+async fn run_journalled(
+    input: &Input,
+    settings: &Settings,
+    cfg: mamstm::session::setup::SessionConfig,
+    journal: Journal,
+) -> mamstm::session::setup::Outcome {
+    let inst = mamstm::launcher::sim_instrument(input, settings, &cfg.moieties, 1, false);
+    let (_h, task) = mamstm::session::run::spawn(Guarded::new(inst, settings.safety.clone(), Duration::from_secs(5)), cfg, journal);
+    tokio::time::timeout(Duration::from_secs(60), task).await.expect("the run ends").unwrap()
+}
+
 /// A journal file whose disk is full from the `ok`-th append on.
 struct FullAfter {
     file: std::fs::File,
@@ -200,25 +223,15 @@ impl Sink for FullAfter {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn headless_on_a_full_disk_says_the_record_is_lost_and_status_is_failed() {
     let t = tempfile::tempdir().unwrap();
-    let input = Input::load(&small_input(t.path())).unwrap();
     let settings = Settings::default();
-    let Some(mamstm::cli::Command::Run(args)) = <mamstm::cli::Cli as clap::Parser>::parse_from(["mamstm", "run", "--headless", "--fast"]).command
-    else {
-        panic!("run parses")
-    };
-    let cfg = mamstm::launch::session_config(&args, &input, &settings, false).unwrap();
+    let (input, cfg) = headless_config(t.path(), &settings, &["--headless", "--fast"]);
     assert!(!cfg.interactive);
     let mut journal = Journal::create(&t.path().join("runs"), &cfg).unwrap();
     let path = journal.dir().file("journal.jsonl");
     let file = mamstm::session::journal::lines::open_append(&path).unwrap();
     journal.inject_step_sink(Box::new(FullAfter { file, ok: 2 }), 0);
     let run = journal.dir().path.clone();
-    let inst = mamstm::launch::sim_instrument(&input, &settings, &cfg.moieties, 1, false);
-    let (_h, task) = mamstm::session::run::spawn(Guarded::new(inst, settings.safety.clone(), Duration::from_secs(5)), cfg, journal);
-    let outcome = tokio::time::timeout(Duration::from_secs(60), task)
-        .await
-        .expect("the headless run stops")
-        .unwrap();
+    let outcome = run_journalled(&input, &settings, cfg, journal).await;
     let text = format!("{outcome:?}");
     assert!(text.contains("No space left") && text.contains("record 3 is lost"), "{text}");
     assert!(text.contains("--resume") && !text.contains("written after Resume"), "{text}");
@@ -264,14 +277,8 @@ impl Sink for SlowDisk {
 #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
 async fn a_slow_journal_write_leaves_the_runtime_to_the_other_tasks() {
     let t = tempfile::tempdir().unwrap();
-    let input = Input::load(&small_input(t.path())).unwrap();
     let settings = Settings::default();
-    let Some(mamstm::cli::Command::Run(args)) =
-        <mamstm::cli::Cli as clap::Parser>::parse_from(["mamstm", "run", "--headless", "--fast", "--max-steps", "3"]).command
-    else {
-        panic!("run parses")
-    };
-    let cfg = mamstm::launch::session_config(&args, &input, &settings, false).unwrap();
+    let (input, cfg) = headless_config(t.path(), &settings, &["--headless", "--fast", "--max-steps", "3"]);
     let mut journal = Journal::create(&t.path().join("runs"), &cfg).unwrap();
     let file = mamstm::session::journal::lines::open_append(&journal.dir().file("journal.jsonl")).unwrap();
     let windows = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
@@ -284,7 +291,6 @@ async fn a_slow_journal_write_leaves_the_runtime_to_the_other_tasks() {
         }),
         0,
     );
-    let inst = mamstm::launch::sim_instrument(&input, &settings, &cfg.moieties, 1, false);
     let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let ticker = {
         let done = done.clone();
@@ -297,8 +303,7 @@ async fn a_slow_journal_write_leaves_the_runtime_to_the_other_tasks() {
             ticks
         })
     };
-    let (_h, task) = mamstm::session::run::spawn(Guarded::new(inst, settings.safety.clone(), Duration::from_secs(5)), cfg, journal);
-    let outcome = tokio::time::timeout(Duration::from_secs(60), task).await.expect("the run ends").unwrap();
+    let outcome = run_journalled(&input, &settings, cfg, journal).await;
     done.store(true, std::sync::atomic::Ordering::Relaxed);
     let ticks = ticker.await.unwrap();
     let windows = windows.lock().unwrap().clone();
@@ -314,22 +319,14 @@ async fn a_slow_journal_write_leaves_the_runtime_to_the_other_tasks() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_checkpoint_that_cannot_be_written_names_its_file() {
     let t = tempfile::tempdir().unwrap();
-    let input = Input::load(&small_input(t.path())).unwrap();
     let mut settings = Settings::default();
     settings.journal.checkpoint_every = 2;
-    let Some(mamstm::cli::Command::Run(args)) =
-        <mamstm::cli::Cli as clap::Parser>::parse_from(["mamstm", "run", "--headless", "--fast", "--max-steps", "6"]).command
-    else {
-        panic!("run parses")
-    };
-    let cfg = mamstm::launch::session_config(&args, &input, &settings, false).unwrap();
+    let (input, cfg) = headless_config(t.path(), &settings, &["--headless", "--fast", "--max-steps", "6"]);
     let journal = Journal::create(&t.path().join("runs"), &cfg).unwrap();
     // A directory where checkpoint.json goes: the rename onto it fails.
     let blocker = journal.dir().file("checkpoint.json");
     std::fs::create_dir_all(blocker.join("inside")).unwrap();
-    let inst = mamstm::launch::sim_instrument(&input, &settings, &cfg.moieties, 1, false);
-    let (_h, task) = mamstm::session::run::spawn(Guarded::new(inst, settings.safety.clone(), Duration::from_secs(5)), cfg, journal);
-    let outcome = tokio::time::timeout(Duration::from_secs(60), task).await.expect("the run ends").unwrap();
+    let outcome = run_journalled(&input, &settings, cfg, journal).await;
     let text = format!("{outcome:?}");
     assert!(text.contains("checkpoint: ") && text.contains(&blocker.display().to_string()), "{text}");
 }

@@ -7,7 +7,7 @@ use crate::spawn_common::Retry;
 use mamstm::config::input::Input;
 use mamstm::config::settings::Settings;
 use mamstm::instrument::safety::Guarded;
-use mamstm::launch::sim_instrument;
+use mamstm::launcher::sim_instrument;
 use mamstm::session::run::{MoietyPlan, Outcome, SessionConfig, spawn};
 use mamstm::session::{Command, Event, RunStatus, SessionHandle};
 use std::time::{Duration, Instant};

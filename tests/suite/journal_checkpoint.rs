@@ -78,7 +78,7 @@ async fn abort_during_a_paper_size_checkpoint_reaches_the_safe_state_first() {
         log: log.clone(),
         finish_tx,
     };
-    let inst = mamstm::launch::sim_instrument(&input, &settings, &cfg.moieties, 1, false);
+    let inst = mamstm::launcher::sim_instrument(&input, &settings, &cfg.moieties, 1, false);
     let (h, task) = mamstm::session::run::spawn(Guarded::new(inst, settings.safety.clone(), Duration::from_secs(5)), cfg, probe);
     wait(&started_rx, "the first checkpoint");
     let sent = Instant::now();

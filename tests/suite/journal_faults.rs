@@ -127,7 +127,7 @@ async fn disk_full_mid_run_pauses_safely_and_keeps_every_record() {
         0,
     );
     let run = journal.dir().path.clone();
-    let inst = mamstm::launch::sim_instrument(&input, &settings, &cfg.moieties, 1, false);
+    let inst = mamstm::launcher::sim_instrument(&input, &settings, &cfg.moieties, 1, false);
     let (mut h, task) = mamstm::session::run::spawn(Guarded::new(inst, settings.safety.clone(), Duration::from_secs(5)), cfg, journal);
     let commander = h.commander();
     let err_event = loop {

@@ -35,9 +35,9 @@ fn fsynced_record_append_cost() {
         times[n as usize - 1]
     );
     let back = read_lines(&p).unwrap();
-    assert_eq!(back.lines.len(), n as usize);
+    assert_eq!(back.len(), n as usize);
     assert_eq!(back.torn_bytes, 0);
-    assert_eq!(back.lines[41], line(42));
+    assert_eq!(back.iter().nth(41), Some(line(42).as_str()));
 }
 
 #[test]
@@ -76,7 +76,7 @@ fn paper_size_checkpoint_write_and_reload() {
     let crc = crc32fast::hash(&data);
     let t_crc = t0.elapsed();
     let t0 = Instant::now();
-    let fnv = mamstm::learn::qtable::fnv1a(&data);
+    let fnv = mamstm::learn::qfile::fnv1a(&data);
     let t_fnv = t0.elapsed();
     let mut copy = Vec::new();
     copy.extend_from_slice(agent.q.values());

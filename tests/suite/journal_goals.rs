@@ -23,7 +23,7 @@ async fn edited_goals_are_in_the_plan_a_resume_uses() {
     cfg.min_interval = Duration::from_millis(5);
     let journal = Journal::create(&t.path().join("runs"), &cfg).unwrap();
     let run = journal.dir().path.clone();
-    let inst = mamstm::launch::sim_instrument(&input, &settings, &cfg.moieties, 1, false);
+    let inst = mamstm::launcher::sim_instrument(&input, &settings, &cfg.moieties, 1, false);
     let (handle, task) = spawn(Guarded::new(inst, settings.safety.clone(), Duration::from_secs(5)), cfg, journal);
     let c = handle.commander();
     c.send(Command::AddGoal((-3.0, 2.0))).await.unwrap();

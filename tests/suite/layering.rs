@@ -55,38 +55,52 @@ fn resolve<'a>(path: &str, mods: &'a BTreeMap<String, PathBuf>) -> Option<&'a st
     None
 }
 
-/// Paths after `crate::` (with `{a, b}` groups expanded one level) and `super::` in a file.
-fn imported(module: &str, is_mod_rs: bool, text: &str) -> Vec<String> {
+/// Paths in a file, written anywhere (`use` lines, expressions, re-exports): after `crate::`,
+/// `self::`, `super::` (chains of them too), and after a child module's name in its parent
+/// (`children`: the modules one level below `module`); `{a, b}` groups are expanded one level.
+fn imported(module: &str, children: &BTreeSet<String>, text: &str) -> Vec<String> {
     let ident = |c: char| c.is_alphanumeric() || c == '_' || c == ':';
+    // `super` of any file's module (a mod.rs is named for its folder) is its parent.
+    let parent = |m: &str| m.rsplit_once("::").map_or(String::new(), |(p, _)| p.to_string());
+    let mut prefixes = vec![("crate::".to_string(), String::new()), ("self::".to_string(), module.to_string())];
+    let (mut up, mut base) = (String::new(), module.to_string());
+    for _ in 0..4 {
+        up.push_str("super::");
+        base = parent(&base);
+        prefixes.push((up.clone(), base.clone()));
+    }
+    for c in children {
+        let name = c.rsplit("::").next().unwrap_or_default();
+        prefixes.push((format!("{name}::"), c.clone()));
+    }
+    // Longest first, each place read once: `super::super::x` is not also `super::` + `super::x`.
+    prefixes.sort_by_key(|p| std::cmp::Reverse(p.0.len()));
     let mut out = Vec::new();
-    for (prefix, base) in [
-        ("crate::", String::new()),
-        ("super::", {
-            let mut p: Vec<&str> = module.split("::").collect();
-            if !is_mod_rs {
-                p.pop();
-            }
-            p.pop();
-            p.join("::")
-        }),
-    ] {
-        let mut rest = text;
-        while let Some(i) = rest.find(prefix) {
-            let before = rest[..i].chars().last();
-            rest = &rest[i + prefix.len()..];
-            if before.is_some_and(|c| c.is_alphanumeric() || c == '_' || c == ':') {
+    let mut taken: Vec<std::ops::Range<usize>> = Vec::new();
+    for (prefix, base) in &prefixes {
+        let mut from = 0;
+        while let Some(i) = text[from..].find(prefix.as_str()).map(|i| i + from) {
+            from = i + prefix.len();
+            let before = text[..i].chars().last();
+            if before.is_some_and(|c| c.is_alphanumeric() || c == '_' || c == ':') || taken.iter().any(|r| r.contains(&i)) {
                 continue;
             }
+            taken.push(i..from);
+            let rest = &text[from..];
             let path: String = rest.chars().take_while(|&c| ident(c)).collect();
             let path = path.trim_end_matches(':').to_string();
-            let join = |tail: &str| if base.is_empty() { tail.to_string() } else { format!("{base}::{tail}") };
+            let join = |tail: &str| match (base.is_empty(), tail.is_empty()) {
+                (true, _) => tail.to_string(),
+                (false, true) => base.clone(),
+                (false, false) => format!("{base}::{tail}"),
+            };
             out.push(join(&path));
-            let after = &rest[path.len()..];
-            if let Some(group) = after.strip_prefix("::{").and_then(|g| g.split('}').next()) {
+            let after = rest[path.len()..].trim_start_matches("::");
+            if let Some(group) = after.strip_prefix('{').and_then(|g| g.split('}').next()) {
                 for item in group.split(',') {
                     let item = item.trim().split([' ', ':']).next().unwrap_or_default();
                     if !item.is_empty() && item != "self" {
-                        out.push(join(&format!("{path}::{item}")));
+                        out.push(join(&if path.is_empty() { item.to_string() } else { format!("{path}::{item}") }));
                     }
                 }
             }
@@ -100,8 +114,12 @@ fn graph() -> BTreeMap<String, BTreeSet<String>> {
     let mods = modules();
     let mut g = BTreeMap::new();
     for (m, path) in &mods {
-        let is_mod_rs = path.file_name().is_some_and(|n| n == "mod.rs" || n == "lib.rs");
-        let deps: BTreeSet<String> = imported(m, is_mod_rs, &code(path))
+        let children: BTreeSet<String> = mods
+            .keys()
+            .filter(|k| k.rsplit_once("::").map_or(!k.is_empty() && m.is_empty(), |(p, _)| p == m))
+            .cloned()
+            .collect();
+        let deps: BTreeSet<String> = imported(m, &children, &code(path))
             .iter()
             .filter_map(|p| resolve(p, &mods))
             .filter(|d| d != m && !d.is_empty())
@@ -137,11 +155,45 @@ fn cycle_from(g: &BTreeMap<String, BTreeSet<String>>, start: &str) -> Option<Vec
 fn no_file_level_import_cycles() {
     let g = graph();
     assert!(g.len() > 50, "the source walk found only {} modules", g.len());
+    // One cycle per group of files that reach each other, each said once.
+    let mut seen = BTreeSet::new();
+    let mut cycles = Vec::new();
     for m in g.keys() {
+        if seen.contains(m) {
+            continue;
+        }
         if let Some(c) = cycle_from(&g, m) {
-            panic!("import cycle: {} → {m}", c.join(" → "));
+            seen.extend(c.iter().cloned());
+            cycles.push(format!("{} → {m}", c.join(" → ")));
         }
     }
+    // Left (issue 29): a folder's mod.rs that holds items its children use while it uses them
+    // (asm::cli goes with the commands' move to src/commands/). Each is the first module of its
+    // cycle as reported; one fixed must leave this list, and no new one may join it.
+    const KNOWN: [&str; 12] = [
+        "asm",
+        "bench",
+        "formats",
+        "formats::sxm",
+        "runs",
+        "session::run",
+        "session::run::species",
+        "vision",
+        "vision::measure",
+        "vision::prepare",
+        "vision::species",
+        "vision::split",
+    ];
+    let start = |c: &String| c.rsplit(" → ").next().unwrap_or_default().to_string();
+    let new: Vec<&String> = cycles.iter().filter(|c| !KNOWN.contains(&start(c).as_str())).collect();
+    assert!(
+        new.is_empty(),
+        "{} new import cycles:\n{}",
+        new.len(),
+        new.iter().map(|c| c.as_str()).collect::<Vec<_>>().join("\n")
+    );
+    let gone: Vec<&&str> = KNOWN.iter().filter(|k| !cycles.iter().any(|c| start(c) == **k)).collect();
+    assert!(gone.is_empty(), "cycles fixed, take them off KNOWN: {gone:?}");
 }
 
 #[test]
@@ -153,7 +205,8 @@ fn imports_point_down() {
             "geom",
             &["config", "learn", "sim", "vision", "instrument", "session", "ui", "launch", "cli"],
         ),
-        ("config", &["session", "ui", "launch", "cli", "instrument", "vision", "bench"]),
+        // The spaces moved to config::space: config no longer reaches up into learn.
+        ("config", &["session", "ui", "launch", "cli", "instrument", "vision", "bench", "learn"]),
         ("learn", &["session", "ui", "launch", "cli", "instrument", "vision", "sim", "bench"]),
         ("sim", &["session", "ui", "launch", "cli", "instrument", "learn", "bench"]),
         ("vision", &["session", "ui", "launch", "cli", "instrument", "learn"]),
@@ -217,4 +270,16 @@ fn a_cycle_is_found_when_there_is_one() {
     assert_eq!(cycle_from(&g, "a"), Some(vec!["a".into(), "b".into(), "c".into()]));
     g.insert("c".to_string(), BTreeSet::new());
     assert_eq!(cycle_from(&g, "a"), None);
+}
+
+#[test]
+fn imports_are_read_wherever_they_are_written() {
+    // What the checker once missed: `super::` from a file that is not a mod.rs, chains of it,
+    // paths inside expressions, groups, and a child's name in its parent.
+    let children = BTreeSet::from(["a::b::kid".to_string()]);
+    let text = "fn f() { super::sib::g(); super::super::top::h(); let x = crate::z::Y; }\nuse super::{one, two::Three};\npub use kid::K;";
+    let got: BTreeSet<String> = imported("a::b", &children, text).into_iter().collect();
+    for want in ["a::sib::g", "top::h", "z::Y", "a::one", "a::two", "a::b::kid::K"] {
+        assert!(got.contains(want), "{want} not in {got:?}");
+    }
 }

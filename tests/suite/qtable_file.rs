@@ -126,7 +126,7 @@ fn raw_file(a: &Agent, version: u32) -> Vec<u8> {
     let values: Vec<u8> = a.q.to_state_major().iter().flat_map(|v| v.to_le_bytes()).collect();
     b.extend_from_slice(&values);
     match version {
-        1 => b.extend_from_slice(&mamstm::learn::qtable::fnv1a(&values).to_le_bytes()),
+        1 => b.extend_from_slice(&mamstm::learn::qfile::fnv1a(&values).to_le_bytes()),
         _ => b.extend_from_slice(&crc32fast::hash(&values).to_le_bytes()),
     }
     b

@@ -90,7 +90,7 @@ fn runs_lists_sizes_and_prune_removes_old_runs_but_not_a_locked_one_nor_through_
         std::fs::symlink_metadata(dir.join("runs").join("link-to-a-run")).is_ok(),
         "a link is not a run"
     );
-    mamstm::session::journal::lock::release(&held);
+    mamstm::session::journal::lock::release(&held.path);
 
     // By size: keep what fits in the newest run's size; the held-then-released one goes too.
     let limit = size_of(&runs[2]).to_string();

@@ -9,7 +9,7 @@ use mamstm::instrument::createc::fake::FakeStmafm;
 use mamstm::instrument::createc::replay::Replay;
 use mamstm::instrument::createc::transport::Recorder;
 use mamstm::instrument::safety::Guarded;
-use mamstm::launch::sim_instrument;
+use mamstm::launcher::sim_instrument;
 use mamstm::session::run::{MoietyPlan, NoObserver, Outcome, SessionConfig, spawn};
 use std::path::Path;
 use std::time::Duration;

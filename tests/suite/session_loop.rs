@@ -6,7 +6,7 @@ use mamstm::config::input::{Input, Mode};
 use mamstm::config::settings::Settings;
 use mamstm::instrument::safety::Guarded;
 use mamstm::instrument::sim::{SimCall, SimHandle, SimInstrument};
-use mamstm::launch::sim_instrument;
+use mamstm::launcher::sim_instrument;
 use mamstm::learn::Agent;
 use mamstm::session::record::StepRecord;
 use mamstm::session::run::{MoietyPlan, NoObserver, Observer, Outcome, SessionConfig, spawn};

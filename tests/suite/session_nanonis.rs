@@ -8,7 +8,7 @@ use mamstm::instrument::nanonis::commands::Command as Nc;
 use mamstm::instrument::nanonis::dialect::{Dialect, SignalGen, TipRecLayout};
 use mamstm::instrument::nanonis::server::SimServer;
 use mamstm::instrument::safety::Guarded;
-use mamstm::launch::sim_instrument;
+use mamstm::launcher::sim_instrument;
 use mamstm::session::run::{MoietyPlan, NoObserver, Outcome, SessionConfig, spawn};
 use std::time::Duration;
 

@@ -1,6 +1,6 @@
 //! Key-binding schema: overrides, duplicates, unknown actions, unparsable keys.
 
-use mamstm::ui::keys::{Action, Bindings, Key, KeyError};
+use mamstm::keymap::{Action, Bindings, Key, KeyError};
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use std::collections::BTreeMap;
 
@@ -63,7 +63,7 @@ fn settings_validation_rejects_bad_keys() {
 #[test]
 fn the_shipped_config_lists_every_action_with_its_default() {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/mamstm.toml")).unwrap();
-    for &(_, name, keys, desc) in mamstm::ui::keys::ACTIONS {
+    for &(_, name, keys, desc) in mamstm::keymap::ACTIONS {
         let line = format!("{name} = \"{keys}\"  # {desc}");
         assert!(text.lines().any(|l| l == line), "config/mamstm.toml lacks `{line}`");
     }

@@ -4,10 +4,10 @@
 use crate::tui_common;
 
 use mamstm::config::settings::Settings;
+use mamstm::keymap::{Action, Bindings};
 use mamstm::session::Command;
 use mamstm::ui::App;
 use mamstm::ui::fake::{demo_build_snapshot, demo_mixed_build_snapshot, demo_snapshot};
-use mamstm::ui::keys::{Action, Bindings};
 use mamstm::ui::theme::Theme;
 use ratatui::buffer::Buffer;
 use ratatui::style::Color;

@@ -35,7 +35,7 @@ fn help_overlay_lists_every_binding() {
     let mut app = demo_app();
     app.help = true;
     let screen = text(&render(&app, 160, 48));
-    for &(action, ..) in mamstm::ui::keys::ACTIONS {
+    for &(action, ..) in mamstm::keymap::ACTIONS {
         assert!(screen.contains(action.description()), "help lacks {action:?}:\n{screen}");
     }
     assert!(screen.contains("Shift-Left/H"), "{screen}");
@@ -50,7 +50,7 @@ fn help_overlay_at_80x24_shows_every_description_whole() {
     // line breaks, borders and the other column.
     let words: Vec<&str> = screen.split(|c: char| c.is_whitespace() || c == '│').filter(|w| !w.is_empty()).collect();
     let flat = words.join(" ");
-    for &(action, ..) in mamstm::ui::keys::ACTIONS {
+    for &(action, ..) in mamstm::keymap::ACTIONS {
         let desc = action.description();
         let first = desc.split_whitespace().next().unwrap();
         let last = desc.split_whitespace().last().unwrap();

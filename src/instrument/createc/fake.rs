@@ -9,7 +9,7 @@
 //! status sequence of a scan and a `.dat` file per scan. Unknown names are refused like a COM
 //! `DISP_E_UNKNOWNNAME`.
 
-use super::fake_dat;
+use super::fake_dat::{self, DAC_STEP_V, GAIN, PIEZO_XY, PIEZO_Z};
 use super::transport::{Transport, Value};
 use crate::image::{ScanFrame, ScanImage};
 use crate::instrument::sim::{SimHandle, SimInstrument};
@@ -17,15 +17,6 @@ use crate::instrument::{Channel, DragSpec, Imaging, Instrument, InstrumentError,
 use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
-
-/// The fake's calibration (values of the real `.dat` headers in tests/data/scans).
-pub(crate) const PIEZO_XY: f64 = 96.0;
-/// Z piezo constant, Å/V.
-pub(crate) const PIEZO_Z: f64 = 19.2;
-/// X, Y high-voltage gain.
-pub(crate) const GAIN: f64 = 10.0;
-/// Volts per step of the 20-bit DACs.
-pub(crate) const DAC_STEP_V: f64 = 20.0 / 1_048_576.0;
 
 /// The `STMAFM.SCANSTATUS` values a scan reports, one per poll.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

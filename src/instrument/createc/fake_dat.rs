@@ -4,9 +4,17 @@
 //! little-endian float32 DAC values: one spare leading float, the forward Z and Current planes
 //! in scan order (first line, the top one, first), and a tail of 4 · Num.X + 32 floats.
 
-use super::fake::{DAC_STEP_V, GAIN, PIEZO_XY, PIEZO_Z};
 use crate::image::ScanImage;
 use std::io::Write;
+
+/// The fake STMAFM's calibration (values of the real `.dat` headers in tests/data/scans).
+pub(crate) const PIEZO_XY: f64 = 96.0;
+/// Z piezo constant, Å/V.
+pub(crate) const PIEZO_Z: f64 = 19.2;
+/// X, Y high-voltage gain.
+pub(crate) const GAIN: f64 = 10.0;
+/// Volts per step of the 20-bit DACs.
+pub(crate) const DAC_STEP_V: f64 = 20.0 / 1_048_576.0;
 
 /// Where the zlib stream starts (py-createc's `g_file_data_bin_offset`).
 const DATA_AT: usize = 16384;

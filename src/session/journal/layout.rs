@@ -99,7 +99,7 @@ impl RunDir {
         std::fs::write(&probe, b"").map_err(|e| bad(&path, e))?;
         let _ = std::fs::remove_file(probe);
         let d = Self { path };
-        super::lock::hold(&d)?;
+        super::lock::hold(&d.path)?;
         Ok(d)
     }
 
@@ -111,7 +111,7 @@ impl RunDir {
         if let Some(parent) = std::fs::canonicalize(path).ok().as_deref().and_then(Path::parent) {
             crate::plain_file::check_private_dir(parent, "runs directory")?;
         }
-        super::lock::hold(&d)?;
+        super::lock::hold(&d.path)?;
         Ok(d)
     }
 
@@ -164,7 +164,7 @@ fn run_id() -> u16 {
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.subsec_nanos());
-    let h = crate::learn::qtable::fnv1a(&[nanos.to_le_bytes(), std::process::id().to_le_bytes()].concat());
+    let h = crate::learn::qfile::fnv1a(&[nanos.to_le_bytes(), std::process::id().to_le_bytes()].concat());
     (h ^ (h >> 16) ^ (h >> 32) ^ (h >> 48)) as u16
 }
 

@@ -106,15 +106,33 @@ impl LineLog {
     }
 }
 
-/// The complete lines of a file and what follows the last one.
+/// The complete lines of a file and what follows the last one. The lines stay one text: a file
+/// of 30 million one-byte lines costs its 60 MB, not 30 million Strings (1.9 GB).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Lines {
-    /// Complete lines, without newlines.
-    pub lines: Vec<String>,
+    /// Complete lines, each with its newline.
+    text: String,
     /// Bytes of complete lines.
     pub good_len: u64,
     /// Bytes after the last newline: a line torn by a kill mid-write.
     pub torn_bytes: u64,
+}
+
+impl Lines {
+    /// The complete lines, without their newlines, in file order.
+    pub fn iter(&self) -> std::str::SplitTerminator<'_, char> {
+        self.text.split_terminator('\n')
+    }
+
+    /// How many complete lines there are.
+    pub fn len(&self) -> usize {
+        self.text.bytes().filter(|&b| b == b'\n').count()
+    }
+
+    /// Whether there is no complete line.
+    pub fn is_empty(&self) -> bool {
+        self.text.is_empty()
+    }
 }
 
 /// Reads a lines file (absent = empty); invalid UTF-8 is an error naming the line.
@@ -153,20 +171,17 @@ pub fn read_lines_capped(path: &Path, max_bytes: u64, max_line: usize) -> Result
         ));
     }
     let good = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
-    // Every complete line ends with a newline: split what precedes the last one.
-    let body = if good == 0 { &[][..] } else { &bytes[..good - 1] };
-    let lines = if good == 0 {
-        Vec::new()
-    } else {
-        body.split(|&b| b == b'\n')
-            .enumerate()
-            .map(|(i, l)| String::from_utf8(l.to_vec()).map_err(|_| format!("{} line {}: not UTF-8", path.display(), i + 1)))
-            .collect::<Result<Vec<_>, _>>()?
-    };
+    let torn_bytes = (bytes.len() - good) as u64;
+    bytes.truncate(good);
+    let text = String::from_utf8(bytes).map_err(|e| {
+        let at = e.utf8_error().valid_up_to();
+        let line = e.as_bytes()[..at].iter().filter(|&&b| b == b'\n').count() + 1;
+        format!("{} line {line}: not UTF-8", path.display())
+    })?;
     Ok(Lines {
-        lines,
+        text,
         good_len: good as u64,
-        torn_bytes: (bytes.len() - good) as u64,
+        torn_bytes,
     })
 }
 
@@ -221,7 +236,8 @@ mod tests {
         let p = t.path().join("j.jsonl");
         std::fs::write(&p, b"{\"a\":1}\n{\"a\":2}\n{\"a\"").unwrap();
         let l = read_lines(&p).unwrap();
-        assert_eq!(l.lines, vec!["{\"a\":1}", "{\"a\":2}"]);
+        assert_eq!(l.iter().collect::<Vec<_>>(), vec!["{\"a\":1}", "{\"a\":2}"]);
+        assert_eq!(l.len(), 2);
         assert_eq!((l.good_len, l.torn_bytes), (16, 4));
         cut(&p, l.good_len).unwrap();
         assert_eq!(read_lines(&p).unwrap().torn_bytes, 0);

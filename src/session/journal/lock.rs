@@ -5,7 +5,7 @@
 //! lock when the process dies however it dies, so "is the run's process alive" is "is the lock
 //! held" — no process ids, no command lines. See docs/journal.md.
 
-use super::layout::{RunDir, now_s, utc_human};
+use crate::utc::{now_s, utc_human};
 use serde::{Deserialize, Serialize};
 use std::fs::{File, OpenOptions, TryLockError};
 use std::io::{Read, Write};
@@ -54,13 +54,13 @@ static HELD: Mutex<Vec<(PathBuf, File)>> = Mutex::new(Vec::new());
 
 /// Takes the run's lock for the rest of this process's life (again: no-op). A run held by another
 /// process is refused with one line naming the holder.
-pub fn hold(dir: &RunDir) -> Result<(), String> {
-    let key = std::fs::canonicalize(&dir.path).unwrap_or_else(|_| dir.path.clone());
+pub fn hold(dir: &Path) -> Result<(), String> {
+    let key = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
     let mut held = HELD.lock().unwrap_or_else(|p| p.into_inner());
     if held.iter().any(|(k, _)| *k == key) {
         return Ok(());
     }
-    let path = dir.file(LOCK);
+    let path = dir.join(LOCK);
     let bad = |e: std::io::Error| format!("{}: cannot lock the run: {e}", path.display());
     // Never through a link planted at the name (it would truncate the link's target).
     let mut f = crate::plain_file::member_with(&path, OpenOptions::new().read(true).write(true).create(true)).map_err(bad)?;
@@ -82,25 +82,25 @@ pub fn hold(dir: &RunDir) -> Result<(), String> {
         .and_then(|()| f.write_all(line.as_bytes()))
         .and_then(|()| f.sync_all())
         .map_err(bad)?;
-    crate::util::atomic_write(&dir.file(HOLDER), line.as_bytes()).map_err(|e| format!("{}: {e}", dir.file(HOLDER).display()))?;
+    crate::util::atomic_write(&dir.join(HOLDER), line.as_bytes()).map_err(|e| format!("{}: {e}", dir.join(HOLDER).display()))?;
     held.push((key, f));
     Ok(())
 }
 
 /// Gives the run's lock up (the run's [`super::Journal`] is dropped: its session is over; a
 /// library user may hand the run to another process). Closing the file releases the lock.
-pub fn release(dir: &RunDir) {
-    let key = std::fs::canonicalize(&dir.path).unwrap_or_else(|_| dir.path.clone());
+pub fn release(dir: &Path) {
+    let key = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
     HELD.lock().unwrap_or_else(|p| p.into_inner()).retain(|(k, _)| *k != key);
 }
 
 /// The refusal: `runs/X: in use by another mamstm process (pid … on host … since …)`.
-fn in_use(dir: &RunDir) -> String {
-    let who = read_holder(&dir.path).map_or("holder not recorded yet".into(), |h| h.describe());
+fn in_use(dir: &Path) -> String {
+    let who = read_holder(dir).map_or("holder not recorded yet".into(), |h| h.describe());
     format!(
         "{}: the run is in use by another mamstm process ({who}); one process per run (lock {})",
-        dir.path.display(),
-        dir.file(LOCK).display()
+        dir.display(),
+        dir.join(LOCK).display()
     )
 }
 
@@ -158,12 +158,10 @@ mod tests {
     #[test]
     fn hold_is_idempotent_and_records_the_holder() {
         let t = tempfile::tempdir().unwrap();
-        let dir = RunDir {
-            path: t.path().to_path_buf(),
-        };
+        let dir = t.path();
         assert!(!is_held(t.path()), "no lock file yet");
-        hold(&dir).unwrap();
-        hold(&dir).unwrap();
+        hold(dir).unwrap();
+        hold(dir).unwrap();
         assert!(is_held(t.path()));
         let h = read_holder(t.path()).unwrap();
         assert_eq!(h.pid, std::process::id());

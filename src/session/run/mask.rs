@@ -104,7 +104,7 @@ pub fn mask_view(input: &Input, mode: Mode) -> MaskView {
         .map(|zi| {
             (0..a.v.len)
                 .map(|vi| {
-                    let p = crate::learn::space::VzPair { v: vi, z: zi };
+                    let p = crate::config::space::VzPair { v: vi, z: zi };
                     let verdict = measured
                         .iter()
                         .find(|(v, z, _)| a.v.index_of(*v) == Some(vi) && a.z.index_of(*z) == Some(zi));

@@ -2,8 +2,8 @@
 #![allow(dead_code)]
 
 use mamstm::config::settings::{OnHangup, Settings};
+use mamstm::keymap::Bindings;
 use mamstm::session::{Command, Snapshot};
-use mamstm::ui::keys::Bindings;
 use mamstm::ui::theme::Theme;
 use mamstm::ui::{App, ExitReason, Input, LoopOptions, fake, run_loop};
 use ratatui::Terminal;

@@ -1,6 +1,6 @@
 //! State space (d, φ) and action space (v, z, y, x), with binning by nearest grid point.
 
-use crate::config::grid::Grid;
+use super::grid::Grid;
 
 /// The state space: distance d to the goal and angle φ between orientation and goal direction.
 #[derive(Debug, Clone)]
