@@ -36,6 +36,9 @@ pub struct Link {
     /// The run's id.
     pub run: String,
     state: Arc<Mutex<LinkState>>,
+    /// This client is leaving (its front-end ended: detach, quit): the host's close that follows
+    /// is its answer, not a lost connection.
+    leaving: Arc<std::sync::atomic::AtomicBool>,
 }
 
 impl Link {
@@ -46,6 +49,10 @@ impl Link {
 
     fn set(&self, s: LinkState) {
         *self.state.lock().unwrap_or_else(|p| p.into_inner()) = s;
+    }
+
+    fn leaving(&self) -> bool {
+        self.leaving.load(std::sync::atomic::Ordering::SeqCst)
     }
 }
 
@@ -113,9 +120,10 @@ pub async fn attach_conn(conn: Conn, watch: bool, expect: Option<&str>) -> Resul
     let link = Link {
         run: hello.run.clone(),
         state: Arc::new(Mutex::new(LinkState::Connected)),
+        leaving: Arc::default(),
     };
     tokio::spawn(read_host(r, snap_tx, ev_tx, st_tx, pending.clone(), link.clone()));
-    tokio::spawn(send_commands(w, cmd_rx, pending));
+    tokio::spawn(send_commands(w, cmd_rx, pending, link.clone()));
     Ok(Remote {
         handle: SessionHandle {
             commands: cmd_tx,
@@ -181,6 +189,8 @@ async fn read_host(
     let ended = ended_said || snaps.borrow().status.is_final();
     link.set(match (why, ended) {
         (None, true) => LinkState::Ended,
+        // A detach: the run goes on (the host closed because this client said it was done).
+        (None, false) if link.leaving() => LinkState::Connected,
         (None, false) => LinkState::Lost("the host closed the connection".into()),
         (Some(w), _) => LinkState::Lost(w),
     });
@@ -191,7 +201,7 @@ async fn read_host(
 }
 
 /// Sends the front-end's commands to the host, keeping their ack channels by id.
-async fn send_commands(mut w: tokio::io::WriteHalf<Conn>, mut rx: mpsc::Receiver<Request>, pending: Pending) {
+async fn send_commands(mut w: tokio::io::WriteHalf<Conn>, mut rx: mpsc::Receiver<Request>, pending: Pending, link: Link) {
     let mut id = 0u64;
     while let Some(req) = rx.recv().await {
         id += 1;
@@ -203,5 +213,8 @@ async fn send_commands(mut w: tokio::io::WriteHalf<Conn>, mut rx: mpsc::Receiver
             let _ = tx.send(Err("the connection to the run was lost".into()));
         }
     }
+    // Every commander is gone: the front-end has ended. Said before the half-close, whose answer
+    // (the host closing its side) can reach the reader before the front-end reads the state.
+    link.leaving.store(true, std::sync::atomic::Ordering::SeqCst);
     let _ = w.shutdown().await;
 }

@@ -1,5 +1,5 @@
-//! `mamstm build` end to end on the simulator, through images and detection: a ring of 8 and
-//! the infinity symbol of Fig 1 reach every site within the goal radius; a block knocked off
+//! `mamstm build` end to end on the simulator, through images and detection: a ring of 8 reaches
+//! every site within the goal radius (every example structure: build_examples.rs); a block knocked off
 //! mid-build is re-planned and the build still finishes; the same in lateral mode; bad input
 //! gives one clear error line.
 use crate::build_common;
@@ -87,19 +87,6 @@ fn a_ring_of_eight_is_built() {
         "one entry per move that reached its site"
     );
     assert!(out.contains("build: plan 1: 0 of 8 sites filled"), "progress lines: {out}");
-}
-
-#[test]
-fn the_infinity_symbol_is_built() {
-    let dir = tempfile::tempdir().unwrap();
-    let inf = repo("docs/structures/infinity.toml");
-    let input = repo("input.json");
-    let (code, out, err) = build(
-        dir.path(),
-        &[inf.to_str().unwrap(), "--input", input.to_str().unwrap(), "--json", "--seed", "3"],
-    );
-    assert_eq!(code, Some(0), "{err}\n{out}");
-    assert_complete(dir.path(), &out, 11);
 }
 
 #[test]

@@ -1,7 +1,9 @@
 //! Every example under docs/structures/ builds on the simulator with the default seed (headless,
-//! `--fast`, the repository's input.json): every site filled within the goal radius, exit 0. A new
-//! example is picked up by itself. (line.toml once stopped with "no safe plan": a move strayed
-//! into a filled site's clearance and the fixed order was then walled in; see docs/build.md.)
+//! `--fast`, the repository's input.json): every site filled within the goal radius, exit 0, and
+//! the run directory holds build.jsonl, the structure's copy and build.svg. A new example is
+//! picked up by itself; build.rs no longer builds any of them a second time. (line.toml once
+//! stopped with "no safe plan": a move strayed into a filled site's clearance and the fixed
+//! order was then walled in; see docs/build.md.)
 use crate::spawn_common::Retry;
 
 use mamstm::build::structure::Structure;
@@ -44,6 +46,33 @@ fn build(example: &Path) -> Result<(), String> {
             b["filled"],
             b["stopped"]
         ));
+    }
+    run_files(dir.path(), n_sites).map_err(|e| format!("{name}: {e}"))
+}
+
+/// What a finished build leaves in its run directory: build.jsonl (the structure first, a plan
+/// per move at least), the structure's copy, and build.svg with one mark per site.
+fn run_files(dir: &Path, n_sites: usize) -> Result<(), String> {
+    let run = std::fs::read_dir(dir.join("runs"))
+        .map_err(|e| e.to_string())?
+        .flatten()
+        .find(|e| e.path().is_dir())
+        .ok_or("no run directory")?
+        .path();
+    let journal = std::fs::read_to_string(run.join("build.jsonl")).map_err(|e| e.to_string())?;
+    let lines: Vec<Value> = journal.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
+    let plans = lines.iter().filter(|l| l.get("plan").is_some()).count();
+    if lines.first().and_then(|l| l.get("structure")).is_none() || plans < n_sites {
+        return Err(format!("build.jsonl: {} lines, {plans} plans for {n_sites} sites", lines.len()));
+    }
+    if !run.join("structure.toml").is_file() {
+        return Err("no structure.toml in the run directory".into());
+    }
+    let svg = std::fs::read_to_string(run.join("build.svg")).map_err(|e| e.to_string())?;
+    let doc = roxmltree::Document::parse(&svg).map_err(|e| format!("build.svg: {e}"))?;
+    let marks = doc.descendants().filter(|n| n.attribute("class") == Some("site")).count();
+    if marks != n_sites {
+        return Err(format!("build.svg: {marks} site marks for {n_sites} sites"));
     }
     Ok(())
 }

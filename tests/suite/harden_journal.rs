@@ -189,9 +189,24 @@ async fn run_journalled(
     cfg: mamstm::session::setup::SessionConfig,
     journal: Journal,
 ) -> mamstm::session::setup::Outcome {
+    run_journalled_events(input, settings, cfg, journal).await.0
+}
+
+/// [`run_journalled`], with the session's events as their text (the errors of its end among them).
+async fn run_journalled_events(
+    input: &Input,
+    settings: &Settings,
+    cfg: mamstm::session::setup::SessionConfig,
+    journal: Journal,
+) -> (mamstm::session::setup::Outcome, Vec<String>) {
     let inst = mamstm::launcher::sim_instrument(input, settings, &cfg.moieties, 1, false);
-    let (_h, task) = mamstm::session::run::spawn(Guarded::new(inst, settings.safety.clone(), Duration::from_secs(5)), cfg, journal);
-    tokio::time::timeout(Duration::from_secs(60), task).await.expect("the run ends").unwrap()
+    let (mut h, task) = mamstm::session::run::spawn(Guarded::new(inst, settings.safety.clone(), Duration::from_secs(5)), cfg, journal);
+    let outcome = tokio::time::timeout(Duration::from_secs(60), task).await.expect("the run ends").unwrap();
+    let mut events = Vec::new();
+    while let Ok(e) = h.events.try_recv() {
+        events.push(e.describe());
+    }
+    (outcome, events)
 }
 
 /// A journal file whose disk is full from the `ok`-th append on.
@@ -326,7 +341,9 @@ async fn a_checkpoint_that_cannot_be_written_names_its_file() {
     // A directory where checkpoint.json goes: the rename onto it fails.
     let blocker = journal.dir().file("checkpoint.json");
     std::fs::create_dir_all(blocker.join("inside")).unwrap();
-    let outcome = run_journalled(&input, &settings, cfg, journal).await;
-    let text = format!("{outcome:?}");
+    // Where it is said depends on when the writer fails: in the run (it fails), or at its end (an
+    // error event; on Windows the rename is retried for 2 s first).
+    let (outcome, events) = run_journalled_events(&input, &settings, cfg, journal).await;
+    let text = format!("{outcome:?}\n{}", events.join("\n"));
     assert!(text.contains("checkpoint: ") && text.contains(&blocker.display().to_string()), "{text}");
 }

@@ -164,7 +164,7 @@ fn a_signal_during_start_up_never_leaves_a_half_made_run_directory() {
     assert!(made > 0, "no try reached its run directory");
 }
 
-/// A SIGTERM in the first 3 ms either ends the process before it takes signals or aborts the
+/// A SIGTERM in the first 3 ms (96 tries) either ends the process before it takes signals or aborts the
 /// run: it is never lost. (The early handler was installed before its action was in the table:
 /// a signal in between was swallowed, and the run went on to its limit, exit 3 — 1 start in 15
 /// at 1 ms.)
@@ -175,13 +175,13 @@ fn a_signal_in_the_first_milliseconds_is_never_lost() {
     let t = tempfile::tempdir().unwrap();
     let input = crate::journal_common::small_input(t.path());
     let mut seen = std::collections::BTreeMap::new();
-    for k in 0..36u64 {
+    for k in 0..96u64 {
         let mut c = Command::new(BIN);
         c.current_dir(t.path()).stdout(Stdio::null()).stderr(Stdio::null()).stdin(Stdio::null());
         c.args(["run", "--headless", "--fast", "--max-steps", "300", "--runs-dir", "runs", "--input"])
             .arg(&input);
         let mut child = c.spawn_retry().unwrap();
-        std::thread::sleep(std::time::Duration::from_micros(250 * (k % 12)));
+        std::thread::sleep(std::time::Duration::from_micros(125 * (k % 24)));
         // SAFETY: a signal to the child this test started.
         unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
         let status = child.wait().unwrap();
@@ -191,9 +191,9 @@ fn a_signal_in_the_first_milliseconds_is_never_lost() {
         assert!(
             status.signal() == Some(libc::SIGTERM) || status.code() == Some(130),
             "try {k} ({} µs): {how}: the SIGTERM was lost",
-            250 * (k % 12)
+            125 * (k % 24)
         );
         *seen.entry(how).or_insert(0) += 1;
     }
-    eprintln!("36 SIGTERMs at 0–2.75 ms: {seen:?}");
+    eprintln!("96 SIGTERMs at 0–2.9 ms: {seen:?}");
 }
