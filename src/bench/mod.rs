@@ -123,11 +123,11 @@ pub fn check(input: &Input, p: &Protocol) -> anyhow::Result<()> {
         "--side {}: allowed: 0.5 … 100 nm",
         crate::util::short_num(p.side_nm)
     );
+    let most = input.actions_for(input.raw.mode).len();
     anyhow::ensure!(
-        p.max_actions <= input.actions_for(input.raw.mode).len(),
-        "--max-actions {} exceeds |A| = {} ({} mode)",
+        (1..=most).contains(&p.max_actions),
+        "--max-actions {}: allowed: 1 … {most} (|A| in {} mode)",
         p.max_actions,
-        input.actions_for(input.raw.mode).len(),
         input.raw.mode.name()
     );
     Ok(())
@@ -177,6 +177,16 @@ fn run_oracle(input: &Input, model: &ResponseModel, p: &Protocol, seed: u64) -> 
     oracle::validate(&world, &square, p, seed)
 }
 
+/// `--threads`: 1 … the cores (default: all of them).
+fn threads(asked: Option<usize>) -> anyhow::Result<usize> {
+    let cores = pool::cores();
+    match asked {
+        None => Ok(cores),
+        Some(n) if (1..=cores).contains(&n) => Ok(n),
+        Some(n) => anyhow::bail!("--threads {n}: allowed: 1 … {cores} (this machine's cores)"),
+    }
+}
+
 /// Most seeds one bench runs (each is a whole learning curve, minutes at paper size).
 const MAX_SEEDS: usize = 1000;
 
@@ -209,7 +219,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         protocol: args.protocol(),
         seeds: seed_list(args.seed, args.seeds)?,
         // At most one Q-table per core: more threads would only add memory.
-        threads: args.threads.unwrap_or(usize::MAX).clamp(1, pool::cores()),
+        threads: threads(args.threads)?,
         oracle: !args.no_oracle,
         quiet: false,
     };

@@ -132,7 +132,7 @@ pub const KEYS: &[KeyDoc] = &[
         "learning agent: the paper's Q-learning, or per-action effect statistics choosing the least predicted distance (docs/agents.md); `--agent` overrides",
         "ours"
     ),
-    k!("goal.radius_nm", "nm", "(0, 10]", "a goal is reached closer than this", "2.2"),
+    k!("goal.radius_nm", "nm", "0.01 … 10", "a goal is reached closer than this", "2.2"),
     k!("mode", "-", "\"vertical\" | \"lateral\"", "manipulation mode", "1.1.2"),
     k!("vertical.t_max_s", "s", "(0, 10]", "pulse duration", "1.1.2"),
     k!(
@@ -159,14 +159,14 @@ pub const KEYS: &[KeyDoc] = &[
     k!(
         "moiety.length_nm",
         "nm",
-        "(0, 20]",
+        "0.1 … 20",
         "apparent length along the orientation; the detector's expected size (docs/detection.md)",
         "1.1.2"
     ),
     k!(
         "moiety.width_nm",
         "nm",
-        "(0, 20]",
+        "0.1 … 20",
         "apparent width across it (an adatom's diameter)",
         "1.1.2"
     ),

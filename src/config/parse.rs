@@ -23,11 +23,32 @@ pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, Confi
 
 /// serde's type names in words a user reads.
 fn plain(msg: &str) -> String {
-    msg.replace("expected f64", "expected a number")
+    short_numbers(msg)
+        .replace("expected f64", "expected a number")
         .replace("expected u64", "expected a whole number ≥ 0")
         .replace("expected u32", "expected a whole number ≥ 0")
         .replace("expected u16", "expected a whole number 0 … 65535")
         .replace("expected usize", "expected a whole number ≥ 0")
+}
+
+/// A parser's message with every number longer than 24 characters said short (`1e308`, not the
+/// 309 digits the parser quotes).
+fn short_numbers(msg: &str) -> String {
+    let mut out = String::with_capacity(msg.len());
+    let mut rest = msg;
+    while let Some(i) = rest.find(|c: char| c.is_ascii_digit()) {
+        let (before, from) = rest.split_at(i);
+        out.push_str(before);
+        let len = from.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(from.len());
+        let number = &from[..len];
+        match number.parse::<f64>() {
+            Ok(v) if len > 24 => out.push_str(&crate::util::short_num(v)),
+            _ => out.push_str(number),
+        }
+        rest = &from[len..];
+    }
+    out.push_str(rest);
+    out
 }
 
 /// Parses TOML text with serde, turning the error into a [`ConfigError`] with the key path.

@@ -16,8 +16,13 @@ fn check_range(key: &str, v: f64, lo: f64, hi: f64, allowed: &str) -> Result<(),
     }
 }
 
+/// Smallest goal radius: 0.01 nm is a tenth of the best detection precision (docs/detection.md);
+/// 1e-320 passed, and no goal could ever be reached.
+const MIN_GOAL_RADIUS_NM: f64 = 0.01;
 /// Largest goal radius: a goal 10 nm wide needs no manipulation at the state space's scale.
 const MAX_GOAL_RADIUS_NM: f64 = 10.0;
+/// Smallest moiety: an adatom images ~0.7 nm wide.
+const MIN_MOIETY_NM: f64 = 0.1;
 /// Largest moiety: the biggest molecules manipulated so are a few nm.
 const MAX_MOIETY_NM: f64 = 20.0;
 /// Largest reward scale factor.
@@ -105,7 +110,13 @@ impl InputFile {
         }
         check_range("q_learning.q_init", q.q_init, -1000.0, 1000.0, "-1000 <= q_init <= 1000")?;
         // Upper bounds too: 1e308 passed, and every goal was reached before a manipulation.
-        check_range_open("goal.radius_nm", self.goal.radius_nm, MAX_GOAL_RADIUS_NM, "0 < radius_nm <= 10 nm")?;
+        check_range(
+            "goal.radius_nm",
+            self.goal.radius_nm,
+            MIN_GOAL_RADIUS_NM,
+            MAX_GOAL_RADIUS_NM,
+            "0.01 … 10 nm",
+        )?;
         positive("vertical.t_max_s", self.vertical.t_max_s)?;
         check_range("vertical.t_max_s", self.vertical.t_max_s, 0.0, 10.0, "0 < t_max_s <= 10")?;
         positive("vertical.i_max_pA", self.vertical.i_max_pA)?;
@@ -117,8 +128,8 @@ impl InputFile {
             "nm/s",
         )?;
         check_range("lateral.offset_factor", self.lateral.offset_factor, 0.0, 10.0, "0 <= offset_factor <= 10")?;
-        check_range_open("moiety.length_nm", self.moiety.length_nm, MAX_MOIETY_NM, "0 < length_nm <= 20 nm")?;
-        check_range_open("moiety.width_nm", self.moiety.width_nm, MAX_MOIETY_NM, "0 < width_nm <= 20 nm")?;
+        check_range("moiety.length_nm", self.moiety.length_nm, MIN_MOIETY_NM, MAX_MOIETY_NM, "0.1 … 20 nm")?;
+        check_range("moiety.width_nm", self.moiety.width_nm, MIN_MOIETY_NM, MAX_MOIETY_NM, "0.1 … 20 nm")?;
         check_range_open("reward.k_move", self.reward.k_move, MAX_REWARD_SCALE, "0 < k_move <= 1000")?;
         check_range_open("reward.c_prec", self.reward.c_prec, MAX_REWARD_SCALE, "0 < c_prec <= 1000")?;
         check_range(

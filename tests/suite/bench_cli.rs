@@ -116,5 +116,5 @@ fn rejects_more_new_actions_than_the_space_has() {
         .output_retry()
         .unwrap();
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("exceeds |A| = 484"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--max-actions 5000: allowed: 1 … 484"));
 }

@@ -207,6 +207,7 @@ fn every_input_fixture_is_pinned() {
         "gamma_one.json",
         "goal_radius_huge.json",
         "goal_radius_negative.json",
+        "goal_radius_tiny.json",
         "i_max_above_safety.json",
         "mask_beyond_safety.json",
         "mask_duplicate.json",
@@ -359,13 +360,13 @@ fn gamma_one() {
 
 #[test]
 fn negative_goal_radius() {
-    assert_input_error("goal_radius_negative.json", "goal.radius_nm = -1: allowed: 0 < radius_nm <= 10 nm");
+    assert_input_error("goal_radius_negative.json", "goal.radius_nm = -1: allowed: 0.01 … 10 nm");
 }
 
 #[test]
 fn input_goal_radius_huge_is_refused_and_said_short() {
     // 1e308 passed (every goal reached before a manipulation) and was printed as 309 digits.
-    assert_input_error("goal_radius_huge.json", "goal.radius_nm = 1e308: allowed: 0 < radius_nm <= 10 nm");
+    assert_input_error("goal_radius_huge.json", "goal.radius_nm = 1e308: allowed: 0.01 … 10 nm");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -567,4 +568,21 @@ fn config_empty_runs_dir() {
         "runs_dir_empty.toml",
         "journal.runs_dir = \"\": allowed: a directory, e.g. \"runs\" (an empty one would put run directories anywhere)",
     );
+}
+
+#[test]
+fn input_goal_radius_tiny_is_refused_and_said_short() {
+    // 1e-320 passed: no goal could ever be reached; `check` printed it as 320 digits.
+    assert_input_error("goal_radius_tiny.json", "goal.radius_nm = 1e-320: allowed: 0.01 … 10 nm");
+}
+
+#[test]
+fn config_whole_number_given_a_huge_float_is_said_short() {
+    let path = fixture("config/max_fps_float.toml");
+    let line = check_error(&fixture("input/valid.json"), &path);
+    assert!(
+        line.contains("ui.max_fps") && line.contains("1e308") && line.contains("allowed: 1 … 240"),
+        "{line}"
+    );
+    assert!(line.len() < 300, "{} characters: {line}", line.len());
 }

@@ -649,6 +649,8 @@ fn bench_seeds_that_run_past_the_last_seed_are_refused() {
         ("--runs", "4294967295", "--runs 4294967295: allowed: 1 … 1000"),
         ("--cap", "18446744073709551615", "--cap 18446744073709551615: allowed: 1 … 100000"),
         ("--every", "0", "--every 0: allowed: 1 … 1000000"),
+        ("--max-actions", "0", "--max-actions 0: allowed: 1 … "),
+        ("--threads", "0", "--threads 0: allowed: 1 … "),
     ] {
         let o = mamstm(t.path(), &["bench", "--input", input, "--quick", "--out", "b", flag, v]);
         let e = String::from_utf8_lossy(&o.stderr);
