@@ -16,6 +16,8 @@ use tokio::sync::{mpsc, oneshot, watch};
 
 /// How long a host may take to greet (and, when watching, to send its snapshot).
 const GREETING_DUE: std::time::Duration = std::time::Duration::from_secs(10);
+/// The words of the refusal of a host that greets as another run (see [`attach_conn`]).
+pub const ANOTHER_RUN: &str = "answers as run";
 /// Room for the replayed events plus live ones before the front-end reads them.
 const EVENTS_QUEUE: usize = 2048;
 
@@ -100,7 +102,7 @@ pub async fn attach_conn(conn: Conn, watch: bool, expect: Option<&str>) -> Resul
     check_version(hello.protocol, "run's host")?;
     if let Some(want) = expect.filter(|w| *w != hello.run) {
         return Err(format!(
-            "the endpoint in run {want} answers as run {} (pid {}): refused, it is another run's (a socket linked or copied into the directory?)",
+            "the endpoint in run {want} {ANOTHER_RUN} {} (pid {}): refused, it is another run's (a socket linked or copied into the directory?)",
             hello.run, hello.pid
         ));
     }

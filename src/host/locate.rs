@@ -101,7 +101,18 @@ pub async fn open(run_dir: &Path, watch: bool) -> Result<Remote, String> {
     )
     .await
     .map_err(|_| silent())?
-    .map_err(|e| format!("{}: {e}", run_dir.display()))
+    .map_err(|e| {
+        // The host died as it was reached (kill -9 leaves its socket a moment: the kernel still
+        // queues a connection, then the greeting meets a broken pipe): say what the run is.
+        // A host that greeted as another run (a socket linked in from elsewhere) is refused for
+        // that, whatever this run's state.
+        let other_run = e.contains(super::client::ANOTHER_RUN);
+        if other_run || crate::session::journal::lock::is_held(run_dir) {
+            format!("{}: {e}", run_dir.display())
+        } else {
+            not_attachable(run_dir, &e)
+        }
+    })
 }
 
 /// How long a client waits to be connected and greeted.
