@@ -33,7 +33,7 @@ pub enum Command {
     /// Measure the Action Space Mask: sweep (v, z) with back-and-forth lateral manipulations.
     Mask(crate::asm::MaskArgs),
     /// Build a structure: many blocks to many target sites, planned, re-planned, learnt as it goes.
-    Build(crate::build::cli::BuildArgs),
+    Build(crate::assembly::cli::BuildArgs),
     /// List run directories: state (finished, aborted, crashed, running), manipulations, goals, last activity, attachable.
     Runs(crate::runs::RunsArgs),
     /// Take over a live run in the TUI (q detaches, the run goes on), or --json for its stream.
@@ -208,7 +208,7 @@ fn dispatch(cli: Cli) -> ExitCode {
     }
     let result = match cli.command {
         Some(Command::Run(a)) => return exit(crate::launch::run(&a)),
-        Some(Command::Build(a)) => return exit(crate::build::cli::run(&a)),
+        Some(Command::Build(a)) => return exit(crate::assembly::cli::run(&a)),
         Some(Command::Check(a)) => check(&a),
         Some(Command::Bench(a)) => crate::bench::run(&a),
         Some(Command::Detect(a)) => crate::vision::cli::run(&a),

@@ -7,7 +7,7 @@
 pub mod asm;
 pub mod bench;
 pub mod blocking;
-pub mod build;
+pub mod assembly;
 pub mod cli;
 pub mod config;
 pub mod formats;

@@ -44,7 +44,7 @@ pub enum Directive {
     },
 }
 
-/// The session's view of a build (implemented in `crate::build`).
+/// The session's view of a build (implemented in `crate::assembly`).
 pub trait Director: Send {
     /// The overview frame to image before each decision.
     fn overview(&self) -> ScanFrame;

@@ -217,7 +217,7 @@ impl Observer for Knock {
 
 /// Builds a structure on the library API with a knock mid-build; returns the report, the
 /// info lines and the outcome.
-fn knocked_build(input: Input, structure: &str, seed: u64) -> (mamstm::build::report::BuildReport, Vec<String>, Outcome) {
+fn knocked_build(input: Input, structure: &str, seed: u64) -> (mamstm::assembly::report::BuildReport, Vec<String>, Outcome) {
     let build_common::Setup {
         inst,
         sim,

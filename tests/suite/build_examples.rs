@@ -6,7 +6,7 @@
 //! order was then walled in; see docs/build.md.)
 use crate::spawn_common::Retry;
 
-use mamstm::build::structure::Structure;
+use mamstm::assembly::structure::Structure;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;

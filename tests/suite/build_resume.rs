@@ -256,7 +256,7 @@ fn a_build_cut_off_before_its_first_plan_resumes_on_the_surface_it_scattered() {
     for name in ["ring", "line"] {
         let t = tempfile::tempdir().unwrap();
         let file = repo(&format!("docs/structures/{name}.toml"));
-        let structure = mamstm::build::structure::Structure::load(&file).unwrap();
+        let structure = mamstm::assembly::structure::Structure::load(&file).unwrap();
         let (_, _, err) = build(t.path(), &[file.to_str().unwrap(), "--runs-dir", "runs", "--max-steps", "0"]);
         let run = run_dir(&err);
         let journal = t.path().join(&run).join("build.jsonl");

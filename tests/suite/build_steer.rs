@@ -3,7 +3,7 @@
 //! again; the plan travels in the snapshot (`Snapshot::build`). Both are refused outside a build.
 use crate::build_common;
 
-use mamstm::build::report::BuildReport;
+use mamstm::assembly::report::BuildReport;
 use mamstm::config::input::Input;
 use mamstm::config::settings::Settings;
 use mamstm::instrument::safety::Guarded;

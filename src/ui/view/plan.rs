@@ -1,10 +1,10 @@
 //! The plan of a build on the map, in the symbol language the build report's SVG speaks too
-//! ([`crate::build::symbol`]): each species its shape, a site open (green once filled, yellow
+//! ([`crate::assembly::symbol`]): each species its shape, a site open (green once filled, yellow
 //! the current one), a planned block filled with a line to its site, the route under way with
 //! its waypoints, skipped blocks `✗`; a legend in the top row. Drawn under the moving block.
 
 use super::map_labels::MapLabels;
-use crate::build::symbol::{SKIPPED, shape};
+use crate::assembly::symbol::{SKIPPED, shape};
 use crate::session::build_view::BuildView;
 use crate::ui::app::App;
 use ratatui::style::Color;

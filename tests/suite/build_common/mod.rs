@@ -2,11 +2,11 @@
 //! sites, the director, a headless session configuration).
 #![allow(dead_code)]
 
-use mamstm::build::Structure;
-use mamstm::build::cli::overview_frame;
-use mamstm::build::director::{BuildDirector, BuildParams};
-use mamstm::build::report::BuildReport;
-use mamstm::build::scatter::scatter;
+use mamstm::assembly::Structure;
+use mamstm::assembly::cli::overview_frame;
+use mamstm::assembly::director::{BuildDirector, BuildParams};
+use mamstm::assembly::report::BuildReport;
+use mamstm::assembly::scatter::scatter;
 use mamstm::config::input::Input;
 use mamstm::config::settings::Settings;
 use mamstm::instrument::sim::{SimHandle, SimInstrument};
@@ -75,11 +75,11 @@ pub fn setup(input: Input, rel: &str, seed: u64, spare: usize) -> Setup {
 /// repository's input.json): one more block per species than it has sites, each block with its
 /// species' geometry and response model on the simulator.
 pub fn setup_mixed(rel: &str, seed: u64) -> Setup {
-    use mamstm::build::scatter::{scatter_species, share};
+    use mamstm::assembly::scatter::{scatter_species, share};
     let settings = Settings::default();
     let s = Structure::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)).unwrap();
     let run_input = Input::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("input.json")).unwrap();
-    let sp = mamstm::build::species::load(&s.species_names, &s.inputs, &run_input, &settings, &|_| Ok(())).unwrap();
+    let sp = mamstm::assembly::species::load(&s.species_names, &s.inputs, &run_input, &settings, &|_| Ok(())).unwrap();
     assert!(sp.mixed(), "{rel} has more than one species");
     let sites = s.lab_sites(None);
     let frame = overview_frame(&sites, &settings);

@@ -2,7 +2,7 @@
 //! obstacle site.
 
 use super::*;
-use crate::build::route::min_clearance;
+use crate::assembly::route::min_clearance;
 use proptest::prelude::*;
 
 const B: [f64; 4] = [-20.0, -20.0, 20.0, 20.0];
