@@ -5,10 +5,10 @@
 //! the terminal; `ui` holds the front-ends.
 
 pub mod asm;
+pub mod assembly;
 pub mod bench;
 pub mod blocking;
-pub mod assembly;
-pub mod cli;
+pub mod commands;
 pub mod config;
 pub mod formats;
 pub mod geom;
@@ -16,8 +16,6 @@ pub mod host;
 pub mod image;
 pub mod instrument;
 pub mod keymap;
-pub mod launch;
-pub mod launcher;
 pub mod learn;
 pub mod plain_file;
 pub mod preflight;

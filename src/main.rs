@@ -1,5 +1,5 @@
 //! The `mamstm` binary: parse the command line and dispatch.
 
 fn main() -> std::process::ExitCode {
-    mamstm::cli::main()
+    mamstm::commands::main()
 }

@@ -5,7 +5,6 @@
 use crate::config::createc::CreatecTransport;
 use crate::config::input::Input;
 use crate::config::settings::{InstrumentKind, Settings};
-use crate::config::{Common, load};
 use crate::instrument::createc::CreatecInstrument;
 use crate::instrument::createc::transport::Transport;
 use crate::instrument::nanonis::NanonisInstrument;
@@ -13,26 +12,9 @@ use crate::instrument::nanonis::commands::Command;
 use crate::instrument::nanonis::replies::Reply;
 use crate::instrument::nanonis::scanning::Continuous;
 use crate::instrument::{Imaging, Instrument, InstrumentResult};
-use clap::Args;
 use serde::Serialize;
 use std::path::Path;
-use std::process::ExitCode;
 use std::time::Duration;
-
-/// `mamstm preflight`.
-#[derive(Debug, Args)]
-pub struct PreflightArgs {
-    /// Input and config files.
-    #[command(flatten)]
-    pub common: Common,
-    /// One JSON object instead of text.
-    #[arg(long)]
-    pub json: bool,
-    /// With `instrument.kind = "createc"`: every STMAFM call and answer as JSON lines (an existing
-    /// file is refused), so anyone can see that preflight only reads.
-    #[arg(long, value_name = "FILE")]
-    pub record: Option<std::path::PathBuf>,
-}
 
 /// What preflight found.
 #[derive(Debug, Default, Serialize)]
@@ -51,27 +33,6 @@ impl Report {
     fn fact(&mut self, what: &str, value: impl std::fmt::Display) {
         self.facts.push((what.into(), value.to_string()));
     }
-}
-
-/// Runs `mamstm preflight`.
-pub fn run(args: &PreflightArgs) -> anyhow::Result<ExitCode> {
-    let (input, settings) = load(&args.common)?;
-    if let Some(p) = &args.record {
-        if settings.instrument.kind != InstrumentKind::Createc {
-            anyhow::bail!("--record: only with instrument.kind = \"createc\" (the sim-server has its own --record)");
-        }
-        if p.exists() {
-            anyhow::bail!("--record {}: the file exists (a transcript is never overwritten)", p.display());
-        }
-    }
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-    let report = rt.block_on(gather(&settings, &input, args.record.as_deref()));
-    print(&report, args.json);
-    Ok(if report.problems.is_empty() {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    })
 }
 
 /// Reads the configured instrument and checks it against the envelope (`record`: the CreaTec
@@ -247,7 +208,7 @@ async fn createc(r: &mut Report, s: &Settings, input: &Input, record: Option<&Pa
                 position_nm: (0.0, 0.0),
                 goals: vec![],
             }];
-            let sim = crate::launcher::sim_instrument(input, s, &plans, 1, false);
+            let sim = crate::session::simulated::sim_instrument(input, s, &plans, 1, false);
             match crate::instrument::createc::open_fake(c, sim, record).await {
                 Ok(mut inst) => createc_reads(r, s, &mut inst).await,
                 Err(e) => r.problems.push(format!("cannot open the fake STMAFM: {e:#}")),
@@ -297,7 +258,8 @@ async fn createc_reads<T: Transport>(r: &mut Report, s: &Settings, inst: &mut Cr
     }
 }
 
-fn print(r: &Report, json: bool) {
+/// The report on stdout: text lines and a verdict, or one JSON object.
+pub fn print(r: &Report, json: bool) {
     use std::io::Write;
     let mut out = std::io::stdout().lock();
     if json {

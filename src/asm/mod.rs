@@ -2,15 +2,14 @@
 //! between two fixed points with lateral drags at every (v, z) pair of the action grid, image and
 //! detect after each, and keep the pairs that move it without picking it up. docs/asm.md.
 
-pub mod cli;
 pub mod geometry;
 pub mod hooks;
 pub mod order;
 pub mod output;
+pub mod rig;
 pub mod tally;
 pub mod track;
 
-pub use cli::MaskArgs;
 pub use hooks::{DragRecord, Headless, MaskHooks, Pickup, PickupAction, Progress};
 
 use crate::config::envelope::SafetySettings;

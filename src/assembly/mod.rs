@@ -4,8 +4,8 @@
 
 pub mod assign;
 pub mod build_log;
-pub mod cli;
 pub mod director;
+pub mod overview;
 pub mod plan;
 pub mod plan_view;
 pub mod report;

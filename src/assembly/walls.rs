@@ -4,6 +4,8 @@
 //! starts with [`WARNING`]), so the user can move the block by hand (`R` over it) or accept the
 //! gap.
 
+use crate::session::director::WARNING;
+
 type Point = (f64, f64);
 
 /// Skipped blocks already warned about, with the site each was warned for.
@@ -11,9 +13,6 @@ type Point = (f64, f64);
 pub struct WallWatch {
     warned: Vec<(Point, usize)>,
 }
-
-/// How a director's note that is a warning starts (the session makes it a warning event).
-pub const WARNING: &str = "build: the skipped block at";
 
 /// Two positions of one skipped block closer than this are the same block, nm.
 const SAME_NM: f64 = 0.3;
@@ -30,7 +29,7 @@ impl WallWatch {
                 if d < need_nm && !filled.contains(&i) && !known {
                     self.warned.push((b, i));
                     out.push(format!(
-                        "build: the skipped block at ({:.2}, {:.2}) nm is {d:.2} nm from open site {i}, \
+                        "{WARNING} ({:.2}, {:.2}) nm is {d:.2} nm from open site {i}, \
                          closer than the {need_nm:.2} nm a block needs there: site {i} may stay open \
                          (move the block away by hand, R over it, or accept the gap)",
                         b.0, b.1

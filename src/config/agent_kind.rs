@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 /// The learning agent.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Hash, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Hash, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum AgentKind {
     /// The paper's ε-greedy tabular Q-learning with virtual goals.

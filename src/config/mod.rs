@@ -18,5 +18,5 @@ pub mod space;
 pub mod validate;
 
 pub use error::{ConfigError, path_text, positive, within};
-pub use files::{Common, load};
+pub use files::load;
 pub use parse::{parse_json, parse_toml, read_file};

@@ -2,7 +2,8 @@
 //! stream of little-endian float32 in DAC units: one leading non-pixel float, then
 //! channels × Num.Y × Num.X, then trailing floats that are not pixels.
 
-use super::{Channel, Direction, Format, Problem, Scan, ScanDirection, Setpoint, check_data_size, check_frame, check_pixels, num, orient, pixels};
+use super::header::{check_data_size, check_frame, check_pixels, num, orient, pixels};
+use super::scan::{Channel, Direction, Format, Problem, Scan, ScanDirection, Setpoint};
 use crate::image::{ScanFrame, ScanImage};
 use std::io::Read;
 

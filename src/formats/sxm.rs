@@ -1,8 +1,7 @@
 //! Nanonis `.sxm`: `:KEY:` header lines, `:SCANIT_END:`, bytes 0x1A 0x04, then float32 frames.
 
-use super::{
-    Channel, Direction, Format, Problem, Scan, ScanDirection, Setpoint, check_data_size, check_frame, check_pixels, num, orient, pixels, to_nm,
-};
+use super::header::{check_data_size, check_frame, check_pixels, num, orient, pixels, to_nm};
+use super::scan::{Channel, Direction, Format, Problem, Scan, ScanDirection, Setpoint};
 use crate::image::{ScanFrame, ScanImage};
 
 /// The first bytes of every `.sxm` file.

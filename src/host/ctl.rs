@@ -1,24 +1,8 @@
 //! `mamstm ctl RUN <command>`: one command to a live run for scripts; prints the session's
 //! acknowledgement, exit 0 when accepted and 1 with the reason otherwise (2: bad usage).
 
-use super::locate::{RunsDirArgs, open, resolve};
 use crate::config::input::Mode;
 use crate::session::{Command, Snapshot};
-use clap::Args;
-use std::process::ExitCode;
-
-/// `mamstm ctl`.
-#[derive(Debug, Clone, Args)]
-pub struct CtlArgs {
-    /// The run: its directory, its name under runs_dir, or a unique part of the name.
-    pub run: String,
-    /// pause | resume | abort | mode vertical|lateral | epsilon X | goal add X Y | goal delete | moiety X Y | skip | replan | status
-    #[arg(required = true, num_args = 1.., allow_negative_numbers = true)]
-    pub command: Vec<String>,
-    /// Where runs are.
-    #[command(flatten)]
-    pub runs: RunsDirArgs,
-}
 
 /// What `ctl` was asked.
 #[derive(Debug, Clone, PartialEq)]
@@ -76,7 +60,7 @@ pub fn parse(words: &[String]) -> Result<Request, String> {
 
 /// The state of a run whose process is gone, from its directory: how it ended, its counts, and
 /// how to go on when it can be resumed.
-fn final_status(dir: &std::path::Path) -> Option<String> {
+pub fn final_status(dir: &std::path::Path) -> Option<String> {
     let s = crate::runs::summarize(dir)?;
     if s.state == "running" {
         return None;
@@ -123,57 +107,7 @@ pub fn status_line(run: &str, s: &Snapshot) -> String {
 
 /// How long `ctl` waits for a command's answer: the session takes commands between
 /// manipulations, and one manipulation with its scans can take a minute on a real instrument.
-const ACK: std::time::Duration = std::time::Duration::from_secs(180);
-
-/// Runs `mamstm ctl`.
-pub fn run(args: &CtlArgs) -> anyhow::Result<ExitCode> {
-    let req = match parse(&args.command) {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return Ok(ExitCode::from(2));
-        }
-    };
-    let dir = resolve(&args.runs.dir()?, &args.run).map_err(anyhow::Error::msg)?;
-    if req == Request::Status
-        && !super::transport::attachable(&dir)
-        && let Some(line) = final_status(&dir)
-    {
-        // Nothing serves the run any more: its directory still says how it ended.
-        println!("{}", crate::util::printable(&line));
-        return Ok(ExitCode::SUCCESS);
-    }
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-    rt.block_on(async {
-        let remote = open(&dir, req == Request::Status).await.map_err(anyhow::Error::msg)?;
-        let run = remote.link.run.clone();
-        let command = match req {
-            Request::Status => {
-                println!("{}", crate::util::printable(&status_line(&run, &remote.handle.snapshots.borrow())));
-                return Ok(ExitCode::SUCCESS);
-            }
-            Request::Command(c) => c,
-        };
-        let name = command.name();
-        match tokio::time::timeout(ACK, remote.handle.commander().send(command)).await {
-            Ok(Ok(())) => {
-                println!("{name}: accepted by run {run}");
-                Ok(ExitCode::SUCCESS)
-            }
-            Ok(Err(why)) => {
-                eprintln!("{name}: refused by run {run}: {why}");
-                Ok(ExitCode::FAILURE)
-            }
-            Err(_) => {
-                eprintln!(
-                    "{name}: no answer from run {run} within {} s; it may still apply it (`mamstm ctl {run} status`)",
-                    ACK.as_secs()
-                );
-                Ok(ExitCode::FAILURE)
-            }
-        }
-    })
-}
+pub const ACK: std::time::Duration = std::time::Duration::from_secs(180);
 
 #[cfg(test)]
 mod tests {

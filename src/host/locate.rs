@@ -3,31 +3,7 @@
 
 use super::client::Remote;
 use crate::runs::{RunSummary, summarize};
-use clap::Args;
 use std::path::{Path, PathBuf};
-
-/// Where runs are, for `attach`, `ctl` and `runs`.
-#[derive(Debug, Clone, Args)]
-pub struct RunsDirArgs {
-    /// Where run directories are (default: config [journal] runs_dir).
-    #[arg(long, value_name = "DIR")]
-    pub runs_dir: Option<PathBuf>,
-    /// The config file (for its runs_dir).
-    #[arg(long, value_name = "FILE", default_value = "config/mamstm.toml")]
-    pub config: PathBuf,
-}
-
-impl RunsDirArgs {
-    /// The runs directory: the flag, else the config's `[journal] runs_dir`.
-    pub fn dir(&self) -> anyhow::Result<PathBuf> {
-        if let Some(d) = &self.runs_dir {
-            return Ok(d.clone());
-        }
-        let default_cfg = self.config == Path::new("config/mamstm.toml");
-        let s = crate::config::settings::Settings::load(&self.config, !default_cfg)?;
-        Ok(PathBuf::from(s.journal.runs_dir))
-    }
-}
 
 /// The run directory `run` names: a path, a directory name under `runs_dir`, or a unique part
 /// of one (e.g. the short id at its end).

@@ -5,7 +5,7 @@
 //! directories that are run directories are considered; links are neither followed nor removed
 //! through (`std::fs::remove_dir_all` does not follow them).
 
-use super::{RunSummary, human_size};
+use super::summary::{RunSummary, human_size, recognised_status};
 use crate::session::journal::layout::{RunDir, now_s, utc_human};
 use crate::session::journal::lock;
 use std::path::Path;
@@ -99,7 +99,7 @@ fn remove_run(path: &Path) -> Result<(), String> {
         return Err("not a directory (a link is never followed)".into());
     }
     let dir = RunDir::lock(path)?;
-    if super::recognised_status(&dir).is_none() {
+    if recognised_status(&dir).is_none() {
         lock::release(&dir.path);
         return Err("no longer recognisably a run directory (status.json): left alone".into());
     }

@@ -44,6 +44,10 @@ pub enum Directive {
     },
 }
 
+/// How a director's note that is a warning starts (the session makes it a warning event, kept
+/// in the TUI's status line until acknowledged): a skipped block that walls a site in.
+pub const WARNING: &str = "build: the skipped block at";
+
 /// The session's view of a build (implemented in `crate::assembly`).
 pub trait Director: Send {
     /// The overview frame to image before each decision.

@@ -6,6 +6,7 @@ pub mod build_view;
 pub mod command;
 pub mod director;
 pub mod event;
+pub mod goals_file;
 pub mod journal;
 pub mod observer;
 pub mod plan;
@@ -13,6 +14,7 @@ pub mod record;
 pub mod resume;
 pub mod run;
 pub mod setup;
+pub mod simulated;
 pub mod snapshot;
 
 pub use command::{Command, Request};

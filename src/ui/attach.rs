@@ -2,32 +2,17 @@
 //! (`--json`) its stream as the headless JSON lines, starting with the current snapshot.
 
 use crate::host::client::{LinkState, Remote};
-use crate::host::locate::{RunsDirArgs, live, open, resolve};
+use crate::host::locate::{live, open, resolve};
 use crate::host::protocol::{HostMsg, encode};
 use crate::ui::headless::{Format, print_event, print_step};
 use anyhow::{Context, bail};
-use clap::Args;
 use std::io::{BufRead, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-/// `mamstm attach`.
-#[derive(Debug, Clone, Args)]
-pub struct AttachArgs {
-    /// The run: its directory, its name under runs_dir, or a unique part of the name
-    /// (default: the only live run, or a choice among them).
-    pub run: Option<String>,
-    /// JSON lines on stdout (the headless schema) instead of the TUI, starting with the snapshot.
-    #[arg(long)]
-    pub json: bool,
-    /// Where runs are, and the config (keys, UI) for the TUI.
-    #[command(flatten)]
-    pub runs: RunsDirArgs,
-}
-
 /// Picks the run: the one named, the only live one, or one chosen from a list at the terminal.
-fn choose(args: &AttachArgs, runs_dir: &Path) -> anyhow::Result<PathBuf> {
-    if let Some(r) = &args.run {
+fn choose(run: Option<&str>, json: bool, runs_dir: &Path) -> anyhow::Result<PathBuf> {
+    if let Some(r) = run {
         return resolve(runs_dir, r).map_err(anyhow::Error::msg);
     }
     let live = live(runs_dir);
@@ -37,7 +22,7 @@ fn choose(args: &AttachArgs, runs_dir: &Path) -> anyhow::Result<PathBuf> {
             runs_dir.display()
         ),
         [one] => Ok(runs_dir.join(&one.id)),
-        many if !args.json && std::io::stdin().is_terminal() => {
+        many if !json && std::io::stdin().is_terminal() => {
             for (i, r) in many.iter().enumerate() {
                 println!("{:>3}  {}  {} manipulations, {} goals", i + 1, r.id, r.manipulations, r.goals_reached);
             }
@@ -59,15 +44,13 @@ fn choose(args: &AttachArgs, runs_dir: &Path) -> anyhow::Result<PathBuf> {
     }
 }
 
-/// Runs `mamstm attach`.
-pub fn run(args: &AttachArgs) -> anyhow::Result<ExitCode> {
-    let runs_dir = args.runs.dir()?;
-    let dir = choose(args, &runs_dir)?;
-    if !args.json && !std::io::stdout().is_terminal() {
+/// Runs `mamstm attach`: the run `run` names (default: the only live one, or one chosen at the
+/// terminal) in the TUI with `settings`' keys, or its stream as JSON lines.
+pub fn run(run: Option<&str>, json: bool, runs_dir: &Path, settings: &crate::config::settings::Settings) -> anyhow::Result<ExitCode> {
+    let dir = choose(run, json, runs_dir)?;
+    if !json && !std::io::stdout().is_terminal() {
         bail!("stdout is not a terminal: the TUI needs one. Use `mamstm attach RUN --json` for JSON lines");
     }
-    let default_cfg = args.runs.config == Path::new("config/mamstm.toml");
-    let settings = crate::config::settings::Settings::load(&args.runs.config, !default_cfg)?;
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -75,14 +58,14 @@ pub fn run(args: &AttachArgs) -> anyhow::Result<ExitCode> {
         .context("tokio runtime")?;
     rt.block_on(async {
         let remote = open(&dir, true).await.map_err(anyhow::Error::msg)?;
-        if args.json {
+        if json {
             return Ok(follow_json(remote).await);
         }
         let log = runs_dir.join("mamstm.log");
         crate::ui::logging::init_file_log(&log).with_context(|| format!("log file {}", log.display()))?;
         let link = remote.link.clone();
         let last = remote.handle.snapshots.clone();
-        let reason = crate::ui::run_tui_with(remote.handle, &settings, Some(link.clone())).await?;
+        let reason = crate::ui::run_tui_with(remote.handle, settings, Some(link.clone())).await?;
         tracing::info!(target: "mamstm::ui", "attach ended: {reason:?}, link {:?}", link.state());
         Ok(match link.state() {
             LinkState::Connected => {

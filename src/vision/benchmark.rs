@@ -2,9 +2,10 @@
 //! detector on seeded scenes of each, and the Cramér–Rao bound of the position error that every
 //! row is compared with. `mamstm detect-bench` and tests/suite/detect_bench.rs both run it.
 
+use super::params::DetectParams;
+use super::pipeline::detect_all;
 use super::scenes::{Artefacts, Condition, Profile, scene};
 use super::score::{Score, score};
-use super::{DetectParams, detect_all};
 
 /// One scored condition.
 #[derive(Debug, Clone, Copy, PartialEq)]

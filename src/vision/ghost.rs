@@ -3,7 +3,8 @@
 //! towards a fainter detection (a vote over all pairwise displacements, the peak of their
 //! histogram); when enough detections agree, the fainter partners are ghosts and are dropped.
 
-use super::{Detection, Expected};
+use super::found::{Detection, Ghost};
+use super::params::Expected;
 
 /// A ghost is at most this fraction of its adsorbate's height.
 const MAX_RATIO: f64 = 0.7;
@@ -11,17 +12,6 @@ const MAX_RATIO: f64 = 0.7;
 const RATIO_SPREAD: f64 = 1.5;
 /// At least this many adsorbates must show the same ghost.
 const MIN_SUPPORT: usize = 3;
-
-/// The double tip found in one image.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct Ghost {
-    /// Offset from an adsorbate to its ghost, frame nm.
-    pub offset_nm: (f64, f64),
-    /// Mean ghost height over adsorbate height.
-    pub ratio: f64,
-    /// Ghost detections dropped.
-    pub dropped: usize,
-}
 
 /// Finds a common ghost offset among `dets` and drops the ghosts; `None` (nothing dropped)
 /// unless at least 3 and at least half of the remaining adsorbates show it.

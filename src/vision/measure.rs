@@ -2,10 +2,13 @@
 //! then a round-Gaussian fit with neighbours subtracted, or the two-lobe fit for an oriented
 //! molecule), apparent height, size, orientation and confidence.
 
+use super::found::{Detection, Shape};
+use super::params::DetectParams;
 use super::prepare::Prepared;
 use super::refine::{Round, fit_round};
 use super::split::Region;
-use super::{DetectParams, Detection, Shape, fit, segment, wrap_deg};
+use super::{fit, segment};
+use crate::geom::wrap_deg;
 use crate::image::ScanImage;
 
 /// The peak SNR at which the confidence's signal term reaches 1 − 1/e.

@@ -1,6 +1,6 @@
 //! PNG preview of an image (levelled, greyscale) with detections marked, via the `png` crate.
 
-use super::Detection;
+use super::found::Detection;
 use crate::image::ScanImage;
 use anyhow::Context;
 use std::path::Path;

@@ -3,7 +3,8 @@
 //! expected adsorbate width (so a fine and a coarse scan of the same surface look alike),
 //! streaks repaired, polarity decided, noise measured.
 
-use super::{DetectParams, Polarity, level, segment, significance, streak};
+use super::params::{DetectParams, Polarity};
+use super::{level, segment, significance, streak};
 use crate::image::ScanImage;
 
 /// Working pixels per expected adsorbate width.

@@ -3,7 +3,7 @@
 //! molecules, in pairs and triples at a set spacing, with white noise at a set peak SNR, tilt,
 //! per-line offsets, streaks and a double-tip ghost. Every draw comes from the seeded stream.
 
-use super::Expected;
+use super::params::Expected;
 use crate::image::{ScanFrame, ScanImage};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -4,8 +4,10 @@
 //! and width (the 20 %-of-peak contour) against each species' moiety, and measured again with
 //! its own species' parameters. Method and figures: docs/detection.md "Species".
 
+use super::found::Detection;
+use super::params::DetectParams;
+use super::pipeline::detect_all;
 use super::prepare::{Prepared, prepare};
-use super::{DetectParams, Detection, detect_all};
 use crate::config::input::MoietyFile;
 use crate::image::ScanImage;
 

@@ -5,7 +5,7 @@ use super::*;
 use crate::config::input::MoietyFile;
 use crate::config::settings::ImagingSettings;
 use crate::geom::Pose;
-use crate::image::ScanFrame;
+use crate::image::{ScanFrame, ScanImage};
 use crate::sim::render::{Noise, RenderMoiety, render};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

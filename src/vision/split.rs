@@ -3,8 +3,8 @@
 //! seeds closer than 0.75 × its length (the lobes of one molecule) are joined again, but only
 //! when the joined region fits one expected molecule, not two; atoms are never joined.
 
-use super::Expected;
 use super::blobs::Seed;
+use super::params::Expected;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 

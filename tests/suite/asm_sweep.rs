@@ -2,7 +2,7 @@
 //! the written files, the safety envelope and the stop at a pick-up on a non-simulator.
 use crate::spawn_common::Retry;
 
-use mamstm::asm::{AsmError, Headless, MaskHooks, MaskPlan, Pickup, PickupAction, Progress, cli::simulated, measure_mask, output};
+use mamstm::asm::{AsmError, Headless, MaskHooks, MaskPlan, Pickup, PickupAction, Progress, measure_mask, output, rig::simulated};
 use mamstm::config::input::Input;
 use mamstm::config::mask_file::{MaskFileDoc, Verdict, moved_pairs};
 use mamstm::config::settings::Settings;

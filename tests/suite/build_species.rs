@@ -80,7 +80,9 @@ fn assert_complete_mixed(b: &Value) {
 #[test]
 fn each_species_ends_on_its_own_sites_in_the_simulators_ground_truth() {
     let b = build_common::setup_mixed("docs/structures/fig1.toml", 1);
-    let site_species = mamstm::assembly::Structure::load(&repo("docs/structures/fig1.toml")).unwrap().site_species;
+    let site_species = mamstm::assembly::Structure::load(&repo("docs/structures/fig1.toml"))
+        .unwrap()
+        .site_species;
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()

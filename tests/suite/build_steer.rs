@@ -100,7 +100,7 @@ async fn skip_and_replan_are_refused_outside_a_build() {
         position_nm: (0.0, 0.0),
         goals: vec![(30.0, 0.0)],
     }];
-    let inst = mamstm::launcher::sim_instrument(&input, &settings, &plans, 1, false);
+    let inst = mamstm::session::simulated::sim_instrument(&input, &settings, &plans, 1, false);
     let cfg = SessionConfig {
         moieties: plans,
         max_steps: Some(50),

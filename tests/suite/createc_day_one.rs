@@ -13,8 +13,8 @@ use mamstm::instrument::createc::CreatecInstrument;
 use mamstm::instrument::createc::fake::{FakeHandle, FakeOptions, FakeStmafm, StatusScript};
 use mamstm::instrument::createc::transport::{Exchange, Transport, Value};
 use mamstm::instrument::{Channel, DragSpec, Instrument, InstrumentResult, PulseSpec};
-use mamstm::launcher::sim_instrument;
 use mamstm::session::run::MoietyPlan;
+use mamstm::session::simulated::sim_instrument;
 use mamstm::vision::{DetectParams, Detection, Shape, detect};
 use std::path::Path;
 

@@ -12,8 +12,8 @@ use mamstm::instrument::createc::CreatecInstrument;
 use mamstm::instrument::createc::fake::{FakeHandle, FakeStmafm};
 use mamstm::instrument::createc::transport::{Transport, Value};
 use mamstm::instrument::{Channel, DragSpec, Instrument, InstrumentError, InstrumentResult, PulseSpec};
-use mamstm::launcher::sim_instrument;
 use mamstm::session::run::MoietyPlan;
+use mamstm::session::simulated::sim_instrument;
 use std::path::Path;
 
 /// The fake, failing every call to one name.

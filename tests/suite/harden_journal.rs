@@ -175,10 +175,10 @@ fn a_checkpoint_beyond_the_journal_is_refused() {
 fn headless_config(dir: &Path, settings: &Settings, args: &[&str]) -> (Input, mamstm::session::setup::SessionConfig) {
     let input = Input::load(&small_input(dir)).unwrap();
     let argv = [&["mamstm", "run"][..], args].concat();
-    let Some(mamstm::cli::Command::Run(args)) = <mamstm::cli::Cli as clap::Parser>::parse_from(argv).command else {
+    let Some(mamstm::commands::Command::Run(args)) = <mamstm::commands::Cli as clap::Parser>::parse_from(argv).command else {
         panic!("run parses")
     };
-    let cfg = mamstm::launch::session_config(&args, &input, settings, false).unwrap();
+    let cfg = mamstm::commands::run::session_config(&args, &input, settings, false).unwrap();
     (input, cfg)
 }
 
@@ -199,7 +199,7 @@ async fn run_journalled_events(
     cfg: mamstm::session::setup::SessionConfig,
     journal: Journal,
 ) -> (mamstm::session::setup::Outcome, Vec<String>) {
-    let inst = mamstm::launcher::sim_instrument(input, settings, &cfg.moieties, 1, false);
+    let inst = mamstm::session::simulated::sim_instrument(input, settings, &cfg.moieties, 1, false);
     let (mut h, task) = mamstm::session::run::spawn(Guarded::new(inst, settings.safety.clone(), Duration::from_secs(5)), cfg, journal);
     let outcome = tokio::time::timeout(Duration::from_secs(60), task).await.expect("the run ends").unwrap();
     let mut events = Vec::new();

@@ -7,8 +7,8 @@ use crate::spawn_common::Retry;
 use mamstm::config::input::Input;
 use mamstm::config::settings::Settings;
 use mamstm::instrument::safety::Guarded;
-use mamstm::launcher::sim_instrument;
 use mamstm::session::run::{MoietyPlan, Outcome, SessionConfig, spawn};
+use mamstm::session::simulated::sim_instrument;
 use mamstm::session::{Command, Event, RunStatus, SessionHandle};
 use std::time::{Duration, Instant};
 

@@ -52,11 +52,12 @@ async fn abort_during_a_paper_size_checkpoint_reaches_the_safe_state_first() {
     assert_eq!(input.states.len() * input.actions.len(), 9360 * 4235, "paper size");
     let mut settings = Settings::default();
     settings.journal.checkpoint_every = 2;
-    let Some(mamstm::cli::Command::Run(args)) = <mamstm::cli::Cli as clap::Parser>::parse_from(["mamstm", "run", "--headless", "--fast"]).command
+    let Some(mamstm::commands::Command::Run(args)) =
+        <mamstm::commands::Cli as clap::Parser>::parse_from(["mamstm", "run", "--headless", "--fast"]).command
     else {
         panic!("run parses")
     };
-    let mut cfg = mamstm::launch::session_config(&args, &input, &settings, false).unwrap();
+    let mut cfg = mamstm::commands::run::session_config(&args, &input, &settings, false).unwrap();
     cfg.settings = settings.clone();
     let mut journal = Journal::create(&t.path().join("runs"), &cfg).unwrap();
     let run = journal.dir().path.clone();
@@ -78,7 +79,7 @@ async fn abort_during_a_paper_size_checkpoint_reaches_the_safe_state_first() {
         log: log.clone(),
         finish_tx,
     };
-    let inst = mamstm::launcher::sim_instrument(&input, &settings, &cfg.moieties, 1, false);
+    let inst = mamstm::session::simulated::sim_instrument(&input, &settings, &cfg.moieties, 1, false);
     let (h, task) = mamstm::session::run::spawn(Guarded::new(inst, settings.safety.clone(), Duration::from_secs(5)), cfg, probe);
     wait(&started_rx, "the first checkpoint");
     let sent = Instant::now();

@@ -108,11 +108,12 @@ async fn disk_full_mid_run_pauses_safely_and_keeps_every_record() {
     let t = tempfile::tempdir().unwrap();
     let input = Input::load(&small_input(t.path())).unwrap();
     let settings = Settings::default();
-    let Some(mamstm::cli::Command::Run(args)) = <mamstm::cli::Cli as clap::Parser>::parse_from(["mamstm", "run", "--headless", "--fast"]).command
+    let Some(mamstm::commands::Command::Run(args)) =
+        <mamstm::commands::Cli as clap::Parser>::parse_from(["mamstm", "run", "--headless", "--fast"]).command
     else {
         panic!("run parses")
     };
-    let mut cfg = mamstm::launch::session_config(&args, &input, &settings, false).unwrap();
+    let mut cfg = mamstm::commands::run::session_config(&args, &input, &settings, false).unwrap();
     // A user who can free space and resume (the TUI); headless runs stop instead (see below).
     cfg.interactive = true;
     let mut journal = Journal::create(&t.path().join("runs"), &cfg).unwrap();
@@ -127,7 +128,7 @@ async fn disk_full_mid_run_pauses_safely_and_keeps_every_record() {
         0,
     );
     let run = journal.dir().path.clone();
-    let inst = mamstm::launcher::sim_instrument(&input, &settings, &cfg.moieties, 1, false);
+    let inst = mamstm::session::simulated::sim_instrument(&input, &settings, &cfg.moieties, 1, false);
     let (mut h, task) = mamstm::session::run::spawn(Guarded::new(inst, settings.safety.clone(), Duration::from_secs(5)), cfg, journal);
     let commander = h.commander();
     let err_event = loop {

@@ -15,15 +15,16 @@ async fn edited_goals_are_in_the_plan_a_resume_uses() {
     let input_path = small_input(t.path());
     let input = Input::load(&input_path).unwrap();
     let settings = Settings::default();
-    let Some(mamstm::cli::Command::Run(args)) = <mamstm::cli::Cli as clap::Parser>::parse_from(["mamstm", "run", "--headless", "--fast"]).command
+    let Some(mamstm::commands::Command::Run(args)) =
+        <mamstm::commands::Cli as clap::Parser>::parse_from(["mamstm", "run", "--headless", "--fast"]).command
     else {
         panic!("run parses")
     };
-    let mut cfg = mamstm::launch::session_config(&args, &input, &settings, false).unwrap();
+    let mut cfg = mamstm::commands::run::session_config(&args, &input, &settings, false).unwrap();
     cfg.min_interval = Duration::from_millis(5);
     let journal = Journal::create(&t.path().join("runs"), &cfg).unwrap();
     let run = journal.dir().path.clone();
-    let inst = mamstm::launcher::sim_instrument(&input, &settings, &cfg.moieties, 1, false);
+    let inst = mamstm::session::simulated::sim_instrument(&input, &settings, &cfg.moieties, 1, false);
     let (handle, task) = spawn(Guarded::new(inst, settings.safety.clone(), Duration::from_secs(5)), cfg, journal);
     let c = handle.commander();
     c.send(Command::AddGoal((-3.0, 2.0))).await.unwrap();

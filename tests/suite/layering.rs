@@ -94,8 +94,11 @@ fn imported(module: &str, children: &BTreeSet<String>, text: &str) -> Vec<String
                 (false, true) => base.clone(),
                 (false, false) => format!("{base}::{tail}"),
             };
-            out.push(join(&path));
             let after = rest[path.len()..].trim_start_matches("::");
+            // `super::{a, b}` imports a and b, not the parent itself.
+            if !(path.is_empty() && after.starts_with('{')) {
+                out.push(join(&path));
+            }
             if let Some(group) = after.strip_prefix('{').and_then(|g| g.split('}').next()) {
                 for item in group.split(',') {
                     let item = item.trim().split([' ', ':']).next().unwrap_or_default();
@@ -167,33 +170,9 @@ fn no_file_level_import_cycles() {
             cycles.push(format!("{} → {m}", c.join(" → ")));
         }
     }
-    // Left (issue 29): a folder's mod.rs that holds items its children use while it uses them
-    // (asm::cli goes with the commands' move to src/commands/). Each is the first module of its
-    // cycle as reported; one fixed must leave this list, and no new one may join it.
-    const KNOWN: [&str; 12] = [
-        "asm",
-        "bench",
-        "formats",
-        "formats::sxm",
-        "runs",
-        "session::run",
-        "session::run::species",
-        "vision",
-        "vision::measure",
-        "vision::prepare",
-        "vision::species",
-        "vision::split",
-    ];
-    let start = |c: &String| c.rsplit(" → ").next().unwrap_or_default().to_string();
-    let new: Vec<&String> = cycles.iter().filter(|c| !KNOWN.contains(&start(c).as_str())).collect();
-    assert!(
-        new.is_empty(),
-        "{} new import cycles:\n{}",
-        new.len(),
-        new.iter().map(|c| c.as_str()).collect::<Vec<_>>().join("\n")
-    );
-    let gone: Vec<&&str> = KNOWN.iter().filter(|k| !cycles.iter().any(|c| start(c) == **k)).collect();
-    assert!(gone.is_empty(), "cycles fixed, take them off KNOWN: {gone:?}");
+    // None at all, inside folders too: a folder's mod.rs holds no item its children use while
+    // it uses them (such items live in a child file of their own).
+    assert!(cycles.is_empty(), "{} import cycles:\n{}", cycles.len(), cycles.join("\n"));
 }
 
 #[test]
@@ -201,20 +180,21 @@ fn imports_point_down() {
     // (module prefix, what it must not import): the engine knows nothing of the front-ends, the
     // session nothing of the launcher, the lower layers nothing of the layers above them.
     let rules: &[(&str, &[&str])] = &[
-        (
-            "geom",
-            &["config", "learn", "sim", "vision", "instrument", "session", "ui", "launch", "cli"],
-        ),
+        ("geom", &["config", "learn", "sim", "vision", "instrument", "session", "ui", "commands"]),
         // The spaces moved to config::space: config no longer reaches up into learn.
-        ("config", &["session", "ui", "launch", "cli", "instrument", "vision", "bench", "learn"]),
-        ("learn", &["session", "ui", "launch", "cli", "instrument", "vision", "sim", "bench"]),
-        ("sim", &["session", "ui", "launch", "cli", "instrument", "learn", "bench"]),
-        ("vision", &["session", "ui", "launch", "cli", "instrument", "learn"]),
-        ("formats", &["session", "ui", "launch", "cli", "instrument", "learn", "vision", "config"]),
-        ("instrument", &["session", "ui", "launch", "cli", "learn", "asm", "bench"]),
-        ("asm", &["session", "ui", "launch", "cli"]),
-        ("session", &["ui", "launch", "cli", "bench"]),
-        ("bench", &["session", "ui", "launch", "cli", "instrument"]),
+        ("config", &["session", "ui", "commands", "instrument", "vision", "bench", "learn"]),
+        ("learn", &["session", "ui", "commands", "instrument", "vision", "sim", "bench"]),
+        ("sim", &["session", "ui", "commands", "instrument", "learn", "bench"]),
+        ("vision", &["session", "ui", "commands", "instrument", "learn"]),
+        ("formats", &["session", "ui", "commands", "instrument", "learn", "vision", "config"]),
+        ("instrument", &["session", "ui", "commands", "learn", "asm", "bench"]),
+        ("asm", &["session", "ui", "commands"]),
+        ("session", &["ui", "commands", "bench", "assembly", "host", "runs"]),
+        ("bench", &["session", "ui", "commands", "instrument"]),
+        // Above the session: the assembly directs it, the host serves it, runs reads its journals.
+        ("assembly", &["ui", "commands", "host", "runs"]),
+        ("runs", &["ui", "commands", "assembly"]),
+        ("host", &["ui", "commands", "assembly"]),
     ];
     let g = graph();
     let mut bad = Vec::new();
@@ -235,6 +215,27 @@ fn imports_point_down() {
 }
 
 #[test]
+fn only_the_commands_know_the_command_line() {
+    // The commands sit on top: nothing imports them, and clap is theirs alone (the engine's
+    // enums get their `ValueEnum` in commands::values).
+    let g = graph();
+    let mut bad = Vec::new();
+    for (m, deps) in &g {
+        let top = m.split("::").next().unwrap_or_default();
+        if top != "commands" && deps.iter().any(|d| d.split("::").next() == Some("commands")) {
+            bad.push(format!("{m} imports the commands"));
+        }
+    }
+    for (m, path) in modules() {
+        if m.split("::").next() != Some("commands") && code(&path).contains("clap") {
+            bad.push(format!("{m} uses clap"));
+        }
+    }
+    assert!(g.keys().any(|m| m == "commands::run"), "the commands were found");
+    assert!(bad.is_empty(), "the command line leaks below the commands:\n{}", bad.join("\n"));
+}
+
+#[test]
 fn the_engine_does_not_use_the_terminal_crates() {
     let engine = [
         "geom",
@@ -248,6 +249,10 @@ fn the_engine_does_not_use_the_terminal_crates() {
         "session",
         "bench",
         "image",
+        "assembly",
+        "runs",
+        "host",
+        "preflight",
     ];
     let mut bad = Vec::new();
     for (m, path) in modules() {
@@ -282,4 +287,7 @@ fn imports_are_read_wherever_they_are_written() {
     for want in ["a::sib::g", "top::h", "z::Y", "a::one", "a::two", "a::b::kid::K"] {
         assert!(got.contains(want), "{want} not in {got:?}");
     }
+    assert!(!got.contains("a"), "a group names its items, not the parent: {got:?}");
+    let itself: Vec<String> = imported("a::b", &children, "use super::Item;");
+    assert_eq!(itself, ["a::Item"], "an item of the parent is the parent's");
 }

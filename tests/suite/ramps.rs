@@ -252,7 +252,7 @@ async fn a_drag_needing_more_current_than_the_envelope_allows_is_refused_before_
         position_nm: (0.0, 0.0),
         goals: vec![(1.0, 0.0)],
     }];
-    let sim = mamstm::launcher::sim_instrument(&input, &Settings::default(), &plans, 3, false);
+    let sim = mamstm::session::simulated::sim_instrument(&input, &Settings::default(), &plans, 3, false);
     let fake = FakeStmafm::new(sim, 10.0);
     let inst = CreatecInstrument::connect(fake, &Default::default()).await.unwrap();
     let safety = SafetySettings {
@@ -305,7 +305,7 @@ async fn createc_imaging_changes_are_ramped_in_both_apis() {
             position_nm: (0.0, 0.0),
             goals: vec![(1.0, 0.0)],
         }];
-        let sim = mamstm::launcher::sim_instrument(&input, &Settings::default(), &plans, 3, false);
+        let sim = mamstm::session::simulated::sim_instrument(&input, &Settings::default(), &plans, 3, false);
         let path = dir.path().join("t.jsonl");
         let t = Recorder::create(FakeStmafm::new(sim, 10.0), &path).unwrap();
         let s = CreatecSettings {

@@ -9,8 +9,8 @@ use mamstm::instrument::createc::fake::FakeStmafm;
 use mamstm::instrument::createc::replay::Replay;
 use mamstm::instrument::createc::transport::Recorder;
 use mamstm::instrument::safety::Guarded;
-use mamstm::launcher::sim_instrument;
 use mamstm::session::run::{MoietyPlan, NoObserver, Outcome, SessionConfig, spawn};
+use mamstm::session::simulated::sim_instrument;
 use std::path::Path;
 use std::time::Duration;
 
@@ -143,7 +143,7 @@ async fn a_recorded_session_replays_call_for_call() {
 /// the simulator's model regions, so (v, z) reach the moiety through the latman setpoint mapping.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_mask_sweep_runs_through_the_createc_driver() {
-    use mamstm::asm::{Headless, MaskPlan, cli::simulated, measure_mask};
+    use mamstm::asm::{Headless, MaskPlan, measure_mask, rig::simulated};
     use mamstm::config::mask_file::Verdict;
     use mamstm::instrument::sim::SimInstrument;
     use mamstm::sim::model::ResponseModel;

@@ -6,10 +6,10 @@ use mamstm::config::input::{Input, Mode};
 use mamstm::config::settings::Settings;
 use mamstm::instrument::safety::Guarded;
 use mamstm::instrument::sim::{SimCall, SimHandle, SimInstrument};
-use mamstm::launcher::sim_instrument;
 use mamstm::learn::Agent;
 use mamstm::session::record::StepRecord;
 use mamstm::session::run::{MoietyPlan, NoObserver, Observer, Outcome, SessionConfig, spawn};
+use mamstm::session::simulated::sim_instrument;
 use mamstm::session::{Command, Event, RunStatus, SessionHandle};
 use std::time::{Duration, Instant};
 
@@ -407,9 +407,9 @@ fn an_overview_scan_gives_the_building_blocks_for_the_map() {
     let scans = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/scans");
     assert!(scans.is_dir(), "the real scans are missing: expected {}", scans.display());
     let p = mamstm::vision::DetectParams::for_input(&mamstm::config::input::Input::paper().raw.moiety);
-    let found = mamstm::launch::overview_adsorbates(&scans.join("createc_scan_molecular_30nm_pos.dat"), &p).unwrap();
+    let found = mamstm::vision::overview::overview_adsorbates(&scans.join("createc_scan_molecular_30nm_pos.dat"), &p).unwrap();
     assert_eq!(found.len(), 4, "{found:?}");
-    let none = mamstm::launch::overview_adsorbates(&scans.join("sxm_moire_10nm.sxm"), &p).unwrap();
+    let none = mamstm::vision::overview::overview_adsorbates(&scans.join("sxm_moire_10nm.sxm"), &p).unwrap();
     assert!(none.is_empty(), "{none:?}");
 }
 

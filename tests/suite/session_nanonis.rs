@@ -8,8 +8,8 @@ use mamstm::instrument::nanonis::commands::Command as Nc;
 use mamstm::instrument::nanonis::dialect::{Dialect, SignalGen, TipRecLayout};
 use mamstm::instrument::nanonis::server::SimServer;
 use mamstm::instrument::safety::Guarded;
-use mamstm::launcher::sim_instrument;
 use mamstm::session::run::{MoietyPlan, NoObserver, Outcome, SessionConfig, spawn};
+use mamstm::session::simulated::sim_instrument;
 use std::time::Duration;
 
 async fn run(mode: Mode, goals: Vec<(f64, f64)>, dialect: Dialect) -> Vec<mamstm::instrument::nanonis::server::Recorded> {

@@ -110,7 +110,7 @@ async fn each_species_learns_with_its_own_agent_and_a_resume_gives_them_back() {
             goals: vec![],
         })
         .collect();
-    let inst = mamstm::launcher::sim_instrument(&a, &settings, &plans, 7, false);
+    let inst = mamstm::session::simulated::sim_instrument(&a, &settings, &plans, 7, false);
     cfg.redeposit = Some(std::sync::Arc::new(inst.handle()));
     let journal = Journal::create(tmp.path(), &cfg).unwrap();
     let dir = journal.dir().clone();

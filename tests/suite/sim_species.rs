@@ -1,11 +1,11 @@
 //! The simulator with building blocks of several species: every pulse and drag acts by the
-//! response model of the species of the moiety under the tip (`launcher::sim_instrument_species`).
+//! response model of the species of the moiety under the tip (`session::simulated::sim_instrument_species`).
 
 use mamstm::config::input::Input;
 use mamstm::config::settings::Settings;
 use mamstm::instrument::sim::SimInstrument;
 use mamstm::instrument::{DragSpec, Instrument, PulseSpec};
-use mamstm::launcher::{sim_instrument, sim_instrument_species};
+use mamstm::session::simulated::{sim_instrument, sim_instrument_species};
 
 /// A species whose pulses move it only with the tip at `fixed` (moiety frame, σ_fix 0.01 nm,
 /// no noise) and whose drags move it from `v_move` mV up; no drops, no release scatter.

@@ -6,7 +6,7 @@
 use serde::Serialize;
 
 /// The signal index generation a controller speaks.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum SignalGen {
     /// Up to R10862: slot indexes 0–23, Signals.InSlotsGet, no Util.VersionGet.
     Slots,
@@ -15,7 +15,7 @@ pub enum SignalGen {
 }
 
 /// How TipRec.DataGet lays out its array.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum TipRecLayout {
     /// One row per channel.
     RowsChannels,
@@ -24,7 +24,7 @@ pub enum TipRecLayout {
 }
 
 /// Which row Scan.FrameDataGrab sends first.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum GrabOrder {
     /// First scanned first (bottom after a scan up).
     Acquisition,

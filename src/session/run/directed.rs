@@ -17,7 +17,7 @@ const MAX_UNFOUND: usize = 50;
 /// A director's note as an event: a warning (kept in the TUI's status line until acknowledged)
 /// when it says so, otherwise information.
 fn note(n: String) -> Event {
-    if n.starts_with(crate::assembly::walls::WARNING) {
+    if n.starts_with(super::super::director::WARNING) {
         Event::Warning(n)
     } else {
         Event::Info(n)

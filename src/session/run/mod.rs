@@ -4,7 +4,7 @@
 use super::command::{Command, Request};
 use super::event::Event;
 use super::record::{STEP_SCHEMA, Seen, StepRecord};
-use super::snapshot::{ActionView, MaskCell, MaskView, MoietyView, RunStatus, Snapshot, StateView};
+use super::snapshot::{ActionView, MaskCell, MoietyView, RunStatus, Snapshot, StateView};
 use super::{Commander, SessionHandle};
 use crate::config::input::{Input, Mode};
 use crate::geom::Pose;
@@ -22,7 +22,7 @@ use tokio::sync::{mpsc, watch};
 pub use super::observer::{NoObserver, Observer};
 pub use super::plan::{MoietyPlan, ReferencePlan};
 pub use super::setup::{Locate, Outcome, SessionConfig};
-pub use mask::mask_view;
+pub use mask_view::mask_view;
 
 mod commands;
 mod directed;
@@ -30,6 +30,8 @@ mod imaging;
 mod locate;
 mod manipulate;
 mod mask;
+mod mask_view;
+mod parked;
 mod publish;
 mod species;
 
@@ -85,7 +87,7 @@ struct Session<I: Instrument, O: Observer> {
     species: usize,
     /// The other species of a mixed build, each with its input, agents, mode and ε (`None` at
     /// the index of the species being moved); one `None` otherwise.
-    parked: Vec<Option<species::Parked>>,
+    parked: Vec<Option<parked::Parked>>,
 }
 
 /// The wait of an interactive lapped run whose goals are all reached without a manipulation.
@@ -162,7 +164,7 @@ pub fn spawn_directed<I: Instrument + 'static, O: Observer + 'static>(
         mask_views: [None, None],
         species: 0,
         parked: std::iter::once(None)
-            .chain(cfg.species.iter().map(|i| Some(species::Parked::of(i.clone()))))
+            .chain(cfg.species.iter().map(|i| Some(parked::Parked::of(i.clone()))))
             .collect(),
         cfg,
     };
@@ -221,7 +223,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         if let Err(e) = self.inst.safe_state().await {
             self.emit(Event::Error(format!("could not reach the safe state: {e}"))).await;
         }
-        let agents = species::all_agents(&self.agents, &self.parked);
+        let agents = parked::all_agents(&self.agents, &self.parked);
         if let Err(e) = self.observer.finish(&agents, &outcome) {
             let _ = self.events.try_send(Event::Error(format!("journal: {e}")));
         }

@@ -5,35 +5,6 @@
 
 use super::*;
 
-/// A species that is not being moved: what the session holds for it meanwhile.
-pub(super) struct Parked {
-    input: Input,
-    detect: DetectParams,
-    agents: [Option<Agent>; 2],
-    mode: Mode,
-    epsilon: f64,
-}
-
-impl Parked {
-    /// A species not moved yet: its input's mode and ε, no agent (created on first use).
-    pub(super) fn of(input: Input) -> Self {
-        Self {
-            detect: DetectParams::for_input(&input.raw.moiety),
-            mode: input.raw.mode,
-            epsilon: input.raw.q_learning.epsilon,
-            input,
-            agents: [None, None],
-        }
-    }
-}
-
-/// Every agent of every species (the journal checkpoints them all at the end): the ones of the
-/// species being moved, then the parked ones.
-pub(super) fn all_agents<'a>(agents: &'a [Option<Agent>; 2], parked: &'a [Option<Parked>]) -> Vec<&'a Agent> {
-    let parked = parked.iter().flatten().flat_map(|p| p.agents.iter().flatten());
-    agents.iter().flatten().chain(parked).collect()
-}
-
 impl<I: Instrument, O: Observer> Session<I, O> {
     /// Makes species `k` the one the loop works on (a no-op when it is already).
     pub(super) fn switch_species(&mut self, k: usize) {

@@ -3,8 +3,8 @@
 #![allow(dead_code)]
 
 use mamstm::assembly::Structure;
-use mamstm::assembly::cli::overview_frame;
 use mamstm::assembly::director::{BuildDirector, BuildParams};
+use mamstm::assembly::overview::overview_frame;
 use mamstm::assembly::report::BuildReport;
 use mamstm::assembly::scatter::scatter;
 use mamstm::config::input::Input;
@@ -49,7 +49,7 @@ pub fn setup(input: Input, rel: &str, seed: u64, spare: usize) -> Setup {
             goals: vec![],
         })
         .collect();
-    let inst = mamstm::launcher::sim_instrument(&input, &settings, &plans, seed, false);
+    let inst = mamstm::session::simulated::sim_instrument(&input, &settings, &plans, seed, false);
     let sim = inst.handle();
     let params = BuildParams {
         radius_nm: r,
@@ -89,7 +89,7 @@ pub fn setup_mixed(rel: &str, seed: u64) -> Setup {
     let counts = share(&s.sites_per_species(), None).unwrap();
     let blocks = scatter_species(&counts, bounds, &sites, s.clearance_nm + r, seed).unwrap();
     let inputs: Vec<&Input> = sp.inputs.iter().collect();
-    let inst = mamstm::launcher::sim_instrument_species(&inputs, &settings, &blocks, seed, false);
+    let inst = mamstm::session::simulated::sim_instrument_species(&inputs, &settings, &blocks, seed, false);
     let sim = inst.handle();
     let params = BuildParams {
         radius_nm: r,

@@ -1,8 +1,8 @@
 //! `mamstm detect FILE`: read a scan, detect adsorbates of the expected size (input.json's
 //! `moiety`, or `--size-nm` / `--atoms`), print them (text or JSON), optionally a PNG.
 
-use super::{DetectParams, Polarity, Report, Shape, detect};
 use crate::formats::{self, Direction};
+use crate::vision::{DetectParams, Polarity, Report, Shape, detect};
 use anyhow::Context;
 use std::path::PathBuf;
 
@@ -114,7 +114,7 @@ pub fn run(args: &DetectArgs) -> anyhow::Result<()> {
     let report = detect(img, &params, Shape::Auto);
     let found = &report.detections;
     if let Some(out) = &args.png {
-        super::png_out::write_png(img, found, out)?;
+        crate::vision::png_out::write_png(img, found, out)?;
     }
     if args.json {
         println!("{}", serde_json::to_string(&json(&args.file, img, &report, &params))?);

@@ -1,14 +1,13 @@
 //! `mamstm mask`: measure the Action Space Mask on the simulator (or, with `--instrument`, on
 //! the configured instrument) and write mask.json, mask.csv and drags.csv into a run directory.
 
-use super::{Headless, MaskPlan, measure_mask, output};
+use crate::asm::rig::simulated;
+use crate::asm::{Headless, MaskPlan, measure_mask, output};
 use crate::config::input::Input;
 use crate::config::mask_file::{MaskFileDoc, Verdict};
-use crate::config::settings::{InstrumentKind, Settings};
-use crate::geom::{Pose, wrap_deg};
+use crate::config::settings::InstrumentKind;
 use crate::instrument::safety::Guarded;
-use crate::instrument::sim::{SimHandle, SimInstrument, SimMoiety};
-use crate::sim::model::ResponseModel;
+use crate::instrument::sim::SimHandle;
 use anyhow::Context;
 use std::fmt::Write as _;
 use std::io::Write as _;
@@ -20,7 +19,7 @@ use std::time::{Duration, Instant};
 pub struct MaskArgs {
     /// Input and config files.
     #[command(flatten)]
-    pub common: crate::config::Common,
+    pub common: super::files::Common,
     /// Drag length d_lat (distance between the two fixed points), nm.
     #[arg(long, default_value_t = 5.0)]
     pub d_lat: f64,
@@ -41,38 +40,9 @@ pub struct MaskArgs {
     pub instrument: bool,
 }
 
-/// A simulated instrument with one moiety placed so that the shuttle is centred on the origin,
-/// its orientation fixed by the seed; the plan looks for it there.
-pub fn simulated(input: &Input, settings: &Settings, plan: &mut MaskPlan, seed: u64) -> (Guarded<SimInstrument>, SimHandle) {
-    let m = &input.raw.moiety;
-    let theta_deg = if m.isotropic { plan.axis_deg } else { wrap_deg(37.0 * seed as f64) };
-    let u = super::geometry::unit(theta_deg);
-    let half = plan.d_lat_nm / 2.0;
-    let pose = Pose {
-        x: -half * u.0,
-        y: -half * u.1,
-        theta_deg,
-    };
-    let moiety = SimMoiety {
-        pose,
-        length_nm: m.length_nm,
-        width_nm: m.width_nm,
-        isotropic: m.isotropic,
-        on_surface: true,
-        species: 0,
-    };
-    let model = ResponseModel::new(input.raw.simulation.clone(), m.isotropic);
-    let sim = SimInstrument::new(settings.instrument.sim.clone(), model, vec![moiety], seed);
-    let handle = sim.handle();
-    // Pointed at roughly, as a user would: the first scan finds the exact position.
-    plan.start_nm = Some((pose.x + 0.3, pose.y - 0.2));
-    let timeout = Duration::from_millis(settings.instrument.timeout_ms);
-    (Guarded::new(sim, settings.safety.clone(), timeout), handle)
-}
-
 /// Runs the subcommand.
 pub fn run(args: &MaskArgs) -> anyhow::Result<()> {
-    let (input, settings) = crate::config::load(&args.common)?;
+    let (input, settings) = args.common.load()?;
     let mut plan = MaskPlan::from_input(&input, &settings, args.d_lat);
     plan.moved_fraction = args.moved_fraction;
     plan.repeats = args.repeats;
@@ -122,7 +92,7 @@ pub fn run(args: &MaskArgs) -> anyhow::Result<()> {
 }
 
 /// Runs the sweep, writes what was measured (also when it stopped early), prints the summary.
-fn sweep<I: crate::instrument::Instrument, H: super::MaskHooks + DragLog>(
+fn sweep<I: crate::instrument::Instrument, H: crate::asm::MaskHooks + DragLog>(
     rt: &tokio::runtime::Runtime,
     inst: &mut Guarded<I>,
     plan: &MaskPlan,
@@ -157,11 +127,11 @@ fn sweep<I: crate::instrument::Instrument, H: super::MaskHooks + DragLog>(
 /// Hooks that keep the drags for drags.csv.
 trait DragLog {
     /// Every drag so far.
-    fn drags(&self) -> &[super::DragRecord];
+    fn drags(&self) -> &[crate::asm::DragRecord];
 }
 
 impl DragLog for Headless {
-    fn drags(&self) -> &[super::DragRecord] {
+    fn drags(&self) -> &[crate::asm::DragRecord] {
         &self.drags
     }
 }
@@ -173,21 +143,21 @@ struct Interactive {
 }
 
 impl DragLog for Interactive {
-    fn drags(&self) -> &[super::DragRecord] {
+    fn drags(&self) -> &[crate::asm::DragRecord] {
         &self.inner.drags
     }
 }
 
-impl super::MaskHooks for Interactive {
-    fn on_drag(&mut self, d: &super::DragRecord) {
+impl crate::asm::MaskHooks for Interactive {
+    fn on_drag(&mut self, d: &crate::asm::DragRecord) {
         self.inner.on_drag(d);
     }
 
-    fn on_pair(&mut self, p: &crate::config::mask_file::PairRecord, at: super::hooks::Progress) -> std::ops::ControlFlow<()> {
+    fn on_pair(&mut self, p: &crate::config::mask_file::PairRecord, at: crate::asm::hooks::Progress) -> std::ops::ControlFlow<()> {
         self.inner.on_pair(p, at)
     }
 
-    fn on_pickup(&mut self, p: &super::hooks::Pickup) -> impl std::future::Future<Output = super::hooks::PickupAction> + Send {
+    fn on_pickup(&mut self, p: &crate::asm::hooks::Pickup) -> impl std::future::Future<Output = crate::asm::hooks::PickupAction> + Send {
         use std::io::{BufRead, IsTerminal, Write};
         let action = if std::io::stdin().is_terminal() {
             let _ = write!(
@@ -202,9 +172,9 @@ impl super::MaskHooks for Interactive {
             let mut line = String::new();
             let _ = std::io::stdin().lock().read_line(&mut line);
             if line.trim().eq_ignore_ascii_case("q") || line.is_empty() {
-                super::hooks::PickupAction::Stop
+                crate::asm::hooks::PickupAction::Stop
             } else {
-                super::hooks::PickupAction::Resume
+                crate::asm::hooks::PickupAction::Resume
             }
         } else {
             let _ = writeln!(
@@ -213,7 +183,7 @@ impl super::MaskHooks for Interactive {
                 p.v_mv,
                 p.z_nm
             );
-            super::hooks::PickupAction::Stop
+            crate::asm::hooks::PickupAction::Stop
         };
         async move { action }
     }

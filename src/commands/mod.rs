@@ -1,7 +1,24 @@
-//! The command line: `mamstm run | bench | check | …`, parsed with clap.
+//! The command line: `mamstm run | build | bench | check | …`, parsed with clap. One file per
+//! subcommand holds its flags and wiring over the engine (which knows nothing of clap);
+//! `launcher` is what `run` and `build` share.
 
-use crate::config::{Common, load};
-use clap::{Args, Parser, Subcommand};
+pub mod attach;
+pub mod bench;
+pub mod build;
+pub mod check;
+pub mod ctl;
+pub mod detect;
+pub mod detect_bench;
+pub mod files;
+pub mod launcher;
+pub mod mask;
+pub mod preflight;
+pub mod run;
+pub mod runs;
+pub mod sim_server;
+pub mod values;
+
+use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 /// Autonomous STM manipulation of single molecules and atoms, learnt by Q-learning with virtual goals.
@@ -17,99 +34,29 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Validate input.json and the config, then print a summary.
-    Check(CheckArgs),
+    Check(check::CheckArgs),
     /// Run the learning-curve benchmark of the paper's Fig 12 on the simulator.
-    Bench(crate::bench::BenchArgs),
+    Bench(bench::BenchArgs),
     /// Move molecules to their goals, learning as it goes (TUI; --headless for lines on stdout).
-    Run(crate::launch::RunArgs),
+    Run(run::RunArgs),
     /// Detect adsorbates in a Nanonis .sxm or CreaTec .dat scan
-    Detect(crate::vision::cli::DetectArgs),
+    Detect(detect::DetectArgs),
     /// Score the detector on scenes with ground truth (precision, recall, F1, RMSE vs. the Cramér–Rao bound).
-    DetectBench(crate::vision::bench_cli::DetectBenchArgs),
+    DetectBench(detect_bench::DetectBenchArgs),
     /// Connect to the configured instrument read-only and report what a session would use (exit 1 with the reasons when it could not start).
-    Preflight(crate::preflight::PreflightArgs),
+    Preflight(preflight::PreflightArgs),
     /// Serve the simulated instrument over the Nanonis TCP protocol.
-    SimServer(crate::instrument::nanonis::server::SimServerArgs),
+    SimServer(sim_server::SimServerArgs),
     /// Measure the Action Space Mask: sweep (v, z) with back-and-forth lateral manipulations.
-    Mask(crate::asm::MaskArgs),
+    Mask(mask::MaskArgs),
     /// Build a structure: many blocks to many target sites, planned, re-planned, learnt as it goes.
-    Build(crate::assembly::cli::BuildArgs),
+    Build(build::BuildArgs),
     /// List run directories: state (finished, aborted, crashed, running), manipulations, goals, last activity, attachable.
-    Runs(crate::runs::RunsArgs),
+    Runs(runs::RunsArgs),
     /// Take over a live run in the TUI (q detaches, the run goes on), or --json for its stream.
-    Attach(crate::ui::attach::AttachArgs),
+    Attach(attach::AttachArgs),
     /// One command to a live run: pause, resume, abort, mode M, epsilon X, goal add X Y, goal delete, skip, replan, status.
-    Ctl(crate::host::ctl::CtlArgs),
-}
-
-/// `mamstm check`.
-#[derive(Debug, Args)]
-pub struct CheckArgs {
-    /// Input and config files.
-    #[command(flatten)]
-    pub common: Common,
-    /// Print the reference of every input.json key (meaning, unit, default, range, paper section).
-    #[arg(long)]
-    pub explain: bool,
-}
-
-fn check(args: &CheckArgs) -> anyhow::Result<()> {
-    if args.explain {
-        print!("{}", crate::config::explain::markdown());
-        return Ok(());
-    }
-    let (input, settings) = load(&args.common)?;
-    println!("input:   {}", args.common.input.display());
-    println!("config:  {}", args.common.config.display());
-    println!("mode:    {}", input.raw.mode.name());
-    println!("agent:   {} (docs/agents.md)", input.raw.agent.name());
-    println!("|S|:     {} = {} d × {} φ", input.states.len(), input.states.d.len, input.states.phi.len);
-    // Each mode has its own mask, so its own |A| and table: the one a run starts in comes first.
-    let other = match input.raw.mode {
-        crate::config::input::Mode::Vertical => crate::config::input::Mode::Lateral,
-        crate::config::input::Mode::Lateral => crate::config::input::Mode::Vertical,
-    };
-    for mode in [input.raw.mode, other] {
-        let a = input.actions_for(mode);
-        println!(
-            "|A| {:<8} {} = {} of {} (v, z) pairs × {} positions (unmasked {}); Q-table {:.1} MiB in memory (f32)",
-            mode.name(),
-            a.len(),
-            a.mask.pairs.len(),
-            a.v.len * a.z.len,
-            a.n_pos(),
-            a.unmasked_len(),
-            crate::config::memory::table_mib(input.states.len(), a.len()),
-        );
-    }
-    println!("Q-table files are compressed (untried entries are zeros: a fresh table is well under 1% of its memory size)");
-    println!(
-        "memory:  limit {:.0} MiB per Q-table ([memory] max_qtable_mib; physical {:.0} MiB)",
-        crate::config::memory::limit_mib(settings.memory.max_qtable_mib),
-        crate::config::memory::physical_mib()
-    );
-    println!("a_max:   {} nm", input.a_max_nm());
-    println!("goal:    radius {} nm", input.raw.goal.radius_nm);
-    println!(
-        "safety:  |v| <= {} mV, z <= {} nm, I <= {} pA",
-        settings.safety.max_bias_mV, settings.safety.max_approach_nm, settings.safety.i_max_pA
-    );
-    let i = &settings.instrument;
-    match i.kind {
-        crate::config::settings::InstrumentKind::Sim => println!("instrument: simulator (I_max early stop simulated)"),
-        crate::config::settings::InstrumentKind::Nanonis => println!(
-            "instrument: Nanonis at {}:{} (control {}); I_max {} pA honoured by a software watch of Current.Get every {} ms (Bias.Pulse has no threshold)",
-            i.nanonis.host, i.nanonis.port, i.nanonis.control_port, input.raw.vertical.i_max_pA, i.nanonis.poll_ms
-        ),
-        crate::config::settings::InstrumentKind::Createc => println!(
-            "instrument: CreaTec STMAFM ({}, {:?} API, {:?} transport); I_max is NOT a hardware stop (tip-form has no current threshold, docs/createc.md)",
-            i.createc.prog_id, i.createc.api, i.createc.transport
-        ),
-    }
-    for w in input.warnings.iter().chain(&settings.warnings()) {
-        println!("warning: {w}");
-    }
-    Ok(())
+    Ctl(ctl::CtlArgs),
 }
 
 /// The exit code of a command that chooses its own.
@@ -207,20 +154,20 @@ fn dispatch(cli: Cli) -> ExitCode {
         quiet_on_closed_pipe();
     }
     let result = match cli.command {
-        Some(Command::Run(a)) => return exit(crate::launch::run(&a)),
-        Some(Command::Build(a)) => return exit(crate::assembly::cli::run(&a)),
-        Some(Command::Check(a)) => check(&a),
-        Some(Command::Bench(a)) => crate::bench::run(&a),
-        Some(Command::Detect(a)) => crate::vision::cli::run(&a),
-        Some(Command::DetectBench(a)) => crate::vision::bench_cli::run(&a),
-        Some(Command::SimServer(a)) => crate::instrument::nanonis::server::run(a),
-        Some(Command::Mask(a)) => crate::asm::cli::run(&a),
-        Some(Command::Runs(a)) => crate::runs::run(&a),
-        Some(Command::Attach(a)) => return exit(crate::ui::attach::run(&a)),
-        Some(Command::Ctl(a)) => return exit(crate::host::ctl::run(&a)),
-        Some(Command::Preflight(a)) => return exit(crate::preflight::run(&a)),
+        Some(Command::Run(a)) => return exit(run::run(&a)),
+        Some(Command::Build(a)) => return exit(build::run(&a)),
+        Some(Command::Check(a)) => check::run(&a),
+        Some(Command::Bench(a)) => bench::run(&a),
+        Some(Command::Detect(a)) => detect::run(&a),
+        Some(Command::DetectBench(a)) => detect_bench::run(&a),
+        Some(Command::SimServer(a)) => sim_server::run(a),
+        Some(Command::Mask(a)) => mask::run(&a),
+        Some(Command::Runs(a)) => runs::run(&a),
+        Some(Command::Attach(a)) => return exit(attach::run(&a)),
+        Some(Command::Ctl(a)) => return exit(ctl::run(&a)),
+        Some(Command::Preflight(a)) => return exit(preflight::run(&a)),
         None => match Cli::parse_from(["mamstm", "run"]).command {
-            Some(Command::Run(a)) => return exit(crate::launch::run(&a)),
+            Some(Command::Run(a)) => return exit(run::run(&a)),
             _ => unreachable!("`run` parses as Run"),
         },
     };

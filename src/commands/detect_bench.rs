@@ -1,7 +1,7 @@
 //! `mamstm detect-bench`: the detection benchmark's table (docs/detection.md) on the terminal,
 //! or as JSON for scripts.
 
-use super::benchmark::{HEADER, Row, table};
+use crate::vision::benchmark::{HEADER, Row, table};
 
 /// `mamstm detect-bench`.
 #[derive(Debug, clap::Args)]

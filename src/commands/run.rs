@@ -1,15 +1,15 @@
 //! `mamstm run`: builds the instrument, the session and the front-end from the command line.
 
+use crate::commands::launcher::{SessionFlags, precheck};
 use crate::config::input::Input;
 use crate::config::settings::{InstrumentKind, Settings};
-use crate::config::{ConfigError, parse_toml, read_file};
-use crate::launcher::{SessionFlags, precheck};
+use crate::session::goals_file::{Goals, load_goals, square_goals};
 use crate::session::journal::Journal;
 use crate::session::journal::layout::RunDir;
-use crate::session::run::{Locate, MoietyPlan, Outcome, ReferencePlan, SessionConfig};
-use anyhow::{Context, bail};
+use crate::session::run::{Locate, MoietyPlan, Outcome, SessionConfig};
+use crate::vision::overview::overview_adsorbates;
+use anyhow::bail;
 use clap::Args;
-use serde::Deserialize;
 use std::path::PathBuf;
 
 /// `mamstm run`.
@@ -31,98 +31,6 @@ pub struct RunArgs {
     /// An overview scan (.sxm or .dat): its adsorbates are shown on the map as building blocks.
     #[arg(long, value_name = "FILE")]
     pub overview: Option<PathBuf>,
-}
-
-/// The adsorbates of an overview scan, lab nm (instrument coordinates of the scan frame), found
-/// with the session's detector settings.
-pub fn overview_adsorbates(path: &std::path::Path, params: &crate::vision::DetectParams) -> anyhow::Result<Vec<(f64, f64)>> {
-    let scan = crate::formats::read(path)?;
-    let ch = scan.channel(None, crate::formats::Direction::Forward).with_context(|| {
-        format!(
-            "{}: no topography channel (channels: {})",
-            path.display(),
-            scan.channel_names().join(", ")
-        )
-    })?;
-    let found = crate::vision::detect_all(&ch.image, params);
-    Ok(found.iter().map(|d| (d.x_nm, d.y_nm)).collect())
-}
-
-/// One moiety of a goals file.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct GoalsMoiety {
-    position_nm: [f64; 2],
-    goals_nm: Vec<[f64; 2]>,
-}
-
-/// A goals file.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct GoalsFile {
-    #[serde(default)]
-    goals_nm: Vec<[f64; 2]>,
-    #[serde(default)]
-    moiety: Vec<GoalsMoiety>,
-    /// A fixed adsorbate the goals are anchored to (drift correction).
-    reference_nm: Option<[f64; 2]>,
-    /// Re-detect the reference every this many manipulations.
-    reference_every: Option<u32>,
-}
-
-/// The paper's demonstration trajectory: a 10 nm square from the origin, back to the start.
-pub fn square_goals() -> Vec<(f64, f64)> {
-    vec![(10.0, 0.0), (10.0, 10.0), (0.0, 10.0), (0.0, 0.0)]
-}
-
-/// What a goals file asks for.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Goals {
-    /// The moieties with their goals.
-    pub moieties: Vec<MoietyPlan>,
-    /// The adsorbate the goals are anchored to.
-    pub reference: Option<ReferencePlan>,
-    /// The first moiety's position is assumed (plain `goals_nm`, no `position_nm`).
-    pub assumed_start: bool,
-}
-
-/// Reads a goals file into moiety plans (default start at the origin) and an optional reference.
-pub fn load_goals(path: &std::path::Path) -> Result<Goals, ConfigError> {
-    let f: GoalsFile = parse_toml(&read_file(path)?).map_err(|e| e.in_file(path))?;
-    let to = |v: &[[f64; 2]]| v.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>();
-    let mut plans: Vec<MoietyPlan> = f
-        .moiety
-        .iter()
-        .map(|m| MoietyPlan {
-            position_nm: (m.position_nm[0], m.position_nm[1]),
-            goals: to(&m.goals_nm),
-        })
-        .collect();
-    if !f.goals_nm.is_empty() {
-        plans.insert(
-            0,
-            MoietyPlan {
-                position_nm: (0.0, 0.0),
-                goals: to(&f.goals_nm),
-            },
-        );
-    }
-    if plans.is_empty() || plans.iter().any(|p| p.goals.is_empty()) {
-        return Err(ConfigError::message("goals_nm", "at least one goal [x, y] for each moiety").in_file(path));
-    }
-    let every = f.reference_every.unwrap_or(10);
-    if every == 0 {
-        return Err(ConfigError::field("reference_every", 0, ">= 1").in_file(path));
-    }
-    let reference = f.reference_nm.map(|p| ReferencePlan {
-        position_nm: (p[0], p[1]),
-        every,
-    });
-    Ok(Goals {
-        moieties: plans,
-        reference,
-        assumed_start: !f.goals_nm.is_empty(),
-    })
 }
 
 /// Builds the session configuration from the arguments.
@@ -205,7 +113,7 @@ fn open_run(args: &RunArgs, tui: bool) -> anyhow::Result<(Input, Settings, Sessi
         cfg.run_dir = Some(journal.dir().path.clone());
         return Ok((input, settings, cfg, journal));
     }
-    let (mut input, mut settings) = crate::config::load(&args.flags.common)?;
+    let (mut input, mut settings) = args.flags.common.load()?;
     precheck(&args.flags, &settings)?;
     refuse_demonstration(args, &settings)?;
     args.flags.apply(&mut settings);
@@ -234,7 +142,7 @@ fn refuse_demonstration(args: &RunArgs, settings: &Settings) -> anyhow::Result<(
 }
 
 /// What a user who quit the TUI needs: how the run ended, its counts, and how to go on.
-fn end_summary(ended: &crate::launcher::Ended, dir: &std::path::Path) -> String {
+fn end_summary(ended: &crate::commands::launcher::Ended, dir: &std::path::Path) -> String {
     let how = match &ended.outcome {
         Outcome::Finished => "finished".to_string(),
         Outcome::StepLimit => "stopped at the manipulation limit".to_string(),
@@ -269,7 +177,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<std::process::ExitCode> {
     f.init_log(&settings, cfg.run_dir.as_deref())?;
     let run_dir = cfg.run_dir.clone();
     let sim_moieties = cfg.moieties.clone();
-    let ended = crate::launcher::launch(crate::launcher::Launch {
+    let ended = crate::commands::launcher::launch(crate::commands::launcher::Launch {
         input: &input,
         settings: &settings,
         cfg,

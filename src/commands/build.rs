@@ -1,16 +1,17 @@
 //! `mamstm build STRUCTURE.toml`: image an overview, detect the blocks, plan, move block after
 //! block on one session (one agent, learning throughout), re-plan after every move, report.
 
-use super::director::{BuildDirector, BuildParams};
-use super::report::BuildReport;
-use super::resume::{self, STRUCTURE_COPY};
-use super::scatter::{scatter_species, share};
-use super::species;
-use super::structure::Structure;
+use crate::assembly::director::{BuildDirector, BuildParams};
+use crate::assembly::overview::{inner, overview_frame};
+use crate::assembly::report::BuildReport;
+use crate::assembly::resume::{self, STRUCTURE_COPY};
+use crate::assembly::scatter::{scatter_species, share};
+use crate::assembly::species;
+use crate::assembly::structure::Structure;
+use crate::commands::launcher::{Launch, SessionFlags, launch, precheck};
 use crate::config::input::Input;
 use crate::config::settings::{InstrumentKind, Settings};
 use crate::image::ScanFrame;
-use crate::launcher::{Launch, SessionFlags, launch, precheck};
 use crate::session::journal::Journal;
 use crate::session::journal::layout::BUILD_JOURNAL;
 use crate::session::run::{MoietyPlan, Outcome, SessionConfig};
@@ -44,35 +45,6 @@ pub struct BuildArgs {
     /// Where to write the SVG of the final positions (default: build.svg in the run directory).
     #[arg(long, value_name = "FILE")]
     pub svg: Option<PathBuf>,
-}
-
-/// Margin of the overview around the structure, nm: room for the blocks and their detours.
-const OVERVIEW_MARGIN_NM: f64 = 6.0;
-/// Largest overview, pixels per side.
-const MAX_OVERVIEW_PX: usize = 1024;
-
-/// The overview frame around the structure, inside the safety area, at the pixel size of the
-/// per-manipulation frames (so detection sees blocks the same way).
-pub fn overview_frame(sites: &[(f64, f64)], settings: &Settings) -> ScanFrame {
-    let [x0, y0, x1, y1] = settings.safety.area_nm;
-    let (mut lo, mut hi) = ((f64::MAX, f64::MAX), (f64::MIN, f64::MIN));
-    for s in sites {
-        (lo.0, lo.1, hi.0, hi.1) = (lo.0.min(s.0), lo.1.min(s.1), hi.0.max(s.0), hi.1.max(s.1));
-    }
-    let side = ((hi.0 - lo.0).max(hi.1 - lo.1) + 2.0 * OVERVIEW_MARGIN_NM).min(x1 - x0).min(y1 - y0);
-    let h = side / 2.0;
-    let c = (((lo.0 + hi.0) / 2.0).clamp(x0 + h, x1 - h), ((lo.1 + hi.1) / 2.0).clamp(y0 + h, y1 - h));
-    let im = &settings.imaging;
-    let px_nm = im.frame_nm / im.pixels as f64;
-    let pixels = ((side / px_nm).ceil() as usize).clamp(64, MAX_OVERVIEW_PX);
-    ScanFrame::square(c, side, pixels)
-}
-
-/// [x0, y0, x1, y1] of a frame, shrunk by `inset` nm.
-fn inner(f: &ScanFrame, inset: f64) -> [f64; 4] {
-    let (cx, cy) = f.centre_nm;
-    let h = f.size_nm.0.min(f.size_nm.1) / 2.0 - inset;
-    [cx - h, cy - h, cx + h, cy + h]
 }
 
 /// Fails unless every site lies inside the safety area.
@@ -110,7 +82,7 @@ fn goals_in_events(path: &std::path::Path) -> u64 {
 /// (build.jsonl's first line): an edited copy would change the build under the plans made.
 fn check_copy(copy: &std::path::Path, now: &Structure, started: Option<&serde_json::Value>) -> anyhow::Result<()> {
     let Some(started) = started else { return Ok(()) };
-    let now = super::director::journalled(now);
+    let now = crate::assembly::director::journalled(now);
     for key in ["sites_nm", "reference_nm", "species", "clearance_nm", "order"] {
         if now[key] != started[key] {
             bail!(
@@ -196,7 +168,7 @@ fn sim_reference(settings: &mut Settings, at: Option<(f64, f64)>) {
 /// A new build: a new run directory with the structure's copy.
 fn open_new(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Opened> {
     let f = &args.flags;
-    let (mut run_input, mut settings) = crate::config::load(&f.common)?;
+    let (mut run_input, mut settings) = f.common.load()?;
     precheck(f, &settings)?;
     f.apply(&mut settings);
     f.apply_agent(&mut run_input)?;
@@ -311,7 +283,7 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
     };
     if settings.instrument.kind == InstrumentKind::Sim {
         let apart = structure.clearance_nm + r.input.raw.goal.radius_nm;
-        super::scatter::check_count(surface.len(), inner(&frame, 2.0), apart)
+        crate::assembly::scatter::check_count(surface.len(), inner(&frame, 2.0), apart)
             .map_err(|e| anyhow::anyhow!("{}: {e}", r.dir.file(BUILD_JOURNAL).display()))?;
     }
     let (blocks, block_species) = sim_blocks(surface);
