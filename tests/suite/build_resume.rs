@@ -2,7 +2,7 @@
 //! manipulation limit, or by SIGTERM mid-move, continues in the same run directory — the same
 //! structure, the plans numbered on, the journal consecutive, the agent's table carried over —
 //! and finishes with every site filled. Flags that would change the build are refused.
-use crate::spawn_common::Retry;
+use crate::spawn_common::{Retry, wait_until};
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -334,11 +334,12 @@ fn a_build_interrupted_again_and_again_reports_every_move_once() {
             .stderr(Stdio::null())
             .spawn_retry()
             .unwrap();
-        let until = std::time::Instant::now() + std::time::Duration::from_secs(120);
-        while journalled(&run) < before + 4 + 3 * k && child.try_wait().unwrap().is_none() {
-            assert!(std::time::Instant::now() < until, "resume {k} made no manipulations");
-            std::thread::sleep(std::time::Duration::from_millis(2));
-        }
+        // Polled every 2 ms so the kill lands soon after the manipulations, mid-move.
+        let want = before + 4 + 3 * k;
+        let what = format!("resume {k}, until {want} manipulations are journalled");
+        wait_until(&mut child, Duration::from_secs(120), &what, Duration::from_millis(2), || {
+            journalled(&run) >= want
+        });
         // The last segment on Unix ends by SIGTERM (a move ended as aborted), the others by kill -9.
         #[cfg(unix)]
         if k == 3 {

@@ -2,16 +2,15 @@
 //! imaging frame, files that never end, the sim-server's moves and its request record. Each case
 //! failed before its fix (panicked, hung, or grew without bound).
 #[cfg(unix)] // the process-spawning tests are Unix-only
-use crate::spawn_common::Retry;
+use crate::spawn_common::{Retry, wait_within};
 
 use crate::journal_common::*;
+use crate::spawn_common::output_within;
 use std::path::Path;
 use std::process::Output;
 #[cfg(unix)]
 use std::process::Stdio;
 use std::time::Duration;
-#[cfg(unix)]
-use std::time::Instant;
 
 /// `mamstm check` with the repository's input.json and a config of `toml`.
 fn check_with(dir: &Path, toml: &str) -> Output {
@@ -197,17 +196,7 @@ fn with_closed_pipes(dir: &Path, args: &[&str], both: bool) -> std::process::Exi
     let mut child = c.spawn_retry().unwrap();
     drop(child.stdout.take());
     drop(child.stderr.take());
-    let t0 = Instant::now();
-    loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            return s;
-        }
-        if t0.elapsed() > Duration::from_secs(120) {
-            child.kill().unwrap();
-            panic!("{args:?}: still running after 120 s");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait_within(&mut child, Duration::from_secs(120), &format!("{args:?}"))
 }
 
 #[cfg(unix)]

@@ -7,7 +7,8 @@
 use crate::attach_common;
 use crate::journal_common;
 
-use journal_common::{bin, mamstm, one_error_line, output_within, small_input};
+use crate::spawn_common::output_within;
+use journal_common::{bin, mamstm, one_error_line, small_input};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::time::Duration;

@@ -1,7 +1,7 @@
 //! Hostile inputs through the binary (issue 12): input.json and mask files, Q-table size and
 //! memory limit, the hard safety bounds, Q-table files, detect flags, sim-server ports. Each
 //! case failed before its fix (accepted, hung, panicked or named the wrong file).
-use crate::spawn_common::Retry;
+use crate::spawn_common::{Retry, output_within};
 
 use crate::journal_common::*;
 use std::path::{Path, PathBuf};

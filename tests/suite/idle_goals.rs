@@ -2,7 +2,7 @@
 //! neither spin nor ignore an abort: headless it ends, interactive it waits for new goals, and an
 //! abort ends it at once (issue 30 §1). In-process sessions and the real binary.
 #[cfg(unix)] // its process-spawning tests are Unix-only
-use crate::spawn_common::Retry;
+use crate::spawn_common::{Retry, output_within};
 
 use mamstm::config::input::Input;
 use mamstm::config::settings::Settings;
@@ -152,7 +152,7 @@ fn binary_one_goal_laps_0_ends_and_sigint_aborts() {
             .stderr(std::process::Stdio::piped());
         c
     };
-    let out = wait_bounded(run(&[]).spawn_retry().unwrap(), Duration::from_secs(120));
+    let out = output_within(run(&[]), Duration::from_secs(120));
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert_eq!(out.status.code(), Some(0), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
     let reached = stdout.lines().filter(|l| l.contains("reached goal")).count();
@@ -176,20 +176,6 @@ fn binary_one_goal_laps_0_ends_and_sigint_aborts() {
         "{status:?}\n{}",
         rest.join("\n")
     );
-}
-
-/// Waits for a child at most `limit` (kills it and fails past that).
-#[cfg(unix)]
-fn wait_bounded(mut child: std::process::Child, limit: Duration) -> std::process::Output {
-    let until = Instant::now() + limit;
-    while child.try_wait().unwrap().is_none() {
-        if Instant::now() > until {
-            let _ = child.kill();
-            panic!("the run did not end within {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    child.wait_with_output().unwrap()
 }
 
 /// A file of the one run directory under `dir/runs`.

@@ -1,7 +1,7 @@
 //! kill -9 at random moments of a run against `mamstm sim-server` (a separate process that
 //! records every command): after each kill the journal parses, resumes, and holds one record per
 //! completed manipulation (the one in flight may be lost).
-use crate::spawn_common::Retry;
+use crate::spawn_common::{POLL, Retry, wait_until};
 
 use crate::sim_server_common;
 
@@ -208,19 +208,12 @@ fn kill_nine_then_resume_loses_at_most_the_manipulation_in_flight() {
     }
     let before = records(&rig.run).len();
     let mut last = rig.resume(dir, &["--max-steps", "4"]);
-    let deadline = Instant::now() + Duration::from_secs(60);
-    let code = loop {
-        if let Some(s) = last.try_wait().unwrap() {
-            break s.code();
-        }
-        if Instant::now() > deadline || rig.lost() {
-            last.kill().unwrap();
-            last.wait().unwrap();
-            panic!("the last resume did not finish (molecule lost: {})", rig.lost());
-        }
-        std::thread::sleep(Duration::from_millis(20));
+    let Some(status) = wait_until(&mut last, Duration::from_secs(60), "the last resume", POLL, || rig.lost()) else {
+        last.kill().unwrap();
+        last.wait().unwrap();
+        panic!("the last resume did not finish: the molecule was lost");
     };
-    assert_eq!(code, Some(3));
+    assert_eq!(status.code(), Some(3));
     let recs = records(&rig.run);
     assert_eq!(recs.len(), before + 4);
     assert_consecutive(&recs);

@@ -1,7 +1,7 @@
 //! One process per run (issue 12.1), through the binary: simultaneous resumes of one run (one
 //! wins, the others are refused naming the holder, the journal stays parseable and resumable), a
 //! binary copied under another name, and a status.json naming a live process that holds no lock.
-use crate::spawn_common::Retry;
+use crate::spawn_common::{POLL, Retry, poll_for};
 
 use crate::journal_common::*;
 use std::path::{Path, PathBuf};
@@ -75,6 +75,18 @@ fn listed_state(dir: &Path) -> String {
     line.split_whitespace().nth(1).unwrap().to_string()
 }
 
+/// Moves the processes of `all` that have ended, with their output, to `ended`.
+fn reap_ended(all: &mut Vec<Proc>, ended: &mut Vec<std::process::Output>) {
+    let mut i = 0;
+    while i < all.len() {
+        if all[i].child().try_wait().unwrap().is_some() {
+            ended.push(all.remove(i).take().wait_with_output().unwrap());
+        } else {
+            i += 1;
+        }
+    }
+}
+
 fn kill(mut p: Proc) {
     let c = p.child();
     c.kill().unwrap();
@@ -87,21 +99,13 @@ fn simultaneous_resumes_one_wins_the_others_are_refused() {
     let run = short_run(t.path());
     let exe = Path::new(env!("CARGO_BIN_EXE_mamstm"));
     let mut all: Vec<Proc> = (0..3).map(|_| slow_resume(exe, t.path(), &run)).collect();
-    // Two of the three end quickly, refused; the winner keeps running.
-    let deadline = Instant::now() + Duration::from_secs(60);
+    // Two of the three end quickly, refused; the winner keeps running (all killed on a failure).
     let mut refused = Vec::new();
-    while refused.len() < 2 {
-        assert!(Instant::now() < deadline, "expected two refusals, got {}", refused.len());
-        let mut i = 0;
-        while i < all.len() {
-            if all[i].child().try_wait().unwrap().is_some() {
-                refused.push(all.remove(i).take().wait_with_output().unwrap());
-            } else {
-                i += 1;
-            }
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let two = poll_for(Duration::from_secs(60), POLL, || {
+        reap_ended(&mut all, &mut refused);
+        (refused.len() >= 2).then_some(())
+    });
+    assert!(two.is_some(), "expected two refusals within 60 s, got {}", refused.len());
     let winner = all.pop().unwrap();
     assert_eq!(wait_for_holder(&run, &[winner.id()]), winner.id());
     for o in &refused {

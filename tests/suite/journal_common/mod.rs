@@ -81,21 +81,3 @@ pub fn one_error_line(o: &Output) -> String {
     assert!(!e.contains("panicked"), "{e}");
     e
 }
-
-/// Runs `cmd` to completion, killing it (and failing) after `limit`: a hang detector, not a timing assertion.
-pub fn output_within(mut cmd: std::process::Command, limit: std::time::Duration) -> Output {
-    let mut child = cmd
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn_retry()
-        .unwrap();
-    let t0 = std::time::Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if t0.elapsed() > limit {
-            child.kill().unwrap();
-            panic!("still running after {limit:?}: it hangs");
-        }
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    child.wait_with_output().unwrap()
-}
