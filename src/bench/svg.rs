@@ -219,3 +219,65 @@ pub(super) fn legend_box(s: &mut String, mut items: Vec<(String, String)>, oracl
     }
     s.push_str("</g>\n");
 }
+
+#[cfg(test)]
+pub(super) mod tests {
+    use super::super::protocol::{Point, Protocol, SeedCurve};
+    use super::super::report::Report;
+    use super::plot;
+
+    /// A bench of `seeds` made-up but fixed seeds, `slow` scaling every run: runs at the cap, a
+    /// band wider than the mean early on, an oracle.
+    pub(in crate::bench) fn report(seeds: u64, slow: f64) -> Report {
+        let protocol = Protocol {
+            side_nm: 10.0,
+            every: 50,
+            max_actions: 250,
+            runs: 4,
+            cap: 300,
+        };
+        let curves = (0..seeds).map(|s| seed_curve(&protocol, s, slow)).collect();
+        Report {
+            protocol,
+            curves,
+            oracle: Some(vec![9, 12, 15, 11]),
+            wall_s: 3.0,
+            threads: 2,
+        }
+    }
+
+    /// One seed's curve of `report`.
+    fn seed_curve(p: &Protocol, seed: u64, slow: f64) -> SeedCurve {
+        let point = |k: usize, n: usize| Point {
+            new_actions: n,
+            runs: (0..p.runs as u64).map(|r| run(seed, k, r, slow).min(p.cap)).collect(),
+            trained: n * 3 + seed as usize * 7,
+        };
+        SeedCurve {
+            seed,
+            points: p.points().into_iter().enumerate().map(|(k, n)| point(k, n)).collect(),
+            train_manipulations: 1000,
+            train_s: 1.0,
+            learn_s: 0.5,
+            validate_s: 0.25,
+        }
+    }
+
+    /// Manipulations of run `r` at point `k`: falling with `k`, spread by seed and run.
+    fn run(seed: u64, k: usize, r: u64, slow: f64) -> usize {
+        let spread = 1.0 + 0.6 * ((seed * 7 + r * 3 + k as u64) % 5) as f64;
+        (slow * 250.0 / (1.0 + k as f64) * spread) as usize
+    }
+
+    #[test]
+    fn curve_svg_is_unchanged() {
+        for (name, seeds, oracle) in [("three_seeds_oracle", 3, true), ("one_seed", 1, false)] {
+            let r = report(seeds, 1.0);
+            let o = r.oracle_stats().map(|o| o.mean).filter(|_| oracle);
+            let svg = plot(&r.rows(), o, r.protocol.cap);
+            assert!(svg.ends_with("</svg>\n"), "{svg}");
+            insta::assert_snapshot!(name, svg);
+        }
+        insta::assert_snapshot!("empty", plot(&[], None, 300));
+    }
+}

@@ -120,3 +120,24 @@ fn legend(s: &mut String, curves: &[AgentCurve], oracle: Option<f64>, y0: f64) {
         .collect();
     super::svg::legend_box(s, items, oracle, y0, 360.0);
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::compare::curve_of;
+    use super::super::svg::tests::report;
+    use super::plot;
+    use crate::config::agent_kind::AgentKind;
+
+    #[test]
+    fn compare_svg_is_unchanged() {
+        let (a, b) = (report(3, 1.0), report(3, 0.4));
+        let curves = [curve_of(AgentKind::Paper, &a), curve_of(AgentKind::Model, &b)];
+        let oracle = a.oracle_stats().map(|o| o.mean);
+        for (name, trained, oracle) in [("new_actions_oracle", false, oracle), ("trained", true, None)] {
+            let svg = plot(&curves, oracle, a.protocol.cap, trained);
+            assert!(svg.ends_with("</svg>\n"), "{svg}");
+            insta::assert_snapshot!(name, svg);
+        }
+        insta::assert_snapshot!("empty", plot(&[], None, 300, false));
+    }
+}
