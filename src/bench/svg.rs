@@ -1,32 +1,75 @@
 //! curve.svg, written by hand: the learning curve on a log axis with its error band, the oracle
 //! line, the cap and a legend. Plain SVG text with a generic font family: no font files, no
-//! system libraries, no extra crates.
+//! system libraries, no extra crates. The drawing (`document` and its parts) is shared with the
+//! comparison plot (svg_compare.rs).
 
 use super::stats::Row;
 use std::fmt::Write as _;
 
-pub(super) const W: f64 = 720.0;
-pub(super) const H: f64 = 460.0;
-pub(super) const LEFT: f64 = 78.0;
-pub(super) const RIGHT: f64 = 20.0;
-pub(super) const TOP: f64 = 20.0;
-pub(super) const BOTTOM: f64 = 58.0;
+const W: f64 = 720.0;
+const H: f64 = 460.0;
+const LEFT: f64 = 78.0;
+const RIGHT: f64 = 20.0;
+const TOP: f64 = 20.0;
+const BOTTOM: f64 = 58.0;
 const BLUE: &str = "#1f5fa8";
-pub(super) const RED: &str = "#c0392b";
+const RED: &str = "#c0392b";
+
+/// (x, mean, band half-width) of one point of a curve.
+pub(super) type Pt = (f64, f64, f64);
+
+/// One curve to draw: its points, colour, band opacity, and whether each point gets a dot.
+pub(super) struct Series {
+    /// The points, in x order.
+    pub(super) pts: Vec<Pt>,
+    /// Line, dot and band colour.
+    pub(super) colour: &'static str,
+    /// The band's fill opacity.
+    pub(super) opacity: f64,
+    /// A dot at each point.
+    pub(super) dots: bool,
+}
+
+/// A legend: (mark, text) items before the oracle's, and its width, px.
+pub(super) struct Legend {
+    /// (SVG mark drawn at the origin, text) per item.
+    pub(super) items: Vec<(String, String)>,
+    /// Width, px.
+    pub(super) width: f64,
+}
 
 /// Maps data to pixels: linear x, log10 y.
-pub(super) struct Axes {
-    pub(super) x_max: f64,
-    pub(super) y_lo: f64,
-    pub(super) y_hi: f64,
+struct Axes {
+    x_max: f64,
+    y_lo: f64,
+    y_hi: f64,
 }
 
 impl Axes {
-    pub(super) fn px(&self, x: f64) -> f64 {
+    /// The axes that hold every point with its band, the oracle and the cap (a margin of 1.3 on
+    /// the log axis; y from 1 when nothing is positive).
+    fn fit<'a>(pts: impl Iterator<Item = &'a Pt> + Clone, oracle: Option<f64>, cap: usize) -> Self {
+        let low = pts
+            .clone()
+            .flat_map(|p| [p.1 - p.2, p.1])
+            .chain(oracle)
+            .filter(|v| *v > 0.0)
+            .fold(f64::INFINITY, f64::min);
+        let high = pts.clone().map(|p| p.1 + p.2).fold(cap as f64, f64::max);
+        Self {
+            x_max: pts.map(|p| p.0).fold(1.0, f64::max),
+            y_lo: if low.is_finite() { low / 1.3 } else { 1.0 },
+            y_hi: high * 1.3,
+        }
+    }
+
+    /// The pixel column of `x`.
+    fn px(&self, x: f64) -> f64 {
         LEFT + (W - LEFT - RIGHT) * x / self.x_max
     }
 
-    pub(super) fn py(&self, y: f64) -> f64 {
+    /// The pixel row of `y`; values below the range (0 and less too) at its bottom.
+    fn py(&self, y: f64) -> f64 {
         let t = (y.max(self.y_lo).log10() - self.y_lo.log10()) / (self.y_hi.log10() - self.y_lo.log10());
         H - BOTTOM - (H - TOP - BOTTOM) * t
     }
@@ -48,33 +91,52 @@ impl Axes {
     }
 }
 
-/// The axes that hold the curve, its band, the oracle and the cap.
-fn axes(rows: &[Row], oracle: Option<f64>, cap: usize) -> Axes {
-    let lows = rows.iter().map(|r| r.all.mean - r.band()).chain(oracle);
-    let low = lows
-        .chain(rows.iter().map(|r| r.all.mean))
-        .filter(|v| *v > 0.0)
-        .fold(f64::INFINITY, f64::min);
-    let high = rows.iter().map(|r| r.all.mean + r.band()).fold(cap as f64, f64::max);
-    Axes {
-        x_max: rows.last().map_or(1, |r| r.new_actions.max(1)) as f64,
-        y_lo: if low.is_finite() { low / 1.3 } else { 1.0 },
-        y_hi: high * 1.3,
-    }
-}
-
 /// The plot as an SVG document.
 pub fn plot(rows: &[Row], oracle: Option<f64>, cap: usize) -> String {
-    let ax = axes(rows, oracle, cap);
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        r#"<?xml version="1.0" encoding="UTF-8"?>
-<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="Helvetica, Arial, sans-serif" font-size="13">
-<rect width="{W}" height="{H}" fill="white"/>"#
-    );
+    let curve = Series {
+        pts: rows.iter().map(|r| (r.new_actions as f64, r.all.mean, r.band())).collect(),
+        colour: BLUE,
+        opacity: 0.2,
+        dots: true,
+    };
+    document(&[curve], oracle, cap, "new distinct actions learned", legend(rows))
+}
+
+/// The learned curve's line and band, and what the band spans.
+fn legend(rows: &[Row]) -> Legend {
+    let (seeds, runs) = rows.first().map_or((0, 0), |r| (r.seeds, r.all.runs));
+    let items = vec![
+        (
+            format!(r#"<line x1="0" y1="0" x2="24" y2="0" stroke="{BLUE}" stroke-width="2"/>"#),
+            format!("learned agent, mean of {runs} runs ({})", seeds_text(seeds)),
+        ),
+        (
+            format!(r#"<rect x="0" y="-6" width="24" height="12" fill="{BLUE}" fill-opacity="0.2"/>"#),
+            spread(seeds).to_string(),
+        ),
+    ];
+    Legend { items, width: 330.0 }
+}
+
+/// What the band spans for `seeds` seeds.
+pub(super) fn spread(seeds: usize) -> &'static str {
+    if seeds > 1 { "± 1 s.d. over seeds" } else { "± 1 s.d. over runs" }
+}
+
+/// "1 seed", "3 seeds".
+pub(super) fn seeds_text(seeds: usize) -> String {
+    format!("{seeds} seed{}", if seeds == 1 { "" } else { "s" })
+}
+
+/// A whole plot: every band under the cap and oracle lines, every curve over them, the frame
+/// with `x_label`, and the legend.
+pub(super) fn document(series: &[Series], oracle: Option<f64>, cap: usize, x_label: &str, legend: Legend) -> String {
+    let ax = Axes::fit(series.iter().flat_map(|c| &c.pts), oracle, cap);
+    let mut s = header();
     grid_and_ticks(&mut s, &ax);
-    band(&mut s, &ax, rows);
+    for c in series {
+        band(&mut s, &ax, c);
+    }
     hline(
         &mut s,
         &ax,
@@ -86,15 +148,28 @@ pub fn plot(rows: &[Row], oracle: Option<f64>, cap: usize) -> String {
     if let Some(o) = oracle {
         hline(&mut s, &ax, o, RED, "7 4", "");
     }
-    curve(&mut s, &ax, rows);
-    frame_and_labels(&mut s);
-    // Below the cap line, where the curve has left after the first points.
-    legend(&mut s, rows, oracle, ax.py(cap as f64) + 26.0);
+    for c in series {
+        line(&mut s, &ax, c);
+    }
+    frame(&mut s, x_label);
+    // Below the cap line, where the curves have left after the first points.
+    legend_box(&mut s, legend, oracle, ax.py(cap as f64) + 26.0);
     s += "</svg>\n";
     s
 }
 
-pub(super) fn grid_and_ticks(s: &mut String, ax: &Axes) {
+/// The XML declaration, the <svg> element and its white background.
+fn header() -> String {
+    format!(
+        r#"<?xml version="1.0" encoding="UTF-8"?>
+<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="Helvetica, Arial, sans-serif" font-size="13">
+<rect width="{W}" height="{H}" fill="white"/>
+"#
+    )
+}
+
+/// The grid lines with their tick labels: 1-2-5 on y, a round step on x.
+fn grid_and_ticks(s: &mut String, ax: &Axes) {
     let (x0, x1, y0, y1) = (LEFT, W - RIGHT, TOP, H - BOTTOM);
     for v in ax.y_ticks() {
         let y = ax.py(v);
@@ -118,34 +193,37 @@ pub(super) fn grid_and_ticks(s: &mut String, ax: &Axes) {
     }
 }
 
-fn band(s: &mut String, ax: &Axes, rows: &[Row]) {
-    let upper = rows.iter().map(|r| (ax.px(r.new_actions as f64), ax.py(r.all.mean + r.band())));
-    let lower = rows.iter().rev().map(|r| (ax.px(r.new_actions as f64), ax.py(r.all.mean - r.band())));
-    let pts: Vec<String> = upper.chain(lower).map(|(x, y)| format!("{x:.1},{y:.1}")).collect();
+/// The band of mean ± half-width: along the top, back along the bottom.
+fn band(s: &mut String, ax: &Axes, c: &Series) {
+    let upper = c.pts.iter().map(|p| (ax.px(p.0), ax.py(p.1 + p.2)));
+    let lower = c.pts.iter().rev().map(|p| (ax.px(p.0), ax.py(p.1 - p.2)));
+    let xy: Vec<String> = upper.chain(lower).map(|(x, y)| format!("{x:.1},{y:.1}")).collect();
     let _ = writeln!(
         s,
-        r#"<polygon class="band" points="{}" fill="{BLUE}" fill-opacity="0.2" stroke="none"/>"#,
-        pts.join(" ")
+        r#"<polygon class="band" points="{}" fill="{}" fill-opacity="{}" stroke="none"/>"#,
+        xy.join(" "),
+        c.colour,
+        c.opacity
     );
 }
 
-fn curve(s: &mut String, ax: &Axes, rows: &[Row]) {
-    let pts: Vec<String> = rows
-        .iter()
-        .map(|r| format!("{:.1},{:.1}", ax.px(r.new_actions as f64), ax.py(r.all.mean)))
-        .collect();
+/// The line through the means, with a dot at each when the series asks for them.
+fn line(s: &mut String, ax: &Axes, c: &Series) {
+    let xy: Vec<(f64, f64)> = c.pts.iter().map(|p| (ax.px(p.0), ax.py(p.1))).collect();
+    let points: Vec<String> = xy.iter().map(|(x, y)| format!("{x:.1},{y:.1}")).collect();
     let _ = writeln!(
         s,
-        r#"<polyline class="mean" points="{}" fill="none" stroke="{BLUE}" stroke-width="2"/>"#,
-        pts.join(" ")
+        r#"<polyline class="mean" points="{}" fill="none" stroke="{}" stroke-width="2"/>"#,
+        points.join(" "),
+        c.colour
     );
-    for p in &pts {
-        let (x, y) = p.split_once(',').unwrap_or(("0", "0"));
-        let _ = writeln!(s, r#"<circle cx="{x}" cy="{y}" r="2.5" fill="{BLUE}"/>"#);
+    for (x, y) in xy.iter().filter(|_| c.dots) {
+        let _ = writeln!(s, r#"<circle cx="{x:.1}" cy="{y:.1}" r="2.5" fill="{}"/>"#, c.colour);
     }
 }
 
-pub(super) fn hline(s: &mut String, ax: &Axes, v: f64, colour: &str, dash: &str, label: &str) {
+/// A dashed line across the plot at `v`, labelled above its left end unless `label` is empty.
+fn hline(s: &mut String, ax: &Axes, v: f64, colour: &str, dash: &str, label: &str) {
     let y = ax.py(v);
     let _ = writeln!(
         s,
@@ -162,37 +240,22 @@ pub(super) fn hline(s: &mut String, ax: &Axes, v: f64, colour: &str, dash: &str,
     }
 }
 
-fn frame_and_labels(s: &mut String) {
+/// The plot's frame and its axis labels.
+fn frame(s: &mut String, x_label: &str) {
     let (pw, ph) = (W - LEFT - RIGHT, H - TOP - BOTTOM);
     let (cx, cy) = (LEFT + pw / 2.0, TOP + ph / 2.0);
     let _ = writeln!(
         s,
         r#"<rect x="{LEFT}" y="{TOP}" width="{pw}" height="{ph}" fill="none" stroke="black"/>
-<text x="{cx}" y="{:.1}" text-anchor="middle">new distinct actions learned</text>
+<text x="{cx}" y="{:.1}" text-anchor="middle">{x_label}</text>
 <text x="20" y="{cy}" text-anchor="middle" transform="rotate(-90 20 {cy})">manipulations per square (log scale)</text>"#,
         H - 16.0
     );
 }
 
-fn legend(s: &mut String, rows: &[Row], oracle: Option<f64>, y0: f64) {
-    let (seeds, runs) = rows.first().map_or((0, 0), |r| (r.seeds, r.all.runs));
-    let spread = if seeds > 1 { "± 1 s.d. over seeds" } else { "± 1 s.d. over runs" };
-    let items = vec![
-        (
-            format!(r#"<line x1="0" y1="0" x2="24" y2="0" stroke="{BLUE}" stroke-width="2"/>"#),
-            format!("learned agent, mean of {runs} runs ({seeds} seed{})", if seeds == 1 { "" } else { "s" }),
-        ),
-        (
-            format!(r#"<rect x="0" y="-6" width="24" height="12" fill="{BLUE}" fill-opacity="0.2"/>"#),
-            spread.to_string(),
-        ),
-    ];
-    legend_box(s, items, oracle, y0, 330.0);
-}
-
-/// Draws a legend of (mark, text) items, the oracle's dashed line last when it ran, `width` px
-/// wide at the plot's top right from `y0` (shared with the comparison plot).
-pub(super) fn legend_box(s: &mut String, mut items: Vec<(String, String)>, oracle: Option<f64>, y0: f64, width: f64) {
+/// Draws the legend, the oracle's dashed line last when it ran, at the plot's top right from `y0`.
+fn legend_box(s: &mut String, legend: Legend, oracle: Option<f64>, y0: f64) {
+    let Legend { mut items, width } = legend;
     if let Some(o) = oracle {
         items.push((
             format!(r#"<line x1="0" y1="0" x2="24" y2="0" stroke="{RED}" stroke-width="1.5" stroke-dasharray="7 4"/>"#),
@@ -221,6 +284,7 @@ pub(super) fn legend_box(s: &mut String, mut items: Vec<(String, String)>, oracl
 }
 
 #[cfg(test)]
+/// Fixed bench inputs for the plots' snapshots (shared with svg_compare's).
 pub(super) mod tests {
     use super::super::protocol::{Point, Protocol, SeedCurve};
     use super::super::report::Report;
