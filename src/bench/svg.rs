@@ -175,22 +175,30 @@ fn grid_and_ticks(s: &mut String, ax: &Axes) {
         let y = ax.py(v);
         let _ = writeln!(
             s,
-            r##"<line x1="{x0}" y1="{y:.1}" x2="{x1}" y2="{y:.1}" stroke="#e4e4e4"/><text x="{:.1}" y="{:.1}" text-anchor="end">{v}</text>"##,
+            r##"<line x1="{x0}" y1="{y:.1}" x2="{x1}" y2="{y:.1}" stroke="#e4e4e4"/><text x="{:.1}" y="{:.1}" text-anchor="end">{}</text>"##,
             x0 - 6.0,
-            y + 4.5
+            y + 4.5,
+            tick_label(v, 10f64.powf(v.log10().floor()))
         );
     }
     let step = ax.x_step();
-    let mut v = 0.0;
-    while v <= ax.x_max + 1e-9 {
+    // Each tick is k × step, not a running sum: 0.1 added three times labels 0.30000000000000004.
+    for k in 0..=((ax.x_max + 1e-9) / step).floor() as usize {
+        let v = k as f64 * step;
         let x = ax.px(v);
         let _ = writeln!(
             s,
-            r##"<line x1="{x:.1}" y1="{y0}" x2="{x:.1}" y2="{y1}" stroke="#e4e4e4"/><text x="{x:.1}" y="{:.1}" text-anchor="middle">{v}</text>"##,
-            y1 + 18.0
+            r##"<line x1="{x:.1}" y1="{y0}" x2="{x:.1}" y2="{y1}" stroke="#e4e4e4"/><text x="{x:.1}" y="{:.1}" text-anchor="middle">{}</text>"##,
+            y1 + 18.0,
+            tick_label(v, step)
         );
-        v += step;
     }
+}
+
+/// A tick value with as many decimals as its step has (none from a step of 1 up).
+fn tick_label(v: f64, step: f64) -> String {
+    let decimals = (-step.log10().floor()).max(0.0) as usize;
+    format!("{v:.decimals$}")
 }
 
 /// The band of mean ± half-width: along the top, back along the bottom.
@@ -288,7 +296,17 @@ fn legend_box(s: &mut String, legend: Legend, oracle: Option<f64>, y0: f64) {
 pub(super) mod tests {
     use super::super::protocol::{Point, Protocol, SeedCurve};
     use super::super::report::Report;
-    use super::plot;
+    use super::{plot, tick_label};
+
+    /// Tick labels are the round numbers they stand for, not float sums.
+    #[test]
+    fn tick_labels_are_round() {
+        assert_eq!(tick_label(3.0 * 0.1, 0.1), "0.3");
+        assert_eq!(tick_label(0.15, 0.05), "0.15");
+        assert_eq!(tick_label(400.0, 100.0), "400");
+        assert_eq!(tick_label(2.0, 1.0), "2");
+        assert_eq!(tick_label(0.002, 0.001), "0.002");
+    }
 
     /// A bench of `seeds` made-up but fixed seeds, `slow` scaling every run: runs at the cap, a
     /// band wider than the mean early on, an oracle.
