@@ -101,11 +101,28 @@ pub fn wait_until(child: &mut Child, limit: Duration, what: &str, every: Duratio
 }
 
 /// Runs `cmd` with its stdout and stderr captured, bounded like `wait_within` (named by its command line).
+/// Both pipes are drained while it runs: a child that writes more than a pipe holds (64 KiB)
+/// would otherwise block on its write and look hung.
 pub fn output_within(mut cmd: Command, limit: Duration) -> Output {
     let what = command_line(&cmd);
     let mut child = cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn_retry().unwrap();
-    wait_within(&mut child, limit, &what);
-    child.wait_with_output().unwrap()
+    let drain = |pipe: Option<Box<dyn std::io::Read + Send>>| {
+        std::thread::spawn(move || {
+            let mut bytes = Vec::new();
+            if let Some(mut p) = pipe {
+                let _ = p.read_to_end(&mut bytes);
+            }
+            bytes
+        })
+    };
+    let out = drain(child.stdout.take().map(|p| Box::new(p) as Box<dyn std::io::Read + Send>));
+    let err = drain(child.stderr.take().map(|p| Box::new(p) as Box<dyn std::io::Read + Send>));
+    let status = wait_within(&mut child, limit, &what);
+    Output {
+        status,
+        stdout: out.join().unwrap(),
+        stderr: err.join().unwrap(),
+    }
 }
 
 /// `cmd`'s program (file name only) and arguments, to name it in a failure.
@@ -113,6 +130,17 @@ fn command_line(cmd: &Command) -> String {
     let program = Path::new(cmd.get_program()).file_name().unwrap_or(cmd.get_program());
     let words: Vec<_> = std::iter::once(program).chain(cmd.get_args()).map(|w| w.to_string_lossy()).collect();
     words.join(" ")
+}
+
+/// 1.3 MB of output, more than both pipes hold, is collected while the child runs.
+#[cfg(unix)]
+#[test]
+fn a_child_that_writes_much_is_not_taken_for_hung() {
+    let mut cmd = Command::new("sh");
+    cmd.args(["-c", "head -c 1000000 /dev/zero; head -c 300000 /dev/zero >&2"]);
+    let out = output_within(cmd, Duration::from_secs(60));
+    assert!(out.status.success());
+    assert_eq!((out.stdout.len(), out.stderr.len()), (1_000_000, 300_000));
 }
 
 /// The wait itself: `stop` ends it early; a child past its limit is killed, and the failure
