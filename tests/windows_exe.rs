@@ -10,11 +10,13 @@
 
 #[path = "suite/journal_common/mod.rs"]
 mod journal_common;
+#[path = "suite/sim_server_common/mod.rs"]
+mod sim_server_common;
 #[path = "suite/spawn_common/mod.rs"]
 mod spawn_common;
 
 use journal_common::{assert_consecutive, records, small_input, status_state};
-use std::io::{BufRead, BufReader};
+use sim_server_common::recorded_commands as commands;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -157,15 +159,6 @@ fn free_port_pair() -> u16 {
 }
 
 /// Recorded command names and ZCtrl.OnOffSet values.
-fn commands(record: &Path) -> Vec<(String, Option<u64>)> {
-    std::fs::read_to_string(record)
-        .unwrap_or_default()
-        .lines()
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
-        .map(|v| (v["name"].as_str().unwrap_or("").to_string(), v["command"]["on"].as_u64()))
-        .collect()
-}
-
 #[test]
 #[ignore = "needs wine and the cross-built mamstm.exe: .ci/run runs these"]
 fn headless_run_against_sim_server_exe_over_loopback() {
@@ -230,16 +223,7 @@ fn interrupt_under_wine_ends_in_the_safe_state_with_exit_130() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    let (mut steps, mut seen) = (0, Vec::new());
-    while steps < 3 {
-        let Some(Ok(line)) = lines.next() else {
-            let out = child.wait_with_output().unwrap();
-            panic!("the run ended early: {}\n{}", text(&out.stderr), seen.join("\n"));
-        };
-        steps += usize::from(line.starts_with('#'));
-        seen.push(line);
-    }
+    let (_, lines) = spawn_common::after_steps(&mut child, 3, "mamstm.exe run");
     // SAFETY: a signal to our own child (wine's process for mamstm.exe).
     assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
     let rest: Vec<String> = lines.map_while(Result::ok).collect();

@@ -6,6 +6,7 @@ use crate::sim_server_common;
 use sim_server_common::Server;
 
 use crate::attach_common::Run;
+use sim_server_common::recorded_commands as commands;
 use std::path::Path;
 
 /// A sim-server on two consecutive free ports; returns it with the first port.
@@ -14,15 +15,6 @@ fn server(record: &Path) -> (Server, u16) {
 }
 
 /// Recorded command names and ZCtrl.OnOffSet values, in order.
-fn commands(record: &Path) -> Vec<(String, Option<u64>)> {
-    std::fs::read_to_string(record)
-        .unwrap_or_default()
-        .lines()
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
-        .map(|v| (v["name"].as_str().unwrap_or("").to_string(), v["command"]["on"].as_u64()))
-        .collect()
-}
-
 #[test]
 fn two_clients_share_a_goal_and_ctl_abort_reaches_the_safe_state() {
     let dir = tempfile::tempdir().unwrap();

@@ -5,7 +5,7 @@ use crate::sim_server_common;
 use crate::spawn_common::Retry;
 use sim_server_common::Server;
 
-use std::io::{BufRead, BufReader};
+use crate::sim_server_common::recorded_commands as commands;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
@@ -27,15 +27,6 @@ fn nanonis_config(dir: &Path, port: u16) -> PathBuf {
 }
 
 /// The recorded commands' names and ZCtrl.OnOffSet values, in order.
-fn commands(record: &Path) -> Vec<(String, Option<u64>)> {
-    std::fs::read_to_string(record)
-        .unwrap_or_default()
-        .lines()
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
-        .map(|v| (v["name"].as_str().unwrap_or("").to_string(), v["command"]["on"].as_u64()))
-        .collect()
-}
-
 fn abort_with(signal: i32, name: &str, slot: u16) {
     let dir = tempfile::tempdir().unwrap();
     let record = dir.path().join("record.jsonl");
@@ -65,15 +56,7 @@ fn abort_with(signal: i32, name: &str, slot: u16) {
         .stderr(Stdio::piped())
         .spawn_retry()
         .unwrap();
-    let mut lines = BufReader::new(run.stdout.take().unwrap()).lines();
-    let mut steps = 0;
-    while steps < 3 {
-        let Some(Ok(line)) = lines.next() else {
-            let out = run.wait_with_output().unwrap();
-            panic!("{name}: the run ended early: {}", String::from_utf8_lossy(&out.stderr));
-        };
-        steps += line.starts_with('#') as usize;
-    }
+    let (_, lines) = crate::spawn_common::after_steps(&mut run, 3, name);
     // SAFETY: sending a signal to our own child process.
     assert_eq!(unsafe { libc::kill(run.id() as i32, signal) }, 0);
     let rest: Vec<String> = lines.map_while(Result::ok).collect();

@@ -44,3 +44,14 @@ pub fn start(bin: &str, extra: &[&str], record: &Path, base: u16) -> (Server, u1
     }
     panic!("no free port pair found from {base}");
 }
+
+/// The requests a sim-server `--record` file holds, in order: each command's name and its `on`
+/// argument (ZCtrl.OnOffSet's), unreadable lines skipped.
+pub fn recorded_commands(record: &Path) -> Vec<(String, Option<u64>)> {
+    std::fs::read_to_string(record)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .map(|v| (v["name"].as_str().unwrap_or("").to_string(), v["command"]["on"].as_u64()))
+        .collect()
+}

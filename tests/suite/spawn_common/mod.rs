@@ -161,3 +161,24 @@ fn a_child_past_its_limit_is_killed_and_named() {
     assert!(hung.is_err(), "sleep 30 ended within 200 ms");
     assert!(child.try_wait().unwrap().is_some(), "the hung child was not killed");
 }
+
+/// Reads a headless run's stdout until `n` step lines (they start with `#`), failing with its
+/// stderr when the run ends first (`what` names it); returns the lines read and the rest.
+pub fn after_steps(child: &mut Child, n: usize, what: &str) -> (Vec<String>, std::io::Lines<std::io::BufReader<std::process::ChildStdout>>) {
+    use std::io::{BufRead, Read};
+    let mut lines = std::io::BufReader::new(child.stdout.take().expect("stdout piped")).lines();
+    let (mut steps, mut seen) = (0, Vec::new());
+    while steps < n {
+        let Some(Ok(line)) = lines.next() else {
+            let mut err = String::new();
+            if let Some(mut e) = child.stderr.take() {
+                let _ = e.read_to_string(&mut err);
+            }
+            let _ = child.wait();
+            panic!("{what}: the run ended after {steps} of {n} steps: {err}\n{}", seen.join("\n"));
+        };
+        steps += usize::from(line.starts_with('#'));
+        seen.push(line);
+    }
+    (seen, lines)
+}
