@@ -95,6 +95,22 @@ fn sighup_aborts_a_headless_run_into_the_safe_state() {
     abort_with(libc::SIGHUP, "SIGHUP", 2);
 }
 
+/// Starts `c` with the three signals at their default action, as a shell starts a foreground
+/// command: a test run from a background job inherits SIGINT ignored, and a SIGINT sent before
+/// mamstm takes it was then discarded (the run went on to its end, exit 0).
+fn default_signals(c: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: between fork and exec only async-signal-safe calls: signal(2) is one.
+    unsafe {
+        c.pre_exec(|| {
+            for s in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
+                libc::signal(s, libc::SIG_DFL);
+            }
+            Ok(())
+        });
+    }
+}
+
 /// Issue 28 §18: a signal in the first tens of milliseconds took the default action and left a
 /// half-made run directory (only run.lock, or status.json still "running", or none `runs` could
 /// list). Now each try either dies before its run directory exists, or makes the whole directory
@@ -116,6 +132,7 @@ fn a_signal_during_start_up_never_leaves_a_half_made_run_directory() {
             c.arg("run");
         }
         c.args(["--headless", "--fast", "--runs-dir", &runs, "--input"]).arg(&input);
+        default_signals(&mut c);
         let mut child = c.spawn_retry().unwrap();
         std::thread::sleep(std::time::Duration::from_millis(8 * (k / 3)));
         let signal = [libc::SIGTERM, libc::SIGHUP, libc::SIGINT][k as usize % 3];
@@ -163,6 +180,7 @@ fn a_signal_in_the_first_milliseconds_is_never_lost() {
         c.current_dir(t.path()).stdout(Stdio::null()).stderr(Stdio::null()).stdin(Stdio::null());
         c.args(["run", "--headless", "--fast", "--max-steps", "300", "--runs-dir", "runs", "--input"])
             .arg(&input);
+        default_signals(&mut c);
         let mut child = c.spawn_retry().unwrap();
         std::thread::sleep(std::time::Duration::from_micros(125 * (k % 24)));
         // SAFETY: a signal to the child this test started.

@@ -37,7 +37,10 @@ fn demo_or_skip() -> Option<PathBuf> {
 fn tui_in_tmux_pauses_quits_and_leaves_a_usable_shell() {
     let Some(bin) = demo_or_skip() else { return };
     let tmux = Tmux::shell_in("test", &std::env::temp_dir(), (100, 30));
-    let log = std::env::temp_dir().join(format!("mamstm-tui-tmux-{}.log", std::process::id()));
+    // The log in a directory of the test's own: a shared /tmp is refused as a log's directory
+    // to anyone but its owner (root), so the test would pass only as root.
+    let logs = tempfile::tempdir().unwrap();
+    let log = logs.path().join("mamstm-tui-tmux.log");
     tmux.keys(&[&format!("MAMSTM_TUI_LOG={} {}", log.display(), bin.display()), "Enter"]);
 
     tmux.wait_for("status running", 10);
@@ -72,7 +75,8 @@ fn hangup_restores_and_ends_the_ui_with_the_session_going_on() {
     let tmux = Tmux {
         socket: format!("mamstm-hup-{}", std::process::id()),
     };
-    let log = std::env::temp_dir().join(format!("mamstm-tui-hup-{}.log", std::process::id()));
+    let logs = tempfile::tempdir().unwrap();
+    let log = logs.path().join("mamstm-tui-hup.log");
     let cmd = format!("env MAMSTM_TUI_LOG={} {}", log.display(), bin.display());
     assert!(
         tmux.run(&["new-session", "-d", "-s", "t", "-x", "100", "-y", "30", &cmd])
