@@ -252,12 +252,12 @@ async fn open_and_drive(mut l: Launch<'_>) -> anyhow::Result<Ended> {
                 sim_instrument_species(&inputs, settings, &blocks, l.cfg.seed, l.flags.realtime)
             };
             l.cfg.redeposit = Some(std::sync::Arc::new(inst.handle()));
-            drive(Guarded::new(inst, guard(settings), timeout), l).await
+            drive(Guarded::new(inst, guard(settings), timeout).erased(), l).await
         }
         InstrumentKind::Nanonis => {
             let n = &settings.instrument.nanonis;
             match crate::instrument::nanonis::driver::NanonisInstrument::connect(n, timeout).await {
-                Ok(inst) => drive(Guarded::new(inst, guard(settings), timeout), l).await,
+                Ok(inst) => drive(Guarded::new(inst, guard(settings), timeout).erased(), l).await,
                 Err(e) => {
                     let why = format!("cannot connect to Nanonis at {}:{} (control port {})", n.host, n.port, n.control_port);
                     Err(not_started(l.journal, anyhow::Error::from(e).context(why)))
@@ -270,14 +270,14 @@ async fn open_and_drive(mut l: Launch<'_>) -> anyhow::Result<Ended> {
             l.cfg.redeposit = Some(std::sync::Arc::new(sim.handle()));
             let c = &settings.instrument.createc;
             match crate::instrument::createc::open_fake(c, sim, l.flags.record.as_deref()).await {
-                Ok(inst) => drive(Guarded::new(inst, guard(settings), timeout), l).await,
+                Ok(inst) => drive(Guarded::new(inst, guard(settings), timeout).erased(), l).await,
                 Err(e) => Err(not_started(l.journal, e.context("cannot open the fake CreaTec STMAFM"))),
             }
         }
         InstrumentKind::Createc => {
             let c = &settings.instrument.createc;
             match crate::instrument::createc::open(c, timeout, l.flags.record.as_deref()).await {
-                Ok(inst) => drive(Guarded::new(inst, guard(settings), timeout), l).await,
+                Ok(inst) => drive(Guarded::new(inst, guard(settings), timeout).erased(), l).await,
                 Err(e) => Err(not_started(l.journal, e.context(format!("cannot open CreaTec STMAFM ({})", c.prog_id)))),
             }
         }
@@ -290,8 +290,9 @@ fn not_started(journal: Journal, e: anyhow::Error) -> anyhow::Error {
     e
 }
 
-/// Runs a session on an instrument with the chosen front-end until it ends.
-async fn drive<I: crate::instrument::Instrument + 'static>(inst: Guarded<I>, l: Launch<'_>) -> anyhow::Result<Ended> {
+/// Runs a session on an instrument with the chosen front-end until it ends (one copy for every
+/// instrument kind: the session runs on the erased instrument anyway).
+async fn drive(inst: Guarded<crate::instrument::AnyInstrument>, l: Launch<'_>) -> anyhow::Result<Ended> {
     let (tx, rx) = tokio::sync::mpsc::channel(1024);
     let run_dir = l.cfg.run_dir.clone();
     let host = l.flags.host;

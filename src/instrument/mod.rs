@@ -3,6 +3,7 @@
 //! by [`safety::Guarded`], the only way the session reaches an instrument.
 
 pub mod createc;
+pub mod erased;
 pub mod nanonis;
 pub mod ramp;
 pub mod recovery;
@@ -10,6 +11,7 @@ pub mod safety;
 pub mod sim;
 pub mod types;
 
+pub use erased::AnyInstrument;
 pub use types::*;
 
 use crate::image::{ScanFrame, ScanImage};

@@ -2,7 +2,7 @@
 //! outside it never reaches the instrument; it is refused (no silent clipping). Every call also
 //! gets a timeout here.
 
-use super::{Capabilities, Channel, DragSpec, Imaging, Instrument, InstrumentError, InstrumentResult, PulseSpec, Trace};
+use super::{AnyInstrument, Capabilities, Channel, DragSpec, Imaging, Instrument, InstrumentError, InstrumentResult, PulseSpec, Trace};
 use crate::config::envelope::SafetySettings;
 use crate::image::{ScanFrame, ScanImage};
 use crate::instrument::ramp::Ramp;
@@ -130,6 +130,18 @@ impl<I: Instrument> Guarded<I> {
             self.check_point("scan frame corner", f.to_lab(fx, fy))?;
         }
         Ok(())
+    }
+}
+
+impl<I: Instrument + 'static> Guarded<I> {
+    /// The same envelope over the same instrument with its type erased: what the session and the
+    /// mask sweep run on, so that they are compiled once ([`super::erased`]).
+    pub fn erased(self) -> Guarded<AnyInstrument> {
+        Guarded {
+            inner: AnyInstrument::new(self.inner),
+            limits: self.limits,
+            timeout: self.timeout,
+        }
     }
 }
 

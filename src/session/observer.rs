@@ -40,3 +40,26 @@ pub trait Observer: Send {
 pub struct NoObserver;
 
 impl Observer for NoObserver {}
+
+/// A boxed observer is one: every method forwards (none falls back to a default), so the session
+/// can run on `Box<dyn Observer>` and be compiled once.
+impl<O: Observer + ?Sized> Observer for Box<O> {
+    fn step(&mut self, record: &StepRecord, agent: &Agent) -> Result<(), String> {
+        (**self).step(record, agent)
+    }
+    fn event(&mut self, event: &Event) -> Result<(), String> {
+        (**self).event(event)
+    }
+    fn finish(&mut self, agents: &[&Agent], outcome: &Outcome) -> Result<(), String> {
+        (**self).finish(agents, outcome)
+    }
+    fn goals(&mut self, moieties: &[MoietyPlan], cyclic: bool) -> Result<(), String> {
+        (**self).goals(moieties, cyclic)
+    }
+    fn scan(&mut self, image: &ScanImage, n: u64) -> Result<(), String> {
+        (**self).scan(image, n)
+    }
+    fn stopped_short(&mut self, why: &str) {
+        (**self).stopped_short(why)
+    }
+}

@@ -11,7 +11,7 @@ use crate::geom::Pose;
 use crate::geom::frames::{agent_frame, drag_path, goal_vector, motion, polar, tip_position};
 use crate::image::{ScanFrame, ScanImage};
 use crate::instrument::safety::Guarded;
-use crate::instrument::{Channel, DragSpec, Instrument, InstrumentError, PulseSpec};
+use crate::instrument::{AnyInstrument, Channel, DragSpec, Instrument, InstrumentError, PulseSpec};
 use crate::learn::{Agent, Transition};
 use crate::vision::{DetectParams, find_moiety};
 use std::collections::VecDeque;
@@ -113,6 +113,17 @@ pub fn spawn_directed<I: Instrument + 'static, O: Observer + 'static>(
     inst: Guarded<I>,
     cfg: SessionConfig,
     observer: O,
+    director: Option<Box<dyn super::director::Director>>,
+) -> (SessionHandle, tokio::task::JoinHandle<Outcome>) {
+    start(inst.erased(), cfg, Box::new(observer), director)
+}
+
+/// [`spawn_directed`] on the erased instrument and observer: the session loop is compiled for
+/// these two types only.
+fn start(
+    inst: Guarded<AnyInstrument>,
+    cfg: SessionConfig,
+    observer: Box<dyn Observer>,
     director: Option<Box<dyn super::director::Director>>,
 ) -> (SessionHandle, tokio::task::JoinHandle<Outcome>) {
     let (ctx, crx) = mpsc::channel(CHANNEL);
