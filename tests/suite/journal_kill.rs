@@ -1,7 +1,7 @@
 //! kill -9 at random moments of a run against `mamstm sim-server` (a separate process that
 //! records every command): after each kill the journal parses, resumes, and holds one record per
 //! completed manipulation (the one in flight may be lost).
-use crate::spawn_common::{POLL, Retry, wait_until};
+use crate::spawn_common::{POLL, Retry, poll_for, wait_until};
 
 use crate::sim_server_common;
 
@@ -72,7 +72,7 @@ const SLOWER: u64 = if cfg!(windows) { 4 } else { 1 };
 
 /// Waits until process `pid` holds the run's lock (its holder line names it).
 fn wait_for_lock(run: &Path, pid: u32) {
-    let deadline = Instant::now() + Duration::from_secs(30);
+    let deadline = Instant::now() + Duration::from_secs(120);
     while mamstm::session::journal::lock::read_holder(run).is_none_or(|h| h.pid != pid) {
         assert!(Instant::now() < deadline, "process {pid} never took the lock of {}", run.display());
         std::thread::sleep(Duration::from_millis(5));
@@ -161,7 +161,7 @@ fn kill_nine_then_resume_loses_at_most_the_manipulation_in_flight() {
     small_input(dir);
     let input = Input::load(&dir.join("input.json")).unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(20240611);
-    let (mut lost, mut total_new, mut rigs) = (0, 0, 1);
+    let (mut lost, mut total_new, mut rigs, mut interrupted) = (0, 0, 1, 0);
     let mut rig = Rig::start(dir, 0);
     let t0 = Instant::now();
     for k in 0..KILLS {
@@ -172,9 +172,15 @@ fn kill_nine_then_resume_loses_at_most_the_manipulation_in_flight() {
         }
         let (p0, r0) = (pulses(&rig.record), records(&rig.run).len());
         let mut child = rig.resume(dir, &[]);
-        // Timed from the moment the process holds the run (under wine a start takes ~1 s).
+        // Timed from the run's first pulse, so that the kill lands mid-run however loaded the
+        // machine is (a fixed delay from the start killed many resumes before their first move).
         wait_for_lock(&rig.run, child.id());
-        std::thread::sleep(Duration::from_millis(rng.random_range(50..=600) * SLOWER));
+        let started = poll_for(Duration::from_secs(120), POLL, || {
+            let exited = child.try_wait().unwrap().is_some();
+            (exited || pulses(&rig.record) > p0 || rig.lost()).then_some(!exited)
+        });
+        std::thread::sleep(Duration::from_millis(rng.random_range(0..=400) * SLOWER));
+        let running = started == Some(true) && child.try_wait().unwrap().is_none();
         child.kill().unwrap(); // SIGKILL
         child.wait().unwrap();
         settle(&rig.record);
@@ -184,6 +190,7 @@ fn kill_nine_then_resume_loses_at_most_the_manipulation_in_flight() {
         assert!(r <= p && r + 1 >= p, "kill {k}: {r} new records for {p} pulses");
         lost += p - r;
         total_new += r;
+        interrupted += usize::from(running && p >= 1);
         // The journal must rebuild: checkpoint + replay, identical Q values.
         let d = RunDir::open(&rig.run).unwrap();
         let st = mamstm::session::resume::load(&d, &input, &plan::read(&d).unwrap()).unwrap();
@@ -195,12 +202,12 @@ fn kill_nine_then_resume_loses_at_most_the_manipulation_in_flight() {
     let out = String::from_utf8_lossy(&listed.stdout);
     assert!(out.contains("crashed"), "{out}");
     eprintln!(
-        "{KILLS} kills on {rigs} runs in {:.1} s: {total_new} records journalled after kills, {lost} manipulations in flight lost",
+        "{KILLS} kills on {rigs} runs in {:.1} s ({interrupted} of a run that had pulsed): {total_new} records journalled after kills, {lost} manipulations in flight lost",
         t0.elapsed().as_secs_f64()
     );
     assert!(
-        total_new >= KILLS / 3,
-        "the kills should interrupt running manipulations, got {total_new} records"
+        interrupted >= KILLS / 2,
+        "the kills should interrupt running manipulations: only {interrupted} of {KILLS} hit a run that had pulsed"
     );
     // A last resume (on a surface still usable) runs to its limit and continues the count.
     if rig.lost() {

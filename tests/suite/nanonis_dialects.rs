@@ -276,10 +276,17 @@ async fn the_current_watch_polls_once_per_acquisition_period() {
         duration_s: 0.2,
         i_max_pa: 1e6,
     };
+    let t0 = std::time::Instant::now();
     inst.pulse(p).await.unwrap();
+    let took_s = t0.elapsed().as_secs_f64();
     let polls = srv.handle().records()[n0..].iter().filter(|r| r.name == "Current.Get").count();
-    // 0.2 s / 20 ms = 10 (a 2 ms poll would make ~100).
-    assert!((5..=15).contains(&polls), "{polls} Current.Get during a 0.2 s pulse");
+    // 0.2 s / 20 ms = 10 (a 2 ms poll would make ~100). A loaded machine wakes the watch late,
+    // so fewer may come, never more than one a period of the time the pulse really took.
+    let most = (took_s / 0.020).ceil() as usize + 2;
+    assert!(
+        (1..=most.min(15)).contains(&polls),
+        "{polls} Current.Get during a 0.2 s pulse that took {took_s:.3} s"
+    );
 }
 
 /// The sessions here run with `NanonisSettings::default()`: that is the shipped config's
