@@ -43,21 +43,25 @@ impl Candidate {
     }
 }
 
-/// Truncation toward zero of a value in [0, 2^23) as a float, without a libm call.
+/// Truncation toward zero of a value in [0, 2^23), without a libm call; one vector instruction
+/// (a saturating `as i32` would be converted lane by lane).
 #[inline(always)]
-fn trunc(x: f32) -> f32 {
-    // SAFETY: callers pass finite values in [0, 2^23), which an i32 holds exactly: the only
+fn trunc_i32(x: f32) -> i32 {
+    // SAFETY: callers pass finite values of magnitude below 2^23, which an i32 holds: the only
     // public way in, `Agent::learn`, rejects non-finite and out-of-range transitions first
     // (`Transition::check`), and `candidate` clamps d.
-    unsafe { x.to_int_unchecked::<i32>() as f32 }
+    unsafe { x.to_int_unchecked::<i32>() }
 }
 
-/// atan(t) for t in [0, 1] (Cephes atanf reduction and polynomial).
+/// atan(n / m) for 0 ≤ n ≤ m, m > 0 (Cephes atanf reduction and polynomial). The reduction
+/// above tan(π/8), x = (t − 1)/(t + 1) with t = n/m, is taken as (n − m)/(n + m): one
+/// division instead of two, and no rounding of t.
 #[inline(always)]
-fn atan_unit(t: f32) -> f32 {
+fn atan_ratio(n: f32, m: f32) -> f32 {
     const TAN_PI_8: f32 = 0.414_213_57;
-    let big = t > TAN_PI_8;
-    let x = if big { (t - 1.0) / (t + 1.0) } else { t };
+    let big = n > TAN_PI_8 * m;
+    let (num, den) = if big { (n - m, n + m) } else { (n, m) };
+    let x = num / den;
     let base = if big { std::f32::consts::FRAC_PI_4 } else { 0.0 };
     let z = x * x;
     let p = (((8.053_744_5e-2 * z - 1.387_768_6e-1) * z + 1.997_771_1e-1) * z - 3.333_295e-1) * z * x + x;
@@ -69,8 +73,7 @@ fn atan_unit(t: f32) -> f32 {
 pub fn atan2_approx(y: f32, x: f32) -> f32 {
     let (ax, ay) = (x.abs(), y.abs());
     let (mx, mn) = if ay > ax { (ay, ax) } else { (ax, ay) };
-    let t = if mx > 0.0 { mn / mx } else { 0.0 };
-    let mut r = atan_unit(t);
+    let mut r = if mx > 0.0 { atan_ratio(mn, mx) } else { 0.0 };
     if ay > ax {
         r = std::f32::consts::FRAC_PI_2 - r;
     }
@@ -117,19 +120,20 @@ impl PolarBinner {
         // Clamped into [0, n_d − 0.5] so that truncation is floor and the last bin absorbs d > d_max.
         let ud_raw = (d - self.d_min) * self.inv_d_step + 0.5;
         let ud = ud_raw.max(0.0).min(top - 0.5);
-        let kd = trunc(ud);
-        let fd = ud - kd;
+        let kd_i = trunc_i32(ud);
+        let fd = ud - kd_i as f32;
         // A boundary only matters strictly inside the grid.
         let d_amb = (fd < self.margin_d) & (ud_raw > 0.0) | (fd > 1.0 - self.margin_d) & (ud_raw < top - 0.5);
         let deg = atan2_approx(gy, gx) * (180.0 / std::f32::consts::PI);
         let u = (deg - self.phi_min_deg) * self.inv_phi_step + 0.5 + self.phi_shift;
         // u mod n_phi in floats (an integer % would not vectorise).
         let n = self.n_phi as f32;
-        let um = u - n * trunc(u * (1.0 / n));
-        let k = trunc(um);
-        let f = um - k;
+        let um = u - n * trunc_i32(u * (1.0 / n)) as f32;
+        let k = trunc_i32(um);
+        let f = um - k as f32;
         let p_amb = (f < self.margin_phi) | (f > 1.0 - self.margin_phi) | (um >= n);
-        let s = kd * n + k;
+        // In integers: an f32 → u32 conversion has no vector instruction (it went lane by lane).
+        let s = kd_i.wrapping_mul(self.n_phi as i32).wrapping_add(k);
         if d_amb | p_amb { Candidate::UNDECIDED } else { Candidate(s as u32) }
     }
 
