@@ -24,6 +24,9 @@ use crate::config::space::{ActionSpace, StateSpace};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+/// States per chunk of the geometry loops (their scratch stays in L1).
+const CHUNK: usize = 256;
+
 /// How many states ahead pass 2 prefetches its Q-table line.
 const PREFETCH: usize = 32;
 
@@ -66,45 +69,97 @@ pub struct Learned {
     pub updated: usize,
 }
 
-/// The branch-free part of pass 1: virtual goal after the motion, reward, candidate next state.
-struct Geometry<'a> {
+/// Pass 1 of the sweep: each active state's target r + γ max Q(s', ·), or r when the goal is
+/// reached, all from the table before the update.
+struct Targets<'a> {
     m: &'a Motion,
     reward: &'a Reward,
     binner: &'a PolarBinner,
+    states: &'a StateSpace,
+    row_max: &'a [f32],
+    gamma: f32,
     radius: f32,
 }
 
-impl Geometry<'_> {
-    /// Runs the loop with the widest vector unit the CPU has (same IEEE results on each: no FMA).
-    fn run<const LATERAL: bool>(&self, gx: &[f32], gy: &[f32], d: &[f32], r: &mut [f32], cand: &mut [Candidate]) {
+/// One chunk's intermediate values (they stay in L1).
+struct Chunk {
+    nx: [f32; CHUNK],
+    ny: [f32; CHUNK],
+    dn: [f32; CHUNK],
+    t: [f32; CHUNK],
+    cand: [Candidate; CHUNK],
+}
+
+impl Targets<'_> {
+    /// Runs the loops with the widest vector unit the CPU has (same IEEE results on each: no FMA).
+    fn run<const LATERAL: bool>(&self, gx: &[f32], gy: &[f32], d: &[f32], target: &mut [f32]) {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { self.run_avx2::<LATERAL>(gx, gy, d, r, cand) };
+            return unsafe { self.run_avx2::<LATERAL>(gx, gy, d, target) };
         }
-        self.body::<LATERAL>(gx, gy, d, r, cand)
+        self.body::<LATERAL>(gx, gy, d, target)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn run_avx2<const LATERAL: bool>(&self, gx: &[f32], gy: &[f32], d: &[f32], r: &mut [f32], cand: &mut [Candidate]) {
-        self.body::<LATERAL>(gx, gy, d, r, cand)
+    unsafe fn run_avx2<const LATERAL: bool>(&self, gx: &[f32], gy: &[f32], d: &[f32], target: &mut [f32]) {
+        self.body::<LATERAL>(gx, gy, d, target)
     }
 
+    /// Chunk by chunk, in stages, each a loop with a short dependency chain (see
+    /// [`PolarBinner::candidates`]); the branch-free stages vectorise.
     #[inline(always)]
-    fn body<const LATERAL: bool>(&self, gx: &[f32], gy: &[f32], d: &[f32], r: &mut [f32], cand: &mut [Candidate]) {
-        let geo = gx.iter().zip(gy).zip(d).zip(r.iter_mut()).zip(cand.iter_mut());
-        for ((((&gx, &gy), &d0), r), cand) in geo {
-            let (nx, ny) = self.m.apply(gx, gy);
-            let dn = (nx * nx + ny * ny).sqrt();
+    fn body<const LATERAL: bool>(&self, gx: &[f32], gy: &[f32], d: &[f32], target: &mut [f32]) {
+        let mut c = Chunk {
+            nx: [0.0; CHUNK],
+            ny: [0.0; CHUNK],
+            dn: [0.0; CHUNK],
+            t: [0.0; CHUNK],
+            cand: [Candidate::UNDECIDED; CHUNK],
+        };
+        let chunks = gx.chunks(CHUNK).zip(gy.chunks(CHUNK)).zip(d.chunks(CHUNK)).zip(target.chunks_mut(CHUNK));
+        for (((gx, gy), d), target) in chunks {
+            let k = gx.len();
+            let (nx, ny, dn) = (&mut c.nx[..k], &mut c.ny[..k], &mut c.dn[..k]);
+            self.motion(gx, gy, nx, ny, dn);
+            self.rewards::<LATERAL>(d, dn, target);
+            self.binner.candidates(nx, ny, dn, &mut c.t[..k], &mut c.cand[..k]);
+            self.bootstrap(nx, ny, dn, &c.cand[..k], target);
+        }
+    }
+
+    /// Each virtual goal after the motion, and its length.
+    #[inline(always)]
+    fn motion(&self, gx: &[f32], gy: &[f32], nx: &mut [f32], ny: &mut [f32], dn: &mut [f32]) {
+        for ((((&gx, &gy), nx), ny), dn) in gx.iter().zip(gy).zip(nx).zip(ny).zip(dn) {
+            (*nx, *ny) = self.m.apply(gx, gy);
+            *dn = (*nx * *nx + *ny * *ny).sqrt();
+        }
+    }
+
+    /// The reward of each virtual goal, from its distance before (`d`) and after (`dn`).
+    #[inline(always)]
+    fn rewards<const LATERAL: bool>(&self, d: &[f32], dn: &[f32], r: &mut [f32]) {
+        for ((&d0, &dn), r) in d.iter().zip(dn).zip(r) {
             *r = if LATERAL {
                 self.reward.lateral(dn)
             } else {
                 self.reward.vertical(d0, dn)
             };
-            let c = self.binner.candidate(nx, ny, dn);
-            // Terminal transitions need no next state.
-            *cand = if dn < self.radius { Candidate::TERMINAL } else { c };
+        }
+    }
+
+    /// target = r + γ max Q(s', ·) unless the goal is reached; the exact binning decides where
+    /// the fast one abstained (a vector near a bin boundary).
+    #[inline(always)]
+    fn bootstrap(&self, nx: &[f32], ny: &[f32], dn: &[f32], cand: &[Candidate], target: &mut [f32]) {
+        for ((((&x, &y), &dn), &c), t) in nx.iter().zip(ny).zip(dn).zip(cand).zip(target) {
+            if dn < self.radius {
+                continue;
+            }
+            let s2 = c.state().unwrap_or_else(|| self.states.bin_vec(x, y));
+            *t += self.gamma * self.row_max[s2];
         }
     }
 }
@@ -121,13 +176,9 @@ struct Sweep {
     target: Vec<f32>,
     /// Scratch: action per active state (None: the drag falls outside this state's action box).
     act: Vec<Option<u32>>,
-    /// Scratch: Q values before the write.
-    old: Vec<f32>,
     /// The first active state when the active states are consecutive (they are on a d grid that
     /// starts at 0: the terminal states are the first distance bins).
     contiguous_from: Option<usize>,
-    /// Scratch: next state per active state.
-    cand: Vec<Candidate>,
     /// The goal radius the active states were chosen with.
     radius: f32,
 }
@@ -344,30 +395,18 @@ impl Agent {
     }
 
     /// Pass 1: every active state's target r + γ max Q(s', ·), or r when the goal is reached.
-    /// The geometry loop is branch-free so that it vectorises; the gather of row maxima and the
-    /// rare exact re-binning near a boundary follow in a scalar loop.
     fn sweep_targets<const LATERAL: bool>(&mut self, m: &Motion) {
         let sw = &mut self.sweep;
-        let g = Geometry {
+        let targets = Targets {
             m,
             reward: &self.reward,
             binner: &self.binner,
+            states: &self.states,
+            row_max: self.q.row_maxima(),
+            gamma: self.params.gamma,
             radius: self.params.radius_nm,
         };
-        g.run::<LATERAL>(&sw.gx, &sw.gy, &sw.d, &mut sw.target, &mut sw.cand);
-        let gamma = self.params.gamma;
-        let row_max = self.q.row_maxima();
-        for i in 0..sw.active.len() {
-            let c = sw.cand[i];
-            if c == Candidate::TERMINAL {
-                continue;
-            }
-            let s2 = c.state().unwrap_or_else(|| {
-                let (nx, ny) = m.apply(sw.gx[i], sw.gy[i]);
-                self.states.bin_vec(nx, ny)
-            });
-            sw.target[i] += gamma * row_max[s2];
-        }
+        targets.run::<LATERAL>(&sw.gx, &sw.gy, &sw.d, &mut sw.target);
     }
 
     /// The action each active state is updated for (lateral: the same drag seen from its goal).
@@ -389,7 +428,7 @@ impl Agent {
     fn sweep_write(&mut self) -> usize {
         if let (Mode::Vertical, Some(first), Some(Some(a))) = (self.mode, self.sweep.contiguous_from, self.sweep.act.first().copied()) {
             let sw = &mut self.sweep;
-            self.q.update_column(a as usize, first, &sw.target, self.params.alpha, &mut sw.old);
+            self.q.update_column(a as usize, first, &sw.target, self.params.alpha);
             return sw.active.len();
         }
         let sw = &self.sweep;
@@ -476,8 +515,6 @@ impl Sweep {
             d: vec![],
             target: vec![],
             act: vec![],
-            cand: vec![],
-            old: vec![],
             contiguous_from: None,
             radius,
         };
@@ -494,7 +531,6 @@ impl Sweep {
         }
         sw.target = vec![0.0; sw.active.len()];
         sw.act = vec![None; sw.active.len()];
-        sw.cand = vec![Candidate::UNDECIDED; sw.active.len()];
         let first = sw.active.first().copied().unwrap_or(0) as usize;
         let consecutive = sw.active.iter().enumerate().all(|(k, &s)| s as usize == first + k);
         sw.contiguous_from = (consecutive && !sw.active.is_empty()).then_some(first);

@@ -59,65 +59,140 @@ impl Top {
     /// maximum (the unique maximum fell and the value below it is not known): rescan.
     #[inline(always)]
     pub fn change(&mut self, old: f32, new: f32) -> bool {
-        if old == self.max {
-            self.max_changed(new)
-        } else {
-            self.other_changed(old, new);
-            true
+        let (t, ok) = self.changed(old, new);
+        *self = t;
+        ok
+    }
+
+    /// The tracker after one member changed from `old` to `new`, and false when it cannot tell
+    /// the new maximum (then `self` unchanged). Branch-free — selects only — so that a sweep over
+    /// many trackers vectorises: remove `old`, then insert `new`.
+    #[inline(always)]
+    pub fn changed(self, old: f32, new: f32) -> (Self, bool) {
+        let Self { max, ties, second, second_n } = self;
+        // Remove old: one tie fewer, or one second fewer (at 0 the second stays a valid bound).
+        let at_max = old == max;
+        let n1 = second_n - (!at_max & (old == second) & (second_n > 0)) as u32;
+        let t1 = ties - at_max as u32;
+        // The unique maximum left: an exact second takes over (below it only a bound is known);
+        // without one the maximum is unknown, and only a new value above the bound can tell it.
+        let promote = (t1 == 0) & (n1 > 0);
+        let unknown = (t1 == 0) & (n1 == 0);
+        let (m2, t2, n2) = if promote { (second, n1, 0) } else { (max, t1, n1) };
+        // Insert new.
+        let fail = unknown & (new <= second);
+        let above = !unknown & (new > m2);
+        let level = !unknown & (new == m2);
+        let below = !unknown & (new < m2);
+        let new_max = above | unknown;
+        let new_second = below & (new > second);
+        let one_more = below & (new == second) & (n2 > 0);
+        let out = Self {
+            max: if new_max { new } else { m2 },
+            ties: if new_max { 1 } else { t2 + level as u32 },
+            second: if above { m2 } else if new_second { new } else { second },
+            second_n: if above { t2 } else if new_second { 1 } else { n2 + one_more as u32 },
+        };
+        (if fail | (old == new) { self } else { out }, !fail | (old == new))
+    }
+}
+
+/// Trackers of many sets, field by field (`[set]` each), so that a sweep over consecutive sets
+/// loads and stores whole vectors of each field.
+#[derive(Debug, Clone)]
+struct Tops {
+    max: Vec<f32>,
+    ties: Vec<u32>,
+    second: Vec<f32>,
+    second_n: Vec<u32>,
+}
+
+impl Tops {
+    /// `n` copies of `t`.
+    fn filled(t: Top, n: usize) -> Result<Self, String> {
+        Ok(Self {
+            max: filled_vec(t.max, n)?,
+            ties: filled_vec(t.ties, n)?,
+            second: filled_vec(t.second, n)?,
+            second_n: filled_vec(t.second_n, n)?,
+        })
+    }
+
+    /// Tracker i.
+    #[inline(always)]
+    fn get(&self, i: usize) -> Top {
+        Top {
+            max: self.max[i],
+            ties: self.ties[i],
+            second: self.second[i],
+            second_n: self.second_n[i],
         }
     }
 
-    /// A value below the maximum changed.
+    /// Replaces tracker i.
     #[inline(always)]
-    fn other_changed(&mut self, old: f32, new: f32) {
-        if old == self.second && self.second_n > 0 {
-            self.second_n -= 1; // at 0 the old value stays a valid bound
-        }
-        if new > self.max {
-            (self.second, self.second_n) = (self.max, self.ties);
-            (self.max, self.ties) = (new, 1);
-        } else if new == self.max {
-            self.ties += 1;
-        } else {
-            self.lower_value(new);
-        }
+    fn set(&mut self, i: usize, t: Top) {
+        (self.max[i], self.ties[i], self.second[i], self.second_n[i]) = (t.max, t.ties, t.second, t.second_n);
     }
 
-    /// A value equal to the maximum changed.
-    #[inline(always)]
-    fn max_changed(&mut self, new: f32) -> bool {
-        if new > self.max {
-            if self.ties > 1 {
-                (self.second, self.second_n) = (self.max, self.ties - 1);
-                self.ties = 1;
-            }
-            self.max = new;
-        } else if new < self.max {
-            if self.ties > 1 {
-                self.ties -= 1;
-                self.lower_value(new);
-            } else if new > self.second {
-                self.max = new;
-            } else if self.second_n > 0 {
-                // The second becomes the maximum; what lies below it is only bounded by it.
-                self.max = self.second;
-                self.ties = self.second_n + (new == self.second) as u32;
-                self.second_n = 0;
-            } else {
-                return false;
-            }
+    /// The fields of trackers `first .. first + len`.
+    fn slices(&mut self, first: usize, len: usize) -> TopSlices<'_> {
+        TopSlices {
+            max: &mut self.max[first..][..len],
+            ties: &mut self.ties[first..][..len],
+            second: &mut self.second[first..][..len],
+            second_n: &mut self.second_n[first..][..len],
         }
-        true
     }
+}
 
-    /// A value below the maximum arrived.
-    #[inline(always)]
-    fn lower_value(&mut self, new: f32) {
-        if new > self.second {
-            (self.second, self.second_n) = (new, 1);
-        } else if new == self.second && self.second_n > 0 {
-            self.second_n += 1;
-        }
+/// The fields of consecutive trackers.
+struct TopSlices<'a> {
+    max: &'a mut [f32],
+    ties: &'a mut [u32],
+    second: &'a mut [f32],
+    second_n: &'a mut [u32],
+}
+
+/// One column of the vertical sweep: its values, targets, and the trackers of its blocks and
+/// rows (state k of each slice is the same state).
+struct Column<'a> {
+    q: &'a mut [f32],
+    targets: &'a [f32],
+    alpha: f32,
+    blocks: TopSlices<'a>,
+    rows: TopSlices<'a>,
+    /// Out: [`RESCAN_BLOCK`] or [`RESCAN_ROW`] where the trackers cannot tell (else 0).
+    later: &'a mut [u8],
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn sweep_column_avx2(c: Column<'_>) {
+    sweep_column(c)
+}
+
+/// Q(s, a) += α (target − Q(s, a)), then the block tracker, then — where the block maximum moved —
+/// the row tracker, all branch-free so that it vectorises; where a tracker cannot tell, it is left
+/// as it was and the state marked. (Before: one branchy loop, ~18 cycles a state.)
+#[inline(always)]
+fn sweep_column(c: Column<'_>) {
+    let (b, r) = (c.blocks, c.rows);
+    let values = c.q.iter_mut().zip(c.targets).zip(c.later.iter_mut());
+    let blocks = b.max.iter_mut().zip(b.ties.iter_mut()).zip(b.second.iter_mut().zip(b.second_n.iter_mut()));
+    let rows = r.max.iter_mut().zip(r.ties.iter_mut()).zip(r.second.iter_mut().zip(r.second_n.iter_mut()));
+    for (((q, &t), later), (((bm, bt), (bs, bn)), ((rm, rt), (rs, rn)))) in values.zip(blocks.zip(rows)) {
+        let before = *q;
+        *q += c.alpha * (t - before);
+        let block = Top { max: *bm, ties: *bt, second: *bs, second_n: *bn };
+        let (block2, block_ok) = block.changed(before, *q);
+        (*bm, *bt, *bs, *bn) = (block2.max, block2.ties, block2.second, block2.second_n);
+        let moved = block_ok & (block2.max != block.max);
+        let row = Top { max: *rm, ties: *rt, second: *rs, second_n: *rn };
+        let (row2, row_ok) = row.changed(block.max, block2.max);
+        let row3 = if moved & row_ok { row2 } else { row };
+        (*rm, *rt, *rs, *rn) = (row3.max, row3.ties, row3.second, row3.second_n);
+        *later = if !block_ok { RESCAN_BLOCK } else if moved & !row_ok { RESCAN_ROW } else { 0 };
     }
 }
 
@@ -129,12 +204,17 @@ pub struct QTable {
     n_pos: usize,
     q: Vec<f32>,
     /// Per block, `[pair][state]`.
-    blocks: Vec<Top>,
-    /// Per row, `[state]`.
-    rows: Vec<Top>,
-    /// The row maxima alone, `[state]`, for the sweep's gather.
-    row_max: Vec<f32>,
+    blocks: Tops,
+    /// Per row, `[state]`; `rows.max` are the row maxima the sweep gathers.
+    rows: Tops,
+    /// Scratch of [`QTable::update_column`]: per state, the rescans left for after its loop.
+    later: Vec<u8>,
 }
+
+/// [`QTable::update_column`]'s marks: the block needs a rescan (and then its row).
+const RESCAN_BLOCK: u8 = 1;
+/// [`QTable::update_column`]'s marks: the row needs a rescan.
+const RESCAN_ROW: u8 = 2;
 
 impl QTable {
     /// An all-zero table.
@@ -153,9 +233,9 @@ impl QTable {
             n_pairs,
             n_pos,
             q: huge_zeroed(n)?,
-            blocks: filled_vec(Top::uniform(0.0, n_pos), n_states * n_pairs)?,
-            rows: filled_vec(Top::uniform(0.0, n_pairs), n_states)?,
-            row_max: filled_vec(0.0, n_states)?,
+            blocks: Tops::filled(Top::uniform(0.0, n_pos), n_states * n_pairs)?,
+            rows: Tops::filled(Top::uniform(0.0, n_pairs), n_states)?,
+            later: Vec::new(),
         })
     }
 
@@ -187,12 +267,12 @@ impl QTable {
     /// max_a Q(s, a), exact.
     #[inline(always)]
     pub fn row_max(&self, s: usize) -> f32 {
-        self.row_max[s]
+        self.rows.max[s]
     }
 
     /// All row maxima, indexed by state.
     pub fn row_maxima(&self) -> &[f32] {
-        &self.row_max
+        &self.rows.max
     }
 
     /// Hints the CPU to fetch the cache line of Q(s, a) (the sweep's writes stride the table).
@@ -224,25 +304,53 @@ impl QTable {
     }
 
     /// Q(s, a) += α (target_k − Q(s, a)) for one action and the consecutive states
-    /// `first_state + k`: the vertical sweep. The values update as one vectorised run; the maxima
-    /// follow, with the common case (neither old nor new value is the block's maximum) cheap.
-    pub fn update_column(&mut self, a: usize, first_state: usize, targets: &[f32], alpha: f32, old: &mut Vec<f32>) {
-        let n = self.n_states;
-        let start = a * n + first_state;
-        let col = &mut self.q[start..start + targets.len()];
-        old.clear();
-        old.extend_from_slice(col);
-        for (q, &t) in col.iter_mut().zip(targets) {
-            *q += alpha * (t - *q);
+    /// `first_state + k`: the vertical sweep. One vectorised pass over the column and the
+    /// trackers of its blocks and rows (see [`sweep_column`]); the rare rescans follow.
+    pub fn update_column(&mut self, a: usize, first_state: usize, targets: &[f32], alpha: f32) {
+        let (n, p, len) = (self.n_states, a / self.n_pos, targets.len());
+        let mut later = std::mem::take(&mut self.later);
+        later.clear();
+        later.resize(len, 0);
+        let column = Column {
+            q: &mut self.q[a * n + first_state..][..len],
+            targets,
+            alpha,
+            blocks: self.blocks.slices(p * n + first_state, len),
+            rows: self.rows.slices(first_state, len),
+            later: &mut later,
+        };
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { sweep_column_avx2(column) };
+        } else {
+            sweep_column(column);
         }
-        let p = a / self.n_pos;
-        for (k, &before) in old.iter().enumerate() {
-            let (s, new) = (first_state + k, self.q[start + k]);
-            let b = &mut self.blocks[p * n + s];
-            if new < b.max && before != b.max {
-                b.other_changed(before, new); // the block maximum stays: the row is untouched
+        #[cfg(not(target_arch = "x86_64"))]
+        sweep_column(column);
+        self.rescan_later(p, first_state, &later);
+        self.later = later;
+    }
+
+    /// The rescans [`QTable::update_column`] left for pair p, their lines fetched first: they
+    /// lie far apart, and asked for together they arrive together.
+    fn rescan_later(&mut self, p: usize, first_state: usize, later: &[u8]) {
+        let n = self.n_states;
+        let marked = || later.iter().enumerate().filter(|(_, m)| **m != 0).map(|(k, &m)| (first_state + k, m));
+        for (s, m) in marked() {
+            match m {
+                RESCAN_BLOCK => (p * self.n_pos..(p + 1) * self.n_pos).for_each(|a| prefetch_line(&self.q[a * n + s])),
+                _ => (0..self.n_pairs).for_each(|p| prefetch_line(&self.blocks.max[p * n + s])),
+            }
+        }
+        for (s, m) in marked() {
+            if m == RESCAN_BLOCK {
+                let was = self.blocks.max[p * n + s];
+                let top = self.block_top(s, p);
+                self.blocks.set(p * n + s, top);
+                self.row_changed(s, was, top.max);
             } else {
-                self.track(s, a, before, new);
+                self.rescan_row(s);
             }
         }
     }
@@ -258,16 +366,25 @@ impl QTable {
     fn track(&mut self, s: usize, a: usize, old: f32, value: f32) {
         let p = a / self.n_pos;
         let bi = p * self.n_states + s;
-        let before = self.blocks[bi].max;
-        if !self.blocks[bi].change(old, value) {
-            self.blocks[bi] = self.block_top(s, p);
+        let mut b = self.blocks.get(bi);
+        let before = b.max;
+        if !b.change(old, value) {
+            b = self.block_top(s, p);
         }
-        let after = self.blocks[bi].max;
+        self.blocks.set(bi, b);
+        self.row_changed(s, before, b.max);
+    }
+
+    /// Row s after one of its block maxima changed from `before` to `after`.
+    #[inline(always)]
+    fn row_changed(&mut self, s: usize, before: f32, after: f32) {
         if after != before {
-            if !self.rows[s].change(before, after) {
+            let mut r = self.rows.get(s);
+            if r.change(before, after) {
+                self.rows.set(s, r);
+            } else {
                 self.rescan_row(s);
             }
-            self.row_max[s] = self.rows[s].max;
         }
     }
 
@@ -281,16 +398,17 @@ impl QTable {
     /// Recomputes a row's tracker from its block maxima.
     #[inline(never)]
     fn rescan_row(&mut self, s: usize) {
-        let (blocks, n) = (&self.blocks, self.n_states);
-        self.rows[s] = Top::of((0..self.n_pairs).map(|p| blocks[p * n + s].max));
+        let (block_max, n) = (&self.blocks.max, self.n_states);
+        let top = Top::of((0..self.n_pairs).map(|p| block_max[p * n + s]));
+        self.rows.set(s, top);
     }
 
     /// Every action of row s whose value equals the row maximum (for random tie-breaking).
     pub fn argmax_all(&self, s: usize, out: &mut Vec<usize>) {
         out.clear();
-        let m = self.row_max[s];
+        let m = self.rows.max[s];
         for p in 0..self.n_pairs {
-            if self.blocks[p * self.n_states + s].max != m {
+            if self.blocks.max[p * self.n_states + s] != m {
                 continue;
             }
             for a in p * self.n_pos..(p + 1) * self.n_pos {
@@ -305,12 +423,12 @@ impl QTable {
     fn rebuild_maxima(&mut self) {
         for p in 0..self.n_pairs {
             for s in 0..self.n_states {
-                self.blocks[p * self.n_states + s] = self.block_top(s, p);
+                let top = self.block_top(s, p);
+                self.blocks.set(p * self.n_states + s, top);
             }
         }
         for s in 0..self.n_states {
             self.rescan_row(s);
-            self.row_max[s] = self.rows[s].max;
         }
     }
 
@@ -339,6 +457,17 @@ impl QTable {
     }
 }
 
+/// Hints the CPU to fetch the cache line holding `x`.
+#[inline(always)]
+fn prefetch_line<T>(x: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch never faults and changes nothing but the caches.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>((x as *const T).cast())
+    };
+    let _ = x;
+}
+
 /// A zeroed vector whose pages the kernel may back with 2 MiB huge pages: the sweep touches
 /// ~1100 distinct 4 KiB pages per update, and TLB misses were a large part of its cost.
 fn huge_zeroed(n: usize) -> Result<Vec<f32>, String> {
@@ -356,20 +485,27 @@ fn huge_zeroed(n: usize) -> Result<Vec<f32>, String> {
     // SAFETY: allocated by the global allocator with the layout of n f32 (Vec's own layout for
     // capacity n); all-zero bytes are the valid f32 0.0.
     let v = unsafe { Vec::from_raw_parts(ptr, n, n) };
+    advise_huge(v.as_ptr() as usize, n * 4);
+    Ok(v)
+}
+
+/// Asks the kernel to back the whole 2 MiB pages of an allocation with huge pages (before its
+/// pages are first touched, or it only applies later).
+fn advise_huge(start: usize, bytes: usize) {
     #[cfg(target_os = "linux")]
     {
         const HUGE: usize = 2 << 20;
-        let start = v.as_ptr() as usize;
-        let (lo, hi) = (start.next_multiple_of(HUGE), (start + n * 4) & !(HUGE - 1));
+        let (lo, hi) = (start.next_multiple_of(HUGE), (start + bytes) & !(HUGE - 1));
         if hi > lo {
             // SAFETY: the range lies inside the allocation; MADV_HUGEPAGE only changes paging.
             unsafe { libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE) };
         }
     }
-    Ok(v)
+    let _ = (start, bytes);
 }
 
-/// A vector of `n` copies of `x`, allocated fallibly.
+/// A vector of `n` copies of `x`, allocated fallibly, on huge pages where the kernel has them:
+/// a row rescan reads 35 block trackers 150 KB apart, each on its own 4 KiB page otherwise.
 fn filled_vec<T: Clone>(x: T, n: usize) -> Result<Vec<T>, String> {
     let mut v = Vec::new();
     v.try_reserve_exact(n).map_err(|e| {
@@ -378,6 +514,7 @@ fn filled_vec<T: Clone>(x: T, n: usize) -> Result<Vec<T>, String> {
             (n * std::mem::size_of::<T>()) as f64 / (1024.0 * 1024.0)
         )
     })?;
+    advise_huge(v.as_ptr() as usize, n * std::mem::size_of::<T>());
     v.resize(n, x);
     Ok(v)
 }
@@ -389,6 +526,61 @@ mod tests {
 
     fn brute_max(t: &QTable, s: usize) -> f32 {
         (0..t.n_actions()).map(|a| t.get(s, a)).fold(f32::NEG_INFINITY, f32::max)
+    }
+
+    /// The tracker's change as first written, with branches (the reference for `changed`).
+    fn change_by_cases(t: &mut Top, old: f32, new: f32) -> bool {
+        let lower_value = |t: &mut Top, new: f32| {
+            if new > t.second {
+                (t.second, t.second_n) = (new, 1);
+            } else if new == t.second && t.second_n > 0 {
+                t.second_n += 1;
+            }
+        };
+        if old != t.max {
+            if old == t.second && t.second_n > 0 {
+                t.second_n -= 1;
+            }
+            if new > t.max {
+                (t.second, t.second_n) = (t.max, t.ties);
+                (t.max, t.ties) = (new, 1);
+            } else if new == t.max {
+                t.ties += 1;
+            } else {
+                lower_value(t, new);
+            }
+        } else if new > t.max {
+            if t.ties > 1 {
+                (t.second, t.second_n) = (t.max, t.ties - 1);
+                t.ties = 1;
+            }
+            t.max = new;
+        } else if new < t.max {
+            if t.ties > 1 {
+                t.ties -= 1;
+                lower_value(t, new);
+            } else if new > t.second {
+                t.max = new;
+            } else if t.second_n > 0 {
+                t.max = t.second;
+                t.ties = t.second_n + (new == t.second) as u32;
+                t.second_n = 0;
+            } else {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// Every value equal to Q(s, ·)'s maximum, and the maximum, for all states.
+    fn maxima(t: &QTable) -> Vec<(f32, Vec<usize>)> {
+        let mut out = Vec::new();
+        (0..t.n_states)
+            .map(|s| {
+                t.argmax_all(s, &mut out);
+                (t.row_max(s), out.clone())
+            })
+            .collect()
     }
 
     proptest! {
@@ -413,6 +605,47 @@ mod tests {
                     prop_assert_eq!(top.second_n, exact.second_n);
                 }
             }
+        }
+
+        #[test]
+        fn branch_free_change_equals_the_cases(init in proptest::collection::vec(-3i32..3, 1..12), ops in proptest::collection::vec((0usize..12, -4i32..4), 1..200)) {
+            // Trackers reached by changes (bounds, not only exact ones), each change made both ways.
+            let mut vals: Vec<f32> = init.iter().map(|&v| v as f32).collect();
+            let mut top = Top::of(vals.iter().copied());
+            for (i, v) in ops {
+                let i = i % vals.len();
+                let (old, new) = (vals[i], v as f32 * 0.5);
+                vals[i] = new;
+                let (got, ok) = top.changed(old, new);
+                if old == new {
+                    prop_assert_eq!((got, ok), (top, true)); // nothing changed
+                    continue;
+                }
+                let mut want = top;
+                let want_ok = change_by_cases(&mut want, old, new);
+                prop_assert_eq!(ok, want_ok);
+                prop_assert_eq!(got, if ok { want } else { top });
+                top = if ok { got } else { Top::of(vals.iter().copied()) };
+            }
+        }
+
+        #[test]
+        fn a_column_sweep_equals_entry_by_entry_updates(ops in proptest::collection::vec((0usize..12, 0usize..20, proptest::collection::vec(-2i32..3, 30)), 1..60)) {
+            // 50 states × 3 pairs × 4 positions; α = 0.5 on values k/2: exact arithmetic, many ties.
+            let (mut sweep, mut plain) = (QTable::zeros(50, 3, 4), QTable::zeros(50, 3, 4));
+            for (a, first, t) in ops {
+                let t: Vec<f32> = t.iter().map(|&v| v as f32 * 0.5).collect();
+                sweep.update_column(a, first, &t, 0.5);
+                for (k, &t) in t.iter().enumerate() {
+                    let q = plain.get(first + k, a);
+                    plain.set(first + k, a, q + 0.5 * (t - q));
+                }
+                prop_assert_eq!(sweep.values(), plain.values());
+                for s in 0..50 {
+                    prop_assert_eq!(sweep.row_max(s), brute_max(&sweep, s));
+                }
+            }
+            prop_assert_eq!(maxima(&sweep), maxima(&plain));
         }
 
         #[test]
