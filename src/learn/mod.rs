@@ -4,11 +4,13 @@
 pub mod agent;
 pub mod effects;
 pub mod effects_file;
+mod memory;
 pub mod naive;
 pub mod polar;
 pub mod qfile;
 pub mod qtable;
 pub mod reward;
+mod tracker;
 pub mod transition;
 pub mod zero_runs;
 
