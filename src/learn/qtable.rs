@@ -14,112 +14,10 @@
 //! α = 0.001 an update moves a value by a tiny amount, so a falling unique maximum almost always
 //! stays above that bound and stays the maximum: a rescan (121 or 35 values) is rare.
 
-/// The maximum of a set of values, its tie count, and the value below it: exact with its count
-/// when known (`second_n > 0`), otherwise an upper bound (≤ max) on the largest value below max.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Top {
-    /// The exact maximum.
-    pub max: f32,
-    /// How many values equal `max`.
-    pub ties: u32,
-    /// The largest value below `max` (exact when `second_n > 0`, else an upper bound).
-    pub second: f32,
-    /// How many values equal `second` when it is exact; 0 when it is only a bound.
-    pub second_n: u32,
-}
-
-impl Top {
-    /// The tracker of `n` equal values.
-    pub fn uniform(v: f32, n: usize) -> Self {
-        Self {
-            max: v,
-            ties: n as u32,
-            second: f32::NEG_INFINITY,
-            second_n: 0,
-        }
-    }
-
-    /// The exact tracker of a set of values.
-    pub fn of(values: impl Iterator<Item = f32> + Clone) -> Self {
-        let max = values.clone().fold(f32::NEG_INFINITY, f32::max);
-        let (mut ties, mut second, mut second_n) = (0, f32::NEG_INFINITY, 0);
-        for v in values {
-            if v == max {
-                ties += 1;
-            } else if v > second {
-                (second, second_n) = (v, 1);
-            } else if v == second {
-                second_n += 1;
-            }
-        }
-        Self { max, ties, second, second_n }
-    }
-
-    /// One member changed from `old` to `new`. Returns false when the tracker cannot tell the new
-    /// maximum (the unique maximum fell and the value below it is not known): rescan.
-    #[inline(always)]
-    pub fn change(&mut self, old: f32, new: f32) -> bool {
-        if old == self.max {
-            self.max_changed(new)
-        } else {
-            self.other_changed(old, new);
-            true
-        }
-    }
-
-    /// A value below the maximum changed.
-    #[inline(always)]
-    fn other_changed(&mut self, old: f32, new: f32) {
-        if old == self.second && self.second_n > 0 {
-            self.second_n -= 1; // at 0 the old value stays a valid bound
-        }
-        if new > self.max {
-            (self.second, self.second_n) = (self.max, self.ties);
-            (self.max, self.ties) = (new, 1);
-        } else if new == self.max {
-            self.ties += 1;
-        } else {
-            self.lower_value(new);
-        }
-    }
-
-    /// A value equal to the maximum changed.
-    #[inline(always)]
-    fn max_changed(&mut self, new: f32) -> bool {
-        if new > self.max {
-            if self.ties > 1 {
-                (self.second, self.second_n) = (self.max, self.ties - 1);
-                self.ties = 1;
-            }
-            self.max = new;
-        } else if new < self.max {
-            if self.ties > 1 {
-                self.ties -= 1;
-                self.lower_value(new);
-            } else if new > self.second {
-                self.max = new;
-            } else if self.second_n > 0 {
-                // The second becomes the maximum; what lies below it is only bounded by it.
-                self.max = self.second;
-                self.ties = self.second_n + (new == self.second) as u32;
-                self.second_n = 0;
-            } else {
-                return false;
-            }
-        }
-        true
-    }
-
-    /// A value below the maximum arrived.
-    #[inline(always)]
-    fn lower_value(&mut self, new: f32) {
-        if new > self.second {
-            (self.second, self.second_n) = (new, 1);
-        } else if new == self.second && self.second_n > 0 {
-            self.second_n += 1;
-        }
-    }
-}
+use super::memory::{huge_zeroed, prefetch_line};
+#[cfg(target_arch = "x86_64")]
+use super::tracker::sweep_column_avx2;
+use super::tracker::{Column, RESCAN_BLOCK, Top, Tops, sweep_column};
 
 /// Q(s, a) with row maxima.
 #[derive(Debug, Clone)]
@@ -129,11 +27,11 @@ pub struct QTable {
     n_pos: usize,
     q: Vec<f32>,
     /// Per block, `[pair][state]`.
-    blocks: Vec<Top>,
-    /// Per row, `[state]`.
-    rows: Vec<Top>,
-    /// The row maxima alone, `[state]`, for the sweep's gather.
-    row_max: Vec<f32>,
+    blocks: Tops,
+    /// Per row, `[state]`; `rows.max` are the row maxima the sweep gathers.
+    rows: Tops,
+    /// Scratch of [`QTable::update_column`]: per state, the rescans left for after its loop.
+    later: Vec<u8>,
 }
 
 impl QTable {
@@ -153,9 +51,9 @@ impl QTable {
             n_pairs,
             n_pos,
             q: huge_zeroed(n)?,
-            blocks: filled_vec(Top::uniform(0.0, n_pos), n_states * n_pairs)?,
-            rows: filled_vec(Top::uniform(0.0, n_pairs), n_states)?,
-            row_max: filled_vec(0.0, n_states)?,
+            blocks: Tops::filled(Top::uniform(0.0, n_pos), n_states * n_pairs)?,
+            rows: Tops::filled(Top::uniform(0.0, n_pairs), n_states)?,
+            later: Vec::new(),
         })
     }
 
@@ -187,12 +85,12 @@ impl QTable {
     /// max_a Q(s, a), exact.
     #[inline(always)]
     pub fn row_max(&self, s: usize) -> f32 {
-        self.row_max[s]
+        self.rows.max[s]
     }
 
     /// All row maxima, indexed by state.
     pub fn row_maxima(&self) -> &[f32] {
-        &self.row_max
+        &self.rows.max
     }
 
     /// Hints the CPU to fetch the cache line of Q(s, a) (the sweep's writes stride the table).
@@ -224,25 +122,53 @@ impl QTable {
     }
 
     /// Q(s, a) += α (target_k − Q(s, a)) for one action and the consecutive states
-    /// `first_state + k`: the vertical sweep. The values update as one vectorised run; the maxima
-    /// follow, with the common case (neither old nor new value is the block's maximum) cheap.
-    pub fn update_column(&mut self, a: usize, first_state: usize, targets: &[f32], alpha: f32, old: &mut Vec<f32>) {
-        let n = self.n_states;
-        let start = a * n + first_state;
-        let col = &mut self.q[start..start + targets.len()];
-        old.clear();
-        old.extend_from_slice(col);
-        for (q, &t) in col.iter_mut().zip(targets) {
-            *q += alpha * (t - *q);
+    /// `first_state + k`: the vertical sweep. One vectorised pass over the column and the
+    /// trackers of its blocks and rows (see [`sweep_column`]); the rare rescans follow.
+    pub fn update_column(&mut self, a: usize, first_state: usize, targets: &[f32], alpha: f32) {
+        let (n, p, len) = (self.n_states, a / self.n_pos, targets.len());
+        let mut later = std::mem::take(&mut self.later);
+        later.clear();
+        later.resize(len, 0);
+        let column = Column {
+            q: &mut self.q[a * n + first_state..][..len],
+            targets,
+            alpha,
+            blocks: self.blocks.slices(p * n + first_state, len),
+            rows: self.rows.slices(first_state, len),
+            later: &mut later,
+        };
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { sweep_column_avx2(column) };
+        } else {
+            sweep_column(column);
         }
-        let p = a / self.n_pos;
-        for (k, &before) in old.iter().enumerate() {
-            let (s, new) = (first_state + k, self.q[start + k]);
-            let b = &mut self.blocks[p * n + s];
-            if new < b.max && before != b.max {
-                b.other_changed(before, new); // the block maximum stays: the row is untouched
+        #[cfg(not(target_arch = "x86_64"))]
+        sweep_column(column);
+        self.rescan_later(p, first_state, &later);
+        self.later = later;
+    }
+
+    /// The rescans [`QTable::update_column`] left for pair p, their lines fetched first: they
+    /// lie far apart, and asked for together they arrive together.
+    fn rescan_later(&mut self, p: usize, first_state: usize, later: &[u8]) {
+        let n = self.n_states;
+        let marked = || later.iter().enumerate().filter(|(_, m)| **m != 0).map(|(k, &m)| (first_state + k, m));
+        for (s, m) in marked() {
+            match m {
+                RESCAN_BLOCK => (p * self.n_pos..(p + 1) * self.n_pos).for_each(|a| prefetch_line(&self.q[a * n + s])),
+                _ => (0..self.n_pairs).for_each(|p| prefetch_line(&self.blocks.max[p * n + s])),
+            }
+        }
+        for (s, m) in marked() {
+            if m == RESCAN_BLOCK {
+                let was = self.blocks.max[p * n + s];
+                let top = self.block_top(s, p);
+                self.blocks.set(p * n + s, top);
+                self.row_changed(s, was, top.max);
             } else {
-                self.track(s, a, before, new);
+                self.rescan_row(s);
             }
         }
     }
@@ -258,16 +184,25 @@ impl QTable {
     fn track(&mut self, s: usize, a: usize, old: f32, value: f32) {
         let p = a / self.n_pos;
         let bi = p * self.n_states + s;
-        let before = self.blocks[bi].max;
-        if !self.blocks[bi].change(old, value) {
-            self.blocks[bi] = self.block_top(s, p);
+        let mut b = self.blocks.get(bi);
+        let before = b.max;
+        if !b.change(old, value) {
+            b = self.block_top(s, p);
         }
-        let after = self.blocks[bi].max;
+        self.blocks.set(bi, b);
+        self.row_changed(s, before, b.max);
+    }
+
+    /// Row s after one of its block maxima changed from `before` to `after`.
+    #[inline(always)]
+    fn row_changed(&mut self, s: usize, before: f32, after: f32) {
         if after != before {
-            if !self.rows[s].change(before, after) {
+            let mut r = self.rows.get(s);
+            if r.change(before, after) {
+                self.rows.set(s, r);
+            } else {
                 self.rescan_row(s);
             }
-            self.row_max[s] = self.rows[s].max;
         }
     }
 
@@ -281,16 +216,17 @@ impl QTable {
     /// Recomputes a row's tracker from its block maxima.
     #[inline(never)]
     fn rescan_row(&mut self, s: usize) {
-        let (blocks, n) = (&self.blocks, self.n_states);
-        self.rows[s] = Top::of((0..self.n_pairs).map(|p| blocks[p * n + s].max));
+        let (block_max, n) = (&self.blocks.max, self.n_states);
+        let top = Top::of((0..self.n_pairs).map(|p| block_max[p * n + s]));
+        self.rows.set(s, top);
     }
 
     /// Every action of row s whose value equals the row maximum (for random tie-breaking).
     pub fn argmax_all(&self, s: usize, out: &mut Vec<usize>) {
         out.clear();
-        let m = self.row_max[s];
+        let m = self.rows.max[s];
         for p in 0..self.n_pairs {
-            if self.blocks[p * self.n_states + s].max != m {
+            if self.blocks.max[p * self.n_states + s] != m {
                 continue;
             }
             for a in p * self.n_pos..(p + 1) * self.n_pos {
@@ -305,12 +241,12 @@ impl QTable {
     fn rebuild_maxima(&mut self) {
         for p in 0..self.n_pairs {
             for s in 0..self.n_states {
-                self.blocks[p * self.n_states + s] = self.block_top(s, p);
+                let top = self.block_top(s, p);
+                self.blocks.set(p * self.n_states + s, top);
             }
         }
         for s in 0..self.n_states {
             self.rescan_row(s);
-            self.row_max[s] = self.rows[s].max;
         }
     }
 
@@ -339,49 +275,6 @@ impl QTable {
     }
 }
 
-/// A zeroed vector whose pages the kernel may back with 2 MiB huge pages: the sweep touches
-/// ~1100 distinct 4 KiB pages per update, and TLB misses were a large part of its cost.
-fn huge_zeroed(n: usize) -> Result<Vec<f32>, String> {
-    if n == 0 {
-        return Ok(Vec::new());
-    }
-    let layout = std::alloc::Layout::array::<f32>(n).map_err(|e| format!("Q-table of {n} values: {e}"))?;
-    // Zeroed by the allocator (for large sizes: untouched zero pages, faulted in on first use),
-    // and fallible: a null pointer is an error, not an abort.
-    // SAFETY: the layout has a non-zero size (n > 0).
-    let ptr = unsafe { std::alloc::alloc_zeroed(layout) }.cast::<f32>();
-    if ptr.is_null() {
-        return Err(format!("Q-table: cannot allocate {:.1} MiB", layout.size() as f64 / (1024.0 * 1024.0)));
-    }
-    // SAFETY: allocated by the global allocator with the layout of n f32 (Vec's own layout for
-    // capacity n); all-zero bytes are the valid f32 0.0.
-    let v = unsafe { Vec::from_raw_parts(ptr, n, n) };
-    #[cfg(target_os = "linux")]
-    {
-        const HUGE: usize = 2 << 20;
-        let start = v.as_ptr() as usize;
-        let (lo, hi) = (start.next_multiple_of(HUGE), (start + n * 4) & !(HUGE - 1));
-        if hi > lo {
-            // SAFETY: the range lies inside the allocation; MADV_HUGEPAGE only changes paging.
-            unsafe { libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE) };
-        }
-    }
-    Ok(v)
-}
-
-/// A vector of `n` copies of `x`, allocated fallibly.
-fn filled_vec<T: Clone>(x: T, n: usize) -> Result<Vec<T>, String> {
-    let mut v = Vec::new();
-    v.try_reserve_exact(n).map_err(|e| {
-        format!(
-            "Q-table: cannot allocate {:.1} MiB: {e}",
-            (n * std::mem::size_of::<T>()) as f64 / (1024.0 * 1024.0)
-        )
-    })?;
-    v.resize(n, x);
-    Ok(v)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -389,6 +282,61 @@ mod tests {
 
     fn brute_max(t: &QTable, s: usize) -> f32 {
         (0..t.n_actions()).map(|a| t.get(s, a)).fold(f32::NEG_INFINITY, f32::max)
+    }
+
+    /// The tracker's change as first written, with branches (the reference for `changed`).
+    fn change_by_cases(t: &mut Top, old: f32, new: f32) -> bool {
+        let lower_value = |t: &mut Top, new: f32| {
+            if new > t.second {
+                (t.second, t.second_n) = (new, 1);
+            } else if new == t.second && t.second_n > 0 {
+                t.second_n += 1;
+            }
+        };
+        if old != t.max {
+            if old == t.second && t.second_n > 0 {
+                t.second_n -= 1;
+            }
+            if new > t.max {
+                (t.second, t.second_n) = (t.max, t.ties);
+                (t.max, t.ties) = (new, 1);
+            } else if new == t.max {
+                t.ties += 1;
+            } else {
+                lower_value(t, new);
+            }
+        } else if new > t.max {
+            if t.ties > 1 {
+                (t.second, t.second_n) = (t.max, t.ties - 1);
+                t.ties = 1;
+            }
+            t.max = new;
+        } else if new < t.max {
+            if t.ties > 1 {
+                t.ties -= 1;
+                lower_value(t, new);
+            } else if new > t.second {
+                t.max = new;
+            } else if t.second_n > 0 {
+                t.max = t.second;
+                t.ties = t.second_n + (new == t.second) as u32;
+                t.second_n = 0;
+            } else {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// Every value equal to Q(s, ·)'s maximum, and the maximum, for all states.
+    fn maxima(t: &QTable) -> Vec<(f32, Vec<usize>)> {
+        let mut out = Vec::new();
+        (0..t.n_states)
+            .map(|s| {
+                t.argmax_all(s, &mut out);
+                (t.row_max(s), out.clone())
+            })
+            .collect()
     }
 
     proptest! {
@@ -413,6 +361,47 @@ mod tests {
                     prop_assert_eq!(top.second_n, exact.second_n);
                 }
             }
+        }
+
+        #[test]
+        fn branch_free_change_equals_the_cases(init in proptest::collection::vec(-3i32..3, 1..12), ops in proptest::collection::vec((0usize..12, -4i32..4), 1..200)) {
+            // Trackers reached by changes (bounds, not only exact ones), each change made both ways.
+            let mut vals: Vec<f32> = init.iter().map(|&v| v as f32).collect();
+            let mut top = Top::of(vals.iter().copied());
+            for (i, v) in ops {
+                let i = i % vals.len();
+                let (old, new) = (vals[i], v as f32 * 0.5);
+                vals[i] = new;
+                let (got, ok) = top.changed(old, new);
+                if old == new {
+                    prop_assert_eq!((got, ok), (top, true)); // nothing changed
+                    continue;
+                }
+                let mut want = top;
+                let want_ok = change_by_cases(&mut want, old, new);
+                prop_assert_eq!(ok, want_ok);
+                prop_assert_eq!(got, if ok { want } else { top });
+                top = if ok { got } else { Top::of(vals.iter().copied()) };
+            }
+        }
+
+        #[test]
+        fn a_column_sweep_equals_entry_by_entry_updates(ops in proptest::collection::vec((0usize..12, 0usize..20, proptest::collection::vec(-2i32..3, 30)), 1..60)) {
+            // 50 states × 3 pairs × 4 positions; α = 0.5 on values k/2: exact arithmetic, many ties.
+            let (mut sweep, mut plain) = (QTable::zeros(50, 3, 4), QTable::zeros(50, 3, 4));
+            for (a, first, t) in ops {
+                let t: Vec<f32> = t.iter().map(|&v| v as f32 * 0.5).collect();
+                sweep.update_column(a, first, &t, 0.5);
+                for (k, &t) in t.iter().enumerate() {
+                    let q = plain.get(first + k, a);
+                    plain.set(first + k, a, q + 0.5 * (t - q));
+                }
+                prop_assert_eq!(sweep.values(), plain.values());
+                for s in 0..50 {
+                    prop_assert_eq!(sweep.row_max(s), brute_max(&sweep, s));
+                }
+            }
+            prop_assert_eq!(maxima(&sweep), maxima(&plain));
         }
 
         #[test]
