@@ -292,7 +292,7 @@ fn not_started(journal: Journal, e: anyhow::Error) -> anyhow::Error {
 
 /// Runs a session on an instrument with the chosen front-end until it ends (one copy for every
 /// instrument kind: the session runs on the erased instrument anyway).
-async fn drive(inst: Guarded<crate::instrument::AnyInstrument>, l: Launch<'_>) -> anyhow::Result<Ended> {
+async fn drive(inst: Guarded<crate::instrument::erased::AnyInstrument>, l: Launch<'_>) -> anyhow::Result<Ended> {
     let (tx, rx) = tokio::sync::mpsc::channel(1024);
     let run_dir = l.cfg.run_dir.clone();
     let host = l.flags.host;

@@ -11,7 +11,6 @@ pub mod safety;
 pub mod sim;
 pub mod types;
 
-pub use erased::AnyInstrument;
 pub use types::*;
 
 use crate::image::{ScanFrame, ScanImage};

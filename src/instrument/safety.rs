@@ -2,7 +2,8 @@
 //! outside it never reaches the instrument; it is refused (no silent clipping). Every call also
 //! gets a timeout here.
 
-use super::{AnyInstrument, Capabilities, Channel, DragSpec, Imaging, Instrument, InstrumentError, InstrumentResult, PulseSpec, Trace};
+use super::erased::AnyInstrument;
+use super::{Capabilities, Channel, DragSpec, Imaging, Instrument, InstrumentError, InstrumentResult, PulseSpec, Trace};
 use crate::config::envelope::SafetySettings;
 use crate::image::{ScanFrame, ScanImage};
 use crate::instrument::ramp::Ramp;
