@@ -1,9 +1,11 @@
-//! Readers of STM scan files (Nanonis `.sxm`, CreaTec `[Paramco32]` `.dat`) into one [`Scan`].
+//! Readers of STM scan files (Nanonis `.sxm`, CreaTec `[Paramco32]` `.dat`) into one [`Scan`];
+//! the Gwyddion Simple Field files a run keeps its scans in ([`gsf`]).
 //!
 //! Every channel becomes a [`ScanImage`] in lab orientation (row 0 at the bottom, x right,
 //! forward and backward alike); lengths are converted to nm, other units stay SI.
 
 pub mod createc;
+pub mod gsf;
 pub mod header;
 pub mod scan;
 pub mod sxm;

@@ -38,6 +38,7 @@ mod createc_driver;
 mod createc_units;
 mod detect_bench;
 mod detect_scale;
+mod gsf_format;
 mod harden_2;
 mod harden_3;
 mod harden_inputs;
