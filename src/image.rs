@@ -83,6 +83,62 @@ impl ScanImage {
     }
 }
 
+/// Why the session took a scan: names the file the journal keeps it in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScanPurpose {
+    /// The usual frame around the moiety (before and after a manipulation).
+    Frame,
+    /// A larger frame, looking for a moiety not found in the usual one.
+    Search,
+    /// One of the frames along a drag's path, looking for a dropped moiety.
+    Path,
+    /// The frame around the reference adsorbate (drift).
+    Reference,
+    /// The frame where the user picked an adsorbate.
+    Pick,
+    /// The controller's own frame, where a moiety is located on a real instrument.
+    Locate,
+    /// A build's overview of the whole structure.
+    Overview,
+}
+
+impl ScanPurpose {
+    /// Every purpose.
+    pub const ALL: [Self; 7] = [
+        Self::Frame,
+        Self::Search,
+        Self::Path,
+        Self::Reference,
+        Self::Pick,
+        Self::Locate,
+        Self::Overview,
+    ];
+
+    /// Its name in file names and headers.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Frame => "frame",
+            Self::Search => "search",
+            Self::Path => "path",
+            Self::Reference => "reference",
+            Self::Pick => "pick",
+            Self::Locate => "locate",
+            Self::Overview => "overview",
+        }
+    }
+
+    /// The purpose named `name`.
+    pub fn of_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|p| p.name() == name)
+    }
+
+    /// An image of the whole work area (an overview, the controller's frame): what a disk budget
+    /// keeps longest.
+    pub fn is_overview(self) -> bool {
+        matches!(self, Self::Overview | Self::Locate)
+    }
+}
+
 /// A compact file form of an image: one JSON header line (frame, channel, unit), then the
 /// values as little-endian f32, row 0 at the bottom. Read back with [`decode_f32`].
 pub fn encode_f32(img: &ScanImage) -> Vec<u8> {

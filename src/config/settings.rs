@@ -382,8 +382,10 @@ pub struct JournalSettings {
     pub runs_dir: String,
     /// Q-table checkpoint interval, manipulations.
     pub checkpoint_every: u64,
-    /// Save every scan image.
+    /// Keep every scan image as `images/*.gsf` (docs/journal.md, "Images").
     pub save_images: bool,
+    /// Disk budget of the kept images, MiB: past it the oldest frames go (overviews stay).
+    pub images_max_mib: u64,
 }
 
 impl Default for JournalSettings {
@@ -391,7 +393,8 @@ impl Default for JournalSettings {
         Self {
             runs_dir: "runs".into(),
             checkpoint_every: 100,
-            save_images: false,
+            save_images: true,
+            images_max_mib: 256,
         }
     }
 }
@@ -431,13 +434,18 @@ const PIXELS: &str = "8 … 1024";
 const POLL_MS: &str = "1 … 1000";
 const PORT: &str = "1 … 65535";
 const AT_LEAST_ONE: &str = ">= 1";
-const WHOLE_RANGES: [(&str, &str); 6] = [
+/// `[journal] images_max_mib`: 1 MiB (a 512 × 512 image and a little) … 1 TiB.
+const IMAGES_MIB: &str = "1 … 1048576 MiB";
+/// Its bounds.
+const IMAGES_MIB_RANGE: std::ops::RangeInclusive<u64> = 1..=1 << 20;
+const WHOLE_RANGES: [(&str, &str); 7] = [
     ("ui.max_fps", MAX_FPS),
     ("imaging.pixels", PIXELS),
     ("instrument.nanonis.poll_ms", POLL_MS),
     ("instrument.nanonis.port", PORT),
     ("instrument.timeout_ms", AT_LEAST_ONE),
     ("journal.checkpoint_every", AT_LEAST_ONE),
+    ("journal.images_max_mib", IMAGES_MIB),
 ];
 
 /// A parse error at a key of [`WHOLE_RANGES`] says the key's range, not only its type's ("≥ 0").
@@ -495,6 +503,9 @@ impl Settings {
         super::error::path_text("journal.runs_dir", &self.journal.runs_dir)?;
         if self.journal.checkpoint_every == 0 {
             return Err(ConfigError::field("journal.checkpoint_every", 0, AT_LEAST_ONE));
+        }
+        if !IMAGES_MIB_RANGE.contains(&self.journal.images_max_mib) {
+            return Err(ConfigError::field("journal.images_max_mib", self.journal.images_max_mib, IMAGES_MIB));
         }
         let physical = super::memory::physical_mib().floor();
         if self.memory.max_qtable_mib as f64 > physical {

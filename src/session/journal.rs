@@ -5,6 +5,7 @@
 
 pub mod background;
 pub mod checkpoint;
+pub mod images;
 pub mod layout;
 pub mod lines;
 pub mod lock;
@@ -43,9 +44,14 @@ impl<A: Observer, B: Observer> Observer for Both<A, B> {
         let a = self.0.finish(agents, outcome);
         self.1.finish(agents, outcome).and(a)
     }
-    fn scan(&mut self, image: &crate::image::ScanImage, n: u64) -> Result<(), String> {
-        let a = self.0.scan(image, n);
-        self.1.scan(image, n).and(a)
+    fn scan(&mut self, image: &crate::image::ScanImage, n: u64, purpose: crate::image::ScanPurpose) -> Result<Option<String>, String> {
+        let a = self.0.scan(image, n, purpose);
+        let b = self.1.scan(image, n, purpose);
+        let (a, b) = (a?, b?);
+        Ok(match (a, b) {
+            (Some(x), Some(y)) => Some(format!("{x}; {y}")),
+            (x, y) => x.or(y),
+        })
     }
     fn goals(&mut self, moieties: &[crate::session::plan::MoietyPlan], cyclic: bool) -> Result<(), String> {
         let a = self.0.goals(moieties, cyclic);
@@ -98,10 +104,8 @@ pub struct Journal {
     /// Records not yet on disk (a failed append is retried before the next record).
     pending: Vec<(usize, u64, String)>,
     every: u64,
-    /// Save every scan under `images/` (`[journal] save_images`).
-    save_images: bool,
-    /// Scans saved since the last manipulation (numbers the files).
-    scans_since: (u64, u32),
+    /// The scans kept under `images/` (`[journal] save_images`, `images_max_mib`).
+    images: images::Images,
     status: Status,
     cp: Checkpoint,
     /// Last journalled record n per agent slot (species × 2 + mode).
@@ -202,8 +206,7 @@ impl Journal {
             events: open(EVENTS)?,
             pending: Vec::new(),
             every: cfg.settings.journal.checkpoint_every,
-            save_images: cfg.settings.journal.save_images,
-            scans_since: (u64::MAX, 0),
+            images: images::Images::open(&dir, &cfg.settings.journal),
             status,
             cp,
             learnt: vec![0; slots(cfg)],
@@ -416,21 +419,8 @@ impl Observer for Journal {
     fn stopped_short(&mut self, why: &str) {
         self.short = Some(why.to_string());
     }
-    fn scan(&mut self, image: &crate::image::ScanImage, n: u64) -> Result<(), String> {
-        if !self.save_images {
-            return Ok(());
-        }
-        let k = if self.scans_since.0 == n { self.scans_since.1 + 1 } else { 0 };
-        self.scans_since = (n, k);
-        let dir = self.dir.file("images");
-        let path = dir.join(format!("m{n:06}-{k}.f32"));
-        match std::fs::symlink_metadata(&dir) {
-            // A directory of its own only: a link planted at `images` would take the scans elsewhere.
-            Ok(m) if !m.is_dir() => return Err(format!("{}: is not a directory of its own (a link?); scans are not saved", dir.display())),
-            Ok(_) => {}
-            Err(_) => std::fs::create_dir(&dir).map_err(|e| io_err(&dir, e))?,
-        }
-        crate::util::atomic_write(&path, &crate::image::encode_f32(image)).map_err(|e| io_err(&path, e))
+    fn scan(&mut self, image: &crate::image::ScanImage, n: u64, purpose: crate::image::ScanPurpose) -> Result<Option<String>, String> {
+        self.images.save(image, n, purpose)
     }
 
     fn finish(&mut self, agents: &[&Agent], outcome: &Outcome) -> Result<(), String> {

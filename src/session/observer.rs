@@ -4,7 +4,7 @@ use super::event::Event;
 use super::plan::MoietyPlan;
 use super::record::StepRecord;
 use super::setup::Outcome;
-use crate::image::ScanImage;
+use crate::image::{ScanImage, ScanPurpose};
 use crate::learn::Agent;
 
 /// What the loop hands to an observer (the journal) after each step and event.
@@ -26,9 +26,10 @@ pub trait Observer: Send {
     fn goals(&mut self, _moieties: &[MoietyPlan], _cyclic: bool) -> Result<(), String> {
         Ok(())
     }
-    /// A scan was taken; `n` manipulations are done so far. Default: keep nothing.
-    fn scan(&mut self, _image: &ScanImage, _n: u64) -> Result<(), String> {
-        Ok(())
+    /// A scan was taken for `purpose`; `n` manipulations are done so far. `Ok(Some(note))`: a
+    /// note for the run's events (e.g. the images' disk budget ran out). Default: keep nothing.
+    fn scan(&mut self, _image: &ScanImage, _n: u64, _purpose: ScanPurpose) -> Result<Option<String>, String> {
+        Ok(None)
     }
     /// The work ended short of complete (a build with sites left open), for why: the run's
     /// state says so, not "finished". Default: keep nothing.

@@ -153,7 +153,7 @@ pub struct Snapshot {
     /// Last scan frame.
     pub frame: Option<ScanFrame>,
     /// Last scan image, drawn by the TUI's scan pane (not sent to attached front-ends: too large
-    /// for every snapshot; scans are kept in the run directory with `[journal] save_images`).
+    /// for every snapshot; the run directory keeps every scan, `[journal] save_images`).
     #[serde(skip)]
     pub image: Option<Arc<ScanImage>>,
     /// Detection confidence of the active moiety's last detection.

@@ -45,6 +45,7 @@ mod harden_inputs;
 mod harden_journal;
 mod harden_scans;
 mod idle_goals;
+mod images_budget;
 mod journal_checkpoint;
 mod journal_faults;
 mod journal_figures;

@@ -27,6 +27,8 @@ pub fn species_input(k: usize) -> String {
 pub const CONFIG: &str = "config.toml";
 /// Moieties, goals, laps, seed.
 pub const PLAN: &str = "plan.json";
+/// The directory of the kept scans (`[journal] save_images`; see `journal::images`).
+pub const IMAGES: &str = "images";
 /// A build's own journal (its plans and moves, beside the session's); its presence marks a build.
 pub const BUILD_JOURNAL: &str = "build.jsonl";
 

@@ -5,7 +5,7 @@ use super::super::build_view::Interrupt;
 use super::super::director::{Directive, MoveResult};
 use super::{Instrument, Moiety, Observer, Outcome, Session};
 use crate::geom::Pose;
-use crate::image::ScanImage;
+use crate::image::{ScanImage, ScanPurpose};
 use crate::session::Event;
 use crate::vision::detect_all;
 use crate::vision::species::{SpeciesProfile, detect_species};
@@ -199,7 +199,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     /// Scans the director's overview frame.
     async fn overview(&mut self) -> Result<ScanImage, crate::instrument::InstrumentError> {
         let frame = self.director.as_ref().expect("directed").overview();
-        let img = self.scan_in(frame).await?;
+        let img = self.scan_in(frame, ScanPurpose::Overview).await?;
         self.publish();
         Ok(img)
     }

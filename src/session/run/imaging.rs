@@ -15,18 +15,22 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         ScanFrame::square(c, side, s.pixels)
     }
 
-    /// Scans a frame around a position; instrument errors stop the session.
-    pub(super) async fn image(&mut self, centre: (f64, f64), scale: f64) -> Result<ScanImage, InstrumentError> {
+    /// Scans a frame around a position for `purpose`; instrument errors stop the session.
+    pub(super) async fn image(&mut self, centre: (f64, f64), scale: f64, purpose: ScanPurpose) -> Result<ScanImage, InstrumentError> {
         let frame = self.scan_frame(centre, scale);
-        self.scan_in(frame).await
+        self.scan_in(frame, purpose).await
     }
 
     /// Scans one frame: the image is kept (journal, snapshot) and returned.
-    pub(super) async fn scan_in(&mut self, frame: ScanFrame) -> Result<ScanImage, InstrumentError> {
+    pub(super) async fn scan_in(&mut self, frame: ScanFrame, purpose: ScanPurpose) -> Result<ScanImage, InstrumentError> {
         self.inst.set_frame(frame).await?;
         let img = self.inst.scan(Channel::Topography).await?;
-        if let Err(e) = self.observer.scan(&img, self.snap.counters.manipulations) {
-            tracing::warn!("journal: scan image not saved: {e}");
+        // Named for the manipulation whose outcome it shows (0: before the first).
+        let n = self.snap.counters.manipulations + u64::from(self.imaging_outcome);
+        match self.observer.scan(&img, n, purpose) {
+            Ok(None) => {}
+            Ok(Some(note)) => self.emit(Event::Info(note)).await,
+            Err(e) => tracing::warn!("journal: scan image not saved: {e}"),
         }
         self.snap.frame = Some(frame);
         self.snap.image = Some(Arc::new(img.clone()));
@@ -39,7 +43,8 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         let prev_theta = self.moieties[self.active].pose.theta_deg;
         for k in 0..=self.cfg.lost_tries {
             let scale = 1.0 + k as f64;
-            let img = self.image(expected, scale).await?;
+            let purpose = if k == 0 { ScanPurpose::Frame } else { ScanPurpose::Search };
+            let img = self.image(expected, scale, purpose).await?;
             let track = self.director.as_ref().map_or(f64::INFINITY, |d| d.track_radius());
             let radius = (self.cfg.settings.imaging.frame_nm * scale * 0.45).min(track);
             if let Some(d) = find_moiety(&img, expected, radius, iso, &self.detect) {
@@ -68,7 +73,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         for k in 0..=n {
             let t = k as f64 / n as f64;
             let at = (from.0 + t * (to.0 - from.0), from.1 + t * (to.1 - from.1));
-            let img = self.image(at, 1.0).await?;
+            let img = self.image(at, 1.0, ScanPurpose::Path).await?;
             if let Some(d) = find_moiety(&img, at, side * 0.6, iso, &self.detect) {
                 let theta = if iso { 0.0 } else { d.orientation_deg.unwrap_or(prev_theta) };
                 return Ok(Some((
@@ -108,7 +113,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     /// Re-detects the reference adsorbate and moves every goal by how far it drifted.
     pub(super) async fn follow_reference(&mut self, _plan: ReferencePlan) -> Result<(), InstrumentError> {
         let Some(old) = self.reference else { return Ok(()) };
-        let img = self.image(old, 1.0).await?;
+        let img = self.image(old, 1.0, ScanPurpose::Reference).await?;
         let radius = self.cfg.settings.imaging.frame_nm * 0.4;
         let Some(d) = find_moiety(&img, old, radius, true, &self.detect) else {
             self.emit(Event::Info(format!(

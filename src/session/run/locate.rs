@@ -12,7 +12,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             // The simulator has no frame of its own: its surface is the plan.
             return self.locate_initial(i).await;
         };
-        let img = match self.scan_in(frame).await {
+        let img = match self.scan_in(frame, ScanPurpose::Locate).await {
             Ok(img) => img,
             Err(e @ (InstrumentError::Refused { .. } | InstrumentError::OutOfLimits(_))) => {
                 let why = format!("the controller's frame ({}) cannot be scanned: {e}", describe(&frame));
@@ -88,7 +88,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     /// frame there. Refused when there is none, when two are about as near (the pick would be a
     /// guess), or when it is a moiety already tracked (other than `except`).
     pub(super) async fn pick(&mut self, at: (f64, f64), except: Option<usize>) -> Result<(Pose, f64), String> {
-        let img = self.image(at, 1.0).await.map_err(|e| e.to_string())?;
+        let img = self.image(at, 1.0, ScanPurpose::Pick).await.map_err(|e| e.to_string())?;
         let width = self.detect.expected.width_nm;
         let radius = (2.0 * width).max(1.0);
         let d = |p: &crate::vision::Detection| crate::geom::dist((p.x_nm, p.y_nm), at);

@@ -84,10 +84,12 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             }
             Err(e) => return Err(self.instrument_failed(e).await),
         }
+        self.imaging_outcome = true;
         let mut found = self.find_after(before).await;
         if let Ok(None) = found {
             found = self.redeposit(mi, before).await;
         }
+        self.imaging_outcome = false;
         let after = match found {
             Ok(Some((pose, c))) => {
                 self.moieties[mi].confidence = c;

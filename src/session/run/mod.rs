@@ -9,7 +9,7 @@ use super::{Commander, SessionHandle};
 use crate::config::input::{Input, Mode};
 use crate::geom::Pose;
 use crate::geom::frames::{agent_frame, drag_path, goal_vector, motion, polar, tip_position};
-use crate::image::{ScanFrame, ScanImage};
+use crate::image::{ScanFrame, ScanImage, ScanPurpose};
 use crate::instrument::safety::Guarded;
 use crate::instrument::{Channel, DragSpec, Instrument, InstrumentError, PulseSpec};
 use crate::learn::{Agent, Transition};
@@ -81,6 +81,9 @@ struct Session<I: Instrument, O: Observer> {
     idle: bool,
     /// A moiety whose position is not known yet waits for the user to say where it is.
     unplaced: Option<usize>,
+    /// The scans now taken image the outcome of a manipulation not yet recorded: they are kept
+    /// under its number (the one after the count), not the one before.
+    imaging_outcome: bool,
     /// The ASM view of the mode not shown now, per mode (kept across a switch).
     mask_views: [Option<crate::config::mask_file::MaskView>; 2],
     /// The species being moved (index into `parked`; 0 unless a mixed build).
@@ -161,6 +164,7 @@ pub fn spawn_directed<I: Instrument + 'static, O: Observer + 'static>(
         interrupt: None,
         idle: false,
         unplaced: None,
+        imaging_outcome: false,
         mask_views: [None, None],
         species: 0,
         parked: std::iter::once(None)

@@ -26,7 +26,7 @@ pub fn wanted_width(app: &App, rows: u16) -> u16 {
 pub fn draw(f: &mut Frame, area: Rect, app: &App) {
     let Some(p) = &app.scan else {
         let why = if app.link.is_some() {
-            "Scans are not sent to an attached terminal: they are in the run directory (images/, with [journal] save_images)."
+            "Scans are not sent to an attached terminal: they are in the run directory (images/*.gsf, unless [journal] save_images = false)."
         } else {
             "No scan yet."
         };
