@@ -1,5 +1,6 @@
 //! A run keeps every scan it takes as a Gwyddion Simple Field file (`images/*.gsf`) by default,
-//! within `[journal] images_max_mib`; `save_images = false` keeps none.
+//! within `[journal] images_max_mib`; `save_images = false` keeps none. An independent reader,
+//! Python's gsffile, opens them with the right size, real dimensions, offsets and values.
 
 use crate::journal_common::{config, mamstm, only_run, records, small_input};
 use mamstm::formats::gsf;
@@ -101,4 +102,68 @@ fn the_budget_deletes_the_oldest_frames_and_says_so_once() {
     let said: Vec<&str> = events.lines().filter(|l| l.contains("images_max_mib")).collect();
     assert_eq!(said.len(), 1, "{events}");
     assert!(said[0].contains("the oldest frames are deleted"), "{}", said[0]);
+}
+
+/// The Python interpreter with gsffile: `MAMSTM_PYTHON` (CI installs it in a venv), else
+/// `python3`. None, with the reason, when gsffile cannot be imported and CI did not ask for it.
+fn python_with_gsffile() -> Option<String> {
+    let wanted = std::env::var("MAMSTM_PYTHON").ok();
+    let py = wanted.clone().unwrap_or_else(|| "python3".into());
+    let ok = std::process::Command::new(&py)
+        .args(["-c", "import gsffile"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    match (ok, wanted) {
+        (true, _) => Some(py),
+        (false, Some(p)) => panic!("MAMSTM_PYTHON={p} cannot import gsffile (.ci/run installs it)"),
+        (false, None) => {
+            println!("skipped: python3 cannot import gsffile (pip install gsffile, or set MAMSTM_PYTHON)");
+            None
+        }
+    }
+}
+
+#[test]
+fn an_independent_reader_opens_the_scans() {
+    let Some(py) = python_with_gsffile() else { return };
+    let t = tempfile::tempdir().unwrap();
+    let run = headless(t.path(), "", 2);
+    let files = images(&run);
+    let script = r#"
+import json, sys
+from gsffile import read_gsf
+out = []
+for path in sys.argv[1:]:
+    data, meta = read_gsf(path)
+    out.append({"shape": list(data.shape), "XReal": meta["XReal"], "YReal": meta["YReal"],
+                "XOffset": meta["XOffset"], "YOffset": meta["YOffset"], "XYUnits": meta["XYUnits"],
+                "ZUnits": meta["ZUnits"], "purpose": meta["mamstm_purpose"],
+                "top_left": float(data[0, 0]), "bottom_right": float(data[-1, -1]), "max": float(data.max())})
+print(json.dumps(out))
+"#;
+    let out = std::process::Command::new(&py).arg("-c").arg(script).args(&files).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let read: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(read.len(), files.len());
+    let (x, y) = planned(&run);
+    for (i, (f, r)) in files.iter().zip(&read).enumerate() {
+        let ours = gsf::to_image(&gsf::read(f).unwrap()).unwrap();
+        let num = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("{k} in {r}"));
+        assert_eq!(r["shape"], serde_json::json!([64, 64]), "{}", f.display());
+        assert!((num("XReal") - 6e-9).abs() < 1e-15 && (num("YReal") - 6e-9).abs() < 1e-15, "{r}");
+        assert_eq!((r["XYUnits"].as_str(), r["ZUnits"].as_str()), (Some("m"), Some("m")));
+        let (cx, cy) = ours.frame.centre_nm;
+        assert!((num("XOffset") - (cx - 3.0) * 1e-9).abs() < 1e-15, "{r}");
+        assert!((num("YOffset") - (cy - 3.0) * 1e-9).abs() < 1e-15, "{r}");
+        if i == 0 {
+            assert!((num("XOffset") - (x - 3.0) * 1e-9).abs() < 1e-15 && (num("YOffset") - (y - 3.0) * 1e-9).abs() < 1e-15);
+        }
+        // Its first row is the top one: our row 63; values in metres.
+        let close = |a: f64, b: f32| (a - b as f64 * 1e-9).abs() <= 1e-6 * a.abs().max(1e-12);
+        assert!(close(num("top_left"), ours.at(0, 63)), "{r} vs {}", ours.at(0, 63));
+        assert!(close(num("bottom_right"), ours.at(63, 0)), "{r} vs {}", ours.at(63, 0));
+        assert!(num("max") > 0.05e-9, "a molecule is visible: {r}");
+        assert_eq!(r["purpose"].as_str(), parse_name(&name(f)).map(|p| p.2.name()));
+    }
+    println!("gsffile read {} images", files.len());
 }
