@@ -26,8 +26,9 @@ pub trait Observer: Send {
     fn goals(&mut self, _moieties: &[MoietyPlan], _cyclic: bool) -> Result<(), String> {
         Ok(())
     }
-    /// A scan was taken for `purpose`; `n` manipulations are done so far. `Ok(Some(note))`: a
-    /// note for the run's events (e.g. the images' disk budget ran out). Default: keep nothing.
+    /// A scan was taken for `purpose`; `n` manipulations are done so far (one whose outcome the
+    /// scan images counts, though not yet recorded). `Ok(Some(note))`: a note for the run's
+    /// events (e.g. the images' disk budget ran out). Default: keep nothing.
     fn scan(&mut self, _image: &ScanImage, _n: u64, _purpose: ScanPurpose) -> Result<Option<String>, String> {
         Ok(None)
     }
