@@ -4,7 +4,7 @@ use super::event::Event;
 use super::plan::MoietyPlan;
 use super::record::StepRecord;
 use super::setup::Outcome;
-use crate::image::ScanImage;
+use crate::image::{ScanImage, ScanPurpose};
 use crate::learn::Agent;
 
 /// What the loop hands to an observer (the journal) after each step and event.
@@ -26,9 +26,11 @@ pub trait Observer: Send {
     fn goals(&mut self, _moieties: &[MoietyPlan], _cyclic: bool) -> Result<(), String> {
         Ok(())
     }
-    /// A scan was taken; `n` manipulations are done so far. Default: keep nothing.
-    fn scan(&mut self, _image: &ScanImage, _n: u64) -> Result<(), String> {
-        Ok(())
+    /// A scan was taken for `purpose`; `n` manipulations are done so far (one whose outcome the
+    /// scan images counts, though not yet recorded). `Ok(Some(note))`: a note for the run's
+    /// events (e.g. the images' disk budget ran out). Default: keep nothing.
+    fn scan(&mut self, _image: &ScanImage, _n: u64, _purpose: ScanPurpose) -> Result<Option<String>, String> {
+        Ok(None)
     }
     /// The work ended short of complete (a build with sites left open), for why: the run's
     /// state says so, not "finished". Default: keep nothing.
@@ -56,8 +58,8 @@ impl<O: Observer + ?Sized> Observer for Box<O> {
     fn goals(&mut self, moieties: &[MoietyPlan], cyclic: bool) -> Result<(), String> {
         (**self).goals(moieties, cyclic)
     }
-    fn scan(&mut self, image: &ScanImage, n: u64) -> Result<(), String> {
-        (**self).scan(image, n)
+    fn scan(&mut self, image: &ScanImage, n: u64, purpose: ScanPurpose) -> Result<Option<String>, String> {
+        (**self).scan(image, n, purpose)
     }
     fn stopped_short(&mut self, why: &str) {
         (**self).stopped_short(why)

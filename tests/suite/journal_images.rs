@@ -1,58 +1,169 @@
-//! `[journal] save_images = true` keeps every scan of a run, readable back as images.
+//! A run keeps every scan it takes as a Gwyddion Simple Field file (`images/*.gsf`) by default,
+//! within `[journal] images_max_mib`; `save_images = false` keeps none. An independent reader,
+//! Python's gsffile, opens them with the right size, real dimensions, offsets and values.
 
 use crate::journal_common::{config, mamstm, only_run, records, small_input};
+use mamstm::formats::gsf;
+use mamstm::session::journal::images::parse_name;
+use std::path::{Path, PathBuf};
 
-#[test]
-fn every_scan_is_saved_and_reads_back() {
-    let t = tempfile::tempdir().unwrap();
-    let input = small_input(t.path());
-    let cfg = config(t.path(), "[journal]\nsave_images = true\nruns_dir = \"runs\"\n");
-    let out = mamstm(
-        t.path(),
-        &[
-            "run",
-            "--headless",
-            "--fast",
-            "--max-steps",
-            "4",
-            "--input",
-            input.to_str().unwrap(),
-            "--config",
-            cfg.to_str().unwrap(),
-        ],
-    );
+/// A headless `--fast` run of `steps` manipulations in `dir` (its runs go to `dir/runs`) with
+/// `toml` as its config; its directory.
+fn headless(dir: &Path, toml: &str, steps: u32) -> PathBuf {
+    let input = small_input(dir);
+    let cfg = config(dir, toml);
+    let steps = steps.to_string();
+    let args = [
+        "run",
+        "--headless",
+        "--fast",
+        "--max-steps",
+        &steps,
+        "--input",
+        input.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+    ];
+    let out = mamstm(dir, &args);
     assert_eq!(out.status.code(), Some(3), "{}", String::from_utf8_lossy(&out.stderr));
-    let run = only_run(&t.path().join("runs"));
-    assert_eq!(records(&run).len(), 4);
+    only_run(&dir.join("runs"))
+}
+
+/// The files in `images/`, sorted by name.
+fn images(run: &Path) -> Vec<PathBuf> {
     let mut files: Vec<_> = std::fs::read_dir(run.join("images")).unwrap().map(|e| e.unwrap().path()).collect();
     files.sort();
+    files
+}
+
+fn name(p: &Path) -> String {
+    p.file_name().unwrap().to_string_lossy().into_owned()
+}
+
+/// Moiety 0's planned position, nm (the first scan's centre).
+fn planned(run: &Path) -> (f64, f64) {
+    let plan: serde_json::Value = serde_json::from_slice(&std::fs::read(run.join("plan.json")).unwrap()).unwrap();
+    let p = &plan["moieties"][0]["position_nm"];
+    (p[0].as_f64().unwrap(), p[1].as_f64().unwrap())
+}
+
+#[test]
+fn every_scan_is_kept_by_default_as_gsf() {
+    let t = tempfile::tempdir().unwrap();
+    let run = headless(t.path(), "", 4);
+    assert_eq!(records(&run).len(), 4);
+    let files = images(&run);
     // The first detection, then one re-image after each of the four manipulations.
     assert!(files.len() >= 5, "{files:?}");
-    let first = files[0].file_name().unwrap().to_string_lossy().into_owned();
-    assert_eq!(first, "m000000-0.f32");
+    assert_eq!(name(&files[0]), "m000000-0-frame.gsf");
+    let mut bytes = 0;
     for f in &files {
-        let img = mamstm::image::decode_f32(&std::fs::read(f).unwrap()).unwrap_or_else(|| panic!("{} does not read back", f.display()));
-        assert_eq!((img.width(), img.height()), (64, 64));
+        let (n, _, purpose) = parse_name(&name(f)).unwrap_or_else(|| panic!("a name of the journal's: {}", f.display()));
+        let field = gsf::read(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        assert_eq!((field.xres, field.yres), (64, 64));
+        assert!(
+            (field.xreal - 6e-9).abs() < 1e-15 && (field.yreal - 6e-9).abs() < 1e-15,
+            "{} m",
+            field.xreal
+        );
+        assert_eq!((field.xy_units.as_deref(), field.z_units.as_deref()), (Some("m"), Some("m")));
+        assert_eq!(field.extra("mamstm_manipulation"), Some(n.to_string().as_str()));
+        assert_eq!(field.extra("mamstm_purpose"), Some(purpose.name()));
+        let img = gsf::to_image(&field).unwrap();
+        assert_eq!(img.unit, "nm");
         assert!(img.data.iter().any(|&v| v > 0.05), "a molecule is visible in {}", f.display());
+        bytes += std::fs::metadata(f).unwrap().len();
     }
-    // Off by default.
+    eprintln!("{} images, {bytes} bytes", files.len());
+    // The first frame lies around the planned position.
+    let first = gsf::read(&files[0]).unwrap();
+    let (x, y) = planned(&run);
+    assert!((first.xoffset - (x - 3.0) * 1e-9).abs() < 1e-15, "{} vs {x} nm", first.xoffset);
+    assert!((first.yoffset - (y - 3.0) * 1e-9).abs() < 1e-15, "{} vs {y} nm", first.yoffset);
+    // Off: no images at all.
     let t2 = tempfile::tempdir().unwrap();
-    let input2 = small_input(t2.path());
-    let cfg2 = config(t2.path(), "[journal]\nruns_dir = \"runs\"\n");
-    let out = mamstm(
-        t2.path(),
-        &[
-            "run",
-            "--headless",
-            "--fast",
-            "--max-steps",
-            "2",
-            "--input",
-            input2.to_str().unwrap(),
-            "--config",
-            cfg2.to_str().unwrap(),
-        ],
-    );
-    assert_eq!(out.status.code(), Some(3));
-    assert!(!only_run(&t2.path().join("runs")).join("images").exists());
+    let run2 = headless(t2.path(), "[journal]\nsave_images = false", 2);
+    assert!(!run2.join("images").exists());
+}
+
+#[test]
+fn the_budget_deletes_the_oldest_frames_and_says_so_once() {
+    let t = tempfile::tempdir().unwrap();
+    // 256 × 256 pixels: 256 KiB an image, three fit in 1 MiB.
+    let run = headless(t.path(), "[imaging]\npixels = 256\n[journal]\nimages_max_mib = 1", 6);
+    let files = images(&run);
+    let total: u64 = files.iter().map(|f| std::fs::metadata(f).unwrap().len()).sum();
+    assert!(total <= 1 << 20, "{total} bytes in {files:?}");
+    assert_eq!(files.len(), 3, "{files:?}");
+    assert_ne!(name(&files[0]), "m000000-0-frame.gsf", "the oldest frame went");
+    let last = files.iter().filter_map(|f| parse_name(&name(f))).map(|(n, _, _)| n).max();
+    assert_eq!(last, Some(6), "the newest frames are kept");
+    let events = std::fs::read_to_string(run.join("events.jsonl")).unwrap();
+    let said: Vec<&str> = events.lines().filter(|l| l.contains("images_max_mib")).collect();
+    assert_eq!(said.len(), 1, "{events}");
+    assert!(said[0].contains("the oldest frames are deleted"), "{}", said[0]);
+}
+
+/// The Python interpreter with gsffile: `MAMSTM_PYTHON` (CI installs it in a venv), else
+/// `python3`. None, with the reason, when gsffile cannot be imported and CI did not ask for it.
+fn python_with_gsffile() -> Option<String> {
+    let wanted = std::env::var("MAMSTM_PYTHON").ok();
+    let py = wanted.clone().unwrap_or_else(|| "python3".into());
+    let ok = std::process::Command::new(&py)
+        .args(["-c", "import gsffile"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    match (ok, wanted) {
+        (true, _) => Some(py),
+        (false, Some(p)) => panic!("MAMSTM_PYTHON={p} cannot import gsffile (.ci/run installs it)"),
+        (false, None) => {
+            println!("skipped: python3 cannot import gsffile (pip install gsffile, or set MAMSTM_PYTHON)");
+            None
+        }
+    }
+}
+
+#[test]
+fn an_independent_reader_opens_the_scans() {
+    let Some(py) = python_with_gsffile() else { return };
+    let t = tempfile::tempdir().unwrap();
+    let run = headless(t.path(), "", 2);
+    let files = images(&run);
+    let script = r#"
+import json, sys
+from gsffile import read_gsf
+out = []
+for path in sys.argv[1:]:
+    data, meta = read_gsf(path)
+    out.append({"shape": list(data.shape), "XReal": meta["XReal"], "YReal": meta["YReal"],
+                "XOffset": meta["XOffset"], "YOffset": meta["YOffset"], "XYUnits": meta["XYUnits"],
+                "ZUnits": meta["ZUnits"], "purpose": meta["mamstm_purpose"],
+                "top_left": float(data[0, 0]), "bottom_right": float(data[-1, -1]), "max": float(data.max())})
+print(json.dumps(out))
+"#;
+    let out = std::process::Command::new(&py).arg("-c").arg(script).args(&files).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let read: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(read.len(), files.len());
+    let (x, y) = planned(&run);
+    for (i, (f, r)) in files.iter().zip(&read).enumerate() {
+        let ours = gsf::to_image(&gsf::read(f).unwrap()).unwrap();
+        let num = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("{k} in {r}"));
+        assert_eq!(r["shape"], serde_json::json!([64, 64]), "{}", f.display());
+        assert!((num("XReal") - 6e-9).abs() < 1e-15 && (num("YReal") - 6e-9).abs() < 1e-15, "{r}");
+        assert_eq!((r["XYUnits"].as_str(), r["ZUnits"].as_str()), (Some("m"), Some("m")));
+        let (cx, cy) = ours.frame.centre_nm;
+        assert!((num("XOffset") - (cx - 3.0) * 1e-9).abs() < 1e-15, "{r}");
+        assert!((num("YOffset") - (cy - 3.0) * 1e-9).abs() < 1e-15, "{r}");
+        if i == 0 {
+            assert!((num("XOffset") - (x - 3.0) * 1e-9).abs() < 1e-15 && (num("YOffset") - (y - 3.0) * 1e-9).abs() < 1e-15);
+        }
+        // Its first row is the top one: our row 63; values in metres.
+        let close = |a: f64, b: f32| (a - b as f64 * 1e-9).abs() <= 1e-6 * a.abs().max(1e-12);
+        assert!(close(num("top_left"), ours.at(0, 63)), "{r} vs {}", ours.at(0, 63));
+        assert!(close(num("bottom_right"), ours.at(63, 0)), "{r} vs {}", ours.at(63, 0));
+        assert!(num("max") > 0.05e-9, "a molecule is visible: {r}");
+        assert_eq!(r["purpose"].as_str(), parse_name(&name(f)).map(|p| p.2.name()));
+    }
+    println!("gsffile read {} images", files.len());
 }
