@@ -9,7 +9,7 @@ use std::path::PathBuf;
 /// `mamstm detect`.
 #[derive(Debug, clap::Args)]
 pub struct DetectArgs {
-    /// A Nanonis .sxm or CreaTec .dat file.
+    /// A Nanonis .sxm or CreaTec .dat file, or a .gsf image a run kept.
     pub file: PathBuf,
     /// Channel name (default: Z).
     #[arg(long)]

@@ -39,7 +39,7 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// Move molecules to their goals, learning as it goes (TUI; --headless for lines on stdout).
     Run(run::RunArgs),
-    /// Detect adsorbates in a Nanonis .sxm or CreaTec .dat scan
+    /// Detect adsorbates in a Nanonis .sxm or CreaTec .dat scan, or a .gsf image a run kept
     Detect(detect::DetectArgs),
     /// Score the detector on scenes with ground truth (precision, recall, F1, RMSE vs. the Cramér–Rao bound).
     DetectBench(detect_bench::DetectBenchArgs),

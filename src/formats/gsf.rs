@@ -8,7 +8,7 @@
 //! manipulation, the scan's purpose, the frame's angle) in free keys `mamstm_*`.
 
 use super::header::{check_data_size, check_frame, check_pixels};
-use super::scan::{MAX_DATA_BYTES, Problem};
+use super::scan::{Channel, Direction, Format, MAX_DATA_BYTES, Problem, Scan, ScanDirection};
 use crate::image::{ScanFrame, ScanImage};
 use std::path::Path;
 
@@ -384,6 +384,31 @@ pub fn to_image(f: &Field) -> Result<ScanImage, Problem> {
         .collect();
     let channel = f.extra("mamstm_channel").or(f.title.as_deref()).unwrap_or("").to_string();
     Ok(ScanImage { frame, channel, unit, data })
+}
+
+/// A [`Field`] as a [`Scan`] of one forward channel (`mamstm detect` on a kept image): the
+/// header's lines as the scan's header, no bias or setpoint (the format has no key for them).
+pub fn to_scan(f: &Field) -> Result<Scan, Problem> {
+    let image = to_image(f)?;
+    let mut header = vec![
+        ("XRes".to_string(), f.xres.to_string()),
+        ("YRes".to_string(), f.yres.to_string()),
+        ("XReal".to_string(), f.xreal.to_string()),
+        ("YReal".to_string(), f.yreal.to_string()),
+    ];
+    header.extend(f.extra.iter().cloned());
+    Ok(Scan {
+        format: Format::Gsf,
+        frame: image.frame,
+        scan_dir: ScanDirection::Down,
+        bias_v: None,
+        setpoint: None,
+        channels: vec![Channel {
+            direction: Direction::Forward,
+            image,
+        }],
+        header,
+    })
 }
 
 /// A scan a run kept in `images/`: a `.gsf` file, or the `.f32` form of runs from before (one

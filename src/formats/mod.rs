@@ -1,5 +1,5 @@
-//! Readers of STM scan files (Nanonis `.sxm`, CreaTec `[Paramco32]` `.dat`) into one [`Scan`];
-//! the Gwyddion Simple Field files a run keeps its scans in ([`gsf`]).
+//! Readers of STM scan files (Nanonis `.sxm`, CreaTec `[Paramco32]` `.dat`, and the Gwyddion
+//! Simple Field `.gsf` files a run keeps its scans in: [`gsf`]) into one [`Scan`].
 //!
 //! Every channel becomes a [`ScanImage`] in lab orientation (row 0 at the bottom, x right,
 //! forward and backward alike); lengths are converted to nm, other units stay SI.
@@ -37,6 +37,8 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Scan, FormatError> {
         sxm::parse(bytes)
     } else if bytes.starts_with(createc::MAGIC) {
         createc::parse(bytes)
+    } else if bytes.starts_with(gsf::MAGIC) {
+        gsf::parse(bytes).and_then(|f| gsf::to_scan(&f))
     } else if bytes.starts_with(b"[Param") {
         Err(Problem::Unsupported("CreaTec files other than [Paramco32] (compressed 32-bit)".into()))
     } else {

@@ -11,6 +11,8 @@ pub enum Format {
     Sxm,
     /// CreaTec `[Paramco32]` `.dat`.
     Createc,
+    /// Gwyddion Simple Field `.gsf` (one channel; what a run keeps its scans in).
+    Gsf,
 }
 
 /// Fast-scan direction of a channel's frame.

@@ -167,3 +167,30 @@ print(json.dumps(out))
     }
     println!("gsffile read {} images", files.len());
 }
+
+/// `mamstm detect` reads a kept image like a Nanonis or CreaTec scan: the first frame is centred
+/// on the planned moiety, and the detector finds it there, within a pixel's size or so.
+#[test]
+fn detect_reads_a_kept_image() {
+    let t = tempfile::tempdir().unwrap();
+    let run = headless(t.path(), "", 1);
+    let first = run.join("images").join("m000000-0-frame.gsf");
+    let scan = mamstm::formats::read(&first).unwrap();
+    assert_eq!(scan.format, mamstm::formats::Format::Gsf);
+    let saved = gsf::decode_saved(&std::fs::read(&first).unwrap()).unwrap();
+    let z = scan.channel(None, mamstm::formats::Direction::Forward).expect("the Z channel");
+    assert_eq!(z.image, saved);
+    let input = t.path().join("input.json");
+    let out = mamstm(
+        t.path(),
+        &["detect", first.to_str().unwrap(), "--json", "--input", input.to_str().unwrap()],
+    );
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let found: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let (px, py) = planned(&run);
+    let near = found["detections"].as_array().expect("detections").iter().any(|a| {
+        let (x, y) = (a["lab_x_nm"].as_f64().unwrap(), a["lab_y_nm"].as_f64().unwrap());
+        (x - px).hypot(y - py) < 0.5
+    });
+    assert!(near, "no adsorbate near the planned ({px}, {py}) in {found}");
+}
