@@ -49,7 +49,7 @@ fn tui_in_tmux_pauses_quits_and_leaves_a_usable_shell() {
     let screen = tmux.wait_for("p pause", 10);
     assert!(screen.contains("Surface (nm)") && screen.contains("p pause"), "{screen}");
     tmux.keys(&["p"]);
-    let screen = tmux.wait_for("status paused", 5);
+    let screen = tmux.wait_for_all(&["status paused", "p resume"], 5);
     assert!(screen.contains("p resume"), "{screen}");
     tmux.keys(&["q"]);
     tmux.wait_for("Quit? The run is aborted", 5);
@@ -203,8 +203,9 @@ fn detach_then_attach_in_tmux_q_detaches_x_aborts() {
     let short = id.rsplit('-').next().unwrap().to_string();
     let attach = format!("clear; {bin} attach {id} --config {root}/config/mamstm.toml; echo ATTACH=$?");
     tmux.keys(&[&attach, "Enter"]);
-    let screen = tmux.wait_for("status running", 15);
-    assert!(screen.contains(&format!("attached {short}")) && screen.contains("q detach"), "{screen}");
+    let attached = format!("attached {short}");
+    let screen = tmux.wait_for_all(&["status running", &attached, "q detach"], 15);
+    assert!(screen.contains(&attached) && screen.contains("q detach"), "{screen}");
     tmux.keys(&["q"]);
     let pane = tmux.wait_for("ATTACH=0", 10);
     assert!(pane.contains(&format!("detached from run {id}")), "{pane}");
@@ -345,7 +346,7 @@ fn build_in_tmux_shows_the_plan_skip_replan_abort() {
         env!("CARGO_BIN_EXE_mamstm")
     );
     tmux.keys(&[&cmd, "Enter"]);
-    let screen = tmux.wait_for("of 8 sites filled · plan 1", 20);
+    let screen = tmux.wait_for_all(&["of 8 sites filled · plan 1", "n skip", "b re-plan", "○", "●"], 20);
     assert!(screen.contains("n skip") && screen.contains("b re-plan"), "{screen}");
     assert!(
         screen.contains("○") && screen.contains("●"),
@@ -354,7 +355,7 @@ fn build_in_tmux_shows_the_plan_skip_replan_abort() {
     tmux.wait_for("manipulations 2", 15);
     tmux.keys(&["n"]);
     tmux.wait_for("skipped by the user", 15);
-    let screen = tmux.wait_for("plan 2 ·", 15);
+    let screen = tmux.wait_for_all(&["plan 2 ·", "✗"], 15);
     assert!(screen.contains("✗"), "the skipped block is marked:\n{screen}");
     tmux.keys(&["b"]);
     tmux.wait_for("re-plan asked by the user", 15);

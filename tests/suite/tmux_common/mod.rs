@@ -37,13 +37,20 @@ impl Tmux {
 
     /// Waits until the pane shows `what`; panics with the pane after `secs`.
     pub fn wait_for(&self, what: &str, secs: u64) -> String {
+        self.wait_for_all(&[what], secs)
+    }
+
+    /// Waits until the pane shows every one of `all` at once; panics with the pane after `secs`.
+    /// A frame reaches the pane in pieces (top to bottom), so a capture can hold one line of a
+    /// new frame and not the next: wait for every string a check needs, not only the first.
+    pub fn wait_for_all(&self, all: &[&str], secs: u64) -> String {
         let until = Instant::now() + Duration::from_secs(secs);
         loop {
             let pane = self.pane();
-            if pane.contains(what) {
+            if all.iter().all(|what| pane.contains(what)) {
                 return pane;
             }
-            assert!(Instant::now() < until, "waited {secs} s for {what:?}; the pane shows:\n{pane}");
+            assert!(Instant::now() < until, "waited {secs} s for all of {all:?}; the pane shows:\n{pane}");
             std::thread::sleep(Duration::from_millis(100));
         }
     }
