@@ -136,7 +136,6 @@ struct Opened {
     cfg: SessionConfig,
     journal: Journal,
     dir: PathBuf,
-    frame: ScanFrame,
     director: BuildDirector,
     report: Arc<Mutex<BuildReport>>,
     blocks: Vec<MoietyPlan>,
@@ -218,7 +217,6 @@ fn open_new(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Opened> 
         cfg,
         journal,
         dir,
-        frame,
         director,
         report,
         blocks,
@@ -319,7 +317,6 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
         cfg,
         journal,
         dir,
-        frame,
         director,
         report,
         blocks,
@@ -359,7 +356,7 @@ pub fn run(args: &BuildArgs) -> anyhow::Result<ExitCode> {
     })?;
     let mut r = o.report.lock().unwrap_or_else(|p| p.into_inner()).clone();
     finish_report(&mut r, &ended.outcome, ended.manipulations, o.time_before_s + ended.session_s);
-    write_outputs(args, &r, &o.frame, &o.dir);
+    write_outputs(args, &r, &o.dir);
     Ok(match ended.outcome {
         Outcome::Finished | Outcome::StepLimit if r.complete => ExitCode::SUCCESS,
         Outcome::Finished | Outcome::StepLimit => ExitCode::from(3),
@@ -385,17 +382,24 @@ fn finish_report(r: &mut BuildReport, outcome: &Outcome, manipulations: u64, tim
 
 /// The report (build-report.json, then stdout) and the SVG. A report that cannot be saved or an
 /// SVG that cannot be written is said on stderr; the report is printed whatever happens.
-fn write_outputs(args: &BuildArgs, r: &BuildReport, frame: &ScanFrame, dir: &std::path::Path) {
+fn write_outputs(args: &BuildArgs, r: &BuildReport, dir: &std::path::Path) {
     let json = r.json();
     let report = dir.join("build-report.json");
     if let Err(e) = crate::util::atomic_write(&report, format!("{json}\n").as_bytes()) {
         eprintln!("error: write {}: {e}", report.display());
     }
     let svg_path = args.svg.clone().unwrap_or_else(|| dir.join("build.svg"));
-    // Written beside and renamed over: a link at the name is replaced, never written through.
-    let svg = crate::util::atomic_write(&svg_path, r.svg(inner(frame, 0.0)).as_bytes());
+    // Drawn from the run directory as `mamstm report` draws it; written beside and renamed
+    // over: a link at the name is replaced, never written through.
+    let svg = crate::report::build_svg(dir)
+        .map_err(std::io::Error::other)
+        .and_then(|s| crate::util::atomic_write(&svg_path, s.as_bytes()));
     if let Err(e) = &svg {
         eprintln!("error: write {}: {e} (the SVG of the final positions)", svg_path.display());
+    }
+    let page = crate::report::write(dir, None);
+    if let Err(e) = &page {
+        eprintln!("error: the build's report: {e:#}");
     }
     if args.flags.json {
         println!("{json}");
@@ -403,6 +407,9 @@ fn write_outputs(args: &BuildArgs, r: &BuildReport, frame: &ScanFrame, dir: &std
         print!("{}", r.text());
         if svg.is_ok() {
             println!("SVG of the final positions: {}", svg_path.display());
+        }
+        if let Ok(w) = &page {
+            println!("report: {}", w.page.display());
         }
     }
 }

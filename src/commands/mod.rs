@@ -13,6 +13,7 @@ pub mod files;
 pub mod launcher;
 pub mod mask;
 pub mod preflight;
+pub mod report;
 pub mod run;
 pub mod runs;
 pub mod sim_server;
@@ -53,6 +54,8 @@ pub enum Command {
     Build(build::BuildArgs),
     /// List run directories: state (finished, aborted, crashed, running), manipulations, goals, last activity, attachable.
     Runs(runs::RunsArgs),
+    /// Write the HTML report of a run or build with its figures (SVG and PNG): the map over the STM image, manipulations per goal, rewards, distances.
+    Report(report::ReportArgs),
     /// Take over a live run in the TUI (q detaches, the run goes on), or --json for its stream.
     Attach(attach::AttachArgs),
     /// One command to a live run: pause, resume, abort, mode M, epsilon X, goal add X Y, goal delete, skip, replan, status.
@@ -149,6 +152,7 @@ fn dispatch(cli: Cli) -> ExitCode {
                 | Command::DetectBench(_)
                 | Command::Ctl(_)
                 | Command::Preflight(_)
+                | Command::Report(_)
         )
     ) {
         quiet_on_closed_pipe();
@@ -163,6 +167,7 @@ fn dispatch(cli: Cli) -> ExitCode {
         Some(Command::SimServer(a)) => sim_server::run(a),
         Some(Command::Mask(a)) => mask::run(&a),
         Some(Command::Runs(a)) => runs::run(&a),
+        Some(Command::Report(a)) => report::run(&a),
         Some(Command::Attach(a)) => return exit(attach::run(&a)),
         Some(Command::Ctl(a)) => return exit(ctl::run(&a)),
         Some(Command::Preflight(a)) => return exit(preflight::run(&a)),

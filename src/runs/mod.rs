@@ -60,5 +60,24 @@ pub fn run(dir: &Path, prune: Option<&PruneRule>, dry_run: bool) -> anyhow::Resu
         runs.len(),
         human_size(total)
     );
+    println!("{}", reports_line(&dir, &runs));
     Ok(())
+}
+
+/// Where the reports are: how many runs have one and the newest's page, or how to make one.
+fn reports_line(dir: &Path, runs: &[RunSummary]) -> String {
+    let page = |r: &RunSummary| dir.join(&r.id).join(crate::report::DEFAULT_OUT).join(crate::report::PAGE);
+    let with: Vec<&RunSummary> = runs
+        .iter()
+        .filter(|r| std::fs::symlink_metadata(page(r)).is_ok_and(|m| m.is_file()))
+        .collect();
+    match with.iter().max_by(|a, b| a.last_activity_s.total_cmp(&b.last_activity_s)) {
+        Some(newest) => format!(
+            "reports: {} of {} runs have one (a build writes it; mamstm report RUN_DIR for a run); newest: {}",
+            with.len(),
+            runs.len(),
+            crate::util::printable(&page(newest).display().to_string())
+        ),
+        None => "reports: none yet (mamstm report RUN_DIR writes RUN_DIR/report/report.html; a build writes its own)".to_string(),
+    }
 }

@@ -71,6 +71,11 @@ fn assert_complete(dir: &Path, stdout: &str, n_sites: usize) -> Value {
     let doc = roxmltree::Document::parse(&svg).unwrap();
     assert_eq!(doc.descendants().filter(|n| n.attribute("class") == Some("site")).count(), n_sites);
     assert!(run.join("structure.toml").exists());
+    let html = crate::report_html::check_report(&run);
+    assert!(
+        html.contains("Build complete") && html.contains("overview after manipulation"),
+        "the build's report"
+    );
     b
 }
 

@@ -49,7 +49,7 @@ fn last_json(stdout: &str) -> Value {
 }
 
 /// The resumed build is complete, its journal consecutive, its plans numbered on.
-fn assert_resumed_and_complete(dir: &Path, run: &str, stdout: &str, plans_before: u64) {
+fn assert_resumed_and_complete(dir: &Path, run: &str, stdout: &str, plans_before: u64) -> String {
     let b = last_json(stdout);
     assert_eq!(b["complete"], true, "{b}");
     for s in b["sites"].as_array().unwrap() {
@@ -75,6 +75,19 @@ fn assert_resumed_and_complete(dir: &Path, run: &str, stdout: &str, plans_before
     assert_eq!(lines[at]["resume"]["after_plan"].as_u64(), Some(plans_before));
     assert_eq!(lines[at + 1]["plan"]["n"].as_u64(), Some(plans_before + 1), "plans numbered on");
     assert_eq!(lines.iter().filter(|v| v.get("structure").is_some()).count(), 1);
+    let html = crate::report_html::check_report(&run);
+    assert!(html.contains(&format!("{} manipulations in", ns.len())), "both segments' manipulations");
+    html
+}
+
+/// The segment count on a report page.
+fn segments(html: &str) -> u32 {
+    let row = "<td>segments (start and resumes)</td><td>";
+    html.split(row)
+        .nth(1)
+        .and_then(|r| r.split('<').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0)
 }
 
 /// Plans in a run's build.jsonl.
@@ -132,7 +145,8 @@ fn a_build_stopped_at_its_limit_resumes_and_finishes() {
         "{} after",
         goals(&run)
     );
-    assert_resumed_and_complete(t.path(), &run, &out, before);
+    let html = assert_resumed_and_complete(t.path(), &run, &out, before);
+    assert_eq!(segments(&html), 2, "the resumed build's report counts both segments");
     let b = last_json(&out);
     let moves = b["moves"].as_array().unwrap();
     let cut: Vec<&Value> = moves.iter().filter(|m| m["why"] == "interrupted: the manipulation limit").collect();
@@ -197,7 +211,7 @@ fn a_build_killed_by_sigterm_mid_move_resumes_and_finishes() {
     std::fs::remove_file(run.join("status.json")).unwrap();
     let (code, out, err) = build(t.path(), &["--resume", &name]);
     assert_eq!(code, Some(0), "{err}\n{out}");
-    assert_resumed_and_complete(t.path(), &name, &out, before);
+    let _ = assert_resumed_and_complete(t.path(), &name, &out, before);
     let st: Value = serde_json::from_str(&std::fs::read_to_string(run.join("status.json")).unwrap()).unwrap();
     assert!(st["goals_reached"].as_u64().unwrap() > reached, "{st} after {reached} before");
 }

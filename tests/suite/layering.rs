@@ -180,6 +180,27 @@ fn imports_point_down() {
     // (module prefix, what it must not import): the engine knows nothing of the front-ends, the
     // session nothing of the launcher, the lower layers nothing of the layers above them.
     let rules: &[(&str, &[&str])] = &[
+        // Figures are drawn from plain data: nothing of the engine, the journal or the front-ends.
+        (
+            "figure",
+            &[
+                "config",
+                "learn",
+                "sim",
+                "vision",
+                "instrument",
+                "session",
+                "ui",
+                "commands",
+                "assembly",
+                "runs",
+                "host",
+                "bench",
+                "report",
+                "formats",
+            ],
+        ),
+        ("report", &["ui", "commands", "host"]),
         ("geom", &["config", "learn", "sim", "vision", "instrument", "session", "ui", "commands"]),
         // The spaces moved to config::space: config no longer reaches up into learn.
         ("config", &["session", "ui", "commands", "instrument", "vision", "bench", "learn"]),

@@ -64,6 +64,9 @@ mod paths;
 mod preflight;
 mod qtable_file;
 mod ramps;
+#[cfg(unix)]
+mod report_browser;
+mod report_html;
 mod reward_plot;
 mod run_lock;
 mod runs_prune;
