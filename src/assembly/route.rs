@@ -3,6 +3,7 @@
 //! graph searched with Dijkstra).
 
 use super::assign::cost_pm;
+use crate::geom::segment_distance;
 use pathfinding::prelude::dijkstra;
 
 /// Waypoints sit this much beyond the clearance, so a moiety that strays a little stays clear.
@@ -12,25 +13,13 @@ const SIDES: usize = 8;
 /// Approach points per ring around the target.
 const APPROACHES: usize = 16;
 
-/// Distance from `c` to the segment a–b.
-pub fn seg_dist(c: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
-    let (vx, vy) = (b.0 - a.0, b.1 - a.1);
-    let len2 = vx * vx + vy * vy;
-    let t = if len2 > 0.0 {
-        (((c.0 - a.0) * vx + (c.1 - a.1) * vy) / len2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (c.0 - a.0 - t * vx).hypot(c.1 - a.1 - t * vy)
-}
-
 /// Whether the segment a–b keeps `clearance` from every obstacle. An obstacle already closer
 /// than the clearance to `a` (blocks scattered close together), or to `b` (a neighbour placed
 /// within the goal radius of its site), only must not be passed closer than that.
 pub fn clear(a: (f64, f64), b: (f64, f64), obstacles: &[(f64, f64)], clearance: f64) -> bool {
     obstacles.iter().all(|&c| {
         let ends = (c.0 - a.0).hypot(c.1 - a.1).min((c.0 - b.0).hypot(c.1 - b.1));
-        seg_dist(c, a, b) >= clearance.min(ends) - 1e-9
+        segment_distance(c, a, b) >= clearance.min(ends) - 1e-9
     })
 }
 
@@ -136,7 +125,7 @@ fn approaches(to: (f64, f64), obstacles: &[(f64, f64)], clearance: f64, bounds: 
 /// The obstacle nearest the straight line from `from` to `to` (what a user should look at).
 fn nearest_in_way(from: (f64, f64), to: (f64, f64), obstacles: &[(f64, f64)]) -> usize {
     (0..obstacles.len())
-        .min_by(|&a, &b| seg_dist(obstacles[a], from, to).total_cmp(&seg_dist(obstacles[b], from, to)))
+        .min_by(|&a, &b| segment_distance(obstacles[a], from, to).total_cmp(&segment_distance(obstacles[b], from, to)))
         .unwrap_or(0)
 }
 
@@ -145,7 +134,7 @@ pub fn min_clearance(from: (f64, f64), path: &[(f64, f64)], obstacle: (f64, f64)
     let mut a = from;
     let mut best = f64::INFINITY;
     for &b in path {
-        best = best.min(seg_dist(obstacle, a, b));
+        best = best.min(segment_distance(obstacle, a, b));
         a = b;
     }
     best

@@ -74,7 +74,7 @@ impl Raster {
         let lo = (a.0.min(b.0) - half - 1.0, a.1.min(b.1) - half - 1.0);
         let hi = (a.0.max(b.0) + half + 1.0, a.1.max(b.1) + half + 1.0);
         self.each(lo, hi, |s, col, row, x, y| {
-            let d = distance_to_segment((x, y), a, b);
+            let d = crate::geom::segment_distance((x, y), a, b);
             s.blend(col, row, c, o * (half + 0.5 - d).clamp(0.0, 1.0));
         });
     }
@@ -83,18 +83,6 @@ impl Raster {
     fn dev(&self, p: (f64, f64)) -> (f64, f64) {
         (p.0 * self.k, p.1 * self.k)
     }
-}
-
-/// Distance of `p` to the segment a→b.
-fn distance_to_segment(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
-    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
-    let len2 = dx * dx + dy * dy;
-    let t = if len2 > 0.0 {
-        (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / len2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (p.0 - a.0 - t * dx).hypot(p.1 - a.1 - t * dy)
 }
 
 /// Whether `p` lies inside the polygon (even-odd rule).

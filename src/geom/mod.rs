@@ -102,6 +102,18 @@ pub fn nice(x: f64) -> f64 {
     }
 }
 
+/// Distance from `c` to the segment a–b (to `a` when the segment is a point).
+pub fn segment_distance(c: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
+    let (vx, vy) = (b.0 - a.0, b.1 - a.1);
+    let len2 = vx * vx + vy * vy;
+    let t = if len2 > 0.0 {
+        (((c.0 - a.0) * vx + (c.1 - a.1) * vy) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (c.0 - a.0 - t * vx).hypot(c.1 - a.1 - t * vy)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
