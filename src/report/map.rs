@@ -127,14 +127,12 @@ impl MapModel {
         }
         if m.build.is_none() {
             m.goals = d.goals.iter().flatten().map(|g| (g[0], g[1])).collect();
-            let mut last: Vec<Option<&super::run_data::Step>> = Vec::new();
+            // Keyed, not indexed: the moiety number comes from an untrusted journal.
+            let mut last = std::collections::BTreeMap::new();
             for s in &d.steps {
-                if last.len() <= s.moiety {
-                    last.resize(s.moiety + 1, None);
-                }
-                last[s.moiety] = Some(s);
+                last.insert(s.moiety, s);
             }
-            m.finals = last.into_iter().flatten().map(|s| ((s.after.x_nm, s.after.y_nm), s.d_after_nm)).collect();
+            m.finals = last.into_values().map(|s| ((s.after.x_nm, s.after.y_nm), s.d_after_nm)).collect();
         }
         m.view = m.fit(extent);
         m

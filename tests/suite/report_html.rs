@@ -120,6 +120,14 @@ fn hostile_run_directories_are_refused_or_said() {
     }
     // Torn and foreign lines in the journal: counted and left out, the rest drawn.
     let mut journal = std::fs::read_to_string(run.join("journal.jsonl")).unwrap();
+    // A record naming the largest moiety number there is: drawn, not a crash or an allocation.
+    let last = journal
+        .lines()
+        .last()
+        .unwrap()
+        .replace("\"moiety\":0", &format!("\"moiety\":{}", u64::MAX));
+    assert!(last.contains(&u64::MAX.to_string()), "{last}");
+    journal.push_str(&format!("{last}\n"));
     journal.push_str("{\"n\": 6, \"goal\nnot json at all\n");
     std::fs::write(run.join("journal.jsonl"), journal).unwrap();
     let out = t.path().join("out");
@@ -130,7 +138,10 @@ fn hostile_run_directories_are_refused_or_said() {
         html.contains("lines that did not parse") && html.contains("<td>2 (left out)</td>"),
         "{html}"
     );
-    assert!(html.contains("5 manipulations"));
+    assert!(
+        html.contains("<td>manipulations journalled</td><td>6</td>"),
+        "the five records and the one of moiety u64::MAX: {html}"
+    );
     // Not a run directory at all: one error naming it.
     let o = report(t.path(), &elsewhere, &[]);
     let err = String::from_utf8_lossy(&o.stderr);
