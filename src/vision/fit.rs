@@ -1,4 +1,4 @@
-//! Least-squares fit of the two-lobe moiety model (Levenberg–Marquardt, numeric Jacobian).
+//! Least-squares fit of the two-lobe moiety model (Levenberg–Marquardt, analytic Jacobian).
 //!
 //! Model: `b + a1·G(p − c − d·u) + a2·G(p − c + d·u)`, G an elliptic Gaussian (σ along, σ across)
 //! aligned with `u = (cos θ, sin θ)`. The molecule centre is the midpoint `c` between the lobes,
@@ -23,16 +23,60 @@ pub struct Lobes {
 
 const NP: usize = 9;
 
-/// The model for parameters `q`, as a function of the frame point (the axis's sine and cosine
-/// taken once).
-fn model(q: &[f64; NP]) -> impl Fn(f64, f64) -> f64 + use<> {
-    let [cx, cy, th, d, sl, sw, a1, a2, b] = *q;
-    let (s, c) = th.sin_cos();
-    move |x, y| {
-        let (dx, dy) = (x - cx, y - cy);
-        let (u, v) = (c * dx + s * dy, -s * dx + c * dy);
-        let g = |uu: f64| (-0.5 * ((uu / sl).powi(2) + (v / sw).powi(2))).exp();
-        b + a1 * g(u - d) + a2 * g(u + d)
+/// The two-lobe model with its parameters, the axis's sine and cosine taken once.
+struct TwoLobes {
+    q: [f64; NP],
+    sin: f64,
+    cos: f64,
+}
+
+/// The model for parameters `q`.
+fn model(q: &[f64; NP]) -> TwoLobes {
+    let (sin, cos) = q[2].sin_cos();
+    TwoLobes { q: *q, sin, cos }
+}
+
+impl TwoLobes {
+    /// The point in the molecule's frame: (along the axis, across it) from the centre.
+    fn uv(&self, x: f64, y: f64) -> (f64, f64) {
+        let (dx, dy) = (x - self.q[0], y - self.q[1]);
+        (self.cos * dx + self.sin * dy, -self.sin * dx + self.cos * dy)
+    }
+
+    /// The elliptic Gaussian at `uu` along and `v` across.
+    fn g(&self, uu: f64, v: f64) -> f64 {
+        let (sl, sw) = (self.q[4], self.q[5]);
+        (-0.5 * ((uu / sl).powi(2) + (v / sw).powi(2))).exp()
+    }
+}
+
+impl super::lm::Model<NP> for TwoLobes {
+    fn value(&self, x: f64, y: f64) -> f64 {
+        let [.., d, _, _, a1, a2, b] = self.q;
+        let (u, v) = self.uv(x, y);
+        b + a1 * self.g(u - d, v) + a2 * self.g(u + d, v)
+    }
+
+    fn with_gradient(&self, x: f64, y: f64) -> (f64, [f64; NP]) {
+        let [.., d, sl, sw, a1, a2, b] = self.q;
+        let (s, c) = (self.sin, self.cos);
+        let (u, v) = self.uv(x, y);
+        let (g1, g2) = (self.g(u - d, v), self.g(u + d, v));
+        let mut j = [0.0; NP];
+        // Each lobe's term a·G(uu, v): its derivatives along (uu) and across (v), then the
+        // chain rule through uu = u ∓ d, u = c·dx + s·dy, v = −s·dx + c·dy.
+        for (a, g, uu, sign) in [(a1, g1, u - d, -1.0), (a2, g2, u + d, 1.0)] {
+            let t = a * g;
+            let (du, dv) = (-t * uu / (sl * sl), -t * v / (sw * sw));
+            j[0] += -c * du + s * dv;
+            j[1] += -s * du - c * dv;
+            j[2] += v * du - u * dv;
+            j[3] += sign * du;
+            j[4] += t * uu * uu / (sl * sl * sl);
+            j[5] += t * v * v / (sw * sw * sw);
+        }
+        (j[6], j[7], j[8]) = (g1, g2, 1.0);
+        (b + a1 * g1 + a2 * g2, j)
     }
 }
 
@@ -64,4 +108,50 @@ fn lobes(q: [f64; NP], r2: f64) -> Option<Lobes> {
         amps: (a1, a2),
         r2,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::lm::{Model, numeric_gradient};
+    use super::*;
+
+    /// The analytic gradient is the model's: central differences agree at points all around
+    /// molecules of several shapes and angles.
+    #[test]
+    fn gradient_matches_central_differences() {
+        for (i, th) in [0.0, 0.7, -2.4, 3.1].into_iter().enumerate() {
+            let q = [1.0, 1.2, th, 0.3 + 0.1 * i as f64, 0.25, 0.18, 1.0, 0.6 + 0.1 * i as f64, 0.05];
+            for k in 0..49 {
+                let (x, y) = (0.4 + 0.2 * (k % 7) as f64, 0.6 + 0.2 * (k / 7) as f64);
+                let (m, g) = model(&q).with_gradient(x, y);
+                assert_eq!(m, model(&q).value(x, y));
+                let n = numeric_gradient(&q, model, x, y);
+                for p in 0..NP {
+                    assert!(
+                        (g[p] - n[p]).abs() <= 1e-6 * (1.0 + n[p].abs()),
+                        "θ {th}, ({x}, {y}), parameter {p}: {} vs {}",
+                        g[p],
+                        n[p]
+                    );
+                }
+            }
+        }
+    }
+
+    /// A noiseless two-lobe molecule is recovered from a guess off in every parameter.
+    #[test]
+    fn recovers_a_noiseless_molecule() {
+        let truth = [1.0, 1.0, 0.6, 0.35, 0.22, 0.16, 1.0, 0.7, 0.02];
+        let data: Vec<(f64, f64, f64)> = (0..50 * 50)
+            .map(|i| (0.02 + 0.04 * (i % 50) as f64, 0.02 + 0.04 * (i / 50) as f64))
+            .map(|(x, y)| (x, y, model(&truth).value(x, y)))
+            .collect();
+        let l = fit_lobes(&data, (1.05, 0.96), 0.5, 0.3, 0.25, 0.2, 0.8).unwrap();
+        assert!((l.centre.0 - 1.0).hypot(l.centre.1 - 1.0) < 1e-6, "{l:?}");
+        assert!((l.theta - 0.6).abs() < 1e-6 && (l.half_sep - 0.35).abs() < 1e-6, "{l:?}");
+        assert!(
+            (l.amps.0 - 1.0).abs() < 1e-6 && (l.amps.1 - 0.7).abs() < 1e-6 && l.r2 > 0.999_999,
+            "{l:?}"
+        );
+    }
 }

@@ -1,29 +1,32 @@
-//! Levenberg–Marquardt least squares with a numeric Jacobian, for the small fixed-size models of
+//! Levenberg–Marquardt least squares with analytic Jacobians, for the small fixed-size models of
 //! the detector (two-lobe molecule, round adsorbate), and the linear solver they share.
 
 /// Pixel samples: frame coordinates (nm) and value.
 pub type Samples = [(f64, f64, f64)];
 
+/// A model with its parameters fixed, evaluated at frame points. What does not depend on the
+/// point (a sine, a cosine) is worked out once, when the model is made.
+pub trait Model<const N: usize> {
+    /// The model's value at a frame point.
+    fn value(&self, x: f64, y: f64) -> f64;
+    /// The value and its derivative with respect to each parameter (analytic: a numeric
+    /// Jacobian cost N + 1 evaluations a sample and was most of a session's detection time).
+    fn with_gradient(&self, x: f64, y: f64) -> (f64, [f64; N]);
+}
+
 /// Sum of squared residuals of the model with parameters `q` over the samples.
-pub fn cost<const N: usize, M: Fn(f64, f64) -> f64>(q: &[f64; N], data: &Samples, model: &impl Fn(&[f64; N]) -> M) -> f64 {
+pub fn cost<const N: usize, M: Model<N>>(q: &[f64; N], data: &Samples, model: &impl Fn(&[f64; N]) -> M) -> f64 {
     let at = model(q);
-    data.iter().map(|&(x, y, z)| (at(x, y) - z).powi(2)).sum()
+    data.iter().map(|&(x, y, z)| (at.value(x, y) - z).powi(2)).sum()
 }
 
 /// Minimises the squared residuals from `q` (at most `iters` steps); returns the parameters and
-/// the final residual sum of squares. `model(q)` gives the model's value at a frame point for
-/// parameters `q`: what does not depend on the point (a sine, a cosine) is worked out once there,
-/// not once per sample.
-pub fn minimise<const N: usize, M: Fn(f64, f64) -> f64>(
-    mut q: [f64; N],
-    data: &Samples,
-    model: impl Fn(&[f64; N]) -> M,
-    iters: usize,
-) -> ([f64; N], f64) {
+/// the final residual sum of squares. `model(q)` gives the model for parameters `q`.
+pub fn minimise<const N: usize, M: Model<N>>(mut q: [f64; N], data: &Samples, model: impl Fn(&[f64; N]) -> M, iters: usize) -> ([f64; N], f64) {
     let mut c0 = cost(&q, data, &model);
     let mut lambda = 1e-3;
     for _ in 0..iters {
-        let (jtj, jtr) = normal_equations(&q, data, &model);
+        let (jtj, jtr) = normal_equations(&model(&q), data);
         let mut a: Vec<Vec<f64>> = jtj.iter().map(|r| r.to_vec()).collect();
         for (k, row) in a.iter_mut().enumerate() {
             row[k] += lambda * jtj[k][k].max(1e-12);
@@ -54,25 +57,13 @@ pub fn minimise<const N: usize, M: Fn(f64, f64) -> f64>(
     (q, c0)
 }
 
+/// JᵀJ and Jᵀr of the model over the samples.
 #[allow(clippy::needless_range_loop)] // index loops read as the matrix algebra they are
-fn normal_equations<const N: usize, M: Fn(f64, f64) -> f64>(
-    q: &[f64; N],
-    data: &Samples,
-    model: &impl Fn(&[f64; N]) -> M,
-) -> ([[f64; N]; N], [f64; N]) {
+fn normal_equations<const N: usize>(at: &impl Model<N>, data: &Samples) -> ([[f64; N]; N], [f64; N]) {
     let mut jtj = [[0.0; N]; N];
     let mut jtr = [0.0; N];
-    let h: [f64; N] = std::array::from_fn(|k| 1e-6 * q[k].abs().max(1e-2));
-    let at = model(q);
-    // The model with each parameter in turn nudged by its step, for the numeric Jacobian.
-    let nudged: [M; N] = std::array::from_fn(|k| {
-        let mut p = *q;
-        p[k] += h[k];
-        model(&p)
-    });
     for &(x, y, z) in data {
-        let m = at(x, y);
-        let j: [f64; N] = std::array::from_fn(|k| (nudged[k](x, y) - m) / h[k]);
+        let (m, j) = at.with_gradient(x, y);
         for a in 0..N {
             jtr[a] += j[a] * (m - z);
             for b in a..N {
@@ -86,6 +77,18 @@ fn normal_equations<const N: usize, M: Fn(f64, f64) -> f64>(
         }
     }
     (jtj, jtr)
+}
+
+/// The gradient by central differences, the check of every analytic one.
+#[cfg(test)]
+pub fn numeric_gradient<const N: usize, M: Model<N>>(q: &[f64; N], model: impl Fn(&[f64; N]) -> M, x: f64, y: f64) -> [f64; N] {
+    std::array::from_fn(|k| {
+        let h = 1e-6 * q[k].abs().max(1e-2);
+        let (mut lo, mut hi) = (*q, *q);
+        lo[k] -= h;
+        hi[k] += h;
+        (model(&hi).value(x, y) - model(&lo).value(x, y)) / (2.0 * h)
+    })
 }
 
 /// Solves `a·x = b` by Gaussian elimination with partial pivoting; `None` when singular.

@@ -25,10 +25,28 @@ impl Round {
     }
 }
 
-/// The round model for parameters `q`, as a function of the frame point.
-fn model(q: &[f64; 5]) -> impl Fn(f64, f64) -> f64 + use<> {
-    let [cx, cy, s, a, b] = *q;
-    move |x, y| b + a * (-0.5 * ((x - cx).powi(2) + (y - cy).powi(2)) / (s * s)).exp()
+/// The round model with its parameters: centre, σ, amplitude, offset.
+struct RoundModel([f64; 5]);
+
+/// The round model for parameters `q`.
+fn model(q: &[f64; 5]) -> RoundModel {
+    RoundModel(*q)
+}
+
+impl super::lm::Model<5> for RoundModel {
+    fn value(&self, x: f64, y: f64) -> f64 {
+        let [cx, cy, s, a, b] = self.0;
+        b + a * (-0.5 * ((x - cx).powi(2) + (y - cy).powi(2)) / (s * s)).exp()
+    }
+
+    fn with_gradient(&self, x: f64, y: f64) -> (f64, [f64; 5]) {
+        let [cx, cy, s, a, b] = self.0;
+        let (dx, dy) = (x - cx, y - cy);
+        let r2 = dx * dx + dy * dy;
+        let g = (-0.5 * r2 / (s * s)).exp();
+        let t = a * g / (s * s);
+        (b + a * g, [t * dx, t * dy, t * r2 / s, g, 1.0])
+    }
 }
 
 /// Fits from `start` with σ₀ and amplitude₀; `None` unless the fit stays plausible: positive
@@ -51,7 +69,29 @@ pub fn fit_round(data: &Samples, start: (f64, f64), sigma0: f64, amp0: f64, max_
 
 #[cfg(test)]
 mod tests {
+    use super::super::lm::{Model, numeric_gradient};
     use super::*;
+
+    /// The analytic gradient is the model's: central differences agree around the adsorbate.
+    #[test]
+    fn gradient_matches_central_differences() {
+        for q in [[1.0, 1.0, 0.17, 1.0, 0.1], [0.8, 1.3, 0.3, 0.4, -0.2], [1.0, 1.0, -0.2, 2.0, 0.0]] {
+            for k in 0..49 {
+                let (x, y) = (0.5 + 0.15 * (k % 7) as f64, 0.5 + 0.15 * (k / 7) as f64);
+                let (m, g) = model(&q).with_gradient(x, y);
+                assert_eq!(m, model(&q).value(x, y));
+                let n = numeric_gradient(&q, model, x, y);
+                for p in 0..5 {
+                    assert!(
+                        (g[p] - n[p]).abs() <= 1e-6 * (1.0 + n[p].abs()),
+                        "{q:?}, ({x}, {y}), parameter {p}: {} vs {}",
+                        g[p],
+                        n[p]
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn recovers_a_gaussian_beside_a_neighbour_once_the_neighbour_is_subtracted() {

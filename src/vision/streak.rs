@@ -36,15 +36,19 @@ pub fn repair_columns(v: &mut [f64], nx: usize, ny: usize, sigma: f64, min_run: 
     cols
 }
 
-/// Median of the pixels two lines below and above (those that exist).
+/// Median of the pixels two lines below and above (those that exist). On the stack: it runs
+/// once per pixel of every frame.
 fn around(v: &[f64], nx: usize, ny: usize, r: usize, c: usize) -> f64 {
-    let mut n: Vec<f64> = [r.wrapping_sub(2), r.wrapping_sub(1), r + 1, r + 2]
-        .into_iter()
-        .filter(|&k| k < ny)
-        .map(|k| v[k * nx + c])
-        .collect();
-    n.sort_by(f64::total_cmp);
-    let m = n.len();
+    let mut n = [0.0; 4];
+    let mut m = 0;
+    for k in [r.wrapping_sub(2), r.wrapping_sub(1), r + 1, r + 2] {
+        if k < ny {
+            n[m] = v[k * nx + c];
+            m += 1;
+        }
+    }
+    let n = &mut n[..m];
+    n.sort_unstable_by(f64::total_cmp);
     if m % 2 == 1 { n[m / 2] } else { 0.5 * (n[m / 2 - 1] + n[m / 2]) }
 }
 
