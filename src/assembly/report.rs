@@ -77,6 +77,15 @@ pub struct BuildReport {
     pub time_s: f64,
     /// Goal radius, nm.
     pub radius_nm: f64,
+    /// Instrument time of the build, s (simulated on the simulator, measured otherwise).
+    pub instrument_s: f64,
+    /// Of it, imaging (frames set and scanned), s.
+    pub imaging_s: f64,
+    /// Scans taken.
+    pub scans: u64,
+    /// Of the instrument time, what no journal record holds (after each process's last
+    /// manipulation), s.
+    pub unrecorded_s: f64,
     /// Species names when mixed (empty for one species); not in the JSON: each site names its own.
     #[serde(skip)]
     pub species_names: Vec<String>,
@@ -145,6 +154,13 @@ impl BuildReport {
             plural(self.plans as usize, "plan", "plans")
         );
         let _ = writeln!(s, "manipulations per move that reached its site: {per:?}");
+        let t = crate::instrument::ledger::InstrumentTime {
+            instrument_s: self.instrument_s,
+            imaging_s: self.imaging_s,
+            scans: self.scans,
+            pixels: 0,
+        };
+        let _ = writeln!(s, "instrument time {}", t.describe());
         if let Some(why) = &self.stopped {
             let _ = writeln!(s, "stopped short: {why}");
         }
@@ -164,6 +180,12 @@ impl BuildReport {
             })
             .collect();
         each.join("; ")
+    }
+
+    /// Sets the instrument time: all of it, and the part in no record.
+    pub fn set_instrument_time(&mut self, all: &crate::instrument::ledger::InstrumentTime, unrecorded_s: f64) {
+        (self.instrument_s, self.imaging_s, self.scans) = (all.instrument_s, all.imaging_s, all.scans);
+        self.unrecorded_s = unrecorded_s;
     }
 
     /// The last line of `--json`.

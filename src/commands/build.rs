@@ -144,6 +144,8 @@ struct Opened {
     block_species: Vec<usize>,
     /// The build's time before this process (a resumed build), s.
     time_before_s: f64,
+    /// The build's instrument time before this process (a resumed build): all, and in no record.
+    instrument_before: (crate::instrument::ledger::InstrumentTime, f64),
 }
 
 /// How the moves are run, from the flags and the overview.
@@ -224,6 +226,7 @@ fn open_new(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Opened> 
         blocks,
         block_species,
         time_before_s: 0.0,
+        instrument_before: Default::default(),
     })
 }
 
@@ -312,6 +315,8 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
     let dir = journal.dir().path.clone();
     cfg.run_dir = Some(dir.clone());
     let p = params(args, r.input.raw.goal.radius_nm, frame);
+    let before = crate::session::journal::status::read(journal.dir()).ok().flatten();
+    let instrument_before = before.map_or_else(Default::default, |s| (s.instrument_total(), s.unrecorded.instrument_s));
     let (director, report) = BuildDirector::resume(structure, p, dir.join(BUILD_JOURNAL), &prev, total, time_before_s).map_err(anyhow::Error::msg)?;
     Ok(Opened {
         input: r.input,
@@ -325,6 +330,7 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
         blocks,
         block_species,
         time_before_s,
+        instrument_before,
     })
 }
 
@@ -359,6 +365,8 @@ pub fn run(args: &BuildArgs) -> anyhow::Result<ExitCode> {
     })?;
     let mut r = o.report.lock().unwrap_or_else(|p| p.into_inner()).clone();
     finish_report(&mut r, &ended.outcome, ended.manipulations, o.time_before_s + ended.session_s);
+    let (before, unrecorded_before) = o.instrument_before;
+    r.set_instrument_time(&before.plus(&ended.instrument_time), unrecorded_before + ended.unrecorded.instrument_s);
     write_outputs(args, &r, &o.frame, &o.dir);
     Ok(match ended.outcome {
         Outcome::Finished | Outcome::StepLimit if r.complete => ExitCode::SUCCESS,

@@ -197,6 +197,10 @@ pub struct Ended {
     pub signalled: bool,
     /// How long the session ran, s (not the time a finished TUI stayed open).
     pub session_s: f64,
+    /// The session's instrument time.
+    pub instrument_time: crate::instrument::ledger::InstrumentTime,
+    /// Of it, the time after its last journal record.
+    pub unrecorded: crate::instrument::ledger::InstrumentTime,
 }
 
 /// Opens the instrument `instrument.kind` names, runs the session with the endpoint and the
@@ -335,6 +339,8 @@ async fn drive(inst: Guarded<crate::instrument::erased::AnyInstrument>, l: Launc
         goals_reached: s.counters.goals_reached,
         signalled,
         session_s: s.elapsed_s,
+        instrument_time: s.instrument_time,
+        unrecorded: s.unrecorded,
     })
 }
 

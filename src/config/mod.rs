@@ -9,11 +9,13 @@ pub mod error;
 pub mod explain;
 pub mod files;
 pub mod grid;
+pub mod imaging;
 pub mod input;
 pub mod mask_file;
 pub mod memory;
 pub mod parse;
 pub mod settings;
+pub mod sim_timing;
 pub mod space;
 pub mod validate;
 

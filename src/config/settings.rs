@@ -59,21 +59,7 @@ impl Default for InstrumentSettings {
     }
 }
 
-/// `[imaging]`: the frame the session images around the moiety, on every instrument.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct ImagingSettings {
-    /// Side of the square scan frame around the moiety, nm.
-    pub frame_nm: f64,
-    /// Pixels per side of a scan.
-    pub pixels: usize,
-}
-
-impl Default for ImagingSettings {
-    fn default() -> Self {
-        Self { frame_nm: 6.0, pixels: 64 }
-    }
-}
+pub use super::imaging::{ImagingSettings, Strategy};
 
 /// `[instrument.sim]`: the simulated surface and its images.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -91,10 +77,14 @@ pub struct SimSettings {
     pub drift_nm_per_min: [f64; 2],
     /// Fixed reference adsorbates (lab nm).
     pub references_nm: Vec<[f64; 2]>,
-    /// Simulated timing: scan line speed and drag speed take real time.
+    /// Waits out the simulated instrument time in real time (`--realtime`); the instrument time
+    /// charged is the same either way.
     pub realtime: bool,
-    /// Scan line time when realtime, s.
+    /// A fixed time per scan line, forward and backward, s; 0 = from `timing` (line speed,
+    /// pixel time).
     pub line_time_s: f64,
+    /// How long each operation takes (`[instrument.sim.timing]`).
+    pub timing: super::sim_timing::SimTiming,
 }
 
 impl Default for SimSettings {
@@ -107,7 +97,8 @@ impl Default for SimSettings {
             drift_nm_per_min: [0.0, 0.0],
             references_nm: vec![],
             realtime: false,
-            line_time_s: 0.05,
+            line_time_s: 0.0,
+            timing: Default::default(),
         }
     }
 }
@@ -141,6 +132,7 @@ impl SimSettings {
         };
         pair("instrument.sim.tilt_pm_per_nm", self.tilt_pm_per_nm, 1e4, "pm/nm")?;
         pair("instrument.sim.drift_nm_per_min", self.drift_nm_per_min, 1e3, "nm/min")?;
+        self.timing.validate()?;
         for (k, r) in self.references_nm.iter().enumerate() {
             pair(&format!("instrument.sim.references_nm[{k}]"), *r, 1e6, "nm")?;
         }
@@ -485,6 +477,7 @@ impl Settings {
         if !(8..=1024).contains(&self.imaging.pixels) {
             return Err(ConfigError::field("imaging.pixels", self.imaging.pixels, PIXELS));
         }
+        self.imaging.validate_strategy()?;
         self.instrument.nanonis.validate()?;
         self.instrument.createc.validate()?;
         if self.instrument.timeout_ms == 0 {

@@ -66,11 +66,12 @@ pub fn final_status(dir: &std::path::Path) -> Option<String> {
         return None;
     }
     let mut line = format!(
-        "run {}: {} (its process has ended), {} manipulations, {} goals reached, last activity {}",
+        "run {}: {} (its process has ended), {} manipulations, {} goals reached, instrument time {}, last activity {}",
         s.id,
         s.state,
         s.manipulations,
         s.goals_reached,
+        s.instrument.describe(),
         crate::session::journal::layout::utc_human(s.last_activity_s)
     );
     if matches!(s.state.as_str(), "crashed" | "aborted" | "step_limit" | "failed") {
@@ -99,6 +100,7 @@ pub fn status_line(run: &str, s: &Snapshot) -> String {
     if let Some(b) = &s.build {
         line.push_str(&format!(", build: {} filled, plan {}", b.progress(), b.plans));
     }
+    line.push_str(&format!(", instrument time {}", s.instrument_time.describe()));
     if let crate::session::RunStatus::WaitingForUser(why) | crate::session::RunStatus::Failed(why) = &s.status {
         line.push_str(&format!(" ({why})"));
     }

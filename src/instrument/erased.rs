@@ -31,6 +31,7 @@ trait Dyn: Send {
     fn set_ramp(&mut self, ramp: ramp::Ramp);
     fn controller_frame(&self) -> Option<ScanFrame>;
     fn drag_current_pa(&self, drag: &DragSpec) -> Option<f64>;
+    fn clock_s(&self) -> Option<f64>;
 }
 
 impl<I: Instrument> Dyn for I {
@@ -78,6 +79,9 @@ impl<I: Instrument> Dyn for I {
     }
     fn drag_current_pa(&self, drag: &DragSpec) -> Option<f64> {
         Instrument::drag_current_pa(self, drag)
+    }
+    fn clock_s(&self) -> Option<f64> {
+        Instrument::clock_s(self)
     }
 }
 
@@ -143,5 +147,8 @@ impl Instrument for AnyInstrument {
     }
     fn drag_current_pa(&self, drag: &DragSpec) -> Option<f64> {
         self.0.drag_current_pa(drag)
+    }
+    fn clock_s(&self) -> Option<f64> {
+        self.0.clock_s()
     }
 }

@@ -4,6 +4,7 @@
 
 pub mod createc;
 pub mod erased;
+pub mod ledger;
 pub mod nanonis;
 pub mod ramp;
 pub mod recovery;
@@ -75,6 +76,12 @@ pub trait Instrument: Send {
     /// The current setpoint this drag would command, pA (a constant-current lateral manipulation);
     /// None for a drag at constant height, which commands no current.
     fn drag_current_pa(&self, _drag: &DragSpec) -> Option<f64> {
+        None
+    }
+
+    /// The instrument's own clock of simulated instrument time, s (the simulator's, the same with
+    /// or without waiting it out); None on a real instrument, whose calls the envelope times.
+    fn clock_s(&self) -> Option<f64> {
         None
     }
 }

@@ -3,11 +3,12 @@
 //! gets a timeout here.
 
 use super::erased::AnyInstrument;
+use super::ledger::{Activity, InstrumentTime, Ledger, Tally};
 use super::{Capabilities, Channel, DragSpec, Imaging, Instrument, InstrumentError, InstrumentResult, PulseSpec, Trace};
 use crate::config::envelope::SafetySettings;
 use crate::image::{ScanFrame, ScanImage};
 use crate::instrument::ramp::Ramp;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// An instrument behind the safety envelope.
 #[derive(Debug)]
@@ -15,6 +16,28 @@ pub struct Guarded<I> {
     inner: I,
     limits: SafetySettings,
     timeout: Duration,
+    /// The instrument time of every call passed on.
+    ledger: Ledger,
+    /// The call under way, charged when it ends (or, if it was dropped, at the next call).
+    in_flight: Option<(Charge, Stamp)>,
+}
+
+/// What a call under way will be charged as.
+#[derive(Debug, Clone, Copy)]
+enum Charge {
+    /// An activity.
+    Time(Activity),
+    /// Setting this frame.
+    Frame(ScanFrame),
+    /// A scan of the frame set last.
+    Scan,
+}
+
+/// When a call started: the instrument's own clock (a simulator's) and the wall clock.
+#[derive(Debug, Clone, Copy)]
+struct Stamp {
+    clock: Option<f64>,
+    wall: Instant,
 }
 
 /// Fails with `OutOfLimits` when `ok` is false.
@@ -34,7 +57,49 @@ impl<I: Instrument> Guarded<I> {
         limits.max_drag_current_pA = limits.max_drag_current_pA.min(HARD_MAX_CURRENT_PA);
         let mut inner = inner;
         inner.set_ramp(Ramp::of(&limits));
-        Self { inner, limits, timeout }
+        Self {
+            inner,
+            limits,
+            timeout,
+            ledger: Ledger::default(),
+            in_flight: None,
+        }
+    }
+
+    /// The instrument time accrued since the last take (a call dropped midway included).
+    pub fn take_time(&mut self) -> Tally {
+        self.end();
+        self.ledger.take()
+    }
+
+    /// The instrument time of every call so far.
+    pub fn instrument_time(&self) -> InstrumentTime {
+        self.ledger.total()
+    }
+
+    /// A call starts: charge one that was dropped, then stamp this one.
+    fn begin(&mut self, what: Charge) {
+        self.end();
+        let stamp = Stamp {
+            clock: self.inner.clock_s(),
+            wall: Instant::now(),
+        };
+        self.in_flight = Some((what, stamp));
+    }
+
+    /// The call under way ended: its instrument time is the instrument's own clock's advance, or
+    /// the call's measured duration on an instrument without one.
+    fn end(&mut self) {
+        let Some((what, start)) = self.in_flight.take() else { return };
+        let s = match (start.clock, self.inner.clock_s()) {
+            (Some(a), Some(b)) => b - a,
+            _ => start.wall.elapsed().as_secs_f64(),
+        };
+        match what {
+            Charge::Time(a) => self.ledger.charge(a, s),
+            Charge::Frame(f) => self.ledger.frame_set(f, s),
+            Charge::Scan => self.ledger.scanned(s),
+        }
     }
 
     /// The longest ramp the envelope allows (bias across its whole range, setpoint over five
@@ -142,6 +207,8 @@ impl<I: Instrument + 'static> Guarded<I> {
             inner: AnyInstrument::new(self.inner),
             limits: self.limits,
             timeout: self.timeout,
+            ledger: self.ledger,
+            in_flight: self.in_flight,
         }
     }
 }
@@ -159,20 +226,30 @@ impl<I: Instrument> Instrument for Guarded<I> {
         self.inner.controller_frame()
     }
 
+    fn clock_s(&self) -> Option<f64> {
+        self.inner.clock_s()
+    }
+
     async fn set_frame(&mut self, frame: ScanFrame) -> InstrumentResult<()> {
         self.check_frame(&frame)?;
         let t = self.timeout;
-        tokio::time::timeout(t, self.inner.set_frame(frame))
+        self.begin(Charge::Frame(frame));
+        let r = tokio::time::timeout(t, self.inner.set_frame(frame))
             .await
-            .unwrap_or_else(|_| Err(timeout("set_frame", t)))
+            .unwrap_or_else(|_| Err(timeout("set_frame", t)));
+        self.end();
+        r
     }
 
     async fn scan(&mut self, channel: Channel) -> InstrumentResult<ScanImage> {
         // A scan may take long on a real instrument: allow it 20 timeouts.
         let t = self.timeout * 20;
-        tokio::time::timeout(t, self.inner.scan(channel))
+        self.begin(Charge::Scan);
+        let r = tokio::time::timeout(t, self.inner.scan(channel))
             .await
-            .unwrap_or_else(|_| Err(timeout("scan", t)))
+            .unwrap_or_else(|_| Err(timeout("scan", t)));
+        self.end();
+        r
     }
 
     async fn imaging(&mut self) -> InstrumentResult<Imaging> {
@@ -188,9 +265,12 @@ impl<I: Instrument> Instrument for Guarded<I> {
             format!("setpoint {} pA exceeds safety.i_max_pA = {}", imaging.setpoint_pa, self.limits.i_max_pA)
         })?;
         let t = self.timeout + self.ramp_time();
-        tokio::time::timeout(t, self.inner.set_imaging(imaging))
+        self.begin(Charge::Time(Activity::Other));
+        let r = tokio::time::timeout(t, self.inner.set_imaging(imaging))
             .await
-            .unwrap_or_else(|_| Err(timeout("set_imaging", t)))
+            .unwrap_or_else(|_| Err(timeout("set_imaging", t)));
+        self.end();
+        r
     }
 
     async fn move_tip(&mut self, to_nm: (f64, f64), speed_nm_s: f64) -> InstrumentResult<()> {
@@ -199,9 +279,12 @@ impl<I: Instrument> Instrument for Guarded<I> {
             format!("tip speed {speed_nm_s} nm/s must be > 0")
         })?;
         let t = self.timeout;
-        tokio::time::timeout(t, self.inner.move_tip(to_nm, speed_nm_s))
+        self.begin(Charge::Time(Activity::Move));
+        let r = tokio::time::timeout(t, self.inner.move_tip(to_nm, speed_nm_s))
             .await
-            .unwrap_or_else(|_| Err(timeout("move_tip", t)))
+            .unwrap_or_else(|_| Err(timeout("move_tip", t)));
+        self.end();
+        r
     }
 
     async fn tip_position(&mut self) -> InstrumentResult<(f64, f64)> {
@@ -218,31 +301,43 @@ impl<I: Instrument> Instrument for Guarded<I> {
             .unwrap_or_else(|_| Err(timeout("tip_position", t)))?;
         self.check_pulse(tip, &pulse)?;
         let t = self.timeout + crate::util::secs(pulse.duration_s);
-        tokio::time::timeout(t, self.inner.pulse(pulse))
+        self.begin(Charge::Time(Activity::Manipulation));
+        let r = tokio::time::timeout(t, self.inner.pulse(pulse))
             .await
-            .unwrap_or_else(|_| Err(timeout("pulse", t)))
+            .unwrap_or_else(|_| Err(timeout("pulse", t)));
+        self.end();
+        r
     }
 
     async fn drag(&mut self, drag: DragSpec) -> InstrumentResult<Trace> {
         self.check_drag(&drag)?;
         let t = self.timeout + crate::util::secs(drag.length_nm() / drag.speed_nm_s * 1.5) + self.ramp_time() * 2;
-        tokio::time::timeout(t, self.inner.drag(drag))
+        self.begin(Charge::Time(Activity::Manipulation));
+        let r = tokio::time::timeout(t, self.inner.drag(drag))
             .await
-            .unwrap_or_else(|_| Err(timeout("drag", t)))
+            .unwrap_or_else(|_| Err(timeout("drag", t)));
+        self.end();
+        r
     }
 
     async fn withdraw(&mut self) -> InstrumentResult<()> {
         let t = self.timeout;
-        tokio::time::timeout(t, self.inner.withdraw())
+        self.begin(Charge::Time(Activity::Other));
+        let r = tokio::time::timeout(t, self.inner.withdraw())
             .await
-            .unwrap_or_else(|_| Err(timeout("withdraw", t)))
+            .unwrap_or_else(|_| Err(timeout("withdraw", t)));
+        self.end();
+        r
     }
 
     async fn safe_state(&mut self) -> InstrumentResult<()> {
         let t = self.timeout + self.ramp_time();
-        tokio::time::timeout(t, self.inner.safe_state())
+        self.begin(Charge::Time(Activity::Other));
+        let r = tokio::time::timeout(t, self.inner.safe_state())
             .await
-            .unwrap_or_else(|_| Err(timeout("safe_state", t)))
+            .unwrap_or_else(|_| Err(timeout("safe_state", t)));
+        self.end();
+        r
     }
 }
 

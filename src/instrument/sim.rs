@@ -293,17 +293,29 @@ impl Instrument for SimInstrument {
         }
     }
 
+    fn clock_s(&self) -> Option<f64> {
+        Some(self.world().clock_s)
+    }
+
     async fn set_frame(&mut self, frame: ScanFrame) -> InstrumentResult<()> {
-        let mut w = self.world();
-        w.frame = frame;
-        w.log.push(SimCall::SetFrame(frame));
+        let t = self.settings.timing;
+        // The frame's offset moves at the move speed, then the piezo settles.
+        let moved = {
+            let mut w = self.world();
+            let d = crate::geom::dist(w.frame.centre_nm, frame.centre_nm);
+            w.frame = frame;
+            w.log.push(SimCall::SetFrame(frame));
+            d
+        };
+        self.pass(moved / t.move_speed_nm_s + t.frame_settle_s).await;
         Ok(())
     }
 
     async fn scan(&mut self, channel: Channel) -> InstrumentResult<ScanImage> {
         self.record(SimCall::Scan(channel));
-        let rows = self.world().frame.pixels.1 as f64;
-        self.pass(rows * self.settings.line_time_s).await;
+        let f = self.world().frame;
+        let line = self.settings.timing.line_s(f.size_nm.0, f.pixels.0, self.settings.line_time_s);
+        self.pass(f.pixels.1 as f64 * line).await;
         let mut img = self.render_now();
         if channel == Channel::Current {
             let sp = self.world().imaging.setpoint_pa;
@@ -350,6 +362,7 @@ impl Instrument for SimInstrument {
             w.log.push(SimCall::Approach(p.approach_nm));
             w.log.push(SimCall::Pulse(p));
         }
+        self.pass(self.settings.timing.feedback_settle_s).await;
         let (moved, base) = {
             let w = self.world().clone();
             let tip_s = w.to_surface(w.tip);
@@ -374,7 +387,8 @@ impl Instrument for SimInstrument {
         };
         let jump = moved.then(|| p.duration_s * self.rng.random::<f64>());
         let tr = self.current_trace(base, p.duration_s, jump, p.i_max_pa);
-        self.pass(tr.t_s.last().copied().unwrap_or(0.0) as f64).await;
+        self.pass(tr.t_s.last().copied().unwrap_or(0.0) as f64 + self.settings.timing.feedback_settle_s)
+            .await;
         let mut w = self.world();
         w.approach_nm = 0.0;
         w.log.push(SimCall::Retract);
@@ -384,6 +398,9 @@ impl Instrument for SimInstrument {
     }
 
     async fn drag(&mut self, d: DragSpec) -> InstrumentResult<Trace> {
+        let t = self.settings.timing;
+        let to_start = crate::geom::dist(self.world().tip, d.start_nm);
+        self.pass(to_start / t.move_speed_nm_s + t.feedback_settle_s).await;
         {
             let mut w = self.world();
             w.log.push(SimCall::Drag(d));
@@ -423,6 +440,7 @@ impl Instrument for SimInstrument {
                 wm.moieties[i].on_surface = false;
             }
         }
+        self.pass(t.feedback_settle_s).await;
         let mut w = self.world();
         w.log.push(SimCall::DragDone);
         w.approach_nm = 0.0;

@@ -1,5 +1,5 @@
-//! `mamstm runs`: lists run directories with their state, manipulations, goals, size and last
-//! activity (summary.rs reads them); `--prune` removes old ones (prune.rs).
+//! `mamstm runs`: lists run directories with their state, manipulations, goals, instrument time,
+//! size and last activity (summary.rs reads them); `--prune` removes old ones (prune.rs).
 
 mod prune;
 pub mod summary;
@@ -34,8 +34,8 @@ pub fn run(dir: &Path, prune: Option<&PruneRule>, dry_run: bool) -> anyhow::Resu
         return Ok(());
     }
     println!(
-        "{:<28} {:<10} {:>13} {:>6} {:>9}  {:<20}  attach",
-        "run", "state", "manipulations", "goals", "size", "last activity"
+        "{:<28} {:<10} {:>13} {:>6} {:>10} {:>9}  {:<20}  attach",
+        "run", "state", "manipulations", "goals", "instrument", "size", "last activity"
     );
     let total: u64 = runs.iter().map(|r| r.size_bytes).sum();
     for r in &runs {
@@ -46,11 +46,12 @@ pub fn run(dir: &Path, prune: Option<&PruneRule>, dry_run: bool) -> anyhow::Resu
             "-"
         };
         println!(
-            "{:<28} {:<10} {:>13} {:>6} {:>9}  {:<20}  {attach}",
+            "{:<28} {:<10} {:>13} {:>6} {:>10} {:>9}  {:<20}  {attach}",
             crate::util::printable(&r.id),
             crate::util::printable(&r.state),
             r.manipulations,
             r.goals_reached,
+            crate::instrument::ledger::duration(r.instrument.instrument_s),
             human_size(r.size_bytes),
             utc_human(r.last_activity_s)
         );

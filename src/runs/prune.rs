@@ -220,6 +220,7 @@ mod tests {
             goals_reached: 0,
             last_activity_s: 1e9 - age_days * 86400.0,
             size_bytes: mib << 20,
+            instrument: Default::default(),
         }
     }
 

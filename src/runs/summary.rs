@@ -19,6 +19,8 @@ pub struct RunSummary {
     pub last_activity_s: f64,
     /// Bytes on disk (files of the directory and its subdirectories; links not followed).
     pub size_bytes: u64,
+    /// Instrument time, its records and the rest (status.json; zero for runs made before).
+    pub instrument: crate::instrument::ledger::InstrumentTime,
 }
 
 /// Seconds since the epoch of a file's modification time.
@@ -59,6 +61,7 @@ pub fn summarize(path: &Path) -> Option<RunSummary> {
         goals_reached: st.as_ref().map_or(0, |s| s.goals_reached),
         last_activity_s: activity.max(st.as_ref().map_or(0.0, |s| s.last_activity_s)),
         size_bytes: dir_size(path),
+        instrument: st.as_ref().map(|s| s.instrument_total()).unwrap_or_default(),
     })
 }
 

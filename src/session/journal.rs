@@ -61,6 +61,10 @@ impl<A: Observer, B: Observer> Observer for Both<A, B> {
         self.0.stopped_short(why);
         self.1.stopped_short(why);
     }
+    fn unrecorded(&mut self, tail: &crate::instrument::ledger::Tally) {
+        self.0.unrecorded(tail);
+        self.1.unrecorded(tail);
+    }
 }
 
 /// Durations of journal appends (write + fdatasync).
@@ -376,6 +380,7 @@ impl Observer for Journal {
         self.pending.push((k, record.n, line));
         self.dirty[k] = true;
         self.status.manipulations = record.n;
+        (self.status.instrument).add_parts(record.instrument_s, record.imaging_s, &record.scans);
         self.flush()?;
         let done = self.writer.poll();
         self.collect(done)?;
@@ -418,6 +423,9 @@ impl Observer for Journal {
 
     fn stopped_short(&mut self, why: &str) {
         self.short = Some(why.to_string());
+    }
+    fn unrecorded(&mut self, tail: &crate::instrument::ledger::Tally) {
+        self.status.unrecorded.add(tail);
     }
     fn scan(&mut self, image: &crate::image::ScanImage, n: u64, purpose: crate::image::ScanPurpose) -> Result<Option<String>, String> {
         self.images.save(image, n, purpose)

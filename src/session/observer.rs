@@ -5,6 +5,7 @@ use super::plan::MoietyPlan;
 use super::record::StepRecord;
 use super::setup::Outcome;
 use crate::image::{ScanImage, ScanPurpose};
+use crate::instrument::ledger::Tally;
 use crate::learn::Agent;
 
 /// What the loop hands to an observer (the journal) after each step and event.
@@ -35,6 +36,9 @@ pub trait Observer: Send {
     /// The work ended short of complete (a build with sites left open), for why: the run's
     /// state says so, not "finished". Default: keep nothing.
     fn stopped_short(&mut self, _why: &str) {}
+    /// The session ends: the instrument time after its last record, in no record. Default: keep
+    /// nothing.
+    fn unrecorded(&mut self, _tail: &Tally) {}
 }
 
 /// An observer that keeps nothing.
@@ -63,5 +67,8 @@ impl<O: Observer + ?Sized> Observer for Box<O> {
     }
     fn stopped_short(&mut self, why: &str) {
         (**self).stopped_short(why)
+    }
+    fn unrecorded(&mut self, tail: &Tally) {
+        (**self).unrecorded(tail)
     }
 }

@@ -1,5 +1,6 @@
 //! The step record: one per manipulation, everything needed to replay the learning.
 
+pub use crate::instrument::ledger::ScanCharge;
 use serde::{Deserialize, Serialize};
 
 /// Schema version of step records.
@@ -71,6 +72,17 @@ pub struct StepRecord {
     /// that learnt it is this species' agent for `mode`). Absent, i.e. 0, otherwise.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub species: usize,
+    /// Instrument time since the previous record, s: this manipulation, the scans that found the
+    /// moiety again, and whatever came before it (the first locate, a build's overview). 0 in
+    /// records written before it was kept.
+    #[serde(default)]
+    pub instrument_s: f64,
+    /// Of it, imaging (frames set and scanned), s.
+    #[serde(default)]
+    pub imaging_s: f64,
+    /// The scans of that time (frame, pixels, s), in order.
+    #[serde(default)]
+    pub scans: Vec<ScanCharge>,
 }
 
 /// Leaves a zero species out of the record (single-species runs keep their format).

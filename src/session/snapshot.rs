@@ -180,6 +180,12 @@ pub struct Snapshot {
     /// build): the map draws each moiety as this footprint.
     #[serde(default)]
     pub moiety: Option<crate::config::input::MoietyFile>,
+    /// Instrument time of this session so far (simulated on the simulator, measured otherwise).
+    #[serde(default)]
+    pub instrument_time: crate::instrument::ledger::InstrumentTime,
+    /// Of it, the time after the last record (in no journal record); set when the session ends.
+    #[serde(default)]
+    pub unrecorded: crate::instrument::ledger::InstrumentTime,
 }
 
 /// The instrument line of a front-end.

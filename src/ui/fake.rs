@@ -261,6 +261,13 @@ pub fn demo_snapshot() -> Snapshot {
         }),
         last_step_s: Some(2.4),
         moiety: Some(crate::config::input::MoietyFile::default()),
+        instrument_time: crate::instrument::ledger::InstrumentTime {
+            instrument_s: 3754.0,
+            imaging_s: 3310.0,
+            scans: 131,
+            pixels: 131 * 64 * 64,
+        },
+        unrecorded: Default::default(),
     }
 }
 

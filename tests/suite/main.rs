@@ -46,6 +46,7 @@ mod harden_journal;
 mod harden_scans;
 mod idle_goals;
 mod images_budget;
+mod instrument_time;
 mod journal_checkpoint;
 mod journal_faults;
 mod journal_figures;

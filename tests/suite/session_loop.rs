@@ -376,6 +376,9 @@ async fn a_panic_in_the_session_still_reaches_the_safe_state() {
 async fn drift_error(anchored: bool) -> (f64, f64) {
     let mut cfg = config(vec![(3.0, 0.0)]);
     cfg.settings.instrument.sim.drift_nm_per_min = [1.5, 0.5];
+    // The drift per manipulation this test was tuned for: 3.2 s a frame, no other waits.
+    cfg.settings.instrument.sim.line_time_s = 0.05;
+    cfg.settings.instrument.sim.timing = mamstm::config::sim_timing::SimTiming::instant();
     cfg.settings.instrument.sim.references_nm = vec![[-4.0, 4.0]];
     cfg.reference = anchored.then_some(mamstm::session::run::ReferencePlan {
         position_nm: (-4.0, 4.0),

@@ -1,6 +1,7 @@
 //! `status.json`: what a run is doing, for `mamstm runs`.
 
 use super::layout::{RunDir, STATUS};
+use crate::instrument::ledger::InstrumentTime;
 use serde::{Deserialize, Serialize};
 
 /// Schema of status files.
@@ -28,6 +29,13 @@ pub struct Status {
     /// Why it stopped, when it failed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub message: Option<String>,
+    /// Instrument time of the journalled records, all processes (the sum of their
+    /// `instrument_s`, `imaging_s`, scans).
+    #[serde(default)]
+    pub instrument: InstrumentTime,
+    /// Instrument time in no record: after each process's last record.
+    #[serde(default)]
+    pub unrecorded: InstrumentTime,
 }
 
 impl Status {
@@ -43,7 +51,14 @@ impl Status {
             goals_reached: 0,
             segments: 1,
             message: None,
+            instrument: InstrumentTime::default(),
+            unrecorded: InstrumentTime::default(),
         }
+    }
+
+    /// All the instrument time of the run: its records and the rest.
+    pub fn instrument_total(&self) -> InstrumentTime {
+        self.instrument.plus(&self.unrecorded)
     }
 
     /// The state shown to people: `crashed` when it says running but no process holds the run's

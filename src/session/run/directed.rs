@@ -198,7 +198,15 @@ impl<I: Instrument, O: Observer> Session<I, O> {
 
     /// Scans the director's overview frame.
     async fn overview(&mut self) -> Result<ScanImage, crate::instrument::InstrumentError> {
-        let frame = self.director.as_ref().expect("directed").overview();
+        let mut frame = self.director.as_ref().expect("directed").overview();
+        let im = &self.cfg.settings.imaging;
+        if im.strategy == crate::config::settings::Strategy::Local {
+            // The blocks' positions need no finer pixels than overview_pixel_nm.
+            let coarse = (frame.size_nm.0.max(frame.size_nm.1) / im.overview_pixel_nm).ceil() as usize;
+            if coarse < frame.pixels.0.max(frame.pixels.1) {
+                frame.pixels = (coarse.max(64), coarse.max(64));
+            }
+        }
         let img = self.scan_in(frame, ScanPurpose::Overview).await?;
         self.publish();
         Ok(img)

@@ -2,17 +2,57 @@
 //! frames before a moiety counts as lost, the reference adsorbate followed against drift.
 
 use super::*;
+use crate::config::settings::Strategy;
 
 impl<I: Instrument, O: Observer> Session<I, O> {
     /// A square frame around `centre`, shifted (and shrunk if need be) to stay inside the
     /// allowed area, so that re-imaging near the area's edge is not refused.
     pub(super) fn scan_frame(&self, centre: (f64, f64), scale: f64) -> ScanFrame {
         let s = &self.cfg.settings.imaging;
+        self.square_at(centre, s.frame_nm * scale, s.pixels)
+    }
+
+    /// A square frame of `side` nm and `pixels` around `centre`, inside the allowed area.
+    fn square_at(&self, centre: (f64, f64), side: f64, pixels: usize) -> ScanFrame {
         let [x0, y0, x1, y1] = self.cfg.settings.safety.area_nm;
-        let side = (s.frame_nm * scale).min(x1 - x0).min(y1 - y0);
+        let side = side.min(x1 - x0).min(y1 - y0);
         let h = side / 2.0;
         let c = (centre.0.clamp(x0 + h, x1 - h), centre.1.clamp(y0 + h, y1 - h));
-        ScanFrame::square(c, side, s.pixels)
+        ScanFrame::square(c, side, pixels)
+    }
+
+    /// `strategy = "local"`: one small frame at the full frame's pixel size around `expected`.
+    /// Found inside it (not at its edge, where the moiety may be cut) with enough confidence: the
+    /// pose; otherwise where to centre the full frame (the detection, or `expected`).
+    async fn find_local(&mut self, expected: (f64, f64)) -> Result<Result<(Pose, f64), (f64, f64)>, InstrumentError> {
+        let im = &self.cfg.settings.imaging;
+        let (side, min_confidence) = (im.local_frame_nm, im.min_confidence);
+        let pixels = ((side / im.pixel_nm()).round() as usize).max(8);
+        let frame = self.square_at(expected, side, pixels);
+        let img = self.scan_in(frame, ScanPurpose::Frame).await?;
+        let track = self.director.as_ref().map_or(f64::INFINITY, |d| d.track_radius());
+        let iso = self.cfg.input.raw.moiety.isotropic;
+        let Some(d) = find_moiety(&img, expected, (side * 0.45).min(track), iso, &self.detect) else {
+            return Ok(Err(expected));
+        };
+        let e = &self.detect.expected;
+        let margin = 0.5 * e.length_nm.max(e.width_nm);
+        let h = frame.size_nm.0 / 2.0 - margin;
+        let (cx, cy) = frame.centre_nm;
+        let inside = (d.x_nm - cx).abs() <= h && (d.y_nm - cy).abs() <= h;
+        if !inside || d.confidence < min_confidence {
+            return Ok(Err((d.x_nm, d.y_nm)));
+        }
+        let prev_theta = self.moieties[self.active].pose.theta_deg;
+        let theta = if iso { 0.0 } else { d.orientation_deg.unwrap_or(prev_theta) };
+        Ok(Ok((
+            Pose {
+                x: d.x_nm,
+                y: d.y_nm,
+                theta_deg: theta,
+            },
+            d.confidence,
+        )))
     }
 
     /// Scans a frame around a position for `purpose`; instrument errors stop the session.
@@ -39,6 +79,13 @@ impl<I: Instrument, O: Observer> Session<I, O> {
 
     /// Finds the active moiety near `expected`, re-imaging larger frames before giving up.
     pub(super) async fn find(&mut self, expected: (f64, f64)) -> Result<Option<(Pose, f64)>, InstrumentError> {
+        let mut expected = expected;
+        if self.cfg.settings.imaging.strategy == Strategy::Local {
+            match self.find_local(expected).await? {
+                Ok(found) => return Ok(Some(found)),
+                Err(near) => expected = near,
+            }
+        }
         let iso = self.cfg.input.raw.moiety.isotropic;
         let prev_theta = self.moieties[self.active].pose.theta_deg;
         for k in 0..=self.cfg.lost_tries {

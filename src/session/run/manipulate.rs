@@ -151,6 +151,9 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             q_before: learned.q_before,
             q_after: learned.q_after,
             species: self.species,
+            instrument_s: 0.0,
+            imaging_s: 0.0,
+            scans: Vec::new(),
         };
         let m = &mut self.moieties[mi];
         m.pose = after;
@@ -247,7 +250,10 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         Ok(false)
     }
 
-    pub(super) async fn record(&mut self, rec: StepRecord) -> Result<(), String> {
+    pub(super) async fn record(&mut self, mut rec: StepRecord) -> Result<(), String> {
+        // Everything the instrument spent since the previous record is this record's.
+        let t = self.inst.take_time();
+        (rec.instrument_s, rec.imaging_s, rec.scans) = (t.instrument_s, t.imaging_s, t.scans);
         self.snap.counters.manipulations = rec.n;
         self.snap.last_reward = Some(rec.reward);
         let (lx, ly) = (rec.after.x_nm - rec.before.x_nm, rec.after.y_nm - rec.before.y_nm);

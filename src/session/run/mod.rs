@@ -239,6 +239,11 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         if let Err(e) = self.inst.safe_state().await {
             self.emit(Event::Error(format!("could not reach the safe state: {e}"))).await;
         }
+        // The time after the last record is in no record: said apart, so that the records and it
+        // add up to the session's total.
+        let tail = self.inst.take_time();
+        self.snap.unrecorded.add(&tail);
+        self.observer.unrecorded(&tail);
         let agents = parked::all_agents(&self.agents, &self.parked);
         if let Err(e) = self.observer.finish(&agents, &outcome) {
             let _ = self.events.try_send(Event::Error(format!("journal: {e}")));

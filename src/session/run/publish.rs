@@ -43,6 +43,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         s.build = self.director.as_ref().and_then(|d| d.view());
         s.agent = self.cfg.input.raw.agent;
         s.moiety = Some(self.cfg.input.raw.moiety.clone());
+        s.instrument_time = self.inst.instrument_time();
         let _ = self.snapshots.send(Arc::new(s.clone()));
     }
 }

@@ -89,6 +89,8 @@ pub fn draw_state(f: &mut Frame, area: Rect, app: &App) {
         ),
         kv(app, &[("tried", format!("{} of {} actions", c.distinct_actions, c.n_actions))]),
         kv(app, &[("goals reached", c.goals_reached.to_string()), ("elapsed", hms(s.elapsed_s))]),
+        // Instrument time (simulated on the simulator), and the share of it spent imaging.
+        kv(app, &instrument_time(&s.instrument_time)),
         Line::from(vec![Span::styled("status ", app.theme.label()), Span::styled(status, style)]),
     ];
     // The status may be long (a wait says why): it wraps onto the spare rows instead of being cut.
@@ -96,6 +98,16 @@ pub fn draw_state(f: &mut Frame, area: Rect, app: &App) {
         .wrap(Wrap { trim: false })
         .block(Block::bordered().title(" State ").border_style(app.theme.label()));
     f.render_widget(p, area);
+}
+
+/// `instrument 1.04 h  imaging 88 %`.
+fn instrument_time(t: &crate::instrument::ledger::InstrumentTime) -> [(&'static str, String); 2] {
+    let share = if t.instrument_s > 0.0 {
+        format!("{:.0} %", 100.0 * t.imaging_s / t.instrument_s)
+    } else {
+        "-".into()
+    };
+    [("instrument", crate::instrument::ledger::duration(t.instrument_s)), ("imaging", share)]
 }
 
 /// The block under way in a build: `→ site 3 (Ag)`, or `-` between moves.

@@ -1,0 +1,70 @@
+//! `[imaging]`: the frame the session images around the moiety and how it images after a
+//! manipulation (`strategy`): the same frame every time, or a small one around the predicted
+//! position grown only when the moiety is not found (docs/simulator.md, "Instrument time").
+
+use super::error::{ConfigError, within};
+use serde::{Deserialize, Serialize};
+
+/// How the session images after a manipulation.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Strategy {
+    /// Every time the frame of `frame_nm` × `pixels` (and larger ones when not found).
+    Fixed,
+    /// A frame of `local_frame_nm` at the same pixel size around the predicted position; the
+    /// full frame only when the moiety is not found there, is found at the frame's edge or with
+    /// a confidence below `min_confidence`; the overview of a build at `overview_pixel_nm`.
+    #[default]
+    Local,
+}
+
+/// `[imaging]`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ImagingSettings {
+    /// Side of the square scan frame around the moiety, nm.
+    pub frame_nm: f64,
+    /// Pixels per side of a scan.
+    pub pixels: usize,
+    /// `fixed` or `local`.
+    pub strategy: Strategy,
+    /// `local`: side of the first frame after a manipulation, nm.
+    pub local_frame_nm: f64,
+    /// `local`: a detection less confident than this is re-imaged at full size.
+    pub min_confidence: f64,
+    /// `local`: pixel size of a build's overview, nm (the blocks' positions need no finer).
+    pub overview_pixel_nm: f64,
+}
+
+impl Default for ImagingSettings {
+    fn default() -> Self {
+        Self {
+            frame_nm: 6.0,
+            pixels: 64,
+            strategy: Strategy::Local,
+            local_frame_nm: 3.0,
+            min_confidence: 0.5,
+            overview_pixel_nm: 0.2,
+        }
+    }
+}
+
+impl ImagingSettings {
+    /// Checks the keys of the `local` strategy (frame_nm and pixels: `Settings::validate`).
+    pub fn validate_strategy(&self) -> Result<(), ConfigError> {
+        within(
+            "imaging.local_frame_nm",
+            self.local_frame_nm,
+            1.0,
+            self.frame_nm.max(1.0),
+            "nm (at most frame_nm)",
+        )?;
+        within("imaging.min_confidence", self.min_confidence, 0.0, 1.0, "")?;
+        within("imaging.overview_pixel_nm", self.overview_pixel_nm, 0.01, 1.0, "nm")
+    }
+
+    /// The pixel size of the full frame, nm.
+    pub fn pixel_nm(&self) -> f64 {
+        self.frame_nm / self.pixels.max(1) as f64
+    }
+}
