@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 pub enum Strategy {
     /// Every time the frame of `frame_nm` × `pixels` (and larger ones when not found).
     Fixed,
-    /// A frame of `local_frame_nm` at the same pixel size around the predicted position; the
+    /// A frame of `local_frame_nm` at `local_pixel_nm` around the predicted position; the
     /// full frame only when the moiety is not found there, is found at the frame's edge or with
     /// a confidence below `min_confidence`; the overview of a build at `overview_pixel_nm`.
     #[default]
@@ -30,6 +30,9 @@ pub struct ImagingSettings {
     pub strategy: Strategy,
     /// `local`: side of the first frame after a manipulation, nm.
     pub local_frame_nm: f64,
+    /// `local`: pixel size of that frame, nm (docs/detection.md: at SNR 10 the Cramér–Rao bound
+    /// of the position is ~0.017 nm at 0.15 nm/px, far inside a goal radius).
+    pub local_pixel_nm: f64,
     /// `local`: a detection less confident than this is re-imaged at full size.
     pub min_confidence: f64,
     /// `local`: pixel size of a build's overview, nm (the blocks' positions need no finer).
@@ -43,6 +46,7 @@ impl Default for ImagingSettings {
             pixels: 64,
             strategy: Strategy::Local,
             local_frame_nm: 3.0,
+            local_pixel_nm: 0.15,
             min_confidence: 0.5,
             overview_pixel_nm: 0.2,
         }
@@ -59,12 +63,8 @@ impl ImagingSettings {
             self.frame_nm.max(1.0),
             "nm (at most frame_nm)",
         )?;
+        within("imaging.local_pixel_nm", self.local_pixel_nm, 0.01, 0.5, "nm")?;
         within("imaging.min_confidence", self.min_confidence, 0.0, 1.0, "")?;
         within("imaging.overview_pixel_nm", self.overview_pixel_nm, 0.01, 1.0, "nm")
-    }
-
-    /// The pixel size of the full frame, nm.
-    pub fn pixel_nm(&self) -> f64 {
-        self.frame_nm / self.pixels.max(1) as f64
     }
 }

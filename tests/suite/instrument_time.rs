@@ -121,10 +121,15 @@ fn check_accounting(build: &Value, run: &Path) -> (f64, f64, u64) {
 }
 
 #[test]
-fn a_build_s_records_status_and_report_add_up() {
-    let t = tempfile::tempdir().unwrap();
-    let (build, run) = short_build(t.path(), "");
-    let (total, imaging, scans) = check_accounting(&build, &run);
-    eprintln!("ring, 40 manipulations: {total:.0} s instrument time, {imaging:.0} s imaging, {scans} scans");
-    assert!(imaging > 0.9 * total, "imaging is most of it with the fixed frames");
+fn a_build_s_records_status_and_report_add_up_with_either_strategy() {
+    let mut per = Vec::new();
+    for (name, config) in [("fixed", "[imaging]\nstrategy = \"fixed\"\n"), ("local", "")] {
+        let t = tempfile::tempdir().unwrap();
+        let (build, run) = short_build(t.path(), config);
+        let (total, imaging, scans) = check_accounting(&build, &run);
+        let n = build["manipulations"].as_f64().unwrap();
+        eprintln!("ring, {name}: {n} manipulations, {total:.0} s instrument time, {imaging:.0} s imaging, {scans} scans");
+        per.push(imaging / n);
+    }
+    assert!(per[1] < per[0], "the local strategy images less per manipulation: {per:?}");
 }

@@ -21,13 +21,13 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         ScanFrame::square(c, side, pixels)
     }
 
-    /// `strategy = "local"`: one small frame at the full frame's pixel size around `expected`.
+    /// `strategy = "local"`: one small frame at `local_pixel_nm` around `expected`.
     /// Found inside it (not at its edge, where the moiety may be cut) with enough confidence: the
     /// pose; otherwise where to centre the full frame (the detection, or `expected`).
     async fn find_local(&mut self, expected: (f64, f64)) -> Result<Result<(Pose, f64), (f64, f64)>, InstrumentError> {
         let im = &self.cfg.settings.imaging;
         let (side, min_confidence) = (im.local_frame_nm, im.min_confidence);
-        let pixels = ((side / im.pixel_nm()).round() as usize).max(8);
+        let pixels = ((side / im.local_pixel_nm).round() as usize).max(8);
         let frame = self.square_at(expected, side, pixels);
         let img = self.scan_in(frame, ScanPurpose::Frame).await?;
         let track = self.director.as_ref().map_or(f64::INFINITY, |d| d.track_radius());

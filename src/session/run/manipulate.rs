@@ -85,7 +85,8 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             Err(e) => return Err(self.instrument_failed(e).await),
         }
         self.imaging_outcome = true;
-        let mut found = self.find_after(before).await;
+        let predicted = self.predicted(frame, before, g, choice.action, mode);
+        let mut found = self.find_after(before, predicted).await;
         if let Ok(None) = found {
             found = self.redeposit(mi, before).await;
         }
@@ -165,10 +166,11 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         Ok(Attempt::Done(Box::new(rec)))
     }
 
-    /// Finds the moiety after a manipulation: where it was, then (after a drag) at the drag's end,
+    /// Finds the moiety after a manipulation: where it was predicted (where it was, unless the
+    /// local strategy predicts), then (after a drag) at the drag's end,
     /// then along the drag's path, where a moiety the tip dropped midway lies.
-    async fn find_after(&mut self, before: Pose) -> Result<Option<(Pose, f64)>, InstrumentError> {
-        if let Some(found) = self.find((before.x, before.y)).await? {
+    async fn find_after(&mut self, before: Pose, predicted: (f64, f64)) -> Result<Option<(Pose, f64)>, InstrumentError> {
+        if let Some(found) = self.find(predicted).await? {
             return Ok(Some(found));
         }
         let Some((_, end)) = self.snap.drag_nm else { return Ok(None) };
@@ -181,6 +183,35 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             self.emit(Event::FoundOnPath { moiety: self.active, at_nm }).await;
         }
         Ok(found)
+    }
+
+    /// Where the moiety is expected after the action: with `strategy = "local"` and an agent
+    /// that keeps effect statistics (the model agent), where the action's past effects put it
+    /// on average; otherwise where it was.
+    fn predicted(&mut self, frame: Pose, before: Pose, g: (f64, f64), action: usize, mode: Mode) -> (f64, f64) {
+        let at = (before.x, before.y);
+        if self.cfg.settings.imaging.strategy != crate::config::settings::Strategy::Local {
+            return at;
+        }
+        let Some(e) = self.agent_mut_for(mode).effects() else { return at };
+        let held = e.held(action);
+        if held.is_empty() {
+            return at;
+        }
+        // Vertical: displacements; lateral: landings relative to the goal (0 when it did not move).
+        let relative = e.goal_relative;
+        let (mut sx, mut sy) = (0.0, 0.0);
+        for h in held {
+            let (dx, dy) = match relative {
+                false => (f64::from(h[0]), f64::from(h[1])),
+                true if h[2] != 0.0 => (g.0 + f64::from(h[0]), g.1 + f64::from(h[1])),
+                true => (0.0, 0.0),
+            };
+            (sx, sy) = (sx + dx, sy + dy);
+        }
+        let n = held.len() as f64;
+        let d = frame.to_lab((sx / n, sy / n));
+        (at.0 + d.0, at.1 + d.1)
     }
 
     /// After a pick-up (or a loss) on an instrument that can put the moiety back (the simulator):
