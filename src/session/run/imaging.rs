@@ -15,9 +15,12 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     /// A square frame of `side` nm and `pixels` around `centre`, inside the allowed area.
     fn square_at(&self, centre: (f64, f64), side: f64, pixels: usize) -> ScanFrame {
         let [x0, y0, x1, y1] = self.cfg.settings.safety.area_nm;
-        let side = side.min(x1 - x0).min(y1 - y0);
+        // Half a µm-millionth inside, so that a corner at the area's edge is not outside it by
+        // a rounding error (a 3 nm frame at y0 = -0.3 had its corner at -0.30000000000000004).
+        let e = 5e-7;
+        let side = side.min(x1 - x0 - 2.0 * e).min(y1 - y0 - 2.0 * e);
         let h = side / 2.0;
-        let c = (centre.0.clamp(x0 + h, x1 - h), centre.1.clamp(y0 + h, y1 - h));
+        let c = (centre.0.clamp(x0 + h + e, x1 - h - e), centre.1.clamp(y0 + h + e, y1 - h - e));
         ScanFrame::square(c, side, pixels)
     }
 
