@@ -261,6 +261,8 @@ async fn abort_mid_drag_reaches_the_safe_state_before_the_drag_ends() {
     let mut cfg = config(vec![(3.0, 0.0)]);
     cfg.input.raw.mode = Mode::Lateral;
     cfg.input.raw.lateral.speed_nm_s = 2.0;
+    // Scans, moves and waits take no time (a realistic frame is 26 s): only the drag is slow.
+    cfg.settings.instrument.sim.timing = mamstm::config::sim_timing::SimTiming::instant();
     let mut inst = sim_instrument(&cfg.input, &cfg.settings, &cfg.moieties, cfg.seed, false);
     let h = inst.handle();
     inst.set_time_scale(1.0); // drags take their real time (seconds)
@@ -376,6 +378,9 @@ async fn a_panic_in_the_session_still_reaches_the_safe_state() {
 async fn drift_error(anchored: bool) -> (f64, f64) {
     let mut cfg = config(vec![(3.0, 0.0)]);
     cfg.settings.instrument.sim.drift_nm_per_min = [1.5, 0.5];
+    // The drift per manipulation this test was tuned for: 3.2 s a frame, no other waits.
+    cfg.settings.instrument.sim.line_time_s = 0.05;
+    cfg.settings.instrument.sim.timing = mamstm::config::sim_timing::SimTiming::instant();
     cfg.settings.instrument.sim.references_nm = vec![[-4.0, 4.0]];
     cfg.reference = anchored.then_some(mamstm::session::run::ReferencePlan {
         position_nm: (-4.0, 4.0),
