@@ -1,5 +1,5 @@
-//! The report's charts: manipulations per goal (or per move of a build) with their mean, and the
-//! reward and distance-to-goal traces over the manipulations. Long traces are drawn as bins (the
+//! The report's charts: manipulations per goal (or per move of a build) with their mean, the
+//! reward and distance-to-goal traces over the manipulations, and the instrument time they took. Long traces are drawn as bins (the
 //! band from the lowest to the highest value, the line through the means) so a night of 100 000
 //! manipulations stays a small file.
 
@@ -14,6 +14,7 @@ const MAX_POINTS: usize = 1500;
 const BLUE: Rgb = Rgb(31, 95, 168);
 const RED: Rgb = Rgb(192, 57, 43);
 const GREEN: Rgb = Rgb(0, 150, 60);
+const ORANGE: Rgb = Rgb(230, 126, 34);
 
 /// The plotting box of a chart of [`SIZE`] over the given ranges.
 fn plot(x: Span, y: Span) -> Plot {
@@ -158,6 +159,54 @@ pub fn distances(c: &mut dyn Canvas, d: &RunData) {
     let xs: Vec<f64> = d.steps.iter().map(|s| s.n as f64).collect();
     let ys: Vec<f64> = d.steps.iter().map(|s| s.d_after_nm).collect();
     trace(c, &xs, &ys, BLUE, ("manipulation", "distance to goal (nm)"));
+}
+
+/// Whether the journal has instrument time to show (records from before it was kept have none).
+pub fn has_instrument_time(d: &RunData) -> bool {
+    d.steps.iter().any(|s| s.instrument_s > 0.0)
+}
+
+/// Instrument time summed over the manipulations, h: imaging (orange) under the rest (blue),
+/// stacked, so the top edge is the total.
+pub fn instrument_time(c: &mut dyn Canvas, d: &RunData) {
+    let (mut imaging, mut total) = (0.0, 0.0);
+    let mut pts: Vec<(f64, f64, f64)> = vec![(d.steps.first().map_or(0.0, |s| s.n as f64 - 1.0), 0.0, 0.0)];
+    for s in &d.steps {
+        imaging += s.imaging_s.max(0.0) / 3600.0;
+        total += s.instrument_s.max(s.imaging_s).max(0.0) / 3600.0;
+        pts.push((s.n as f64, imaging, total));
+    }
+    // Cumulative sums only grow: every k-th point (and the last) draws the same curve.
+    let k = pts.len().div_ceil(MAX_POINTS).max(1);
+    let last = *pts.last().unwrap_or(&(0.0, 0.0, 0.0));
+    let mut pts: Vec<_> = pts.into_iter().step_by(k).collect();
+    if pts.last() != Some(&last) {
+        pts.push(last);
+    }
+    let p = plot(Span::of(pts.iter().map(|q| q.0), None), Span::of(pts.iter().map(|q| q.2), Some(0.0)));
+    p.draw_axes(c, "manipulation", "instrument time (h)", true);
+    let area = |lo: &dyn Fn(&(f64, f64, f64)) -> f64, hi: &dyn Fn(&(f64, f64, f64)) -> f64| -> Vec<(f64, f64)> {
+        let mut a: Vec<(f64, f64)> = pts.iter().map(|q| (p.px(q.0), p.py(hi(q)))).collect();
+        a.extend(pts.iter().rev().map(|q| (p.px(q.0), p.py(lo(q)))));
+        a
+    };
+    c.begin_group("time");
+    c.polygon(&area(&|_| 0.0, &|q| q.1), &Paint::fill(ORANGE).opacity(0.8).class("imaging"));
+    c.polygon(&area(&|q| q.1, &|q| q.2), &Paint::fill(BLUE).opacity(0.6).class("other"));
+    c.end_group();
+    let (x, y) = (p.left + 8.0, p.top + 14.0);
+    let share = if last.2 > 0.0 { 100.0 * last.1 / last.2 } else { 0.0 };
+    for (i, (colour, label)) in [
+        (ORANGE, format!("imaging ({share:.0} %)")),
+        (BLUE, "manipulation, moves, waits".to_string()),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let yy = y + 16.0 * i as f64;
+        c.rect(x, yy - 9.0, 10.0, 10.0, &Paint::fill(*colour));
+        c.text((x + 15.0, yy), 11.0, Anchor::Start, Rgb::BLACK, label);
+    }
 }
 
 #[cfg(test)]

@@ -1,7 +1,7 @@
 //! `mamstm report RUN_DIR`: what a scientist takes home from a run or a build — one
 //! self-contained HTML page with the map (the STM image, paths, goals or sites, final
-//! positions), manipulations per goal, the reward and distance traces, the measured mask and the
-//! settings, plus each figure as SVG and PNG. Read from the run directory alone, so it works for a
+//! positions), manipulations per goal, the reward and distance traces, the instrument time, the
+//! measured mask and the settings, plus each figure as SVG and PNG. Read from the run directory alone, so it works for a
 //! finished, an aborted, a crashed or a resumed run, and on a copy taken home.
 
 pub mod asm_map;
@@ -140,6 +140,14 @@ pub fn write(run: &Path, out: Option<&Path>) -> anyhow::Result<Written> {
         size: charts::SIZE,
         draw: Box::new(|c: &mut dyn Canvas| charts::distances(c, &d)),
     });
+    if charts::has_instrument_time(&d) {
+        drawings.push(Drawing {
+            stem: "instrument-time",
+            caption: "Instrument time over the manipulations, summed: imaging (the frames set and scanned) and the rest (pulses or drags, tip moves, feedback waits).".into(),
+            size: charts::SIZE,
+            draw: Box::new(|c: &mut dyn Canvas| charts::instrument_time(c, &d)),
+        });
+    }
     if let Some(mask) = &d.mask {
         drawings.push(Drawing {
             stem: "asm",

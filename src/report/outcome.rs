@@ -62,6 +62,16 @@ pub fn figures(d: &RunData) -> Vec<(String, String)> {
     if let Some(mode) = d.steps.last().map(|s| s.mode.clone()).filter(|m| !m.is_empty()) {
         rows.push(("mode (last manipulation)".into(), mode));
     }
+    if super::charts::has_instrument_time(d) {
+        let total: f64 = d.steps.iter().map(|s| s.instrument_s).sum();
+        let imaging: f64 = d.steps.iter().map(|s| s.imaging_s).sum();
+        let share = if total > 0.0 { 100.0 * imaging / total } else { 0.0 };
+        let t = crate::instrument::ledger::duration;
+        rows.push((
+            "instrument time (journal)".into(),
+            format!("{}, of it imaging {} ({share:.0} %)", t(total), t(imaging)),
+        ));
+    }
     rows.push(("goal radius".into(), format!("{} nm", d.radius_nm)));
     if d.unreadable > 0 {
         rows.push(("lines that did not parse".into(), format!("{} (left out)", d.unreadable)));

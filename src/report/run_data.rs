@@ -49,6 +49,12 @@ pub struct Step {
     /// Vertical or lateral.
     #[serde(default)]
     pub mode: String,
+    /// Instrument time since the previous record, s (0 in journals from before it was kept).
+    #[serde(default)]
+    pub instrument_s: f64,
+    /// Of it, imaging, s.
+    #[serde(default)]
+    pub imaging_s: f64,
 }
 
 /// A goal reached, from events.jsonl.

@@ -7,7 +7,7 @@ use crate::journal_common::{config, mamstm, only_run, small_input};
 use std::path::{Path, PathBuf};
 
 /// The figures every report has.
-pub const FIGURES: [&str; 4] = ["map", "per-goal", "reward", "distance"];
+pub const FIGURES: [&str; 5] = ["map", "per-goal", "reward", "distance", "instrument-time"];
 
 /// Every `attr="…"` value in `html`.
 fn attribute_values<'a>(html: &'a str, attr: &str) -> Vec<&'a str> {
@@ -100,6 +100,49 @@ fn a_run_report_draws_its_paths_goals_end_and_images() {
         .expect("the kept frames behind the map");
     assert!(image.attribute("href").unwrap().starts_with("data:image/png;base64,"));
     assert!(html.contains("mosaic of the last"), "says what the image is");
+}
+
+/// Issue 27: the instrument time the journal records, in all and on imaging, is what the report
+/// states and draws; a journal from before the accounting gets no such figure.
+#[test]
+fn the_instrument_time_is_the_journal_s_and_absent_from_old_journals() {
+    let t = tempfile::tempdir().unwrap();
+    let run = headless(t.path(), 12);
+    let journal = std::fs::read_to_string(run.join("journal.jsonl")).unwrap();
+    let recs: Vec<serde_json::Value> = journal.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let sum = |k: &str| recs.iter().map(|r| r[k].as_f64().unwrap()).sum::<f64>();
+    let (total, imaging) = (sum("instrument_s"), sum("imaging_s"));
+    assert!(total > imaging && imaging > 0.0, "{total} s, {imaging} s imaging");
+    assert!(report(t.path(), &run, &[]).status.success());
+    let html = check_report(&run);
+    let d = mamstm::instrument::ledger::duration;
+    let row = format!("{}, of it imaging {} ({:.0} %)", d(total), d(imaging), 100.0 * imaging / total);
+    assert!(html.contains(&row), "{row} in the key figures");
+    let svg = std::fs::read_to_string(run.join("report/instrument-time.svg")).unwrap();
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    assert!(
+        ["imaging", "other"]
+            .iter()
+            .all(|c| doc.descendants().any(|n| n.attribute("class") == Some(*c))),
+        "{svg}"
+    );
+    // The same journal without the fields (records written before they were kept).
+    let old: Vec<String> = recs
+        .iter()
+        .map(|r| {
+            let mut r = r.clone();
+            for k in ["instrument_s", "imaging_s", "scans"] {
+                r.as_object_mut().unwrap().remove(k);
+            }
+            r.to_string()
+        })
+        .collect();
+    std::fs::write(run.join("journal.jsonl"), old.join("\n") + "\n").unwrap();
+    let out = t.path().join("old");
+    assert!(report(t.path(), &run, &["--out", out.to_str().unwrap()]).status.success());
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(!html.contains("instrument time") && !out.join("instrument-time.svg").exists(), "{html}");
+    assert!(html.contains("12 manipulations"), "the old journal still reports");
 }
 
 #[test]
