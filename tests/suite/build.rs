@@ -57,12 +57,7 @@ fn assert_complete(dir: &Path, stdout: &str, n_sites: usize) -> Value {
     }
     assert_eq!(b["complete"], true);
     assert!(b["manipulations"].as_u64().unwrap() >= n_sites as u64);
-    let run = std::fs::read_dir(dir.join("runs"))
-        .unwrap()
-        .flatten()
-        .find(|e| e.path().is_dir())
-        .unwrap()
-        .path();
+    let run = crate::journal_common::only_run(&dir.join("runs"));
     let journal = std::fs::read_to_string(run.join("build.jsonl")).unwrap();
     let lines: Vec<Value> = journal.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert!(lines[0].get("structure").is_some());

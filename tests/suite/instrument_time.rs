@@ -81,12 +81,7 @@ fn short_build(dir: &Path, config: &str) -> (Value, std::path::PathBuf) {
         .last()
         .unwrap_or_else(|| panic!("no output: {}", String::from_utf8_lossy(&out.stderr)));
     let v: Value = serde_json::from_str(last).unwrap_or_else(|e| panic!("{e}: {last}"));
-    let run = std::fs::read_dir(dir.join("runs"))
-        .unwrap()
-        .flatten()
-        .find(|e| e.path().is_dir())
-        .unwrap()
-        .path();
+    let run = crate::journal_common::only_run(&dir.join("runs"));
     (v["build"].clone(), run)
 }
 
