@@ -163,7 +163,23 @@ pub fn distances(c: &mut dyn Canvas, d: &RunData) {
 
 /// Whether the journal has instrument time to show (records from before it was kept have none).
 pub fn has_instrument_time(d: &RunData) -> bool {
-    d.steps.iter().any(|s| s.instrument_s > 0.0)
+    d.steps.iter().any(|s| seconds(s.instrument_s) > 0.0)
+}
+
+/// Longest instrument time one record may carry, s (a year: beyond it the record is damaged).
+const MAX_RECORD_S: f64 = 3.2e7;
+
+/// A record's time as drawn and summed: a negative, non-finite or impossibly long one counts as 0.
+pub fn seconds(v: f64) -> f64 {
+    if (0.0..=MAX_RECORD_S).contains(&v) { v } else { 0.0 }
+}
+
+/// The journal's instrument time and imaging time in all, s (imaging never above the total).
+pub fn instrument_totals(d: &RunData) -> (f64, f64) {
+    d.steps.iter().fold((0.0, 0.0), |(t, i), s| {
+        let (total, imaging) = (seconds(s.instrument_s), seconds(s.imaging_s));
+        (t + total.max(imaging), i + imaging)
+    })
 }
 
 /// Instrument time summed over the manipulations, h: imaging (orange) under the rest (blue),
@@ -172,8 +188,9 @@ pub fn instrument_time(c: &mut dyn Canvas, d: &RunData) {
     let (mut imaging, mut total) = (0.0, 0.0);
     let mut pts: Vec<(f64, f64, f64)> = vec![(d.steps.first().map_or(0.0, |s| s.n as f64 - 1.0), 0.0, 0.0)];
     for s in &d.steps {
-        imaging += s.imaging_s.max(0.0) / 3600.0;
-        total += s.instrument_s.max(s.imaging_s).max(0.0) / 3600.0;
+        let im = seconds(s.imaging_s);
+        imaging += im / 3600.0;
+        total += seconds(s.instrument_s).max(im) / 3600.0;
         pts.push((s.n as f64, imaging, total));
     }
     // Cumulative sums only grow: every k-th point (and the last) draws the same curve.

@@ -63,8 +63,7 @@ pub fn figures(d: &RunData) -> Vec<(String, String)> {
         rows.push(("mode (last manipulation)".into(), mode));
     }
     if super::charts::has_instrument_time(d) {
-        let total: f64 = d.steps.iter().map(|s| s.instrument_s).sum();
-        let imaging: f64 = d.steps.iter().map(|s| s.imaging_s).sum();
+        let (total, imaging) = super::charts::instrument_totals(d);
         let share = if total > 0.0 { 100.0 * imaging / total } else { 0.0 };
         let t = crate::instrument::ledger::duration;
         rows.push((

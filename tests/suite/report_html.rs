@@ -143,6 +143,29 @@ fn the_instrument_time_is_the_journal_s_and_absent_from_old_journals() {
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     assert!(!html.contains("instrument time") && !out.join("instrument-time.svg").exists(), "{html}");
     assert!(html.contains("12 manipulations"), "the old journal still reports");
+    // Damaged records (an impossible, a negative time) count as 0, not as ∞ or a negative sum.
+    let mut bad = recs.clone();
+    bad[2]["instrument_s"] = serde_json::json!(1e308);
+    bad[3]["instrument_s"] = serde_json::json!(-1e308);
+    bad[3]["imaging_s"] = serde_json::json!(-5.0);
+    let lines: Vec<String> = bad.iter().map(|r| r.to_string()).collect();
+    std::fs::write(run.join("journal.jsonl"), lines.join("\n") + "\n").unwrap();
+    let out = t.path().join("bad");
+    assert!(report(t.path(), &run, &["--out", out.to_str().unwrap()]).status.success());
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    let sane = |k: &str| {
+        recs.iter()
+            .enumerate()
+            .filter(|(i, _)| ![2, 3].contains(i))
+            .map(|(_, r)| r[k].as_f64().unwrap())
+            .sum::<f64>()
+    };
+    let (total, imaging) = (
+        sane("instrument_s") + recs[2]["imaging_s"].as_f64().unwrap(),
+        sane("imaging_s") + recs[2]["imaging_s"].as_f64().unwrap(),
+    );
+    let row = format!("{}, of it imaging {} ({:.0} %)", d(total), d(imaging), 100.0 * imaging / total);
+    assert!(html.contains(&row), "{row} in the key figures");
 }
 
 #[test]
