@@ -1,7 +1,7 @@
 //! The report's charts: manipulations per goal (or per move of a build) with their mean, the
-//! reward and distance-to-goal traces over the manipulations, and the instrument time they took. Long traces are drawn as bins (the
-//! band from the lowest to the highest value, the line through the means) so a night of 100 000
-//! manipulations stays a small file.
+//! reward and distance-to-goal traces over the manipulations, and the instrument time they took.
+//! Long traces are drawn as bins (the band from the lowest to the highest value, the line through
+//! the means) so a night of 100 000 manipulations stays a small file.
 
 use super::run_data::RunData;
 use crate::figure::axes::{Plot, Span};

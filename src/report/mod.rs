@@ -1,8 +1,9 @@
 //! `mamstm report RUN_DIR`: what a scientist takes home from a run or a build — one
 //! self-contained HTML page with the map (the STM image, paths, goals or sites, final
 //! positions), manipulations per goal, the reward and distance traces, the instrument time, the
-//! measured mask and the settings, plus each figure as SVG and PNG. Read from the run directory alone, so it works for a
-//! finished, an aborted, a crashed or a resumed run, and on a copy taken home.
+//! measured mask and the settings, plus each figure as SVG and PNG. Read from the run directory
+//! alone, so it works for a finished, an aborted, a crashed or a resumed run, and on a copy taken
+//! home.
 
 pub mod asm_map;
 pub mod backdrop;

@@ -112,7 +112,7 @@ fn lobes(q: [f64; NP], r2: f64) -> Option<Lobes> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::lm::{Model, numeric_gradient};
+    use super::super::lm::{Model, assert_gradient};
     use super::*;
 
     /// The analytic gradient is the model's: central differences agree at points all around
@@ -121,20 +121,7 @@ mod tests {
     fn gradient_matches_central_differences() {
         for (i, th) in [0.0, 0.7, -2.4, 3.1].into_iter().enumerate() {
             let q = [1.0, 1.2, th, 0.3 + 0.1 * i as f64, 0.25, 0.18, 1.0, 0.6 + 0.1 * i as f64, 0.05];
-            for k in 0..49 {
-                let (x, y) = (0.4 + 0.2 * (k % 7) as f64, 0.6 + 0.2 * (k / 7) as f64);
-                let (m, g) = model(&q).with_gradient(x, y);
-                assert_eq!(m, model(&q).value(x, y));
-                let n = numeric_gradient(&q, model, x, y);
-                for p in 0..NP {
-                    assert!(
-                        (g[p] - n[p]).abs() <= 1e-6 * (1.0 + n[p].abs()),
-                        "θ {th}, ({x}, {y}), parameter {p}: {} vs {}",
-                        g[p],
-                        n[p]
-                    );
-                }
-            }
+            assert_gradient(&q, model, (0..49).map(|k| (0.4 + 0.2 * (k % 7) as f64, 0.6 + 0.2 * (k / 7) as f64)));
         }
     }
 

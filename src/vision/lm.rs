@@ -79,16 +79,27 @@ fn normal_equations<const N: usize>(at: &impl Model<N>, data: &Samples) -> ([[f6
     (jtj, jtr)
 }
 
-/// The gradient by central differences, the check of every analytic one.
+/// Checks a model's analytic gradient against central differences at each point: panics
+/// naming the parameter, the point and both values where they differ, or where `with_gradient`
+/// gives another value than `value`.
 #[cfg(test)]
-pub fn numeric_gradient<const N: usize, M: Model<N>>(q: &[f64; N], model: impl Fn(&[f64; N]) -> M, x: f64, y: f64) -> [f64; N] {
-    std::array::from_fn(|k| {
-        let h = 1e-6 * q[k].abs().max(1e-2);
-        let (mut lo, mut hi) = (*q, *q);
-        lo[k] -= h;
-        hi[k] += h;
-        (model(&hi).value(x, y) - model(&lo).value(x, y)) / (2.0 * h)
-    })
+pub fn assert_gradient<const N: usize, M: Model<N>>(q: &[f64; N], model: impl Fn(&[f64; N]) -> M, points: impl Iterator<Item = (f64, f64)>) {
+    for (x, y) in points {
+        let (m, g) = model(q).with_gradient(x, y);
+        assert_eq!(m, model(q).value(x, y), "{q:?} at ({x}, {y})");
+        for k in 0..N {
+            let h = 1e-6 * q[k].abs().max(1e-2);
+            let (mut lo, mut hi) = (*q, *q);
+            lo[k] -= h;
+            hi[k] += h;
+            let n = (model(&hi).value(x, y) - model(&lo).value(x, y)) / (2.0 * h);
+            assert!(
+                (g[k] - n).abs() <= 1e-6 * (1.0 + n.abs()),
+                "{q:?} at ({x}, {y}), parameter {k}: {} vs {n}",
+                g[k]
+            );
+        }
+    }
 }
 
 /// Solves `a·x = b` by Gaussian elimination with partial pivoting; `None` when singular.

@@ -69,27 +69,14 @@ pub fn fit_round(data: &Samples, start: (f64, f64), sigma0: f64, amp0: f64, max_
 
 #[cfg(test)]
 mod tests {
-    use super::super::lm::{Model, numeric_gradient};
+    use super::super::lm::assert_gradient;
     use super::*;
 
     /// The analytic gradient is the model's: central differences agree around the adsorbate.
     #[test]
     fn gradient_matches_central_differences() {
         for q in [[1.0, 1.0, 0.17, 1.0, 0.1], [0.8, 1.3, 0.3, 0.4, -0.2], [1.0, 1.0, -0.2, 2.0, 0.0]] {
-            for k in 0..49 {
-                let (x, y) = (0.5 + 0.15 * (k % 7) as f64, 0.5 + 0.15 * (k / 7) as f64);
-                let (m, g) = model(&q).with_gradient(x, y);
-                assert_eq!(m, model(&q).value(x, y));
-                let n = numeric_gradient(&q, model, x, y);
-                for p in 0..5 {
-                    assert!(
-                        (g[p] - n[p]).abs() <= 1e-6 * (1.0 + n[p].abs()),
-                        "{q:?}, ({x}, {y}), parameter {p}: {} vs {}",
-                        g[p],
-                        n[p]
-                    );
-                }
-            }
+            assert_gradient(&q, model, (0..49).map(|k| (0.5 + 0.15 * (k % 7) as f64, 0.5 + 0.15 * (k / 7) as f64)));
         }
     }
 
