@@ -9,13 +9,15 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Strategy {
-    /// Every time the frame of `frame_nm` × `pixels` (and larger ones when not found). The
-    /// default until `local` meets issue 26's targets on the paper agent too (docs/build.md).
-    #[default]
+    /// Every time the frame of `frame_nm` × `pixels` (and larger ones when not found): the
+    /// behaviour before issue 26.
     Fixed,
-    /// A frame of `local_frame_nm` at `local_pixel_nm` around the predicted position; the
-    /// full frame only when the moiety is not found there, is found at the frame's edge or with
-    /// a confidence below `min_confidence`; the overview of a build at `overview_pixel_nm`.
+    /// The default: a frame of `local_frame_nm` at `local_pixel_nm` around the predicted position
+    /// (`learn/landing.rs`); a second one around the moiety when it touches the frame's edge, or
+    /// of `frame_nm` at the same pixels when it is not in the frame; the full frame only after
+    /// that, or for a confidence below `min_confidence`; a build's overview at
+    /// `overview_pixel_nm`.
+    #[default]
     Local,
 }
 
@@ -36,7 +38,9 @@ pub struct ImagingSettings {
     pub local_pixel_nm: f64,
     /// `local`: a detection less confident than this is re-imaged at full size.
     pub min_confidence: f64,
-    /// `local`: pixel size of a build's overview, nm (the blocks' positions need no finer).
+    /// `local`: pixel size of a build's overview, nm (that of the local frames by default, so
+    /// detection sees blocks as it sees them there; at 0.2 nm it split a molecule of a mixed
+    /// build into two, docs/build.md).
     pub overview_pixel_nm: f64,
 }
 
@@ -45,11 +49,11 @@ impl Default for ImagingSettings {
         Self {
             frame_nm: 6.0,
             pixels: 64,
-            strategy: Strategy::Fixed,
+            strategy: Strategy::Local,
             local_frame_nm: 3.0,
             local_pixel_nm: 0.15,
             min_confidence: 0.5,
-            overview_pixel_nm: 0.2,
+            overview_pixel_nm: 0.15,
         }
     }
 }

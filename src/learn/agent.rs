@@ -13,6 +13,7 @@
 //! the update; the real sample is written last, so it is never replaced by its bin-centre copy.
 
 use super::effects::{Effects, WINDOW};
+use super::landing::Landings;
 use super::polar::{Candidate, PolarBinner};
 use super::qfile::{TableHeader, fnv1a};
 use super::qtable::QTable;
@@ -208,6 +209,9 @@ pub struct Agent {
     ties: Vec<usize>,
     /// The model agent's effect statistics (None: the paper's agent; `agent/policy.rs`).
     effects: Option<Effects>,
+    /// Where this agent's manipulations left the moiety (the `local` imaging strategy's
+    /// prediction; kept by the session, not used for learning).
+    pub landings: Landings,
 }
 
 impl Agent {
@@ -240,6 +244,7 @@ impl Agent {
             tried: vec![false; actions.len()],
             n_tried: 0,
             ties: Vec::new(),
+            landings: Landings::new(&actions, mode == Mode::Lateral),
             effects: (input.raw.agent == AgentKind::Model).then(|| Effects::new(actions.len(), WINDOW).goal_relative(mode == Mode::Lateral)),
             rng: ChaCha8Rng::seed_from_u64(seed),
             states,

@@ -4,6 +4,7 @@
 pub mod agent;
 pub mod effects;
 pub mod effects_file;
+pub mod landing;
 mod memory;
 pub mod naive;
 pub mod polar;

@@ -104,6 +104,8 @@ fn rebuild(
             ));
         }
         a.mark_tried(r.action);
+        let act = a.actions.action(r.action);
+        a.landings.record(&act, r.goal_vec_nm, r.disp_nm);
         if r.n > through {
             let l = a.learn(&transition(r)).map_err(|e| format!("{JOURNAL}: record {}: {e}", r.n))?;
             replayed += 1;

@@ -118,7 +118,7 @@ fn check_accounting(build: &Value, run: &Path) -> (f64, f64, u64) {
 #[test]
 fn a_build_s_records_status_and_report_add_up_with_either_strategy() {
     let mut per = Vec::new();
-    for (name, config) in [("fixed", ""), ("local", "[imaging]\nstrategy = \"local\"\n")] {
+    for (name, config) in [("fixed", "[imaging]\nstrategy = \"fixed\"\n"), ("local (the default)", "")] {
         let t = tempfile::tempdir().unwrap();
         let (build, run) = short_build(t.path(), config);
         let (total, imaging, scans) = check_accounting(&build, &run);
@@ -127,4 +127,70 @@ fn a_build_s_records_status_and_report_add_up_with_either_strategy() {
         per.push(imaging / n);
     }
     assert!(per[1] < per[0], "the local strategy images less per manipulation: {per:?}");
+}
+
+/// `mamstm run` on the repository's input.json (the paper agent, the 10 nm square once) with
+/// `config`, seed `seed`: (manipulations, imaging s, all goals reached).
+fn square_run(dir: &Path, config: &str, seed: u32) -> (usize, f64, bool) {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = dir.join(format!("seed-{seed}-{}", config.len()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = dir.join("mamstm.toml");
+    std::fs::write(&cfg, config).unwrap();
+    let runs = dir.join("runs");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mamstm"))
+        .current_dir(dir)
+        .stdin(std::process::Stdio::null())
+        .args([
+            "run",
+            "--headless",
+            "--fast",
+            "--max-steps",
+            "1000",
+            "--seed",
+            &seed.to_string(),
+            "--config",
+        ])
+        .arg(&cfg)
+        .arg("--input")
+        .arg(repo.join("input.json"))
+        .arg("--runs-dir")
+        .arg(&runs)
+        .output()
+        .expect("run mamstm");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let run = crate::journal_common::only_run(&runs);
+    let recs: Vec<Value> = std::fs::read_to_string(run.join("journal.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let imaging = recs.iter().map(|r| r["imaging_s"].as_f64().unwrap()).sum();
+    (recs.len(), imaging, stdout.contains("all goals reached"))
+}
+
+/// Issue 26's target on three seeds (docs/build.md has ten): the local strategy, predicting where
+/// the paper agent's manipulations leave the moiety, images at least 3× less per manipulation
+/// than `fixed`, and every run still reaches every goal. Without the prediction it was 1.65×.
+#[test]
+fn the_local_strategy_images_three_times_less_for_the_paper_agent() {
+    let t = tempfile::tempdir().unwrap();
+    let (mut fixed, mut local) = ((0, 0.0), (0, 0.0));
+    for seed in 1..=3 {
+        let (n, img, done) = square_run(t.path(), "[imaging]\nstrategy = \"fixed\"\n", seed);
+        assert!(done, "fixed, seed {seed}: not every goal reached");
+        fixed = (fixed.0 + n, fixed.1 + img);
+        let (n, img, done) = square_run(t.path(), "", seed);
+        assert!(done, "local, seed {seed}: not every goal reached");
+        local = (local.0 + n, local.1 + img);
+    }
+    let per = |(n, img): (usize, f64)| img / n as f64;
+    eprintln!(
+        "imaging per manipulation: fixed {:.2} s ({} manipulations), local {:.2} s ({})",
+        per(fixed),
+        fixed.0,
+        per(local),
+        local.0
+    );
+    assert!(per(fixed) >= 3.0 * per(local), "fixed {:.2} s vs local {:.2} s", per(fixed), per(local));
 }

@@ -47,10 +47,13 @@ fn planned(run: &Path) -> (f64, f64) {
     (p[0].as_f64().unwrap(), p[1].as_f64().unwrap())
 }
 
+/// `[imaging] strategy = "fixed"`: every frame is the configured one.
+const FIXED: &str = "[imaging]\nstrategy = \"fixed\"\n";
+
 #[test]
 fn every_scan_is_kept_by_default_as_gsf() {
     let t = tempfile::tempdir().unwrap();
-    let run = headless(t.path(), "", 4);
+    let run = headless(t.path(), FIXED, 4);
     assert_eq!(records(&run).len(), 4);
     let files = images(&run);
     // The first detection, then one re-image after each of the four manipulations.
@@ -87,10 +90,31 @@ fn every_scan_is_kept_by_default_as_gsf() {
 }
 
 #[test]
+fn the_default_local_frames_are_kept_at_their_own_size() {
+    let t = tempfile::tempdir().unwrap();
+    let run = headless(t.path(), "", 6);
+    let files = images(&run);
+    let mut small = 0;
+    for f in &files {
+        let field = gsf::read(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        // 3 nm at 0.15 nm (the local frame), 6 nm at 0.15 nm (not found there), 6 nm at 64 px.
+        let size = (field.xres, (field.xreal * 1e9 * 1e6).round() / 1e6);
+        assert!([(20, 3.0), (40, 6.0), (64, 6.0)].contains(&size), "{}: {size:?}", f.display());
+        assert_eq!((field.xres, field.xreal), (field.yres, field.yreal), "{}: square", f.display());
+        small += usize::from(size.0 == 20);
+    }
+    assert!(small * 2 > files.len(), "most frames are the local one: {small} of {}", files.len());
+}
+
+#[test]
 fn the_budget_deletes_the_oldest_frames_and_says_so_once() {
     let t = tempfile::tempdir().unwrap();
     // 256 × 256 pixels: 256 KiB an image, three fit in 1 MiB.
-    let run = headless(t.path(), "[imaging]\npixels = 256\n[journal]\nimages_max_mib = 1", 6);
+    let run = headless(
+        t.path(),
+        "[imaging]\npixels = 256\nstrategy = \"fixed\"\n[journal]\nimages_max_mib = 1",
+        6,
+    );
     let files = images(&run);
     let total: u64 = files.iter().map(|f| std::fs::metadata(f).unwrap().len()).sum();
     assert!(total <= 1 << 20, "{total} bytes in {files:?}");

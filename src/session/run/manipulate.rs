@@ -3,6 +3,10 @@
 
 use super::*;
 
+/// The share of the local frame's acceptance square a predicted landing aims at: the rest is
+/// left for the scatter the neighbours did not show.
+const CAPTURE_SHARE: f64 = 0.8;
+
 impl<I: Instrument, O: Observer> Session<I, O> {
     /// One manipulation of the active moiety towards its current goal.
     pub(super) async fn manipulate(&mut self, refused: &mut Vec<usize>) -> Result<Attempt, Outcome> {
@@ -108,6 +112,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             rot_deg: rot,
         };
         let agent = self.agent_mut_for(mode);
+        agent.landings.record(&act, g, disp);
         let learned = match agent.learn(&t) {
             Ok(l) => l,
             Err(e) => {
@@ -170,7 +175,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     /// local strategy predicts), then (after a drag) at the drag's end,
     /// then along the drag's path, where a moiety the tip dropped midway lies.
     async fn find_after(&mut self, before: Pose, predicted: (f64, f64)) -> Result<Option<(Pose, f64)>, InstrumentError> {
-        if let Some(found) = self.find(predicted).await? {
+        if let Some(found) = self.find_around(predicted, (before.x, before.y)).await? {
             return Ok(Some(found));
         }
         let Some((_, end)) = self.snap.drag_nm else { return Ok(None) };
@@ -185,32 +190,18 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         Ok(found)
     }
 
-    /// Where the moiety is expected after the action: with `strategy = "local"` and an agent
-    /// that keeps effect statistics (the model agent), where the action's past effects put it
-    /// on average; otherwise where it was.
+    /// Where the moiety is expected after the action: with `strategy = "local"`, where the
+    /// past manipulations with the most similar parameters left it (`learn/landing.rs`; where it
+    /// was until there are some); otherwise where it was.
     fn predicted(&mut self, frame: Pose, before: Pose, g: (f64, f64), action: usize, mode: Mode) -> (f64, f64) {
         let at = (before.x, before.y);
         if self.cfg.settings.imaging.strategy != crate::config::settings::Strategy::Local {
             return at;
         }
-        let Some(e) = self.agent_mut_for(mode).effects() else { return at };
-        let held = e.held(action);
-        if held.is_empty() {
-            return at;
-        }
-        // Vertical: displacements; lateral: landings relative to the goal (0 when it did not move).
-        let relative = e.goal_relative;
-        let (mut sx, mut sy) = (0.0, 0.0);
-        for h in held {
-            let (dx, dy) = match relative {
-                false => (f64::from(h[0]), f64::from(h[1])),
-                true if h[2] != 0.0 => (g.0 + f64::from(h[0]), g.1 + f64::from(h[1])),
-                true => (0.0, 0.0),
-            };
-            (sx, sy) = (sx + dx, sy + dy);
-        }
-        let n = held.len() as f64;
-        let d = frame.to_lab((sx / n, sy / n));
+        let half = self.local_acceptance_nm() * CAPTURE_SHARE;
+        let agent = self.agent_mut_for(mode);
+        let act = agent.actions.action(action);
+        let d = agent.landings.predict(&act, g, frame.theta_deg, half);
         (at.0 + d.0, at.1 + d.1)
     }
 
