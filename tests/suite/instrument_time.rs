@@ -138,26 +138,16 @@ fn square_run(dir: &Path, config: &str, seed: u32) -> (usize, f64, bool) {
     let cfg = dir.join("mamstm.toml");
     std::fs::write(&cfg, config).unwrap();
     let runs = dir.join("runs");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mamstm"))
-        .current_dir(dir)
-        .stdin(std::process::Stdio::null())
-        .args([
-            "run",
-            "--headless",
-            "--fast",
-            "--max-steps",
-            "1000",
-            "--seed",
-            &seed.to_string(),
-            "--config",
-        ])
-        .arg(&cfg)
-        .arg("--input")
-        .arg(repo.join("input.json"))
-        .arg("--runs-dir")
-        .arg(&runs)
-        .output()
-        .expect("run mamstm");
+    let (seed, input) = (seed.to_string(), repo.join("input.json"));
+    let args = ["run", "--headless", "--fast", "--max-steps", "1000", "--seed", &seed, "--config"];
+    let paths = [
+        cfg.to_str().unwrap(),
+        "--input",
+        input.to_str().unwrap(),
+        "--runs-dir",
+        runs.to_str().unwrap(),
+    ];
+    let out = crate::journal_common::mamstm(&dir, &[&args[..], &paths[..]].concat());
     let stdout = String::from_utf8_lossy(&out.stdout);
     let run = crate::journal_common::only_run(&runs);
     let recs: Vec<Value> = std::fs::read_to_string(run.join("journal.jsonl"))
