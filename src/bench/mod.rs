@@ -1,7 +1,9 @@
-//! Benchmarks: the learning curve of the paper's Fig 12 and the micro-benchmark of one update.
+//! Benchmarks: the learning curve of the paper's Fig 12 with the instrument time of its squares,
+//! and the micro-benchmark of one update.
 
 pub mod agent_curve;
 pub mod compare;
+pub mod imaging;
 pub mod micro;
 pub mod oracle;
 pub mod output;

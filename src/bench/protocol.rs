@@ -1,6 +1,7 @@
 //! The learning-curve protocol of one seed (paper sections 2.2–3.1, Fig 12): train along the
 //! square, and every `every` new distinct actions freeze the agent and time `runs` greedy squares.
 
+use super::imaging::{Imager, SquareTime};
 use super::world::{Square, World, goal_vec};
 use crate::config::input::Input;
 use crate::learn::Agent;
@@ -22,6 +23,9 @@ pub struct Protocol {
     pub runs: usize,
     /// A validation run stops after this many manipulations and counts as this many.
     pub cap: usize,
+    /// With an imager, the instrument time of the squares at the first-phase and last points
+    /// (`bench/imaging.rs`); none: manipulations only.
+    pub imaging: Option<Imager>,
 }
 
 impl Default for Protocol {
@@ -32,6 +36,7 @@ impl Default for Protocol {
             max_actions: 4000,
             runs: 10,
             cap: 1000,
+            imaging: None,
         }
     }
 }
@@ -52,6 +57,8 @@ pub struct Point {
     pub runs: Vec<usize>,
     /// Training manipulations made before this point.
     pub trained: usize,
+    /// The instrument time of its squares, at the first-phase and last points with an imager.
+    pub instrument: Option<SquareTime>,
 }
 
 /// The learning curve of one seed and what its training cost.
@@ -115,6 +122,8 @@ impl Trainer {
         let a = self.agent.choose_at(s, g, &[]).expect("a non-empty action space").action;
         let after = world.manipulate(self.pose, a, goal, &mut self.rng);
         let t = World::transition(&self.pose, &after, s, a, g);
+        // Where the moiety went, as a session keeps it for the local imaging's frame.
+        self.agent.landings.record(&self.agent.actions.action(a), g, t.disp_nm);
         let t0 = Instant::now();
         // Simulated transitions are finite and near the square: none is refused.
         let _ = self.agent.learn(&t);
@@ -125,6 +134,14 @@ impl Trainer {
             self.goal = (self.goal + 1) % square.goals.len();
         }
     }
+}
+
+/// The point of the paper's first phase.
+pub const FIRST_PHASE: usize = 400;
+
+/// The first-phase point (400 new actions, or the last point before it).
+pub fn first_phase(p: &Protocol) -> usize {
+    p.points().into_iter().filter(|&n| n <= FIRST_PHASE).max().unwrap_or(0)
 }
 
 /// Runs the whole protocol for one seed; `tick` is called after each validation point.
@@ -153,12 +170,19 @@ pub fn run_seed(input: &Input, model: &ResponseModel, p: &Protocol, seed: u64, t
         }
         let t1 = Instant::now();
         let runs = validate(&tr.agent, &world, &square, p, seed);
+        let timed = target == p.points().last().copied().unwrap_or(0) || target == first_phase(p);
+        let instrument = p
+            .imaging
+            .as_ref()
+            .filter(|_| timed)
+            .map(|im| im.squares(&tr.agent, &world, &square, p.runs, p.cap, seed));
         validate_s += t1.elapsed().as_secs_f64();
         train_s += (t1 - t0).as_secs_f64();
         points.push(Point {
             new_actions: target,
             runs,
             trained: tr.manipulations,
+            instrument,
         });
         tick();
     }

@@ -1,14 +1,13 @@
 //! A finished bench: the curves, the oracle's runs, timings, and the summary figures.
 
-use super::protocol::{Protocol, SeedCurve};
+use super::imaging::SquareTime;
+use super::protocol::{FIRST_PHASE, Protocol, SeedCurve};
 use super::stats::{self, Row, RunStats};
 
 /// The paper's reported relative improvements (section 3.1): +59 %, then another +38 %.
 pub const PAPER_FIRST: f64 = 0.59;
 /// See [`PAPER_FIRST`].
 pub const PAPER_SECOND: f64 = 0.38;
-/// The point of the paper's first phase.
-pub const FIRST_PHASE: usize = 400;
 
 /// Everything a bench produced.
 #[derive(Debug, Clone)]
@@ -86,6 +85,11 @@ pub struct Summary {
     pub us_per_update: f64,
     /// Seconds of validation over all seeds.
     pub validate_s: f64,
+    /// Instrument time per square at the first-phase point, mean over the seeds (with an imager:
+    /// `mamstm bench` always has one; bench/imaging.rs).
+    pub instrument_first: Option<SquareTime>,
+    /// The same at the last point.
+    pub instrument_last: Option<SquareTime>,
 }
 
 fn figure(r: &Row) -> Figure {
@@ -138,7 +142,28 @@ impl Report {
             manipulations_per_s: manips as f64 / sum(|c| c.train_s),
             us_per_update: 1e6 * sum(|c| c.learn_s) / manips as f64,
             validate_s: sum(|c| c.validate_s),
+            instrument_first: self.instrument_at(rf.new_actions),
+            instrument_last: self.instrument_at(rl.new_actions),
         }
+    }
+
+    /// The seeds' instrument times at a point, averaged (none when a seed has none there).
+    fn instrument_at(&self, new_actions: usize) -> Option<SquareTime> {
+        let at: Option<Vec<SquareTime>> = self
+            .curves
+            .iter()
+            .map(|c| c.points.iter().find(|p| p.new_actions == new_actions).and_then(|p| p.instrument))
+            .collect();
+        let at = at.filter(|v| !v.is_empty())?;
+        let n = at.len() as f64;
+        let mean = |f: fn(&SquareTime) -> f64| at.iter().map(f).sum::<f64>() / n;
+        Some(SquareTime {
+            strategy: at[0].strategy,
+            instrument_s: mean(|t| t.instrument_s),
+            imaging_s: mean(|t| t.imaging_s),
+            scans: mean(|t| t.scans),
+            manipulations: mean(|t| t.manipulations),
+        })
     }
 }
 
@@ -162,6 +187,19 @@ pub fn describe(s: &Summary) -> String {
             "oracle: {:.1} per square ({} of {} capped); learned / oracle = {:.2} at {}, {:.2} at {}\n",
             o.stats.mean, o.stats.capped, o.stats.runs, o.ratio_first, s.m_first.new_actions, o.ratio_last, s.m_last.new_actions
         );
+    }
+    for (label, t) in [(s.m_first.new_actions, &s.instrument_first), (s.m_last.new_actions, &s.instrument_last)] {
+        if let Some(t) = t {
+            out += &format!(
+                "instrument time per square at {label} (imaging \"{}\"): {:.0} s ({:.2} h), of it imaging {:.0} s in {:.1} scans, for {:.1} manipulations\n",
+                t.strategy.name(),
+                t.instrument_s,
+                t.instrument_s / 3600.0,
+                t.imaging_s,
+                t.scans,
+                t.manipulations
+            );
+        }
     }
     out += &format!(
         "wall {:.2} s on {} threads; {} training manipulations, {:.0} per s per thread; {:.1} µs per update; validation {:.2} s",

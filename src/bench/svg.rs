@@ -317,6 +317,7 @@ pub(super) mod tests {
             max_actions: 250,
             runs: 4,
             cap: 300,
+            imaging: None,
         };
         let curves = (0..seeds).map(|s| seed_curve(&protocol, s, slow)).collect();
         Report {
@@ -334,6 +335,7 @@ pub(super) mod tests {
             new_actions: n,
             runs: (0..p.runs as u64).map(|r| run(seed, k, r, slow).min(p.cap)).collect(),
             trained: n * 3 + seed as usize * 7,
+            instrument: None,
         };
         SeedCurve {
             seed,

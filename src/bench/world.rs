@@ -9,6 +9,19 @@ use crate::learn::Transition;
 use crate::sim::ResponseModel;
 use rand::Rng;
 
+/// One manipulation of a square: the moiety before and after, the action, the goal.
+#[derive(Debug, Clone, Copy)]
+pub struct Step {
+    /// Before.
+    pub before: Pose,
+    /// After.
+    pub after: Pose,
+    /// The action.
+    pub action: usize,
+    /// The goal, lab frame, nm.
+    pub goal: (f64, f64),
+}
+
 /// The paper's course: start at a corner, then the other three corners and back (section 3.1).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Square {
@@ -104,7 +117,20 @@ impl<'a> World<'a> {
 
     /// Runs the square once from the start with `policy(g, rng) -> action`: the manipulations
     /// needed, or `cap` when it is not done after `cap` manipulations.
-    pub fn run_square<R: Rng>(&self, square: &Square, cap: usize, rng: &mut R, mut policy: impl FnMut((f64, f64), &mut R) -> usize) -> usize {
+    pub fn run_square<R: Rng>(&self, square: &Square, cap: usize, rng: &mut R, policy: impl FnMut((f64, f64), &mut R) -> usize) -> usize {
+        self.run_square_observed(square, cap, rng, policy, |_| {})
+    }
+
+    /// [`World::run_square`], telling `observe` of every manipulation (the same draws: `observe`
+    /// gets none of `rng`).
+    pub fn run_square_observed<R: Rng>(
+        &self,
+        square: &Square,
+        cap: usize,
+        rng: &mut R,
+        mut policy: impl FnMut((f64, f64), &mut R) -> usize,
+        mut observe: impl FnMut(Step),
+    ) -> usize {
         let mut pose = square.start_pose();
         let mut n = 0;
         for &goal in &square.goals {
@@ -112,8 +138,15 @@ impl<'a> World<'a> {
                 if n >= cap {
                     return cap;
                 }
-                let a = policy(goal_vec(&pose, goal), rng);
-                pose = self.manipulate(pose, a, goal, rng);
+                let action = policy(goal_vec(&pose, goal), rng);
+                let after = self.manipulate(pose, action, goal, rng);
+                observe(Step {
+                    before: pose,
+                    after,
+                    action,
+                    goal,
+                });
+                pose = after;
                 n += 1;
             }
         }

@@ -1,6 +1,7 @@
 //! `mamstm bench`: the learning-curve benchmark of the paper's Fig 12 on the simulator, or the
 //! micro-benchmark of one update (`--micro`).
 
+use crate::bench::imaging::Imager;
 use crate::bench::protocol::Protocol;
 use crate::bench::{Config, bench, compare, micro, output, pool, report};
 use clap::Args;
@@ -66,6 +67,7 @@ impl BenchArgs {
             max_actions: if self.quick { self.max_actions.min(1000) } else { self.max_actions },
             runs: self.runs,
             cap: self.cap,
+            imaging: None,
         }
     }
 }
@@ -99,7 +101,7 @@ fn seed_list(seed: u64, count: usize) -> anyhow::Result<Vec<u64>> {
 
 /// Runs the selected benchmark.
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
-    let (mut input, _) = args.common.load()?;
+    let (mut input, settings) = args.common.load()?;
     if let [one] = args.agents[..] {
         input.raw.agent = one;
     }
@@ -109,7 +111,10 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     let cfg = Config {
-        protocol: args.protocol(),
+        protocol: Protocol {
+            imaging: Some(Imager::new(&input, &settings.imaging, &settings.instrument.sim)),
+            ..args.protocol()
+        },
         seeds: seed_list(args.seed, args.seeds)?,
         // At most one Q-table per core: more threads would only add memory.
         threads: threads(args.threads)?,

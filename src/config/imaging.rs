@@ -21,6 +21,16 @@ pub enum Strategy {
     Local,
 }
 
+impl Strategy {
+    /// The name in the config.
+    pub fn name(self) -> &'static str {
+        match self {
+            Strategy::Fixed => "fixed",
+            Strategy::Local => "local",
+        }
+    }
+}
+
 /// `[imaging]`.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]

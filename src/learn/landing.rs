@@ -14,6 +14,10 @@
 use crate::config::space::{Action, ActionSpace};
 use std::collections::VecDeque;
 
+/// The share of the local frame's acceptance square a prediction aims at: the rest is left for
+/// the scatter the neighbours did not show.
+pub const CAPTURE_SHARE: f64 = 0.8;
+
 /// Effects kept: the most recent ones (a tip that changes is followed within a few thousand).
 pub const KEPT: usize = 4096;
 

@@ -17,6 +17,7 @@ pub mod pipeline;
 pub mod png_out;
 pub mod prepare;
 pub mod refine;
+pub mod relocate;
 pub mod scenes;
 pub mod score;
 pub mod segment;

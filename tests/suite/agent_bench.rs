@@ -101,6 +101,7 @@ fn small_budget(seeds: Vec<u64>, oracle: bool) -> Config {
             max_actions: 400,
             runs: 4,
             cap: 400,
+            imaging: None,
         },
         seeds,
         threads: 1,

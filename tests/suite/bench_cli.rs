@@ -118,3 +118,30 @@ fn rejects_more_new_actions_than_the_space_has() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--max-actions 5000: allowed: 1 … 484"));
 }
+
+/// summary.json's instrument time per square (issue 26): with `fixed` one 6 nm frame of 64 lines
+/// (26.1 s, plus the frame's move) per manipulation and 0.5 s of pulse and feedback (plus the
+/// tip's move); with the default `local` at least 3× less imaging for the same squares.
+#[test]
+fn instrument_time_per_square_adds_up() {
+    let figures = |config: &str| {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("mamstm.toml"), config).unwrap();
+        let stdout = bench(dir.path(), 3, 1, &["--config", "mamstm.toml", "--no-oracle"]);
+        assert!(stdout.contains("instrument time per square at 300"), "{stdout}");
+        let text = std::fs::read_to_string(dir.path().join("out/summary.json")).unwrap();
+        let s: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let t = s["instrument_last"].clone();
+        assert_eq!(t["manipulations"], s["m_last"]["mean"], "{t}");
+        let f = |k: &str| t[k].as_f64().unwrap_or_else(|| panic!("{k} in {t}"));
+        (f("instrument_s"), f("imaging_s"), f("scans"), f("manipulations"), t["strategy"].clone())
+    };
+    let (inst, img, scans, n, strategy) = figures("[imaging]\nstrategy = \"fixed\"\n");
+    assert_eq!((strategy.as_str(), scans), (Some("fixed"), n));
+    assert!(img >= 26.1 * n && img <= 26.3 * n, "{img} s of imaging for {n} manipulations");
+    assert!(inst - img >= 0.5 * n && inst - img <= 0.7 * n, "{} s besides imaging for {n}", inst - img);
+    let (inst_l, img_l, scans_l, n_l, strategy) = figures("");
+    assert_eq!((strategy.as_str(), n_l), (Some("local"), n), "the same squares");
+    assert!(scans_l >= n && inst_l > img_l, "{scans_l} scans, {inst_l} s");
+    assert!(img_l * 3.0 <= img, "local {img_l} s against fixed {img} s of imaging");
+}

@@ -22,6 +22,7 @@ fn protocol() -> Protocol {
         max_actions: 400,
         runs: 6,
         cap: 400,
+        imaging: None,
     }
 }
 

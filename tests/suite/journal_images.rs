@@ -173,19 +173,22 @@ print(json.dumps(out))
     for (i, (f, r)) in files.iter().zip(&read).enumerate() {
         let ours = gsf::to_image(&gsf::read(f).unwrap()).unwrap();
         let num = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("{k} in {r}"));
-        assert_eq!(r["shape"], serde_json::json!([64, 64]), "{}", f.display());
-        assert!((num("XReal") - 6e-9).abs() < 1e-15 && (num("YReal") - 6e-9).abs() < 1e-15, "{r}");
+        // The default strategy keeps frames of several sizes: each as its own reader sees it.
+        let ((nx, ny), (w, h)) = (ours.frame.pixels, ours.frame.size_nm);
+        assert_eq!(r["shape"], serde_json::json!([ny, nx]), "{}", f.display());
+        assert!((num("XReal") - w * 1e-9).abs() < 1e-15 && (num("YReal") - h * 1e-9).abs() < 1e-15, "{r}");
         assert_eq!((r["XYUnits"].as_str(), r["ZUnits"].as_str()), (Some("m"), Some("m")));
         let (cx, cy) = ours.frame.centre_nm;
-        assert!((num("XOffset") - (cx - 3.0) * 1e-9).abs() < 1e-15, "{r}");
-        assert!((num("YOffset") - (cy - 3.0) * 1e-9).abs() < 1e-15, "{r}");
+        assert!((num("XOffset") - (cx - w / 2.0) * 1e-9).abs() < 1e-15, "{r}");
+        assert!((num("YOffset") - (cy - h / 2.0) * 1e-9).abs() < 1e-15, "{r}");
         if i == 0 {
-            assert!((num("XOffset") - (x - 3.0) * 1e-9).abs() < 1e-15 && (num("YOffset") - (y - 3.0) * 1e-9).abs() < 1e-15);
+            let (dx, dy) = (num("XOffset") - (x - w / 2.0) * 1e-9, num("YOffset") - (y - h / 2.0) * 1e-9);
+            assert!(dx.abs() < 1e-15 && dy.abs() < 1e-15, "the first frame is centred on the plan: {r}");
         }
-        // Its first row is the top one: our row 63; values in metres.
+        // Its first row is the top one: our last row; values in metres.
         let close = |a: f64, b: f32| (a - b as f64 * 1e-9).abs() <= 1e-6 * a.abs().max(1e-12);
-        assert!(close(num("top_left"), ours.at(0, 63)), "{r} vs {}", ours.at(0, 63));
-        assert!(close(num("bottom_right"), ours.at(63, 0)), "{r} vs {}", ours.at(63, 0));
+        assert!(close(num("top_left"), ours.at(0, ny - 1)), "{r} vs {}", ours.at(0, ny - 1));
+        assert!(close(num("bottom_right"), ours.at(nx - 1, 0)), "{r} vs {}", ours.at(nx - 1, 0));
         assert!(num("max") > 0.05e-9, "a molecule is visible: {r}");
         assert_eq!(r["purpose"].as_str(), parse_name(&name(f)).map(|p| p.2.name()));
     }

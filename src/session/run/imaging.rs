@@ -3,18 +3,7 @@
 
 use super::*;
 use crate::config::settings::Strategy;
-
-/// What one frame showed of the moiety.
-enum Look {
-    /// Inside the frame, confident: its pose and confidence.
-    Found((Pose, f64)),
-    /// Touching the frame's edge or near it, where it may be cut: where.
-    Cut((f64, f64)),
-    /// Inside, but less confident than `min_confidence`: where.
-    Unsure((f64, f64)),
-    /// Not in the frame.
-    Missed,
-}
+use crate::vision::relocate::{LocalSearch, Next, acceptance_nm, look};
 
 impl<I: Instrument, O: Observer> Session<I, O> {
     /// A square frame around `centre`, shifted (and shrunk if need be) to stay inside the
@@ -39,62 +28,38 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     /// `local`: half the side of the square in which a detection in the local frame counts (the
     /// frame less half the moiety's length: nearer its edge the moiety may be cut).
     pub(super) fn local_acceptance_nm(&self) -> f64 {
-        let e = &self.detect.expected;
-        self.cfg.settings.imaging.local_frame_nm / 2.0 - 0.5 * e.length_nm.max(e.width_nm)
+        acceptance_nm(self.cfg.settings.imaging.local_frame_nm / 2.0, &self.detect.expected)
     }
 
-    /// `strategy = "local"`: a small frame at `local_pixel_nm` around `expected`; where the
-    /// moiety lies at its edge, a second one around it; where it is not in the frame, one of
-    /// `frame_nm` at the same pixel size between `expected` and `was` (where it was before).
-    /// Found inside a frame with enough confidence: the pose; otherwise where to centre the full
-    /// frame (the detection, or `expected`).
+    /// `strategy = "local"`: the frames of [`LocalSearch`] around `expected` (`was`: where the
+    /// moiety was before). Found with enough confidence: the pose; otherwise where to centre the
+    /// full frame (the detection, or `expected`).
     async fn find_local(&mut self, expected: (f64, f64), was: (f64, f64)) -> Result<Result<(Pose, f64), (f64, f64)>, InstrumentError> {
         let im = &self.cfg.settings.imaging;
-        let (local, full, px) = (im.local_frame_nm, im.frame_nm, im.local_pixel_nm);
-        let second = match self.look(expected, local, px).await? {
-            Look::Found(found) => return Ok(Ok(found)),
-            Look::Unsure(at) => return Ok(Err(at)),
-            Look::Cut(at) => self.look(at, local, px).await?,
-            Look::Missed => {
-                let between = ((expected.0 + was.0) / 2.0, (expected.1 + was.1) / 2.0);
-                self.look(between, full, px).await?
+        let min_confidence = im.min_confidence;
+        let mut search = LocalSearch::new(expected, was, im);
+        let mut ask = search.first();
+        loop {
+            let frame = self.square_at(ask.centre_nm, ask.side_nm, ask.pixels);
+            let img = self.scan_in(frame, ScanPurpose::Frame).await?;
+            let track = self.director.as_ref().map_or(f64::INFINITY, |d| d.track_radius());
+            let iso = self.cfg.input.raw.moiety.isotropic;
+            let d = find_moiety(&img, ask.centre_nm, (ask.side_nm * 0.45).min(track), iso, &self.detect);
+            match search.next(look(&frame, d, &self.detect.expected, min_confidence)) {
+                Next::Scan(next) => ask = next,
+                Next::Full(at) => return Ok(Err(at)),
+                Next::Found(d) => {
+                    let prev_theta = self.moieties[self.active].pose.theta_deg;
+                    let theta = if iso { 0.0 } else { d.orientation_deg.unwrap_or(prev_theta) };
+                    let pose = Pose {
+                        x: d.x_nm,
+                        y: d.y_nm,
+                        theta_deg: theta,
+                    };
+                    return Ok(Ok((pose, d.confidence)));
+                }
             }
-        };
-        Ok(match second {
-            Look::Found(found) => Ok(found),
-            Look::Unsure(at) | Look::Cut(at) => Err(at),
-            Look::Missed => Err(expected),
-        })
-    }
-
-    /// One frame of `side` nm at `pixel_nm` around `centre`, and what it shows of the moiety.
-    async fn look(&mut self, centre: (f64, f64), side: f64, pixel_nm: f64) -> Result<Look, InstrumentError> {
-        let min_confidence = self.cfg.settings.imaging.min_confidence;
-        let pixels = ((side / pixel_nm).round() as usize).max(8);
-        let frame = self.square_at(centre, side, pixels);
-        let img = self.scan_in(frame, ScanPurpose::Frame).await?;
-        let track = self.director.as_ref().map_or(f64::INFINITY, |d| d.track_radius());
-        let iso = self.cfg.input.raw.moiety.isotropic;
-        let Some(d) = find_moiety(&img, centre, (side * 0.45).min(track), iso, &self.detect) else {
-            return Ok(Look::Missed);
-        };
-        let e = &self.detect.expected;
-        let h = frame.size_nm.0 / 2.0 - 0.5 * e.length_nm.max(e.width_nm);
-        let (cx, cy) = frame.centre_nm;
-        if d.edge || (d.x_nm - cx).abs() > h || (d.y_nm - cy).abs() > h {
-            return Ok(Look::Cut((d.x_nm, d.y_nm)));
         }
-        if d.confidence < min_confidence {
-            return Ok(Look::Unsure((d.x_nm, d.y_nm)));
-        }
-        let prev_theta = self.moieties[self.active].pose.theta_deg;
-        let theta = if iso { 0.0 } else { d.orientation_deg.unwrap_or(prev_theta) };
-        let pose = Pose {
-            x: d.x_nm,
-            y: d.y_nm,
-            theta_deg: theta,
-        };
-        Ok(Look::Found((pose, d.confidence)))
     }
 
     /// Scans a frame around a position for `purpose`; instrument errors stop the session.

@@ -2,10 +2,7 @@
 //! reward, learn, record.
 
 use super::*;
-
-/// The share of the local frame's acceptance square a predicted landing aims at: the rest is
-/// left for the scatter the neighbours did not show.
-const CAPTURE_SHARE: f64 = 0.8;
+use crate::learn::landing::CAPTURE_SHARE;
 
 impl<I: Instrument, O: Observer> Session<I, O> {
     /// One manipulation of the active moiety towards its current goal.
