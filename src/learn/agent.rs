@@ -236,6 +236,8 @@ impl Agent {
         let sweep = Sweep::new(&states, params.radius_nm);
         Ok(Self {
             q: match q.q_init as f32 {
+                // The model agent learns no values: it keeps no table (151 MiB at paper size).
+                _ if input.raw.agent == AgentKind::Model => QTable::absent(states.len(), actions.mask.pairs.len(), actions.n_pos()),
                 0.0 => QTable::try_zeros(states.len(), actions.mask.pairs.len(), actions.n_pos())?,
                 init => QTable::filled(states.len(), actions.mask.pairs.len(), actions.n_pos(), |v| v.fill(init))?,
             },
@@ -470,8 +472,15 @@ impl Agent {
         table_header(&self.states, &self.actions, self.mode)
     }
 
-    /// Replaces the Q-table by one loaded from a file made for the same space.
+    /// Replaces the Q-table by one loaded from a file made for the same space (the paper's
+    /// agent only: the model agent keeps no table).
     pub fn load_table(&mut self, path: &std::path::Path) -> Result<(), String> {
+        if self.effects.is_some() {
+            return Err(format!(
+                "{}: a Q-table, but the model agent keeps none (agent = \"paper\" learns one)",
+                path.display()
+            ));
+        }
         self.q = QTable::load(path, &self.table_header())?;
         Ok(())
     }

@@ -57,6 +57,20 @@ impl QTable {
         })
     }
 
+    /// No table at all for a space of this size (the model agent's): `values` is empty and
+    /// nothing may be read from or written to it.
+    pub fn absent(n_states: usize, n_pairs: usize, n_pos: usize) -> Self {
+        Self {
+            n_states,
+            n_pairs,
+            n_pos,
+            q: Vec::new(),
+            blocks: Tops::filled(Top::uniform(0.0, n_pos), 0).expect("an empty tracker"),
+            rows: Tops::filled(Top::uniform(0.0, n_pairs), 0).expect("an empty tracker"),
+            later: Vec::new(),
+        }
+    }
+
     /// Touches every page so that the first updates do not pay the kernel's zero-fill faults;
     /// benchmarks call it to measure the steady state.
     pub fn prefault(&mut self) {

@@ -325,7 +325,10 @@ fn remove_unreferenced_tables(dir: &RunDir, cp: &Checkpoint) {
     let Ok(entries) = std::fs::read_dir(&dir.path) else { return };
     for e in entries.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
-        let referenced = cp.tables.iter().any(|t| t.file == name || t.effects.as_deref() == Some(name.as_str()));
+        let referenced = cp
+            .tables
+            .iter()
+            .any(|t| t.file.as_deref() == Some(name.as_str()) || t.effects.as_deref() == Some(name.as_str()));
         if (name.starts_with("q-") || name.starts_with("e-")) && name.ends_with(".bin") && !referenced {
             let _ = std::fs::remove_file(e.path());
         }

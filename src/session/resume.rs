@@ -7,6 +7,7 @@ use super::journal::layout::{INPUT, INPUT_MASK, JOURNAL, RunDir};
 use super::journal::{checkpoint, lines, plan};
 use super::plan::MoietyPlan;
 use super::record::{STEP_SCHEMA, StepRecord};
+use crate::config::agent_kind::AgentKind;
 use crate::config::input::{Input, Mode};
 use crate::config::settings::Settings;
 use crate::geom::Pose;
@@ -79,10 +80,21 @@ fn rebuild(
     a.species = species;
     let through = match cp.table_of(species, mode.name()) {
         Some(t) => {
-            a.load_table(&dir.file(&t.file))?;
+            // A model agent's older checkpoints name a table of zeros: it keeps none now.
+            match (&t.file, a.kind()) {
+                (Some(f), AgentKind::Paper) => a.load_table(&dir.file(f))?,
+                (None, AgentKind::Paper) => {
+                    return Err(format!(
+                        "{}: the run's agent is \"paper\" but its checkpoint names no table (q-{}-<n>.bin)",
+                        dir.file(super::journal::layout::CHECKPOINT).display(),
+                        checkpoint::file_stem(species, mode.name())
+                    ));
+                }
+                (_, AgentKind::Model) => {}
+            }
             match (&t.effects, a.kind()) {
                 (Some(e), _) => a.load_effects(&dir.file(e))?,
-                (None, crate::config::agent_kind::AgentKind::Model) if t.through_n > 0 => {
+                (None, AgentKind::Model) if t.through_n > 0 => {
                     return Err(format!(
                         "{}: the run's agent is \"model\" but its checkpoint holds no statistics file (e-{}-<n>.bin)",
                         dir.file(super::journal::layout::CHECKPOINT).display(),
@@ -188,7 +200,11 @@ pub fn load_species(dir: &RunDir, input: &Input, species: &[Input], plan: &plan:
     let cp = checkpoint::read(dir)?;
     journal_covers_checkpoint(&cp, n)?;
     if let Some(t) = cp.tables.iter().find(|t| t.species >= inputs.len()) {
-        return Err(format!("checkpoint.json: table {} is of species {}, not in the run", t.file, t.species));
+        return Err(format!(
+            "checkpoint.json: table {} is of species {}, not in the run",
+            t.file.as_deref().or(t.effects.as_deref()).unwrap_or("?"),
+            t.species
+        ));
     }
     for (s, inp) in inputs.iter().enumerate() {
         for m in [Mode::Vertical, Mode::Lateral] {
@@ -265,7 +281,10 @@ fn journal_covers_checkpoint(cp: &checkpoint::Checkpoint, n: u64) -> Result<(), 
         Some(t) => Err(format!(
             "refusing to resume: {} holds {n} records but checkpoint.json's {} table ({}) covers records up to {}: \
              the journal was emptied, deleted or cut; restore it from a backup, or start a new run from the table with --load-q",
-            JOURNAL, t.mode, t.file, t.through_n
+            JOURNAL,
+            t.mode,
+            t.file.as_deref().or(t.effects.as_deref()).unwrap_or("?"),
+            t.through_n
         )),
         None => Ok(()),
     }

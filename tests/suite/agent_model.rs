@@ -47,10 +47,19 @@ fn the_agent_is_journalled_and_a_resume_restores_its_statistics() {
         .expect("the checkpoint names the statistics")
         .to_string();
     assert!(run.join(&effects).is_file());
+    // It keeps no Q-table: none in memory, none on disk, none named by the checkpoint.
+    assert!(cp["tables"][0].get("file").is_none(), "{cp}");
+    let q_files: Vec<_> = std::fs::read_dir(&run)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("q-"))
+        .collect();
+    assert!(q_files.is_empty(), "{q_files:?}");
 
     let r = mamstm::session::resume::prepare(&run, &t.path().join("input.json"), &t.path().join("mamstm.toml")).unwrap();
     let resumed = r.state.agents.iter().find(|a| a.mode == Mode::Vertical).unwrap();
     assert_eq!(resumed.kind(), AgentKind::Model);
+    assert!(resumed.q.values().is_empty(), "no table allocated");
     // The same statistics, built from scratch from every journal record.
     let mut fresh = Agent::new(&r.input, Mode::Vertical, 1);
     let recs = mamstm::session::resume::read_records(&r.dir, &mut Vec::new()).unwrap();
@@ -61,6 +70,31 @@ fn the_agent_is_journalled_and_a_resume_restores_its_statistics() {
     assert_eq!(resumed.effects(), fresh.effects());
     assert_eq!(resumed.distinct_actions(), fresh.distinct_actions());
     assert!(fresh.effects().unwrap().tries(recs[0].action) >= 1);
+}
+
+/// A model agent's checkpoint from before it dropped its table names a table of zeros: it still
+/// resumes (the table is not loaded), and `--load-q` for a model agent is one clear error.
+#[test]
+fn an_older_checkpoint_with_a_table_still_resumes() {
+    let t = tempfile::tempdir().unwrap();
+    let run = model_run(t.path(), 20);
+    let cp_path = run.join("checkpoint.json");
+    let mut cp: serde_json::Value = serde_json::from_slice(&std::fs::read(&cp_path).unwrap()).unwrap();
+    let n = cp["tables"][0]["through_n"].as_u64().unwrap();
+    let mut input = Input::load(&run.join("input.json")).unwrap();
+    input.raw.agent = AgentKind::Paper;
+    let zeros = Agent::new(&input, Mode::Vertical, 1);
+    let file = format!("q-vertical-{n:09}.bin");
+    zeros.save_table(&run.join(&file)).unwrap();
+    cp["tables"][0]["file"] = serde_json::json!(file);
+    std::fs::write(&cp_path, serde_json::to_vec(&cp).unwrap()).unwrap();
+    let r = mamstm::session::resume::prepare(&run, &t.path().join("input.json"), &t.path().join("mamstm.toml")).unwrap();
+    let resumed = r.state.agents.iter().find(|a| a.mode == Mode::Vertical).unwrap();
+    assert_eq!(resumed.kind(), AgentKind::Model);
+    assert!(resumed.q.values().is_empty());
+    let mut model = Agent::new(&r.input, Mode::Vertical, 1);
+    let e = model.load_table(&run.join(&file)).unwrap_err();
+    assert!(e.contains("the model agent keeps none"), "{e}");
 }
 
 #[test]

@@ -34,14 +34,20 @@ fn short_run(dir: &Path) -> PathBuf {
     journal_common::only_run(&dir.join("runs"))
 }
 
-/// A copy of a run directory's regular files (as `cp -a` would make it, less the socket).
+/// A copy of a run directory's regular files (as `cp -a` would make it, less the socket). The
+/// run may be live: a file it replaced or pruned between the listing and the copy is skipped.
 fn copy_run(from: &Path, to: &Path) {
     std::fs::create_dir(to).unwrap();
     for e in std::fs::read_dir(from).unwrap() {
         let e = e.unwrap();
         let t = e.file_type().unwrap();
         if t.is_file() {
-            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+            match std::fs::copy(e.path(), to.join(e.file_name())) {
+                Err(err) if err.kind() == std::io::ErrorKind::NotFound => {}
+                r => {
+                    r.unwrap();
+                }
+            }
         } else if t.is_dir() {
             copy_run(&e.path(), &to.join(e.file_name()));
         }

@@ -63,6 +63,29 @@ fn a_checkpoint_table_outside_the_run_directory_is_neither_loaded_nor_deleted() 
     assert_eq!(records(&run).len(), 3, "the journal was touched");
 }
 
+#[test]
+fn a_checkpoint_entry_naming_no_file_is_one_clear_error() {
+    let t = tempfile::tempdir().unwrap();
+    let run = short_run(t.path());
+    let mut cp = checkpoint(&run);
+    let file = cp["tables"][0].as_object_mut().unwrap().remove("file").unwrap();
+    set_checkpoint(&run, &cp);
+    let o = resume(t.path(), &run, &["--max-steps", "2"]);
+    let e = err(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(e.contains("checkpoint.json: tables[0].file: missing: allowed: q-vertical-<n>.bin"), "{e}");
+    // The paper agent's entry with only a statistics file: it would lose what the table held.
+    let effects = file.as_str().unwrap().replacen("q-", "e-", 1);
+    std::fs::write(run.join(&effects), b"").unwrap();
+    cp["tables"][0]["effects"] = effects.into();
+    set_checkpoint(&run, &cp);
+    let o = resume(t.path(), &run, &["--max-steps", "2"]);
+    let e = err(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(e.contains("the run's agent is \"paper\" but its checkpoint names no table"), "{e}");
+    assert_eq!(records(&run).len(), 3, "the journal was touched");
+}
+
 #[cfg(unix)]
 #[test]
 fn a_checkpoint_table_that_is_a_symbolic_link_is_refused() {

@@ -108,6 +108,6 @@ async fn abort_during_a_paper_size_checkpoint_reaches_the_safe_state_first() {
     let cp = mamstm::session::journal::checkpoint::read(&mamstm::session::journal::layout::RunDir { path: run.clone() }).unwrap();
     let vertical = cp.table("vertical").expect("a vertical table");
     assert_eq!(vertical.through_n, recs.last().unwrap()["n"].as_u64().unwrap());
-    assert!(run.join(&vertical.file).exists());
+    assert!(run.join(vertical.file.as_deref().expect("the paper agent's table")).exists());
     assert_eq!(status_state(&run), "aborted");
 }

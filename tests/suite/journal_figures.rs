@@ -52,10 +52,11 @@ fn paper_size_checkpoint_write_and_reload() {
     let mut cp = Checkpoint::default();
     checkpoint::save(&dir, &mut cp, &agent, 100).unwrap();
     let entry = cp.table("vertical").unwrap().clone();
-    let bytes = std::fs::metadata(dir.file(&entry.file)).unwrap().len();
+    let file = entry.file.clone().expect("the paper agent's table");
+    let bytes = std::fs::metadata(dir.file(&file)).unwrap().len();
     let t0 = Instant::now();
     let mut back = Agent::new(&input, Mode::Vertical, 2);
-    back.load_table(&dir.file(&entry.file)).unwrap();
+    back.load_table(&dir.file(&file)).unwrap();
     let raw = (input.states.len() * input.actions.len() * 4) as f64;
     eprintln!(
         "checkpoint at paper size ({} states × {} actions, {:.1} MiB in memory): file {:.3} MiB, write + fsync + rename {:.0} ms, reload {:.0} ms",
@@ -93,8 +94,8 @@ fn paper_size_checkpoint_write_and_reload() {
     );
     assert_eq!(copy[5 * input.states.len() + 17], 0.25);
     let read = checkpoint::read(&dir).unwrap();
-    assert_eq!((read.tables[0].file.as_str(), read.tables[0].through_n), (entry.file.as_str(), 100));
+    assert_eq!((read.tables[0].file.as_deref(), read.tables[0].through_n), (Some(file.as_str()), 100));
     // A second checkpoint replaces the first table.
     checkpoint::save(&dir, &mut cp, &agent, 200).unwrap();
-    assert!(!dir.file(&entry.file).exists());
+    assert!(!dir.file(&file).exists());
 }

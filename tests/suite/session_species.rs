@@ -143,9 +143,9 @@ async fn each_species_learns_with_its_own_agent_and_a_resume_gives_them_back() {
 
     let cp = checkpoint::read(&dir).unwrap();
     let t1 = cp.table_of(1, "vertical").expect("species 1 has its own table");
-    assert!(t1.file.starts_with("q-s1-vertical-"), "{t1:?}");
+    assert!(t1.file.as_deref().is_some_and(|f| f.starts_with("q-s1-vertical-")), "{t1:?}");
     let t0 = cp.table_of(0, "vertical").expect("species 0's table");
-    assert!(t0.file.starts_with("q-vertical-"), "{t0:?}");
+    assert!(t0.file.as_deref().is_some_and(|f| f.starts_with("q-vertical-")), "{t0:?}");
 
     // A resume rebuilds both agents from tables + records, each with the Q(s, a) journalled.
     let plan = mamstm::session::journal::plan::read(&dir).unwrap();

@@ -37,11 +37,8 @@ impl Agent {
             fx.greedy(gx, gy, crate::learn::effects::BONUS, &allow, &mut self.rng, &mut buf)
         };
         self.ties = buf;
-        action.map(|action| Choice {
-            action,
-            explore,
-            q: self.q.get(s, action),
-        })
+        // The model agent keeps no Q-table: its choices carry Q = 0.
+        action.map(|action| Choice { action, explore, q: 0.0 })
     }
 
     /// The greedy action of a frozen agent in state s with goal vector g, ties broken by `rng`;
@@ -64,11 +61,10 @@ impl Agent {
         let fx = self.effects.as_mut().expect("called for the model agent");
         let g = (t.goal_vec_nm.0 as f32, t.goal_vec_nm.1 as f32);
         fx.observe_for(t.action, g, t.disp_nm.0 as f32, t.disp_nm.1 as f32, t.rot_deg as f32);
-        let q = self.q.get(t.state, t.action);
         Learned {
             reward,
-            q_before: q,
-            q_after: q,
+            q_before: 0.0,
+            q_after: 0.0,
             updated: 0,
         }
     }

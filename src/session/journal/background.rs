@@ -50,18 +50,29 @@ impl Writer {
     pub fn start(&mut self, dir: &RunDir, cp: &Checkpoint, agent: &Agent, through_n: u64) -> std::io::Result<()> {
         let mut buf = std::mem::take(&mut self.spare);
         buf.clear();
-        buf.extend_from_slice(agent.q.values());
-        let (dir, mut cp, header, gate) = (dir.clone(), cp.clone(), agent.table_header(), self.gate.clone());
-        // The model agent's statistics are small (~1.6 MB at paper size): encoded here, in step.
+        // The model agent's statistics are small (~1.6 MB at paper size): encoded here, in step;
+        // it keeps no Q-table.
         let effects = agent.effects_bytes();
+        if effects.is_none() {
+            buf.extend_from_slice(agent.q.values());
+        }
+        let (dir, mut cp, header, gate) = (dir.clone(), cp.clone(), agent.table_header(), self.gate.clone());
         let (slot, species) = (agent.slot(), agent.species);
         let job = std::thread::Builder::new().name("checkpoint".into()).spawn(move || {
             if let Some(g) = gate {
                 g();
             }
-            let result = checkpoint::save_values(&dir, &mut cp, &header, species, &buf, effects.as_deref(), through_n)
-                .map(|()| cp)
-                .map_err(|e| format!("checkpoint: {e}"));
+            let result = checkpoint::save_values(
+                &dir,
+                &mut cp,
+                &header,
+                species,
+                effects.is_none().then_some(&buf[..]),
+                effects.as_deref(),
+                through_n,
+            )
+            .map(|()| cp)
+            .map_err(|e| format!("checkpoint: {e}"));
             (Written { result, slot, through_n }, buf)
         })?;
         self.job = Some(job);

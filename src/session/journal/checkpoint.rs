@@ -20,8 +20,10 @@ pub struct TableRef {
     /// The species of a mixed build (absent: 0, the only species of every other run).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub species: usize,
-    /// File name in the run directory.
-    pub file: String,
+    /// The Q-table's file name in the run directory (absent for the model agent, which keeps no
+    /// table; its checkpoints before 2026-12-24 named a table of zeros).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub file: Option<String>,
     /// Records with n up to this are learnt into the table.
     pub through_n: u64,
     /// How long writing it took, ms (for the docs' figures).
@@ -89,10 +91,15 @@ pub fn read(dir: &RunDir) -> Result<Checkpoint, String> {
                 t.mode
             )));
         }
-        dir.member(&t.file).map_err(|e| bad(format!("file: {e}")))?;
         let stem = file_stem(t.species, &t.mode);
-        if !(t.file.starts_with(&format!("q-{stem}-")) && t.file.ends_with(".bin")) {
-            return Err(bad(format!("file = {:?}: allowed: q-{stem}-<n>.bin", t.file)));
+        if t.file.is_none() && t.effects.is_none() {
+            return Err(bad(format!("file: missing: allowed: q-{stem}-<n>.bin (or effects: e-{stem}-<n>.bin)")));
+        }
+        if let Some(f) = &t.file {
+            dir.member(f).map_err(|e| bad(format!("file: {e}")))?;
+            if !(f.starts_with(&format!("q-{stem}-")) && f.ends_with(".bin")) {
+                return Err(bad(format!("file = {f:?}: allowed: q-{stem}-<n>.bin")));
+            }
         }
         if let Some(e) = &t.effects {
             dir.member(e).map_err(|m| bad(format!("effects: {m}")))?;
@@ -112,7 +119,7 @@ pub fn save(dir: &RunDir, cp: &mut Checkpoint, agent: &Agent, through_n: u64) ->
         cp,
         &agent.table_header(),
         agent.species,
-        agent.q.values(),
+        effects.is_none().then(|| agent.q.values()),
         effects.as_deref(),
         through_n,
     )
@@ -123,22 +130,25 @@ fn at(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> std::io::Error +
     move |e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display()))
 }
 
-/// [`save`] from a copy of the values (action-major) and of the model agent's statistics file
-/// (None for the paper's agent), as the background writer has them.
+/// [`save`] from a copy of the paper agent's values (action-major; None for the model agent,
+/// which keeps no table) or of the model agent's statistics file (None for the paper's agent),
+/// as the background writer has them.
 pub fn save_values(
     dir: &RunDir,
     cp: &mut Checkpoint,
     header: &TableHeader,
     species: usize,
-    values: &[f32],
+    values: Option<&[f32]>,
     effects: Option<&[u8]>,
     through_n: u64,
 ) -> std::io::Result<()> {
     let t0 = Instant::now();
     let mode = header.mode.clone();
     let stem = file_stem(species, &mode);
-    let file = format!("q-{stem}-{through_n:09}.bin");
-    crate::learn::qfile::save_values(&dir.file(&file), header, values).map_err(at(&dir.file(&file)))?;
+    let file = values.map(|_| format!("q-{stem}-{through_n:09}.bin"));
+    if let (Some(f), Some(v)) = (&file, values) {
+        crate::learn::qfile::save_values(&dir.file(f), header, v).map_err(at(&dir.file(f)))?;
+    }
     let effects_file = format!("e-{stem}-{through_n:09}.bin");
     if let Some(bytes) = effects {
         crate::util::atomic_write(&dir.file(&effects_file), bytes).map_err(at(&dir.file(&effects_file)))?;
@@ -152,13 +162,13 @@ pub fn save_values(
         effects: effects.map(|_| effects_file.clone()),
     };
     let old_effects = cp.table_of(species, &mode).and_then(|t| t.effects.clone());
-    let old = cp.table_of(species, &mode).map(|t| t.file.clone());
+    let old = cp.table_of(species, &mode).and_then(|t| t.file.clone());
     cp.tables.retain(|t| t.mode != mode || t.species != species);
     cp.tables.push(entry);
     let json = serde_json::to_vec_pretty(cp).map_err(std::io::Error::other)?;
     crate::util::atomic_write(&dir.file(CHECKPOINT), &json).map_err(at(&dir.file(CHECKPOINT)))?;
     // Only now is the old table unreferenced.
-    if let Some(o) = old.filter(|o| *o != file) {
+    if let Some(o) = old.filter(|o| Some(o) != file.as_ref()) {
         let _ = std::fs::remove_file(dir.file(&o));
     }
     if let Some(o) = old_effects.filter(|o| *o != effects_file) {
