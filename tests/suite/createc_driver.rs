@@ -152,14 +152,43 @@ async fn a_drag_leaving_the_frame_gets_a_wider_frame_and_the_old_one_back() {
     assert_eq!(img.frame, FRAME, "the session's frame is back");
 }
 
+/// After the local strategy's 3 nm, 20-pixel frame (0.15 nm a pixel) a pulse 2 nm away lies
+/// outside it: it gets a frame of its own at ≤ 0.1 nm a pixel, lands within half of that, and
+/// the session's frame comes back.
+#[tokio::test]
+async fn a_pulse_outside_a_small_frame_gets_a_fine_frame_and_the_old_one_back() {
+    for api in [CreatecApi::Getp, CreatecApi::Legacy] {
+        let (f, h) = fake();
+        let mut inst = CreatecInstrument::connect(f, &settings(api)).await.unwrap();
+        let small = ScanFrame::square((0.0, 0.0), 3.0, 20);
+        inst.set_frame(small).await.unwrap();
+        let kept = inst.scan(Channel::Topography).await.unwrap().frame;
+        inst.move_tip((2.0, 0.5), 10.0).await.unwrap();
+        let p = PulseSpec {
+            approach_nm: 0.2,
+            bias_mv: 600.0,
+            duration_s: 0.05,
+            i_max_pa: 500.0,
+        };
+        inst.pulse(p).await.unwrap();
+        let tip = h.world.world().tip;
+        assert!(
+            (tip.0 - 2.0).abs() <= 0.05 + 1e-3 && (tip.1 - 0.5).abs() <= 0.05 + 1e-3,
+            "{api:?}: tip {tip:?}"
+        );
+        let img = inst.scan(Channel::Topography).await.unwrap();
+        assert_eq!(img.frame, kept, "{api:?}: the session's frame is back");
+    }
+}
+
 #[tokio::test]
 async fn limits_refuse_before_anything_is_sent() {
     let (f, h) = fake();
     let mut inst = CreatecInstrument::connect(f, &settings(CreatecApi::Getp)).await.unwrap();
     inst.set_frame(FRAME).await.unwrap();
     let n = h.calls().len();
-    let e = inst.move_tip((10.0, 0.0), 5.0).await.unwrap_err();
-    assert!(e.to_string().contains("outside the scan frame"), "{e}");
+    // A tip target is only remembered (the pulse there gets a frame that holds it).
+    inst.move_tip((10.0, 0.0), 5.0).await.unwrap();
     let d = DragSpec {
         approach_nm: 0.6, // 50 pA · exp(12) ≫ the 50 nA cap
         bias_mv: 20.0,

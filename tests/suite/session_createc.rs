@@ -62,6 +62,10 @@ async fn run(mode: Mode, api: CreatecApi, goals: Vec<(f64, f64)>) {
     let outcome = task.await.unwrap();
     assert_eq!(outcome, Outcome::Finished, "{mode:?} {api:?}: {:?}", snap.status);
     assert_eq!(snap.counters.goals_reached as usize, goals.len());
+    // STMAFM manipulates at pixels of the current frame: after the local strategy's 3 nm frame a
+    // tip position 2 nm away was outside it and refused, until the driver gave such a
+    // manipulation a frame of its own.
+    assert_eq!(snap.counters.refusals, 0, "{mode:?} {api:?}: refused manipulations");
     let truth = h.world.world().moieties[0].pose;
     let last = goals.last().unwrap();
     let err = (truth.x - last.0).hypot(truth.y - last.1);

@@ -19,6 +19,7 @@ use crate::instrument::{Capabilities, Channel, DragSpec, Imaging, Instrument, In
 use std::time::{Duration, Instant};
 
 mod drag;
+mod manip_frame;
 mod ramped;
 
 /// Calibration read from STMAFM at connect.
@@ -451,9 +452,10 @@ impl<T: Transport> Instrument for CreatecInstrument<T> {
     }
 
     async fn move_tip(&mut self, to_nm: (f64, f64), _speed_nm_s: f64) -> InstrumentResult<()> {
-        // STMAFM's tip-form and latmanip move the tip to their pixel themselves: remember the target.
+        // STMAFM's tip-form and latmanip move the tip to their pixel themselves: remember the
+        // target (the pulse gets a frame that holds it: manip_frame.rs; the envelope checked the
+        // area).
         self.not_withdrawn("move_tip")?;
-        self.pixel("tip target", to_nm)?;
         self.tip = Some(to_nm);
         Ok(())
     }
@@ -469,8 +471,12 @@ impl<T: Transport> Instrument for CreatecInstrument<T> {
         self.not_withdrawn("pulse")?;
         self.writable("pulse", &[&names::TIP_LENGTH])?;
         let tip = self.tip.ok_or_else(|| refused("pulse", "no tip position: move the tip first"))?;
-        let px = self.pixel("tip position", tip)?;
-        let r = self.pulse_body(p, px).await;
+        let r = self
+            .in_manipulation_frame(&[tip], async |me: &mut Self| {
+                let px = me.pixel("tip position", tip)?;
+                me.pulse_body(p, px).await
+            })
+            .await;
         self.finish(r).await
     }
 
@@ -478,19 +484,9 @@ impl<T: Transport> Instrument for CreatecInstrument<T> {
         self.not_withdrawn("drag")?;
         self.writable("drag", &[&names::LAT_SPEED, &names::LAT_FEEDBACK])?;
         let sp = self.latman_setpoint(&d)?;
-        let keep = self.frame;
-        let wide = self.drag_frame(&d);
-        if let Some(f) = wide {
-            self.frame = self.send_frame(f).await?;
-        }
-        let mut r = self.drag_body(d, sp).await;
-        if wide.is_some() {
-            let back = self.send_frame(keep).await;
-            if let (Ok(_), Err(e)) = (&r, back.as_ref()) {
-                r = Err(e.clone());
-            }
-            self.frame = back.unwrap_or(keep);
-        }
+        let r = self
+            .in_manipulation_frame(&[d.start_nm, d.end_nm], async |me: &mut Self| me.drag_body(d, sp).await)
+            .await;
         self.tip = Some(d.end_nm);
         self.finish(r).await
     }

@@ -1,30 +1,12 @@
-//! The lateral manipulation's parts: a frame wide enough for the drag, the latman setpoint for
-//! its approach, the `latmanip` call and the trace `latmandata` returns.
+//! The lateral manipulation's parts: the latman setpoint for its approach, the `latmanip` call
+//! and the trace `latmandata` returns (its frame: `manip_frame.rs`).
 
 use super::{CreatecInstrument, names, refused, units};
 use crate::config::createc::CreatecApi;
-use crate::image::ScanFrame;
 use crate::instrument::createc::transport::{Transport, Value};
 use crate::instrument::{DragSpec, InstrumentError, InstrumentResult, Trace};
 
 impl<T: Transport> CreatecInstrument<T> {
-    /// A frame holding both ends of a drag (same pixels, centred on the path), if the current one does not.
-    pub(super) fn drag_frame(&self, d: &DragSpec) -> Option<ScanFrame> {
-        let inside = |p| units::in_frame(&self.frame, units::to_pixel(&self.frame, p));
-        if inside(d.start_nm) && inside(d.end_nm) {
-            return None;
-        }
-        let (s, e) = (d.start_nm, d.end_nm);
-        let span = (s.0 - e.0).abs().max((s.1 - e.1).abs()) + 2.0;
-        let side = span.max(self.frame.size_nm.0).max(self.frame.size_nm.1);
-        Some(ScanFrame {
-            centre_nm: ((s.0 + e.0) / 2.0, (s.1 + e.1) / 2.0),
-            size_nm: (side, side),
-            pixels: self.frame.pixels,
-            angle_deg: 0.0,
-        })
-    }
-
     /// The lateral-manipulation setpoint for a drag's approach, refused above the cap (the
     /// envelope's `safety.max_drag_current_pA` is checked before, by `Guarded`).
     pub(super) fn latman_setpoint(&self, d: &DragSpec) -> InstrumentResult<f64> {
