@@ -147,7 +147,7 @@ impl Run<'_> {
                 dist(self.frame_at, tip) / t.move_speed_nm_s + 2.0 * t.feedback_settle_s + im.pulse_s
             }
             Mode::Lateral => {
-                let (start, end) = drag_path(frame, s.goal, act.x_nm, act.y_nm, world.offset_nm);
+                let (start, end) = drag_path(s.before, s.goal, act.x_nm, act.y_nm, world.offset_nm);
                 dist(self.frame_at, start) / t.move_speed_nm_s + 2.0 * t.feedback_settle_s + dist(start, end) / im.lateral_speed_nm_s
             }
         };
