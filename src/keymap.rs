@@ -52,6 +52,8 @@ pub enum Action {
     SkipBlock,
     /// A build: stop the move under way, image and plan again.
     Replan,
+    /// The tip has changed: the agents learn again how often each action moves the moiety.
+    TipChanged,
     /// Abort the run (asks first).
     Abort,
     /// Answer yes to a question.
@@ -114,6 +116,7 @@ pub const ACTIONS: &[(Action, &str, &str, &str)] = &[
     (Action::MeasureMask, "measure_mask", "A", "measure the ASM (page 2)"),
     (Action::SkipBlock, "skip_block", "n", "build: skip this block"),
     (Action::Replan, "replan", "b", "build: re-plan now"),
+    (Action::TipChanged, "tip_changed", "T", "the tip changed: relearn"),
     (Action::Abort, "abort", "x Ctrl-c", "abort, safe state (asks)"),
     (Action::Confirm, "confirm", "y", "yes (to a question)"),
     (Action::Quit, "quit", "q", "quit (asks if running)"),

@@ -14,6 +14,9 @@ pub mod report;
 pub mod stats;
 pub mod svg;
 pub mod svg_compare;
+pub mod svg_tip;
+pub mod tip_change;
+pub mod tip_output;
 pub mod world;
 
 use crate::config::input::Input;

@@ -103,18 +103,32 @@ pub fn validate(agent: &Agent, world: &World, square: &Square, p: &Protocol, see
 }
 
 /// The trainer: the agent and the moiety it moves continuously around the square.
-struct Trainer {
-    agent: Agent,
+pub(super) struct Trainer {
+    /// The agent being trained.
+    pub(super) agent: Agent,
     pose: crate::geom::Pose,
     goal: usize,
     rng: rand_chacha::ChaCha8Rng,
-    manipulations: usize,
+    /// Training manipulations made.
+    pub(super) manipulations: usize,
     learn_s: f64,
 }
 
 impl Trainer {
+    /// A trainer of `agent` from the square's start, on the seed's simulator stream.
+    pub(super) fn new(agent: Agent, square: &Square, seed: u64) -> Self {
+        Self {
+            agent,
+            pose: square.start_pose(),
+            goal: 0,
+            rng: stream(seed, Purpose::Simulator),
+            manipulations: 0,
+            learn_s: 0.0,
+        }
+    }
+
     /// One ε-greedy manipulation and its learning update; the next goal when this one is reached.
-    fn step(&mut self, world: &World, square: &Square) {
+    pub(super) fn step(&mut self, world: &World, square: &Square) {
         let goal = square.goals[self.goal];
         let g = goal_vec(&self.pose, goal);
         let s = self.agent.state_of(g.0, g.1);
@@ -152,14 +166,7 @@ pub fn run_seed(input: &Input, model: &ResponseModel, p: &Protocol, seed: u64, t
     if agent.kind() == crate::config::agent_kind::AgentKind::Paper {
         agent.q.prefault();
     }
-    let mut tr = Trainer {
-        agent,
-        pose: square.start_pose(),
-        goal: 0,
-        rng: stream(seed, Purpose::Simulator),
-        manipulations: 0,
-        learn_s: 0.0,
-    };
+    let mut tr = Trainer::new(agent, &square, seed);
     let (mut train_s, mut validate_s) = (0.0, 0.0);
     let mut points = Vec::new();
     for target in p.points() {

@@ -3,7 +3,7 @@
 
 use crate::bench::imaging::Imager;
 use crate::bench::protocol::Protocol;
-use crate::bench::{Config, bench, compare, micro, output, pool, report};
+use crate::bench::{Config, bench, compare, micro, output, pool, report, tip_change as tip, tip_output};
 use clap::Args;
 use std::path::PathBuf;
 
@@ -56,6 +56,22 @@ pub struct BenchArgs {
     /// same seeds and compare.{csv,json,svg} sit beside one directory per agent.
     #[arg(long = "agent", value_enum, hide_possible_values = true)]
     pub agents: Vec<crate::config::agent_kind::AgentKind>,
+    /// The protocol: paper (the learning curve of Fig 12) or tip-change (train until input.json's
+    /// first `simulation.tip_changes` entry, change the tip, validate every 50 manipulations).
+    #[arg(long, value_enum, default_value = "paper", hide_possible_values = true)]
+    pub protocol: ProtocolKind,
+    /// tip-change: manipulations after the change to follow.
+    #[arg(long, default_value_t = crate::bench::tip_change::HORIZON)]
+    pub horizon: usize,
+}
+
+/// `--protocol`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ProtocolKind {
+    /// The paper's learning curve.
+    Paper,
+    /// Recovery after a tip change.
+    TipChange,
 }
 
 impl BenchArgs {
@@ -121,6 +137,9 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         oracle: !args.no_oracle,
         quiet: false,
     };
+    if args.protocol == ProtocolKind::TipChange {
+        return tip_change(&input, &cfg, args);
+    }
     if args.agents.len() > 1 {
         return compare::run(&input, &cfg, &args.agents, &args.out);
     }
@@ -128,5 +147,34 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     output::write_all(&args.out, &report)?;
     println!("{}", report::describe(&report.summary()));
     println!("wrote {}/{{curve.csv, runs.csv, summary.json, curve.svg}}", args.out.display());
+    Ok(())
+}
+
+/// `--protocol tip-change`: each agent on the same seeds; with several, one directory each and
+/// tip_change.svg with every agent beside them.
+fn tip_change(input: &crate::config::input::Input, cfg: &Config, args: &BenchArgs) -> anyhow::Result<()> {
+    let agents = if args.agents.is_empty() {
+        vec![input.raw.agent]
+    } else {
+        args.agents.clone()
+    };
+    let mut summaries = Vec::new();
+    for &agent in &agents {
+        let mut input = input.clone();
+        input.raw.agent = agent;
+        let (summary, _) = tip::bench(&input, &cfg.protocol, args.horizon, &cfg.seeds, cfg.threads)?;
+        let dir = if agents.len() > 1 {
+            args.out.join(agent.name())
+        } else {
+            args.out.clone()
+        };
+        tip_output::write_all(&dir, &[&summary])?;
+        println!("{}", tip_output::describe(&summary));
+        summaries.push(summary);
+    }
+    if agents.len() > 1 {
+        tip_output::write_all(&args.out, &summaries.iter().collect::<Vec<_>>())?;
+    }
+    println!("wrote {}/{{tip_change.csv, summary.json, tip_change.svg}}", args.out.display());
     Ok(())
 }

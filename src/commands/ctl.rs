@@ -11,7 +11,7 @@ use std::process::ExitCode;
 pub struct CtlArgs {
     /// The run: its directory, its name under runs_dir, or a unique part of the name.
     pub run: String,
-    /// pause | resume | abort | mode vertical|lateral | epsilon X | goal add X Y | goal delete | moiety X Y | skip | replan | status
+    /// pause | resume | abort | mode vertical|lateral | epsilon X | goal add X Y | goal delete | moiety X Y | skip | replan | tip-changed | status
     #[arg(required = true, num_args = 1.., allow_negative_numbers = true)]
     pub command: Vec<String>,
     /// Where runs are.

@@ -58,7 +58,7 @@ pub enum Command {
     Report(report::ReportArgs),
     /// Take over a live run in the TUI (q detaches, the run goes on), or --json for its stream.
     Attach(attach::AttachArgs),
-    /// One command to a live run: pause, resume, abort, mode M, epsilon X, goal add X Y, goal delete, skip, replan, status.
+    /// One command to a live run: pause, resume, abort, mode M, epsilon X, goal add X Y, goal delete, skip, replan, tip-changed, status.
     Ctl(ctl::CtlArgs),
 }
 

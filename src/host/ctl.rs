@@ -13,8 +13,7 @@ pub enum Request {
     Status,
 }
 
-const USAGE: &str =
-    "pause, resume, abort, mode vertical|lateral, epsilon X (0 … 1), goal add X Y (nm), goal delete, moiety X Y (nm), skip, replan (a build), status";
+const USAGE: &str = "pause, resume, abort, mode vertical|lateral, epsilon X (0 … 1), goal add X Y (nm), goal delete, moiety X Y (nm), skip, replan (a build), tip-changed, status";
 
 fn number(word: Option<&String>, what: &str) -> Result<f64, String> {
     let w = word.ok_or_else(|| format!("{what}: a number is missing"))?;
@@ -48,6 +47,7 @@ pub fn parse(words: &[String]) -> Result<Request, String> {
         ["moiety", _, _] => Command::AddMoiety((number(words.get(1), "moiety x")?, number(words.get(2), "moiety y")?)),
         ["skip"] => Command::SkipBlock,
         ["replan"] => Command::Replan,
+        ["tip-changed"] => Command::TipChanged,
         // A known command with its value missing or extra words: say what it takes.
         ["mode", ..] => return Err("mode takes one value: mode vertical | mode lateral".into()),
         ["epsilon", ..] => return Err("epsilon takes one value: epsilon X (0 … 1)".into()),
@@ -100,6 +100,9 @@ pub fn status_line(run: &str, s: &Snapshot) -> String {
     if let Some(b) = &s.build {
         line.push_str(&format!(", build: {} filled, plan {}", b.progress(), b.plans));
     }
+    if let (n @ 1.., Some(at)) = (s.counters.tip_changes, s.counters.last_tip_change_n) {
+        line.push_str(&format!(", tip changes {n} (last at manipulation {at})"));
+    }
     line.push_str(&format!(", instrument time {}", s.instrument_time.describe()));
     if let crate::session::RunStatus::WaitingForUser(why) | crate::session::RunStatus::Failed(why) = &s.status {
         line.push_str(&format!(" ({why})"));
@@ -133,6 +136,11 @@ mod tests {
         assert_eq!(parse(&words("goal delete")), Ok(Request::Command(Command::DeleteLastGoal)));
         assert_eq!(parse(&words("moiety 2 -1.5")), Ok(Request::Command(Command::AddMoiety((2.0, -1.5)))));
         assert!(parse(&words("moiety 2")).unwrap_err().contains("moiety X Y"));
+        assert_eq!(parse(&words("tip-changed")), Ok(Request::Command(Command::TipChanged)));
+        assert!(
+            parse(&words("tip-changed now")).unwrap_err().contains("tip-changed"),
+            "the usage names it"
+        );
     }
 
     #[test]

@@ -60,6 +60,8 @@ pub enum SimCall {
     Withdraw,
     /// Safe state reached.
     SafeState,
+    /// The simulated tip changed after this many manipulations (`simulation.tip_changes`).
+    TipChange(u64),
 }
 
 /// The simulated world (shared with [`SimHandle`]).
@@ -151,6 +153,8 @@ pub struct SimInstrument {
     image_rng: ChaCha8Rng,
     /// Realtime factor: 0 = no waiting, 1 = real instrument timing.
     time_scale: f64,
+    /// Pulses and drags made (input.json `simulation.tip_changes` count them).
+    manipulations: u64,
 }
 
 impl SimInstrument {
@@ -188,12 +192,28 @@ impl SimInstrument {
             rng: stream(seed, Purpose::Simulator),
             image_rng: stream(seed, Purpose::Imaging),
             time_scale,
+            manipulations: 0,
         }
     }
 
     /// Sets the realtime factor (0 = instant, 1 = real timing).
     pub fn set_time_scale(&mut self, s: f64) {
         self.time_scale = s.max(0.0);
+    }
+
+    /// Counts one manipulation and puts in the tip changes due before it (the agent is not told:
+    /// it has to notice).
+    fn next_manipulation(&mut self) {
+        let done = self.manipulations;
+        self.manipulations += 1;
+        let mut changed = false;
+        for m in &mut self.models {
+            changed |= m.advance(done);
+        }
+        if changed {
+            tracing::info!("simulator: the tip changed after {done} manipulations (simulation.tip_changes)");
+            self.world().log.push(SimCall::TipChange(done));
+        }
     }
 
     /// A handle on the world for inspection and simulator-only actions.
@@ -354,6 +374,7 @@ impl Instrument for SimInstrument {
     }
 
     async fn pulse(&mut self, p: PulseSpec) -> InstrumentResult<Trace> {
+        self.next_manipulation();
         {
             let mut w = self.world();
             w.feedback = false;
@@ -398,6 +419,7 @@ impl Instrument for SimInstrument {
     }
 
     async fn drag(&mut self, d: DragSpec) -> InstrumentResult<Trace> {
+        self.next_manipulation();
         let t = self.settings.timing;
         let to_start = crate::geom::dist(self.world().tip, d.start_nm);
         self.pass(to_start / t.move_speed_nm_s + t.feedback_settle_s).await;

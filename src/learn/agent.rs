@@ -12,6 +12,7 @@
 //! point, snapped to the grid. All targets (the real one too) come from the table as it was before
 //! the update; the real sample is written last, so it is never replaced by its bin-centre copy.
 
+use super::change::{Alarm, Cusum};
 use super::effects::{Effects, WINDOW};
 use super::landing::Landings;
 use super::polar::{Candidate, PolarBinner};
@@ -68,6 +69,8 @@ pub struct Learned {
     pub q_after: f32,
     /// Q writes made: the real one plus the virtual goals'.
     pub updated: usize,
+    /// The model agent suspects a tip change from this effect on (`learn/change.rs`).
+    pub alarm: Option<Alarm>,
 }
 
 /// Pass 1 of the sweep: each active state's target r + γ max Q(s', ·), or r when the goal is
@@ -212,6 +215,12 @@ pub struct Agent {
     /// Where this agent's manipulations left the moiety (the `local` imaging strategy's
     /// prediction; kept by the session, not used for learning).
     pub landings: Landings,
+    /// The tip-change test over the model agent's effects (`agent/tip.rs`).
+    change: Cusum,
+    /// Tip changes suspected or marked, in order.
+    alarms: Vec<Alarm>,
+    /// Effects observed (Cusum clock) until which exploration stays raised after a change.
+    explore_until: u64,
 }
 
 impl Agent {
@@ -247,8 +256,11 @@ impl Agent {
             n_tried: 0,
             ties: Vec::new(),
             landings: Landings::new(&actions, mode == Mode::Lateral),
-            effects: (input.raw.agent == AgentKind::Model).then(|| Effects::new(actions.len(), WINDOW).goal_relative(mode == Mode::Lateral)),
+            effects: (input.raw.agent == AgentKind::Model).then(|| model_effects(Effects::new(actions.len(), WINDOW), mode)),
             rng: ChaCha8Rng::seed_from_u64(seed),
+            change: Cusum::default(),
+            alarms: Vec::new(),
+            explore_until: 0,
             states,
             actions,
             params,
@@ -377,6 +389,7 @@ impl Agent {
             q_before,
             q_after,
             updated: virtual_writes + 1,
+            alarm: None,
         })
     }
 
@@ -496,6 +509,11 @@ impl Agent {
     }
 }
 
+/// The model agent's statistics for `mode` (goal-relative in lateral mode).
+pub(crate) fn model_effects(fx: Effects, mode: Mode) -> Effects {
+    fx.goal_relative(mode == Mode::Lateral)
+}
+
 /// The header describing a space and mask for a mode.
 pub fn table_header(states: &StateSpace, actions: &ActionSpace, mode: Mode) -> TableHeader {
     let desc = format!("{} {}", states.describe(), actions.describe());
@@ -555,3 +573,4 @@ impl Sweep {
 mod policy;
 #[cfg(test)]
 mod tests;
+mod tip;

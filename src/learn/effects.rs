@@ -26,11 +26,14 @@ pub const MOVED_NM: f32 = 0.05;
 /// held, so a promising action seen once is tried again before it is trusted (validation and
 /// frozen choices use no bonus).
 pub const BONUS: f32 = 0.6;
+/// Weight of an effect from before the last tip change in a prediction: a hint of what the
+/// action did, soon outweighed by what it does now.
+pub const OLD_WEIGHT: f32 = 0.1;
 /// Tries after which an action that never moved the moiety is ruled out of exploration.
 pub const RULE_OUT_AFTER: usize = 4;
 
 /// Per-action effect statistics.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Effects {
     pub(crate) window: usize,
     /// `a * window + k`: (Δx nm, Δy nm, Δθ deg).
@@ -44,6 +47,23 @@ pub struct Effects {
     /// Lateral mode: effects are landings relative to the goal (module doc); not in the file, it
     /// follows from the agent's mode.
     pub(crate) goal_relative: bool,
+    /// `a * window + k`: `clock` when the effect was observed (not in the file: a loaded effect
+    /// counts as observed at 0).
+    stamps: Vec<u32>,
+    /// Effects observed since these statistics were made or loaded, plus one.
+    clock: u32,
+    /// Effects observed before this clock value are from an older tip (`agent/tip.rs`): they
+    /// count [`OLD_WEIGHT`] in predictions, and not in the rule-out or the change test.
+    changed_at: u32,
+}
+
+/// Equal statistics: the same effects held (when each was observed is not compared: a file
+/// keeps only which are from before the last tip change).
+impl PartialEq for Effects {
+    fn eq(&self, o: &Self) -> bool {
+        (self.window, &self.samples, &self.held, &self.next, &self.total, self.goal_relative)
+            == (o.window, &o.samples, &o.held, &o.next, &o.total, o.goal_relative)
+    }
 }
 
 impl Effects {
@@ -57,7 +77,74 @@ impl Effects {
             next: vec![0; n_actions],
             total: vec![0; n_actions],
             goal_relative: false,
+            stamps: vec![0; n_actions * window],
+            clock: 1,
+            changed_at: 0,
         }
+    }
+
+    /// The tip changed at `since` (a clock value): the effects before count [`OLD_WEIGHT`] from
+    /// now on.
+    pub fn tip_changed_at(&mut self, since: u32) {
+        self.changed_at = since.min(self.clock);
+    }
+
+    /// How many of action a's held effects came after the last tip change (the newest ones).
+    pub fn fresh(&self, a: usize) -> u16 {
+        let w = self.window;
+        (0..self.held[a] as usize).filter(|&k| self.stamps[a * w + k] >= self.changed_at).count() as u16
+    }
+
+    /// Marks the newest `fresh[a]` held effects of each action as after a tip change and the rest
+    /// as before it (a file's counts: [`Effects::fresh`]).
+    pub(crate) fn set_fresh(&mut self, fresh: &[u16]) {
+        let w = self.window;
+        // Old effects at stamp 1, fresh ones from 2 on, the clock after them.
+        let base = 2u32;
+        let mut latest = base;
+        for (a, &f) in fresh.iter().enumerate().take(self.len()) {
+            let held = self.held[a] as usize;
+            let f = (f as usize).min(held);
+            for age in 0..held {
+                // The slot `age + 1` places before `next` is the `age`th newest effect.
+                let slot = (self.next[a] as usize + w - 1 - age) % w;
+                let stamp = if age < f { base + (f - 1 - age) as u32 } else { 1 };
+                self.stamps[a * w + slot] = stamp;
+                latest = latest.max(stamp + 1);
+            }
+        }
+        self.changed_at = base;
+        self.clock = latest;
+    }
+
+    /// The clock: effects observed since these statistics were made or loaded, plus one.
+    pub fn clock(&self) -> u32 {
+        self.clock
+    }
+
+    /// An effect as it is held: as measured, or in lateral mode the landing relative to the goal.
+    pub fn held_form(&self, g: (f32, f32), dx: f32, dy: f32, rot_deg: f32) -> [f32; 3] {
+        match self.goal_relative {
+            false => [dx, dy, rot_deg],
+            true if dx.hypot(dy) < MOVED_NM => [0.0; 3],
+            true => [dx - g.0, dy - g.1, 1.0],
+        }
+    }
+
+    /// How surprising effect `e` (held form) of action a is against its held effects since the
+    /// last change (`change::score`); None when too few are held.
+    pub fn surprise(&self, a: usize, e: &[f32; 3]) -> Option<f32> {
+        let w = self.window;
+        let fresh: Vec<[f32; 3]> = (0..self.held[a] as usize)
+            .filter(|&k| self.stamps[a * w + k] >= self.changed_at)
+            .map(|k| self.samples[a * w + k])
+            .collect();
+        super::change::score(&fresh, e, self.goal_relative)
+    }
+
+    /// Whether a held effect is "still" (moved less than the detection noise).
+    fn still(&self, e: &[f32; 3]) -> bool {
+        super::change::still(e, self.goal_relative)
     }
 
     /// The same statistics, holding effects relative to the goal (lateral mode) or not.
@@ -69,14 +156,8 @@ impl Effects {
     /// Records what action a did for goal vector g: its displacement (dx, dy) and rotation, or in
     /// lateral mode where it landed relative to the goal (module doc).
     pub fn observe_for(&mut self, a: usize, g: (f32, f32), dx: f32, dy: f32, rot_deg: f32) {
-        if !self.goal_relative {
-            return self.observe(a, dx, dy, rot_deg);
-        }
-        if dx.hypot(dy) < MOVED_NM {
-            self.observe(a, 0.0, 0.0, 0.0)
-        } else {
-            self.observe(a, dx - g.0, dy - g.1, 1.0)
-        }
+        let e = self.held_form(g, dx, dy, rot_deg);
+        self.observe(a, e[0], e[1], e[2]);
     }
 
     /// Number of actions.
@@ -108,28 +189,42 @@ impl Effects {
     /// Records one effect of action a (moiety frame at the time of the action).
     pub fn observe(&mut self, a: usize, dx: f32, dy: f32, rot_deg: f32) {
         let slot = self.next[a] as usize;
-        self.samples[a * self.window + slot] = [dx, dy, rot_deg];
+        let i = a * self.window + slot;
+        self.samples[i] = [dx, dy, rot_deg];
+        self.stamps[i] = self.clock;
+        self.clock = self.clock.saturating_add(1);
         self.next[a] = ((slot + 1) % self.window) as u16;
         self.held[a] = (self.held[a] as usize + 1).min(self.window) as u16;
         self.total[a] = self.total[a].saturating_add(1);
     }
 
-    /// E d'(a) for goal vector (gx, gy): shrunk mean distance after the action, nm.
+    /// E d'(a) for goal vector (gx, gy), nm: the mean distance after the action's held effects,
+    /// shrunk towards "nothing happens" by [`PRIOR`] pseudo-effects; effects from before the
+    /// last tip change count [`OLD_WEIGHT`] each.
     pub fn predict(&self, a: usize, gx: f32, gy: f32) -> f32 {
-        let h = self.held(a);
         let d0 = gx.hypot(gy);
-        let sum: f32 = if self.goal_relative {
-            h.iter().map(|e| if e[2] != 0.0 { e[0].hypot(e[1]) } else { d0 }).sum()
-        } else {
-            h.iter().map(|e| (gx - e[0]).hypot(gy - e[1])).sum()
-        };
-        (PRIOR * d0 + sum) / (PRIOR + h.len() as f32)
+        let w = self.window;
+        let (mut weights, mut sum) = (PRIOR, PRIOR * d0);
+        for (k, e) in self.held(a).iter().enumerate() {
+            let new = self.stamps[a * w + k] >= self.changed_at;
+            let weight = if new { 1.0 } else { OLD_WEIGHT };
+            let dist = match self.goal_relative {
+                true if e[2] != 0.0 => e[0].hypot(e[1]),
+                true => d0,
+                false => (gx - e[0]).hypot(gy - e[1]),
+            };
+            weights += weight;
+            sum += weight * dist;
+        }
+        sum / weights
     }
 
-    /// Whether action a is ruled out of exploration: tried often enough and never moved.
+    /// Whether action a is ruled out of exploration: tried often enough and never moved beyond
+    /// the detection noise (`change::STILL_NM`, `change::STILL_DEG`) since the last tip change.
     pub fn ruled_out(&self, a: usize) -> bool {
-        let h = self.held(a);
-        h.len() >= RULE_OUT_AFTER && h.iter().all(|e| e[0].hypot(e[1]) < MOVED_NM && e[2] == 0.0)
+        let w = self.window;
+        let fresh = || (0..self.held[a] as usize).filter(|&k| self.stamps[a * w + k] >= self.changed_at);
+        fresh().count() >= RULE_OUT_AFTER && fresh().all(|k| self.still(&self.samples[a * w + k]))
     }
 
     /// The tried actions allowed by `allow` with the least E d' for (gx, gy), when it is below
@@ -182,7 +277,7 @@ impl Effects {
 
     /// Bytes of memory held.
     pub fn bytes(&self) -> usize {
-        self.samples.len() * 12 + self.held.len() * 8
+        self.samples.len() * 16 + self.held.len() * 12
     }
 
     /// Rebuilds statistics from their parts (the file reader), checking the sizes.
@@ -199,11 +294,14 @@ impl Effects {
         }
         Ok(Self {
             window,
+            stamps: vec![0; samples.len()],
             samples,
             held,
             next,
             total,
             goal_relative: false,
+            clock: 1,
+            changed_at: 0,
         })
     }
 }

@@ -1,8 +1,10 @@
 //! The model agent's statistics file `e-<mode>-<n>.bin`, laid out like the Q-table file
 //! (qfile.rs): `MAMSTMEF`, version u32, header length u32, the JSON header of the space it was
 //! made for (the Q-table's header, schema `mamstm.effects/1`), the window u32, then per action
-//! `total u32, held u16, next u16` and `window` effects `(Δx, Δy, Δθ)` as f32, all little-endian,
-//! then a CRC-32 of everything after the header.
+//! `total u32, held u16, next u16, fresh u16` and `window` effects `(Δx, Δy, Δθ)` as f32, all
+//! little-endian, then a CRC-32 of everything after the header. `fresh`: how many of the newest
+//! held effects came after the last tip change (version 2; version 1 files have no `fresh`, and
+//! every effect counts as fresh).
 
 use super::effects::Effects;
 use super::qfile::TableHeader;
@@ -11,7 +13,7 @@ use std::path::Path;
 /// Magic bytes of a statistics file.
 pub const MAGIC: &[u8; 8] = b"MAMSTMEF";
 /// Format version written and read.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 /// Schema tag in the header.
 pub const SCHEMA: &str = "mamstm.effects/1";
 
@@ -32,6 +34,7 @@ pub fn encode(effects: &Effects, header: &TableHeader) -> Vec<u8> {
         buf.extend_from_slice(&total[a].to_le_bytes());
         buf.extend_from_slice(&held[a].to_le_bytes());
         buf.extend_from_slice(&next[a].to_le_bytes());
+        buf.extend_from_slice(&effects.fresh(a).to_le_bytes());
         for e in &samples[a * window..(a + 1) * window] {
             for v in e {
                 buf.extend_from_slice(&v.to_le_bytes());
@@ -85,8 +88,8 @@ pub fn decode(bytes: &[u8], expect: &TableHeader) -> Result<Effects, String> {
         return Err("wrong magic (expected MAMSTMEF)".into());
     }
     let version = c.u32()?;
-    if version != VERSION {
-        return Err(format!("format version {version}, this build reads {VERSION}"));
+    if !(1..=VERSION).contains(&version) {
+        return Err(format!("format version {version}, this build reads 1 … {VERSION}"));
     }
     let hlen = c.u32()? as usize;
     if hlen > c.0.len() {
@@ -110,16 +113,20 @@ pub fn decode(bytes: &[u8], expect: &TableHeader) -> Result<Effects, String> {
     let mut c = Cursor(body);
     let window = c.u32()? as usize;
     let n = header.n_actions;
-    let need = 4 + n * (8 + window * 12);
+    let per_action = if version >= 2 { 10 } else { 8 };
+    let need = 4 + n * (per_action + window * 12);
     if window == 0 || body.len() != need {
         return Err(format!("size {} bytes of statistics, expected {need} (window {window})", body.len()));
     }
     let (mut held, mut next, mut total) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+    let mut fresh = Vec::with_capacity(n);
     let mut samples = Vec::with_capacity(n * window);
     for a in 0..n {
         total.push(c.u32()?);
         held.push(c.u16()?);
         next.push(c.u16()?);
+        let f = if version >= 2 { c.u16()? } else { u16::MAX };
+        fresh.push(f.min(held[a]));
         for _ in 0..window {
             let e = [c.f32()?, c.f32()?, c.f32()?];
             if e.iter().any(|v| !v.is_finite()) {
@@ -128,7 +135,9 @@ pub fn decode(bytes: &[u8], expect: &TableHeader) -> Result<Effects, String> {
             samples.push(e);
         }
     }
-    Effects::from_parts(window, samples, held, next, total)
+    let mut fx = Effects::from_parts(window, samples, held, next, total)?;
+    fx.set_fresh(&fresh);
+    Ok(fx)
 }
 
 #[cfg(test)]
@@ -150,6 +159,13 @@ mod tests {
         }
         let bytes = encode(&e, &h);
         assert_eq!(decode(&bytes, &h).unwrap(), e);
+        // After a tip change only the effects since count in the move rate; the file keeps that.
+        e.tip_changed_at(e.clock());
+        e.observe(1, 0.3, 0.0, 0.0);
+        let back = decode(&encode(&e, &h), &h).unwrap();
+        assert_eq!((back.fresh(0), back.fresh(1), back.fresh(2)), (0, 1, 0));
+        assert_eq!((e.fresh(0), e.fresh(1)), (0, 1));
+        assert_eq!(back.predict(1, 1.0, 0.0), e.predict(1, 1.0, 0.0));
         let mut bad = bytes.clone();
         let n = bad.len();
         bad[n - 10] ^= 1;

@@ -2,6 +2,7 @@
 //! virtual goals, and a plain reference implementation to check the fast one against.
 
 pub mod agent;
+pub mod change;
 pub mod effects;
 pub mod effects_file;
 pub mod landing;

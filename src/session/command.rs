@@ -45,6 +45,9 @@ pub enum Command {
     SkipBlock,
     /// A build: stop the move under way, image the overview and plan again.
     Replan,
+    /// The tip has changed (after a tip-forming pulse, say): the agents learn again how often
+    /// each action moves the moiety.
+    TipChanged,
 }
 
 impl Command {
@@ -66,6 +69,7 @@ impl Command {
             Command::MeasureMask => "measure mask",
             Command::SkipBlock => "skip block",
             Command::Replan => "re-plan",
+            Command::TipChanged => "tip changed",
         }
     }
 }

@@ -49,6 +49,23 @@ pub enum Event {
         /// Where it was put, lab nm.
         at_nm: (f64, f64),
     },
+    /// The model agent's effects stopped matching what its actions did before: the tip has
+    /// probably changed; the agent learns again how often each action moves the moiety.
+    TipChangeSuspected {
+        /// Manipulations so far.
+        n: u64,
+        /// Manipulations of this agent since the change is estimated to have begun.
+        since: u64,
+        /// The agent's mode.
+        mode: Mode,
+        /// Its species index.
+        species: usize,
+    },
+    /// The operator said the tip changed (key or `ctl tip-changed`).
+    TipChangeMarked {
+        /// Manipulations so far.
+        n: u64,
+    },
     /// Something the user should act on, while the run goes on.
     Warning(String),
     /// An action was refused by the safety envelope (not learnt from).
@@ -93,6 +110,14 @@ impl Event {
                 "moiety {moiety} picked up by the tip; the simulator put it back at ({:.2}, {:.2}) nm",
                 at_nm.0, at_nm.1
             ),
+            Event::TipChangeSuspected { n, since, mode, species } => format!(
+                "tip change suspected at manipulation {n} ({} agent{}): the last {since} manipulations did not do what they did before; learning again how often each action moves the moiety",
+                mode.name(),
+                if *species > 0 { format!(", species {species}") } else { String::new() }
+            ),
+            Event::TipChangeMarked { n } => {
+                format!("tip change marked by the user after manipulation {n}: the agents learn again how often each action moves the moiety")
+            }
             Event::Warning(w) => format!("warning: {w}"),
             Event::SafetyRefusal(r) => format!("refused: {r}"),
             Event::ModeSwitched(m) => format!("mode: {} from the next manipulation", m.name()),

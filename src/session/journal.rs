@@ -347,6 +347,11 @@ fn event_line(e: &Event, after_n: u64) -> Option<String> {
         Event::PickedUp { moiety } => ("picked_up", json!({"moiety": moiety})),
         Event::FoundOnPath { moiety, at_nm } => ("found_on_path", json!({"moiety": moiety, "at_nm": [at_nm.0, at_nm.1]})),
         Event::Redeposited { moiety, at_nm } => ("redeposited", json!({"moiety": moiety, "at_nm": [at_nm.0, at_nm.1]})),
+        Event::TipChangeSuspected { n, since, mode, species } => (
+            "tip_change_suspected",
+            json!({"n": n, "since": since, "mode": mode.name(), "species": species}),
+        ),
+        Event::TipChangeMarked { n } => ("tip_change_marked", json!({"n": n})),
         Event::Warning(_) => ("warning", json!({})),
         Event::SafetyRefusal(_) => ("refusal", json!({})),
         Event::ModeSwitched(m) => ("mode_switched", json!({"mode": m.name()})),

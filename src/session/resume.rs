@@ -75,6 +75,7 @@ fn rebuild(
     (species, mode): (usize, Mode),
     seed: u64,
     recs: &[StepRecord],
+    marks: &[u64],
 ) -> Result<(Agent, usize, usize), String> {
     let mut a = Agent::try_new(input, mode, seed)?;
     a.species = species;
@@ -107,7 +108,7 @@ fn rebuild(
         }
         None => 0,
     };
-    let (mut replayed, mut mismatches) = (0, 0);
+    let (mut replayed, mut mismatches, mut prev) = (0, 0, 0);
     for r in recs.iter().filter(|r| r.mode == mode.name() && r.species == species) {
         if r.action >= a.actions.len() || r.state >= a.states.len() {
             return Err(format!(
@@ -119,10 +120,19 @@ fn rebuild(
         let act = a.actions.action(r.action);
         a.landings.record(&act, r.goal_vec_nm, r.disp_nm);
         if r.n > through {
+            // The tip changes the user marked after the checkpoint and before this record.
+            for _ in marks.iter().filter(|&&m| m >= through.max(prev) && m < r.n) {
+                a.mark_tip_change();
+            }
+            prev = r.n;
             let l = a.learn(&transition(r)).map_err(|e| format!("{JOURNAL}: record {}: {e}", r.n))?;
             replayed += 1;
             mismatches += usize::from(l.q_after.to_bits() != r.q_after.to_bits());
         }
+    }
+    // Marked after this agent's last record: it applies to its next manipulation.
+    for _ in marks.iter().filter(|&&m| m >= through.max(prev)) {
+        a.mark_tip_change();
     }
     Ok((a, replayed, mismatches))
 }
@@ -163,6 +173,18 @@ fn moiety_state(recs: &[&StepRecord], n_goals: usize, radius_nm: f64, cyclic: bo
     })
 }
 
+/// The manipulation counts after which the user marked a tip change (events.jsonl), in order.
+fn tip_marks(dir: &RunDir) -> Vec<u64> {
+    let Ok(l) = lines::read_lines(&dir.file(super::journal::layout::EVENTS)) else {
+        return Vec::new();
+    };
+    l.iter()
+        .filter_map(|line| serde_json::from_str::<serde_json::Value>(line).ok())
+        .filter(|v| v["kind"] == "tip_change_marked")
+        .filter_map(|v| v["after_n"].as_u64())
+        .collect()
+}
+
 /// A mode switch made after the last record (it applies from the next manipulation).
 fn switched_after(dir: &RunDir, n: u64) -> Option<Mode> {
     let l = lines::read_lines(&dir.file(super::journal::layout::EVENTS)).ok()?;
@@ -199,6 +221,7 @@ pub fn load_species(dir: &RunDir, input: &Input, species: &[Input], plan: &plan:
     let (mut agents, mut replayed, mut mismatches, mut last_n) = (Vec::new(), 0, 0, vec![0u64; 2 * inputs.len()]);
     let cp = checkpoint::read(dir)?;
     journal_covers_checkpoint(&cp, n)?;
+    let marks = tip_marks(dir);
     if let Some(t) = cp.tables.iter().find(|t| t.species >= inputs.len()) {
         return Err(format!(
             "checkpoint.json: table {} is of species {}, not in the run",
@@ -216,7 +239,7 @@ pub fn load_species(dir: &RunDir, input: &Input, species: &[Input], plan: &plan:
             last_n[slot] = used.unwrap_or(0);
             // A fresh stream of draws per segment: the seed moves on with the record count.
             let seed = plan.seed.wrapping_add(slot as u64).wrapping_add(n.wrapping_mul(0x9E37_79B9_7F4A_7C15));
-            let (a, r, mm) = rebuild(dir, &cp, inp, (s, m), seed, &recs)?;
+            let (a, r, mm) = rebuild(dir, &cp, inp, (s, m), seed, &recs, &marks)?;
             agents.push(a);
             replayed += r;
             mismatches += mm;

@@ -113,6 +113,12 @@ pub struct Counters {
     pub n_actions: usize,
     /// Actions refused by the safety envelope.
     pub refusals: u64,
+    /// Tip changes suspected by the agents or marked by the user.
+    #[serde(default)]
+    pub tip_changes: u64,
+    /// The manipulation count at the last of them.
+    #[serde(default)]
+    pub last_tip_change_n: Option<u64>,
 }
 
 /// Everything a front-end shows.

@@ -3,5 +3,6 @@
 pub mod model;
 pub mod render;
 pub mod rng;
+pub mod tip_change;
 
 pub use model::{LateralOutcome, ResponseModel};

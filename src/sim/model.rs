@@ -1,6 +1,7 @@
 //! Response models of the simulated moiety. Vertical: our reading of the paper's equations
 //! (docs/simulator.md lists every reading). Lateral: our own plausible model (the paper gives none).
 
+use super::tip_change::{LateralPatch, MAX_AFTER, TipChange};
 use crate::config::error::ConfigError;
 use crate::geom::{Pose, wrap_deg};
 use rand::Rng;
@@ -60,6 +61,9 @@ pub struct SimulationFile {
     pub rot_step_deg: f64,
     /// Lateral-manipulation model.
     pub lateral: LateralModelFile,
+    /// Tip changes during a run (`sim/tip_change.rs`); none by default.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub tip_changes: Vec<TipChange>,
 }
 
 impl Default for SimulationFile {
@@ -72,36 +76,121 @@ impl Default for SimulationFile {
             rot_sigma_nm: 1.0,
             rot_step_deg: 60.0,
             lateral: LateralModelFile::default(),
+            tip_changes: Vec::new(),
         }
     }
 }
 
 impl SimulationFile {
-    /// Checks every constant.
+    /// Checks every constant and the tip changes.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        crate::config::error::positive("simulation.sigma_fix_nm", self.sigma_fix_nm)?;
+        self.validate_constants("simulation")?;
+        validate_changes(self)
+    }
+
+    /// Checks the response constants, naming each as `prefix.key`.
+    pub fn validate_constants(&self, prefix: &str) -> Result<(), ConfigError> {
+        let key = |k: &str| format!("{prefix}.{k}");
+        crate::config::error::positive(&key("sigma_fix_nm"), self.sigma_fix_nm)?;
         if self.fixed_points_nm.is_empty() {
-            return Err(ConfigError::message("simulation.fixed_points_nm", "at least one [x, y] point"));
+            return Err(ConfigError::message(&key("fixed_points_nm"), "at least one [x, y] point"));
         }
-        if !(self.sigma_noise_nm.is_finite() && self.sigma_noise_nm >= 0.0) {
-            return Err(ConfigError::field("simulation.sigma_noise_nm", self.sigma_noise_nm, ">= 0"));
-        }
-        crate::config::error::positive("simulation.rot_sigma_nm", self.rot_sigma_nm)?;
-        let l = &self.lateral;
-        crate::config::error::positive("simulation.lateral.v_move_width_mV", l.v_move_width_mV)?;
-        crate::config::error::positive("simulation.lateral.z_pickup_width_nm", l.z_pickup_width_nm)?;
-        if !(0.0..=1.0).contains(&l.drop_probability) {
+        if let Some(p) = self.fixed_points_nm.iter().find(|p| !(p[0].is_finite() && p[1].is_finite())) {
             return Err(ConfigError::field(
-                "simulation.lateral.drop_probability",
-                l.drop_probability,
-                "0 <= p <= 1",
+                &key("fixed_points_nm"),
+                format!("[{}, {}]", p[0], p[1]),
+                "finite [x, y] in nm",
             ));
         }
-        if l.release_sigma_nm.is_nan() || l.release_sigma_nm < 0.0 {
-            return Err(ConfigError::field("simulation.lateral.release_sigma_nm", l.release_sigma_nm, ">= 0"));
+        if !(self.sigma_noise_nm.is_finite() && self.sigma_noise_nm >= 0.0) {
+            return Err(ConfigError::field(&key("sigma_noise_nm"), self.sigma_noise_nm, ">= 0"));
+        }
+        if !self.rot_mu_nm.is_finite() {
+            return Err(ConfigError::field(&key("rot_mu_nm"), self.rot_mu_nm, "a finite number of nm"));
+        }
+        crate::config::error::positive(&key("rot_sigma_nm"), self.rot_sigma_nm)?;
+        crate::config::error::within(&key("rot_step_deg"), self.rot_step_deg, -180.0, 180.0, "degrees")?;
+        let l = &self.lateral;
+        for (k, v) in [
+            ("lateral.v_move_at_z0_mV", l.v_move_at_z0_mV),
+            ("lateral.v_move_slope_mV_per_nm", l.v_move_slope_mV_per_nm),
+            ("lateral.z_pickup_nm", l.z_pickup_nm),
+        ] {
+            if !v.is_finite() {
+                return Err(ConfigError::field(&key(k), v, "a finite number"));
+            }
+        }
+        crate::config::error::positive(&key("lateral.v_move_width_mV"), l.v_move_width_mV)?;
+        crate::config::error::positive(&key("lateral.z_pickup_width_nm"), l.z_pickup_width_nm)?;
+        if !(0.0..=1.0).contains(&l.drop_probability) {
+            return Err(ConfigError::field(&key("lateral.drop_probability"), l.drop_probability, "0 <= p <= 1"));
+        }
+        if !(l.release_sigma_nm.is_finite() && l.release_sigma_nm >= 0.0) {
+            return Err(ConfigError::field(&key("lateral.release_sigma_nm"), l.release_sigma_nm, ">= 0"));
         }
         Ok(())
     }
+}
+
+impl SimulationFile {
+    /// These constants with tip change `c`'s values put in.
+    pub fn apply(&mut self, c: &TipChange) {
+        set(&mut self.fixed_points_nm, &c.fixed_points_nm);
+        set(&mut self.sigma_fix_nm, &c.sigma_fix_nm);
+        set(&mut self.sigma_noise_nm, &c.sigma_noise_nm);
+        set(&mut self.rot_mu_nm, &c.rot_mu_nm);
+        set(&mut self.rot_sigma_nm, &c.rot_sigma_nm);
+        set(&mut self.rot_step_deg, &c.rot_step_deg);
+        if let Some(p) = &c.lateral {
+            self.lateral.apply(p);
+        }
+    }
+}
+
+impl LateralModelFile {
+    /// These constants with patch `p`'s values put in.
+    pub fn apply(&mut self, p: &LateralPatch) {
+        set(&mut self.v_move_at_z0_mV, &p.v_move_at_z0_mV);
+        set(&mut self.v_move_slope_mV_per_nm, &p.v_move_slope_mV_per_nm);
+        set(&mut self.v_move_width_mV, &p.v_move_width_mV);
+        set(&mut self.z_pickup_nm, &p.z_pickup_nm);
+        set(&mut self.z_pickup_width_nm, &p.z_pickup_width_nm);
+        set(&mut self.release_sigma_nm, &p.release_sigma_nm);
+        set(&mut self.drop_probability, &p.drop_probability);
+    }
+}
+
+fn set<T: Clone>(slot: &mut T, new: &Option<T>) {
+    if let Some(v) = new {
+        *slot = v.clone();
+    }
+}
+
+/// The constants after the changes whose `after` is at most `done` manipulations.
+pub fn after(file: &SimulationFile, done: u64) -> SimulationFile {
+    let mut out = file.clone();
+    for c in file.tip_changes.iter().take_while(|c| c.after <= done) {
+        out.apply(c);
+    }
+    out
+}
+
+/// Checks the list: `after` in 1 … [`MAX_AFTER`] and increasing, and the constants after each
+/// change valid (an error names `simulation.tip_changes[k].key`).
+pub fn validate_changes(file: &SimulationFile) -> Result<(), ConfigError> {
+    let mut now = file.clone();
+    let mut last = 0;
+    for (k, c) in file.tip_changes.iter().enumerate() {
+        let key = format!("simulation.tip_changes[{k}]");
+        if !(1..=MAX_AFTER).contains(&c.after) || c.after <= last {
+            let allowed = format!("{} … {MAX_AFTER}, after the previous change's ({last})", last + 1);
+            return Err(ConfigError::field(&format!("{key}.after"), c.after, &allowed));
+        }
+        last = c.after;
+        now.apply(c);
+        now.validate_constants(&key)?;
+    }
+    Ok(())
 }
 
 /// What a lateral drag did to the moiety.
@@ -124,12 +213,32 @@ pub struct ResponseModel {
     pub file: SimulationFile,
     /// Whether the moiety is isotropic (no rotation is simulated).
     pub isotropic: bool,
+    /// Tip changes already put into `file`.
+    applied: usize,
 }
 
 impl ResponseModel {
     /// A model from its constants.
     pub fn new(file: SimulationFile, isotropic: bool) -> Self {
-        Self { file, isotropic }
+        Self { file, isotropic, applied: 0 }
+    }
+
+    /// The model after `done` manipulations: every tip change due by then put in.
+    pub fn after(&self, done: u64) -> Self {
+        let mut m = self.clone();
+        m.advance(done);
+        m
+    }
+
+    /// Puts in the tip changes due after `done` manipulations that are not in yet; true when one
+    /// was.
+    pub fn advance(&mut self, done: u64) -> bool {
+        let due = self.file.tip_changes.iter().skip(self.applied).take_while(|c| c.after <= done).count();
+        for c in self.file.tip_changes.clone().iter().skip(self.applied).take(due) {
+            self.file.apply(c);
+        }
+        self.applied += due;
+        due > 0
     }
 
     /// p_move = max_i exp(−|a − p_i|² / (2σ_fix²)) for a tip at (a_x, a_y) in the moiety frame.

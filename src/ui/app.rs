@@ -325,6 +325,7 @@ impl App {
             }
             Action::SkipBlock => return self.build_command(Command::SkipBlock),
             Action::Replan => return self.build_command(Command::Replan),
+            Action::TipChanged => return cmd(Command::TipChanged),
             Action::Abort => return self.ask(Question::Abort),
             Action::Confirm => {}
             Action::Quit => return self.quit(),
@@ -556,6 +557,13 @@ fn steers(a: Action) -> bool {
     plans_the_moves(a)
         || matches!(
             a,
-            Action::Pause | Action::Mode | Action::EpsilonDown | Action::EpsilonUp | Action::SkipBlock | Action::Replan | Action::Abort
+            Action::Pause
+                | Action::Mode
+                | Action::EpsilonDown
+                | Action::EpsilonUp
+                | Action::SkipBlock
+                | Action::Replan
+                | Action::TipChanged
+                | Action::Abort
         )
 }

@@ -143,7 +143,7 @@ impl EventsLog {
 /// Events that must not scroll away: what needs the user, what went wrong, files written.
 fn important(e: &Event) -> bool {
     match e {
-        Event::Warning(_) | Event::Error(_) | Event::MoietyLost { .. } | Event::PickedUp { .. } => true,
+        Event::Warning(_) | Event::Error(_) | Event::MoietyLost { .. } | Event::PickedUp { .. } | Event::TipChangeSuspected { .. } => true,
         Event::Info(i) => i.contains("wrote ") || i.contains("not located"),
         _ => false,
     }

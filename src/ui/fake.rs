@@ -119,6 +119,11 @@ fn apply(s: &mut Snapshot, c: &Command) -> Result<Option<Event>, String> {
             s.epsilon = *e;
             Event::Info(format!("ε = {e:.2}"))
         }
+        Command::TipChanged => {
+            s.counters.tip_changes += 1;
+            s.counters.last_tip_change_n = Some(s.counters.manipulations);
+            Event::TipChangeMarked { n: s.counters.manipulations }
+        }
         Command::SkipBlock | Command::Replan => {
             let b = s.build.as_mut().ok_or("only while a structure is built (mamstm build)")?;
             if *c == Command::SkipBlock {
@@ -242,6 +247,8 @@ pub fn demo_snapshot() -> Snapshot {
             distinct_actions: 87,
             n_actions: 2304,
             refusals: 1,
+            tip_changes: 0,
+            last_tip_change_n: None,
         },
         tip_nm: Some((1.4, -0.9)),
         drag_nm: Some(((0.8, -1.2), (1.4, -0.9))),

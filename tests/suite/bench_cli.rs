@@ -145,3 +145,75 @@ fn instrument_time_per_square_adds_up() {
     assert!(scans_l >= n && inst_l > img_l, "{scans_l} scans, {inst_l} s");
     assert!(img_l * 3.0 <= img, "local {img_l} s against fixed {img} s of imaging");
 }
+
+/// `bench --protocol tip-change`: summary.json's `tip_change` fields, the plot, and a clear
+/// error for an input without a change.
+#[test]
+fn the_tip_change_protocol_writes_its_figures() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = write_input(dir.path());
+    let run = |input: &Path, out: &str| {
+        Command::new(env!("CARGO_BIN_EXE_mamstm"))
+            .current_dir(dir.path())
+            .args([
+                "bench",
+                "--protocol",
+                "tip-change",
+                "--horizon",
+                "100",
+                "--agent",
+                "model",
+                "--agent",
+                "paper",
+                "--input",
+            ])
+            .arg(input)
+            .args([
+                "--out",
+                out,
+                "--side",
+                "4",
+                "--runs",
+                "3",
+                "--cap",
+                "200",
+                "--seeds",
+                "2",
+                "--threads",
+                "2",
+            ])
+            .output_retry()
+            .unwrap()
+    };
+    let out = run(&input, "none");
+    assert!(!out.status.success(), "an input without a change is refused");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("simulation.tip_changes") && err.lines().count() == 1, "{err}");
+    let mut f: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&input).unwrap()).unwrap();
+    f["simulation"]["tip_changes"] = serde_json::json!([{"after": 400, "fixed_points_nm": [[0.0, 0.75], [-0.75, -0.25]], "sigma_noise_nm": 0.25}]);
+    let changed = dir.path().join("changed.json");
+    std::fs::write(&changed, f.to_string()).unwrap();
+    let out = run(&changed, "tc");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for agent in ["model", "paper"] {
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.path().join("tc").join(agent).join("summary.json")).unwrap()).unwrap();
+        assert_eq!(
+            (s["protocol"].as_str(), s["agent"].as_str(), s["change_after"].as_u64()),
+            (Some("tip-change"), Some(agent), Some(400))
+        );
+        let t = &s["tip_change"];
+        let after = t["after"].as_array().unwrap();
+        assert_eq!(after.len(), 3, "0, 50, 100 manipulations after: {t}");
+        assert_eq!(after[2][0].as_u64(), Some(100));
+        for k in ["before", "oracle_before", "oracle_after"] {
+            assert!(t[k].as_f64().is_some_and(|v| v > 0.0 && v <= 200.0), "{k}: {t}");
+        }
+        assert!(t.get("recovered_after").is_some(), "{t}");
+        assert_eq!(s["detection"]["detected_after"].as_array().map(|a| a.len()), Some(2));
+    }
+    let svg = std::fs::read_to_string(dir.path().join("tc/tip_change.svg")).unwrap();
+    assert!(svg.contains("model agent") && svg.contains("paper agent") && svg.ends_with("</svg>\n"));
+    let both: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("tc/summary.json")).unwrap()).unwrap();
+    assert_eq!(both.as_array().map(|a| a.len()), Some(2));
+}

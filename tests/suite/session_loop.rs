@@ -117,6 +117,11 @@ async fn goals_can_be_added_moved_and_deleted() {
     assert!(e.contains("0 … 1"), "{e}");
     c.send(Command::SetEpsilon(0.1)).await.unwrap();
     until(&mut handle, 5, "epsilon", |s| s.epsilon == 0.1).await;
+    c.send(Command::TipChanged).await.unwrap();
+    until(&mut handle, 5, "the tip change counted", |s| {
+        s.counters.tip_changes == 1 && s.counters.last_tip_change_n.is_some()
+    })
+    .await;
     c.send(Command::Abort).await.unwrap();
     assert_eq!(task.await.unwrap(), Outcome::Aborted);
 }

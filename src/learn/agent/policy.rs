@@ -29,7 +29,7 @@ impl Agent {
         };
         let allow = |a: usize| !refused.contains(&a);
         let mut buf = std::mem::take(&mut self.ties);
-        let explore = self.rng.random::<f64>() < self.params.epsilon;
+        let explore = self.rng.random::<f64>() < self.epsilon_now();
         let (gx, gy) = (g.0 as f32, g.1 as f32);
         let action = if explore {
             fx.explore(&allow, &mut self.rng, &mut buf)
@@ -60,12 +60,15 @@ impl Agent {
         let reward = self.reward.value(t.d_before() as f32, t.d_after() as f32);
         let fx = self.effects.as_mut().expect("called for the model agent");
         let g = (t.goal_vec_nm.0 as f32, t.goal_vec_nm.1 as f32);
-        fx.observe_for(t.action, g, t.disp_nm.0 as f32, t.disp_nm.1 as f32, t.rot_deg as f32);
+        let e = fx.held_form(g, t.disp_nm.0 as f32, t.disp_nm.1 as f32, t.rot_deg as f32);
+        let score = fx.surprise(t.action, &e);
+        fx.observe(t.action, e[0], e[1], e[2]);
         Learned {
             reward,
             q_before: 0.0,
             q_after: 0.0,
             updated: 0,
+            alarm: self.notice(score),
         }
     }
 
@@ -84,8 +87,8 @@ impl Agent {
                 path.display()
             ));
         }
-        let lateral = self.mode == crate::config::input::Mode::Lateral;
-        self.effects = Some(effects_file::load(path, &self.table_header())?.goal_relative(lateral));
+        let fx = effects_file::load(path, &self.table_header())?;
+        self.effects = Some(super::model_effects(fx, self.mode));
         Ok(())
     }
 

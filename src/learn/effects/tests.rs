@@ -83,3 +83,33 @@ fn lateral_effects_are_landings_relative_to_the_goal() {
     }
     assert!(e.ruled_out(1) && !e.ruled_out(0));
 }
+
+#[test]
+fn after_a_tip_change_old_effects_are_a_hint_and_ruled_out_actions_reopen() {
+    let mut e = Effects::new(2, 8);
+    for _ in 0..6 {
+        e.observe(0, 1.0, 0.0, 0.0);
+        e.observe(1, 0.0, 0.0, 0.0);
+    }
+    let before = e.predict(0, 3.0, 0.0);
+    assert!((before - (PRIOR * 3.0 + 6.0 * 2.0) / (PRIOR + 6.0)).abs() < 1e-5, "{before}");
+    assert!(e.ruled_out(1));
+    e.tip_changed_at(e.clock());
+    let hint = e.predict(0, 3.0, 0.0);
+    let want = (PRIOR * 3.0 + OLD_WEIGHT * 6.0 * 2.0) / (PRIOR + OLD_WEIGHT * 6.0);
+    assert!(
+        (hint - want).abs() < 1e-5 && hint < 3.0 && hint > before,
+        "{hint}: still a hint, a weak one"
+    );
+    assert!(!e.ruled_out(1), "ruled out by the old tip: open again");
+    assert_eq!((e.fresh(0), e.fresh(1)), (0, 0));
+    // What the action does now soon outweighs what it did.
+    for _ in 0..3 {
+        e.observe(0, 0.0, 0.0, 0.0);
+    }
+    assert!(e.predict(0, 3.0, 0.0) > 2.8, "{}", e.predict(0, 3.0, 0.0));
+    for _ in 0..RULE_OUT_AFTER {
+        e.observe(1, 0.02, -0.03, 1.0);
+    }
+    assert!(e.ruled_out(1), "moves within the detection noise are not moves");
+}

@@ -211,6 +211,14 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             Command::MeasureMask => self.measure_mask().await?,
             Command::SkipBlock => self.ask_interrupt(super::super::build_view::Interrupt::Skip)?,
             Command::Replan => self.ask_interrupt(super::super::build_view::Interrupt::Replan)?,
+            Command::TipChanged => {
+                for a in self.agents.iter_mut().flatten() {
+                    a.mark_tip_change();
+                }
+                let n = self.snap.counters.manipulations;
+                self.count_tip_change();
+                self.emit(Event::TipChangeMarked { n }).await;
+            }
             Command::SetEpsilon(e) => {
                 if !(0.0..=1.0).contains(e) {
                     return Err(format!("epsilon = {e}: allowed 0 … 1"));

@@ -119,6 +119,12 @@ impl<I: Instrument, O: Observer> Session<I, O> {
                 return Ok(Attempt::Stop);
             }
         };
+        if let Some(alarm) = learned.alarm {
+            let (n, species) = (self.snap.counters.manipulations + 1, self.species);
+            self.count_tip_change_at(n);
+            let since = alarm.at - alarm.since;
+            self.emit(Event::TipChangeSuspected { n, since, mode, species }).await;
+        }
         let d_after = t.d_after();
         let seen = |p: Pose, c: f64| Seen {
             x_nm: p.x,

@@ -436,6 +436,18 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         self.agents[k].as_mut().expect("just created")
     }
 
+    /// Counts a tip change (suspected or marked) at the current manipulation count.
+    fn count_tip_change(&mut self) {
+        self.count_tip_change_at(self.snap.counters.manipulations);
+    }
+
+    /// Counts a tip change at manipulation `n`.
+    fn count_tip_change_at(&mut self, n: u64) {
+        let c = &mut self.snap.counters;
+        c.tip_changes += 1;
+        c.last_tip_change_n = Some(n);
+    }
+
     async fn emit(&mut self, e: Event) {
         // One line a manipulation would grow host.log by megabytes a night: those at debug.
         if matches!(e, Event::StepDone { .. }) {
