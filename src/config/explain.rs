@@ -213,20 +213,20 @@ pub const KEYS: &[KeyDoc] = &[
         "2.1"
     ),
     k!("simulation.sigma_noise_nm", "nm", ">= 0", "σ of the random displacement N(0, σ)", "2.1"),
-    k!("simulation.rot_mu_nm", "nm", "any", "μ of the rotation probability in z", "2.1"),
+    k!("simulation.rot_mu_nm", "nm", "finite", "μ of the rotation probability in z", "2.1"),
     k!("simulation.rot_sigma_nm", "nm", "> 0", "σ_rot of the rotation probability in z", "2.1"),
-    k!("simulation.rot_step_deg", "deg", "any", "rotation step when it rotates", "2.1"),
+    k!("simulation.rot_step_deg", "deg", "−180 … 180", "rotation step when it rotates", "2.1"),
     k!(
         "simulation.lateral.v_move_at_z0_mV",
         "mV",
-        "any",
+        "finite",
         "lateral: bias needed to move at zero approach",
         "ours"
     ),
     k!(
         "simulation.lateral.v_move_slope_mV_per_nm",
         "mV/nm",
-        "any",
+        "finite",
         "lateral: bias needed falls by this per nm approach",
         "ours"
     ),
@@ -240,7 +240,7 @@ pub const KEYS: &[KeyDoc] = &[
     k!(
         "simulation.lateral.z_pickup_nm",
         "nm",
-        "any",
+        "finite",
         "lateral: approach beyond which it is picked up",
         "ours"
     ),
@@ -264,6 +264,13 @@ pub const KEYS: &[KeyDoc] = &[
         "0 … 1",
         "lateral: chance a following moiety is dropped part-way",
         "ours"
+    ),
+    k!(
+        "simulation.tip_changes",
+        "-",
+        "list of { \"after\": N, … }, after 1 … 10⁹ and increasing",
+        "tip changes: after N manipulations of the run any of fixed_points_nm, sigma_fix_nm, sigma_noise_nm, rot_mu_nm, rot_sigma_nm, rot_step_deg and lateral.* take the values given, checked like the keys above (an error names simulation.tip_changes[k].key); bench --protocol tip-change trains until the first (docs/environments/tip-change.json, tip-turned.json)",
+        "ours (issue 24)"
     ),
 ];
 

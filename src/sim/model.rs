@@ -62,7 +62,6 @@ pub struct SimulationFile {
     /// Lateral-manipulation model.
     pub lateral: LateralModelFile,
     /// Tip changes during a run (`sim/tip_change.rs`); none by default.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
     pub tip_changes: Vec<TipChange>,
 }
 
