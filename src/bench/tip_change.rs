@@ -67,7 +67,7 @@ pub fn run_seed(input: &Input, model: &ResponseModel, p: &Protocol, horizon: usi
             }
         }
     }
-    // One alarm per Cusum clock tick: the clock counts this run's training manipulations.
+    // An alarm's `at` counts the agent's effects: here, this run's training manipulations.
     TipSeed {
         seed,
         before,

@@ -135,6 +135,10 @@ impl Effects {
     /// last change (`change::score`); None when too few are held.
     pub fn surprise(&self, a: usize, e: &[f32; 3]) -> Option<f32> {
         let w = self.window;
+        if self.changed_at == 0 {
+            // No tip change yet: every held effect counts, no copy needed (the learning path).
+            return super::change::score(self.held(a), e, self.goal_relative);
+        }
         let fresh: Vec<[f32; 3]> = (0..self.held[a] as usize)
             .filter(|&k| self.stamps[a * w + k] >= self.changed_at)
             .map(|k| self.samples[a * w + k])
