@@ -4,11 +4,15 @@
 //! fails too often in a row is skipped. Every plan is journalled in `build.jsonl`.
 
 use super::build_log::BuildLog;
+use super::disturb::disturbed;
+use super::labelled::Labelled;
+use super::park::park_move;
 use super::plan::{Blocked, Move, Obstacle, Plan, PlanInput, plan};
 use super::plan_view::{initial_view, label_species, view_of};
 use super::report::{BuildReport, Labels, MoveReport};
-use super::route::min_clearance;
+use super::stray::{STRAYED, stray, stray_limits};
 use super::structure::Structure;
+use crate::geom::keep_out::KeepOut;
 use crate::image::ScanFrame;
 use crate::session::build_view::{BuildView, Interrupt};
 use crate::session::director::{Directive, Director, MoveResult};
@@ -20,25 +24,8 @@ use std::time::Instant;
 /// A lab position, nm.
 type Point = (f64, f64);
 
-/// Positions with their species, side by side (the planner takes them apart).
-#[derive(Debug, Default)]
-struct Labelled {
-    at: Vec<Point>,
-    species: Vec<usize>,
-}
-
-impl Labelled {
-    fn push(&mut self, p: Point, k: usize) {
-        self.at.push(p);
-        self.species.push(k);
-    }
-}
-
 /// A detection within this distance of a remembered block is that block, nm.
 const SAME_BLOCK_NM: f64 = 1.0;
-/// A move stops when the block comes closer to another moiety than this fraction of what its
-/// route keeps from it.
-const STRAY_FRACTION: f64 = 0.5;
 /// The reference is looked for this far from where it was last seen, nm.
 const REFERENCE_REACH_NM: f64 = 1.5;
 
@@ -53,6 +40,8 @@ pub struct BuildParams {
     pub bounds: [f64; 4],
     /// Most manipulations of one move.
     pub move_budget: u32,
+    /// The keep-out radius of each species (input.json `moiety.keep_out_nm`), nm.
+    pub keep_out_nm: Vec<f64>,
     /// Failed moves in a row before a block is skipped.
     pub max_fails: u32,
 }
@@ -62,14 +51,18 @@ pub struct BuildDirector {
     structure: Structure,
     p: BuildParams,
     reference: Option<(f64, f64)>,
-    /// Failed moves in a row per block, by where the block was last seen.
-    fails: Vec<((f64, f64), u32)>,
+    /// Failed moves in a row per block, by where the block was last seen, and their weight
+    /// (3 a failure, 1 a stray).
+    fails: Vec<((f64, f64), u32, u32)>,
     skipped: Vec<(f64, f64)>,
     /// Skipped blocks near open sites, said once each.
     walls: super::walls::WallWatch,
     current: Option<(usize, (f64, f64))>,
-    /// The other moieties of the move under way, each with the least distance allowed to it.
-    keep_out: Vec<(Point, f64)>,
+    /// The other moieties of the move under way, each with the least distance the block may
+    /// come to it.
+    stray_limits: Vec<(Point, f64)>,
+    /// What the tip keeps away from during the move under way.
+    tip_keep_out: Vec<KeepOut>,
     last_filled: Vec<usize>,
     last_count: Option<usize>,
     log: Option<BuildLog>,
@@ -81,14 +74,23 @@ pub struct BuildDirector {
     view: Option<BuildView>,
     /// A move the user ended, for the next plan's journal line (`last_move`).
     interrupted: Option<MoveResult>,
+    /// The site of the last move started (its own site is no disturbance when it empties).
+    last_site: Option<usize>,
+    /// The move under way parks a block that walls in its site (`park.rs`).
+    parking: bool,
+    /// Blocks parked so far (at most two a site: parking never loops).
+    parks: usize,
 }
+
+/// How a parking move that got there ends (the report's `why`).
+pub const PARKED: &str = "parked";
 
 impl BuildDirector {
     /// A director; `journal` is the run directory's `build.jsonl`, which gets the structure now
     /// and every plan later.
     pub fn new(structure: Structure, p: BuildParams, journal: Option<std::path::PathBuf>) -> Result<(Self, Arc<Mutex<BuildReport>>), String> {
         let (mut d, report) = Self::open(structure, p, journal.map(|j| (j, None)))?;
-        let mut line = journalled(&d.structure);
+        let mut line = d.structure.journalled();
         line["radius_nm"] = serde_json::json!(d.p.radius_nm);
         d.journal(serde_json::json!({ "structure": line }));
         Ok((d, report))
@@ -135,6 +137,7 @@ impl BuildDirector {
             r.manipulations_per_move = prev.moves.iter().filter(|m| m.reached).map(|m| m.manipulations).collect();
             r.skipped_nm = prev.skipped.iter().map(|s| [s.0, s.1]).collect();
             r.plans = prev.plans;
+            r.disturbances = prev.disturbances;
         }
         // A move cut off without its end line (kill -9, power): its manipulations are the ones
         // the run journalled beyond the moves that ended. Journalled now, so a later resume does
@@ -169,7 +172,8 @@ impl BuildDirector {
             skipped: vec![],
             walls: Default::default(),
             current: None,
-            keep_out: Vec::new(),
+            stray_limits: Vec::new(),
+            tip_keep_out: Vec::new(),
             last_filled: vec![],
             last_count: None,
             log,
@@ -177,6 +181,9 @@ impl BuildDirector {
             started: Instant::now(),
             time_before_s: 0.0,
             interrupted: None,
+            last_site: None,
+            parking: false,
+            parks: 0,
         };
         Ok((d, report))
     }
@@ -197,8 +204,13 @@ impl BuildDirector {
     /// A move that ended (reached, failed, skipped, interrupted): one entry of the report's
     /// `moves` and one `{"move_end": …}` line of build.jsonl, which `--resume` reads back.
     fn end_move(&mut self, site: usize, manipulations: u32, reached: bool, why: &str) {
+        self.end_move_disturbing(site, manipulations, reached, why, 0);
+    }
+
+    /// [`Self::end_move`] for a move whose next overview showed `disturbed` blocks knocked off.
+    fn end_move_disturbing(&mut self, site: usize, manipulations: u32, reached: bool, why: &str, disturbed: u32) {
         self.journal(serde_json::json!({"move_end": {
-            "site": site, "manipulations": manipulations, "reached": reached, "why": why,
+            "site": site, "manipulations": manipulations, "reached": reached, "why": why, "disturbed": disturbed,
         }}));
         let mut r = self.report.lock().unwrap_or_else(|p| p.into_inner());
         r.moves.push(MoveReport {
@@ -206,8 +218,9 @@ impl BuildDirector {
             manipulations,
             reached,
             why: why.into(),
+            disturbed,
         });
-        if reached {
+        if reached && why != PARKED {
             r.manipulations_per_move.push(manipulations);
         }
         r.manipulations = r.moves.iter().map(|m| u64::from(m.manipulations)).sum();
@@ -230,33 +243,42 @@ impl BuildDirector {
     }
 
     /// Books the last move: reached resets the block's failures, a failure counts one more.
-    fn book(&mut self, last: &MoveResult, notes: &mut Vec<String>) {
+    fn book(&mut self, last: &MoveResult, disturbed: u32, notes: &mut Vec<String>) {
         let Some((site, from)) = self.current.take() else { return };
         let near = |p: (f64, f64), q: (f64, f64)| (p.0 - q.0).hypot(p.1 - q.1) < SAME_BLOCK_NM;
         let k = self.fails.iter().position(|f| near(f.0, from));
-        self.end_move(site, last.manipulations, last.reached, &last.why);
+        let why = if last.reached && self.parking { PARKED } else { last.why.as_str() };
+        self.end_move_disturbing(site, last.manipulations, last.reached, why, disturbed);
         let report = self.report.clone();
         let mut r = report.lock().unwrap_or_else(|p| p.into_inner());
         if last.reached {
-            notes.push(format!("build: site {site} reached in {} manipulations", last.manipulations));
+            let what = if std::mem::take(&mut self.parking) {
+                format!("block parked off site {site}")
+            } else {
+                format!("site {site} reached")
+            };
+            notes.push(format!("build: {what} in {} manipulations", last.manipulations));
             if let Some(k) = k {
                 self.fails.remove(k);
             }
             return;
         }
         let at = last.last_nm.unwrap_or(from);
-        let n = match k {
+        // A stray counts a third: a block that wandered near a neighbour is not immovable.
+        let w = if last.why.starts_with(STRAYED) { 1 } else { 3 };
+        let (n, weight) = match k {
             Some(k) => {
-                self.fails[k] = (at, self.fails[k].1 + 1);
-                self.fails[k].1
+                let (_, n, weight) = self.fails[k];
+                self.fails[k] = (at, n + 1, weight + w);
+                (n + 1, weight + w)
             }
             None => {
-                self.fails.push((at, 1));
-                1
+                self.fails.push((at, 1, w));
+                (1, w)
             }
         };
         notes.push(format!("build: move to site {site} failed ({}), {n} in a row for this block", last.why));
-        if n >= self.p.max_fails {
+        if weight >= 3 * self.p.max_fails {
             self.skipped.push(at);
             r.skipped_nm.push([at.0, at.1]);
             notes.push(format!(
@@ -264,6 +286,28 @@ impl BuildDirector {
                 at.0, at.1
             ));
         }
+    }
+
+    /// The sites the last overview showed filled that this one shows open, other than the last
+    /// move's own: counted in the report (on the move when `booked`, the move's end line is
+    /// still to be written; otherwise on the last move that ended).
+    fn count_disturbed(&mut self, sites: &[Point], seen: &[(Point, usize)], booked: bool) -> Vec<usize> {
+        let d = disturbed(
+            &self.last_filled,
+            self.last_site,
+            sites,
+            &self.structure.site_species,
+            seen,
+            self.p.radius_nm,
+        );
+        if !d.is_empty() {
+            let mut r = self.report.lock().unwrap_or_else(|p| p.into_inner());
+            r.disturbances += d.len() as u32;
+            if let (false, Some(m)) = (booked, r.moves.last_mut()) {
+                m.disturbed += d.len() as u32;
+            }
+        }
+        d
     }
 
     /// Splits detections into movable blocks and skipped ones (which become fixed obstacles),
@@ -292,10 +336,14 @@ impl BuildDirector {
     }
 
     /// What changed since the last overview, in words.
-    fn changes(&mut self, plan: &Plan, n_blocks: usize, notes: &mut Vec<String>) {
+    fn changes(&mut self, plan: &Plan, n_blocks: usize, disturbed: &[usize], notes: &mut Vec<String>) {
         let filled: Vec<usize> = plan.filled.iter().map(|f| f.0).collect();
         for s in self.last_filled.iter().filter(|s| !filled.contains(s)) {
-            notes.push(format!("build: site {s} is no longer filled (block knocked off): re-planning"));
+            let by = match self.last_site {
+                Some(m) if disturbed.contains(s) => format!("; a disturbance by the move to site {m}"),
+                _ => String::new(),
+            };
+            notes.push(format!("build: site {s} is no longer filled (block knocked off): re-planning{by}"));
         }
         match self.last_count {
             Some(n) if n_blocks > n => notes.push(format!("build: {} new adsorbate(s) in the overview: re-planning", n_blocks - n)),
@@ -338,8 +386,12 @@ impl Director for BuildDirector {
         0.9 * self.structure.clearance_nm
     }
 
+    fn keep_out(&self) -> Vec<KeepOut> {
+        self.tip_keep_out.clone()
+    }
+
     fn strayed(&self, at: (f64, f64)) -> Option<String> {
-        stray(&self.keep_out, at)
+        stray(&self.stray_limits, at)
     }
 
     fn view(&self) -> Option<BuildView> {
@@ -407,8 +459,9 @@ impl Director for BuildDirector {
         let mut pos: Vec<(Point, usize)> = seen.iter().map(|(d, k)| ((d.x_nm, d.y_nm), *k)).collect();
         self.follow_reference(&mut pos, &mut notes);
         let sites = self.structure.lab_sites(self.reference);
+        let disturbed = self.count_disturbed(&sites, &pos, last.is_some());
         if let Some(l) = last {
-            self.book(l, &mut notes);
+            self.book(l, disturbed.len() as u32, &mut notes);
         }
         let (blocks, skipped) = self.split(pos);
         let fixed: Vec<(f64, f64)> = self.reference.iter().copied().chain(skipped.at.iter().copied()).collect();
@@ -424,7 +477,7 @@ impl Director for BuildDirector {
             bounds: self.p.bounds,
         };
         let plan = plan(&input);
-        self.changes(&plan, blocks.at.len() + skipped.at.len(), &mut notes);
+        self.changes(&plan, blocks.at.len() + skipped.at.len(), &disturbed, &mut notes);
         let filled: Vec<usize> = plan.filled.iter().map(|f| f.0).collect();
         let need = self.structure.clearance_nm + self.p.radius_nm;
         notes.extend(self.walls.check(&skipped.at, &sites, &filled, need));
@@ -450,20 +503,29 @@ impl Director for BuildDirector {
             "n": n_plan, "time_s": time_s, "at_s": at_s, "reference_nm": self.reference, "sites_nm": sites, "blocks_nm": blocks.at,
             "block_species": mixed.then_some(&blocks.species), "skipped_species": mixed.then_some(&skipped.species),
             "fixed_nm": fixed, "filled": plan.filled, "moves": plan.moves, "unassigned": plan.unassigned,
-            "blocked": plan.blocked, "last_move": last.or(interrupted.as_ref()).map(|l| serde_json::json!({
+            "blocked": plan.blocked, "disturbed": disturbed, "last_move": last.or(interrupted.as_ref()).map(|l| serde_json::json!({
                 "reached": l.reached, "why": l.why, "manipulations": l.manipulations})),
         }}));
         let first_species = plan.moves.first().map(|m| blocks.species.get(m.block).copied().unwrap_or(0));
         let mut view = view_of(&plan, &sites, &self.skipped, n_plan);
         label_species(&mut view, &self.structure, first_species);
         self.view = Some(view);
-        let Some(m) = plan.moves.first() else {
+        let parked = plan.moves.is_empty().then(|| self.park(&plan, &blocks.at, &fixed, &sites)).flatten();
+        self.parking = parked.is_some();
+        let Some(m) = plan.moves.first().or(parked.as_ref()) else {
             let (why, complete) = self.finish(&plan, &blocks.at, &fixed);
             return Directive::Done { why, notes, complete };
         };
-        let species = first_species.unwrap_or(0);
+        let species = blocks.species.get(m.block).copied().unwrap_or(0);
         let (k, n) = (plan.filled.len(), sites.len());
-        notes.push(format!(
+        let to = m.path_nm.last().copied().unwrap_or(m.from_nm);
+        if self.parking {
+            notes.push(format!(
+                "build: plan {n_plan}: {k} of {n} sites filled; the block at ({:.2}, {:.2}) nm walls in site {} and no site is left for it: parking it at ({:.2}, {:.2}) nm",
+                m.from_nm.0, m.from_nm.1, m.site, to.0, to.1
+            ));
+        } else {
+            notes.push(format!(
             "build: plan {n_plan}: {k} of {n} sites filled, {} moves left; next: {}block at ({:.2}, {:.2}) → site {} ({:.2}, {:.2}) nm via {} waypoint(s)",
             plan.moves.len(),
             self.species_word(species),
@@ -474,9 +536,11 @@ impl Director for BuildDirector {
             sites[m.site].1,
             m.path_nm.len() - 1
         ));
-        self.current = Some((m.site, m.from_nm));
+        }
+        (self.current, self.last_site) = (Some((m.site, m.from_nm)), Some(m.site));
         self.journal(serde_json::json!({"move_start": {"plan": n_plan, "site": m.site, "from_nm": m.from_nm}}));
-        self.keep_out = keep_out(m, &blocks.at, &fixed, self.structure.clearance_nm);
+        self.stray_limits = stray_limits(m, &blocks.at, &fixed, self.structure.clearance_nm);
+        self.tip_keep_out = self.tip_keep_out(m, &blocks, &skipped, &plan, &sites);
         Directive::Move {
             plan: MoietyPlan {
                 position_nm: m.from_nm,
@@ -489,6 +553,39 @@ impl Director for BuildDirector {
 }
 
 impl BuildDirector {
+    /// The keep-out radius of species k, nm (the largest for an adsorbate of no species).
+    fn radius_of(&self, k: Option<usize>) -> f64 {
+        let r = &self.p.keep_out_nm;
+        k.and_then(|k| r.get(k).copied()).unwrap_or_else(|| r.iter().copied().fold(0.0, f64::max))
+    }
+
+    /// What the tip keeps away from during move `m`: every other block, the skipped ones, the
+    /// reference and the filled sites, each with its species' radius.
+    fn tip_keep_out(&self, m: &Move, blocks: &Labelled, skipped: &Labelled, plan: &Plan, sites: &[Point]) -> Vec<KeepOut> {
+        let ko = |at: Point, k: Option<usize>| KeepOut {
+            at,
+            radius_nm: self.radius_of(k),
+        };
+        let others = (0..blocks.at.len())
+            .filter(|&j| j != m.block)
+            .map(|j| ko(blocks.at[j], blocks.species.get(j).copied()));
+        let skipped = skipped.at.iter().zip(&skipped.species).map(|(&p, &k)| ko(p, Some(k)));
+        // The site the moving block leaves (a repair moves a filled neighbour) is no obstacle.
+        let filled = (plan.filled.iter().filter(|f| f.1 != m.block)).map(|&(s, _)| ko(sites[s], self.structure.site_species.get(s).copied()));
+        others.chain(skipped).chain(self.reference.map(|r| ko(r, None))).chain(filled).collect()
+    }
+
+    /// A parking move when the plan is blocked by a block that moves in no plan (`park.rs`);
+    /// at most two a site, so parking never loops.
+    fn park(&mut self, plan: &Plan, blocks: &[Point], fixed: &[Point], sites: &[Point]) -> Option<Move> {
+        if self.parks >= 2 * sites.len() {
+            return None;
+        }
+        let m = park_move(plan, blocks, fixed, sites, (self.structure.clearance_nm, self.p.radius_nm), self.p.bounds)?;
+        self.parks += 1;
+        Some(m)
+    }
+
     /// The end of the build: complete, or why it stopped short.
     fn finish(&mut self, plan: &Plan, blocks: &[(f64, f64)], fixed: &[(f64, f64)]) -> (String, bool) {
         let mut r = self.report.lock().unwrap_or_else(|p| p.into_inner());
@@ -508,71 +605,5 @@ impl BuildDirector {
         };
         r.stopped = Some(why.clone());
         (format!("build stopped short: {k} of {n} sites filled; {why}"), false)
-    }
-}
-
-/// The structure as build.jsonl's first line records it (and a resume compares its copy with).
-pub fn journalled(s: &Structure) -> serde_json::Value {
-    serde_json::json!({
-        "sites_nm": s.sites_nm, "reference_nm": s.reference_nm, "species": s.species,
-        "clearance_nm": s.clearance_nm, "order": s.order,
-    })
-}
-
-/// Every other moiety of the overview with the least distance the moving block may come to it:
-/// half of what its route keeps (at most half the clearance). Closer, a pulse meant for the block
-/// may move the neighbour (the simulator's pulse reaches 3 nm) and the two end up touching, where
-/// detection and tracking can no longer tell them apart.
-fn keep_out(m: &Move, blocks: &[Point], fixed: &[Point], clearance: f64) -> Vec<(Point, f64)> {
-    blocks
-        .iter()
-        .enumerate()
-        .filter(|&(j, _)| j != m.block)
-        .map(|(_, &c)| c)
-        .chain(fixed.iter().copied())
-        .map(|c| (c, STRAY_FRACTION * clearance.min(min_clearance(m.from_nm, &m.path_nm, c))))
-        .collect()
-}
-
-/// Why a block at `at` has strayed: the first moiety it is closer to than allowed.
-fn stray(keep_out: &[(Point, f64)], at: Point) -> Option<String> {
-    let (c, lim) = keep_out.iter().find(|(c, lim)| (c.0 - at.0).hypot(c.1 - at.1) < *lim)?;
-    Some(format!(
-        "strayed to ({:.2}, {:.2}) nm, {:.2} nm from the moiety at ({:.2}, {:.2}) nm (kept: ≥ {lim:.2} nm)",
-        at.0,
-        at.1,
-        (c.0 - at.0).hypot(c.1 - at.1),
-        c.0,
-        c.1
-    ))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_move_strays_within_half_of_what_its_route_keeps() {
-        let m = Move {
-            block: 0,
-            site: 0,
-            from_nm: (0.0, 0.0),
-            path_nm: vec![(10.0, 0.0)],
-        };
-        // Block 1 is passed at 3 nm (limit: half the 2.5 nm clearance), block 2 starts 1.2 nm
-        // off (limit 0.6 nm), the fixed adsorbate is 5.4 nm from the route's end.
-        let blocks = [(0.0, 0.0), (5.0, 3.0), (0.0, -1.2)];
-        let k = keep_out(&m, &blocks, &[(12.0, 5.0)], 2.5);
-        let lims: Vec<f64> = k.iter().map(|c| c.1).collect();
-        assert_eq!(lims.len(), 3, "the moving block is not its own obstacle");
-        assert!(
-            (lims[0] - 1.25).abs() < 1e-9 && (lims[1] - 0.6).abs() < 1e-9 && (lims[2] - 1.25).abs() < 1e-9,
-            "{lims:?}"
-        );
-        assert_eq!(stray(&k, (0.0, 0.0)), None, "where it starts");
-        assert_eq!(stray(&k, (5.0, 1.5)), None, "inside the clearance, but not half way");
-        let why = stray(&k, (5.0, 2.0)).expect("1 nm from block 1");
-        assert!(why.contains("(5.00, 3.00)"), "{why}");
-        assert!(stray(&k, (0.3, -0.8)).expect("0.5 nm from block 2").contains("(0.00, -1.20)"));
     }
 }

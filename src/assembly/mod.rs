@@ -5,7 +5,10 @@
 pub mod assign;
 pub mod build_log;
 pub mod director;
+pub mod disturb;
+pub mod labelled;
 pub mod overview;
+pub mod park;
 pub mod plan;
 pub mod plan_view;
 pub mod report;
@@ -13,6 +16,7 @@ pub mod resume;
 pub mod route;
 pub mod scatter;
 pub mod species;
+pub mod stray;
 pub mod structure;
 pub mod symbol;
 pub mod walls;

@@ -83,9 +83,26 @@ pub struct Plan {
 /// Least route searches when looking for a safe order (each is a Dijkstra over a small graph).
 const SEARCH_BUDGET: usize = 3000;
 
-/// Plans the rest of a build.
+/// Plans the rest of a build; when no safe order exists, re-orders by [`repair`] (a filled
+/// neighbour moves into the site it walls in) if that goes further.
 pub fn plan(p: &PlanInput) -> Plan {
+    let q = plan_unrepaired(p);
+    match q.blocked {
+        // A fixed order is the user's: it is kept, not repaired.
+        Some(_) if p.order.is_none() => repair(p, &q).unwrap_or(q),
+        _ => q,
+    }
+}
+
+/// [`plan`] without the repairs (what a repair plans after its first move).
+fn plan_unrepaired(p: &PlanInput) -> Plan {
     let filled = filled_sites(p);
+    plan_with_pairs(p, assignment(p, &filled))
+}
+
+/// The (site, block) pairs of least total travel: every free block to an open site of its
+/// species.
+fn assignment(p: &PlanInput, filled: &[(usize, usize)]) -> Vec<(usize, usize)> {
     let taken: Vec<usize> = filled.iter().map(|f| f.1).collect();
     let free: Vec<usize> = (0..p.blocks.len()).filter(|b| !taken.contains(b)).collect();
     let open: Vec<usize> = (0..p.sites.len()).filter(|s| filled.iter().all(|f| f.0 != *s)).collect();
@@ -94,8 +111,15 @@ pub fn plan(p: &PlanInput) -> Plan {
     let fk: Vec<usize> = free.iter().map(|&b| block_kind(p, b)).collect();
     let ok: Vec<usize> = open.iter().map(|&s| site_kind(p, s)).collect();
     let a = assign_by_species(&fb, &fk, &os, &ok);
-    let pairs: Vec<(usize, usize)> = a.iter().enumerate().filter_map(|(k, b)| b.map(|b| (open[k], free[b]))).collect();
-    let unassigned = a.iter().enumerate().filter(|(_, b)| b.is_none()).map(|(k, _)| open[k]).collect();
+    a.iter().enumerate().filter_map(|(k, b)| b.map(|b| (open[k], free[b]))).collect()
+}
+
+/// The plan that moves the given (site, block) pairs; open sites without a pair are unassigned.
+fn plan_with_pairs(p: &PlanInput, pairs: Vec<(usize, usize)>) -> Plan {
+    let filled = filled_sites(p);
+    let unassigned = (0..p.sites.len())
+        .filter(|s| filled.iter().all(|f| f.0 != *s) && pairs.iter().all(|q| q.0 != *s))
+        .collect();
     let (moves, blocked) = order(p, &filled, pairs);
     Plan {
         filled,
@@ -103,6 +127,18 @@ pub fn plan(p: &PlanInput) -> Plan {
         unassigned,
         blocked,
     }
+}
+
+/// The move of block b to site s with every other moiety where `p` has it.
+fn try_move_in(p: &PlanInput, b: usize, s: usize) -> Result<Move, Blocked> {
+    let mut w = World {
+        at: p.blocks.to_vec(),
+        on_site: vec![None; p.blocks.len()],
+    };
+    for (site, block) in filled_sites(p) {
+        w.on_site[block] = Some(site);
+    }
+    try_move(p, &w, s, b, &[])
 }
 
 /// The species of site s (0 when unlabelled).
@@ -157,69 +193,89 @@ fn order(p: &PlanInput, filled: &[(usize, usize)], mut pairs: Vec<(usize, usize)
     let c = centroid(p.sites);
     let dc = |b: usize| (p.blocks[b].0 - c.0).hypot(p.blocks[b].1 - c.1);
     pairs.sort_by(|a, b| dc(a.1).total_cmp(&dc(b.1)));
+    let strict = search(p, &w, &pairs, false);
+    if strict.1.is_none() {
+        return strict;
+    }
+    // Two blocks that wall in each other's site (both dropped inside a dense patch): a block
+    // still to be moved may stand within the clearance of a site, as with a fixed order.
+    let relaxed = search(p, &w, &pairs, true);
+    if relaxed.1.is_none() { relaxed } else { strict }
+}
+
+/// The depth-first search for a safe order from `w`; with `relaxed`, the blocks still to be
+/// moved do not wall in a site.
+fn search(p: &PlanInput, w: &World, pairs: &[(usize, usize)], relaxed: bool) -> (Vec<Move>, Option<Blocked>) {
     let mut best: (Vec<Move>, Option<Blocked>) = (vec![], None);
     let mut budget = SEARCH_BUDGET;
     let mut moves = Vec::new();
-    if dfs(
-        p,
-        &mut w.clone(),
-        &pairs,
-        &mut vec![false; pairs.len()],
-        &mut moves,
-        &mut best,
-        &mut budget,
-    ) {
+    let mut s = Search { p, pairs, relaxed };
+    if s.dfs(&mut w.clone(), &mut vec![false; pairs.len()], &mut moves, &mut best, &mut budget) {
         return (moves, None);
     }
     if best.1.is_none() {
         // The budget ran out before any dead end was seen: the greedy order says how far it gets.
-        return sequence(p, &mut w, &pairs, false);
+        return sequence(p, &mut w.clone(), pairs, relaxed);
     }
     best
 }
 
-/// Depth-first search for a safe order; keeps the longest partial order and its blocker.
-fn dfs(
-    p: &PlanInput,
-    w: &mut World,
-    pairs: &[(usize, usize)],
-    done: &mut Vec<bool>,
-    moves: &mut Vec<Move>,
-    best: &mut (Vec<Move>, Option<Blocked>),
-    budget: &mut usize,
-) -> bool {
-    if moves.len() == pairs.len() {
-        return true;
-    }
-    let mut first_block = None;
-    for k in 0..pairs.len() {
-        if done[k] || *budget == 0 {
-            continue;
+/// What the depth-first search works on.
+struct Search<'a, 'b> {
+    p: &'a PlanInput<'b>,
+    pairs: &'a [(usize, usize)],
+    relaxed: bool,
+}
+
+impl Search<'_, '_> {
+    /// Depth-first search for a safe order; keeps the longest partial order and its blocker.
+    fn dfs(
+        &mut self,
+        w: &mut World,
+        done: &mut Vec<bool>,
+        moves: &mut Vec<Move>,
+        best: &mut (Vec<Move>, Option<Blocked>),
+        budget: &mut usize,
+    ) -> bool {
+        let (p, pairs) = (self.p, self.pairs);
+        if moves.len() == pairs.len() {
+            return true;
         }
-        *budget -= 1;
-        let (s, b) = pairs[k];
-        match try_move(p, w, s, b, &[]) {
-            Ok(m) => {
-                let saved = (w.at[b], w.on_site[b]);
-                (w.at[b], w.on_site[b]) = (p.sites[s], Some(s));
-                done[k] = true;
-                moves.push(m);
-                if dfs(p, w, pairs, done, moves, best, budget) {
-                    return true;
+        let mut first_block = None;
+        for k in 0..pairs.len() {
+            if done[k] || *budget == 0 {
+                continue;
+            }
+            *budget -= 1;
+            let (s, b) = pairs[k];
+            let later: Vec<usize> = if self.relaxed {
+                (0..pairs.len()).filter(|&q| !done[q] && q != k).map(|q| pairs[q].1).collect()
+            } else {
+                vec![]
+            };
+            match try_move(p, w, s, b, &later) {
+                Ok(m) => {
+                    let saved = (w.at[b], w.on_site[b]);
+                    (w.at[b], w.on_site[b]) = (p.sites[s], Some(s));
+                    done[k] = true;
+                    moves.push(m);
+                    if self.dfs(w, done, moves, best, budget) {
+                        return true;
+                    }
+                    moves.pop();
+                    done[k] = false;
+                    (w.at[b], w.on_site[b]) = saved;
                 }
-                moves.pop();
-                done[k] = false;
-                (w.at[b], w.on_site[b]) = saved;
-            }
-            Err(blk) => {
-                first_block.get_or_insert(blk);
+                Err(blk) => {
+                    first_block.get_or_insert(blk);
+                }
             }
         }
+        if first_block.is_some() && (best.1.is_none() || moves.len() > best.0.len()) {
+            *best = (moves.clone(), first_block);
+        }
+        false
     }
-    if first_block.is_some() && (best.1.is_none() || moves.len() > best.0.len()) {
-        *best = (moves.clone(), first_block);
-    }
-    false
 }
 
 /// The pairs in the given order; stops at the first that has no safe route. With `fixed` (the
@@ -285,6 +341,46 @@ fn centroid(sites: &[(f64, f64)]) -> (f64, f64) {
     let n = sites.len().max(1) as f64;
     let (x, y) = sites.iter().fold((0.0, 0.0), |a, s| (a.0 + s.0, a.1 + s.1));
     (x / n, y / n)
+}
+
+// The repair: when no safe order exists because a filled neighbour walls in a site (a block
+// knocked off an inner site of a dense patch, or a block trapped inside a closed ring), the
+// build re-orders instead of stopping: that neighbour's block moves into the walled site first,
+// and its own site, now on the edge of what is built, is filled later from outside. It is taken
+// only when the plan it leads to goes further than the blocked one.
+
+/// A better plan than `blocked_plan` by the repair, if there is one.
+fn repair(p: &PlanInput, blocked_plan: &Plan) -> Option<Plan> {
+    let b = blocked_plan.blocked?;
+    let Obstacle::Site(s) = b.obstacle else { return None };
+    move_neighbour_in(p, blocked_plan, b, s).filter(|q| reach(q) > reach(blocked_plan))
+}
+
+/// How far a plan goes: moves it can make, and whether it ends unblocked.
+fn reach(q: &Plan) -> (bool, usize) {
+    (q.blocked.is_none(), q.moves.len())
+}
+
+/// The block on filled site `s` moves into the walled site `b.site` first; then the rest.
+fn move_neighbour_in(p: &PlanInput, blocked_plan: &Plan, b: Blocked, s: usize) -> Option<Plan> {
+    let &(_, on_s) = blocked_plan.filled.iter().find(|f| f.0 == s)?;
+    if block_kind(p, on_s) != site_kind(p, b.site) {
+        return None;
+    }
+    let first = try_move_in(p, on_s, b.site).ok()?;
+    let mut blocks = p.blocks.to_vec();
+    blocks[on_s] = p.sites[b.site];
+    let after = PlanInput {
+        blocks: &blocks,
+        ..p.clone()
+    };
+    let rest = plan_unrepaired(&after);
+    Some(Plan {
+        filled: blocked_plan.filled.clone(),
+        moves: std::iter::once(first).chain(rest.moves).collect::<Vec<Move>>(),
+        unassigned: rest.unassigned,
+        blocked: rest.blocked,
+    })
 }
 
 #[cfg(test)]

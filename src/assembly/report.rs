@@ -46,6 +46,8 @@ pub struct MoveReport {
     pub reached: bool,
     /// How it ended.
     pub why: String,
+    /// Blocks this move knocked off their sites (seen at the next overview).
+    pub disturbed: u32,
 }
 
 /// The state of a build, updated at every overview.
@@ -64,6 +66,8 @@ pub struct BuildReport {
     pub moves: Vec<MoveReport>,
     /// Plans made (the first and every re-plan).
     pub plans: u32,
+    /// Blocks knocked off their sites by a move that was not their own, in all.
+    pub disturbances: u32,
     /// Blocks skipped after failing too often, lab nm.
     pub skipped_nm: Vec<[f64; 2]>,
     /// Blocks seen in the last overview, lab nm.
@@ -165,6 +169,11 @@ impl BuildReport {
             plural(self.plans as usize, "plan", "plans")
         );
         let _ = writeln!(s, "manipulations per move that reached its site: {per:?}");
+        let _ = writeln!(
+            s,
+            "disturbances: {} (blocks knocked off their sites by another block's move)",
+            self.disturbances
+        );
         let t = crate::instrument::ledger::InstrumentTime {
             instrument_s: self.instrument_s,
             imaging_s: self.imaging_s,

@@ -41,6 +41,8 @@ pub struct Previous {
     started: Option<u32>,
     /// Sites filled at the last plan.
     pub filled: Vec<usize>,
+    /// Blocks knocked off their sites by another block's move, over every plan.
+    pub disturbances: u32,
     /// Bytes of complete lines (a torn last line is cut before appending).
     pub good_len: u64,
     /// Bytes of a torn last line (a kill mid-write), dropped: the resume says so.
@@ -209,6 +211,7 @@ fn move_report(site: usize, m: &Value, key: &str) -> Result<MoveReport, String> 
             .as_bool()
             .ok_or_else(|| format!("{key}.reached = {}: allowed: true or false", m["reached"]))?,
         why: m["why"].as_str().unwrap_or_default().chars().take(500).collect(),
+        disturbed: m["disturbed"].as_u64().map_or(0, |n| n.min(MAX_BLOCKS as u64) as u32),
     })
 }
 
@@ -228,6 +231,8 @@ fn take_plan(p: &mut Previous, plan: &Value) -> Result<(), String> {
         )
     })? as u32;
     p.last_plan_time = plan["time_s"].as_f64().zip(plan["at_s"].as_f64());
+    let knocked = plan["disturbed"].as_array().map_or(0, Vec::len).min(MAX_BLOCKS);
+    p.disturbances = p.disturbances.saturating_add(knocked as u32);
     if let Some((t, at)) = p.last_plan_time
         && !((0.0..=MAX_TIME_S).contains(&t) && at.is_finite() && at >= 0.0)
     {

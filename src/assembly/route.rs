@@ -64,6 +64,7 @@ pub fn path(from: (f64, f64), to: (f64, f64), obstacles: &[(f64, f64)], clearanc
     // neighbour the last leg must come in from the side away from it.
     let mut nodes = waypoints(obstacles, clearance, bounds);
     nodes.extend(approaches(to, obstacles, clearance, bounds));
+    nodes.extend(escapes(from, obstacles, clearance, bounds));
     // Node 0 is the start, 1 the target, then the waypoints.
     let at = |k: usize| match k {
         0 => from,
@@ -119,6 +120,28 @@ fn approaches(to: (f64, f64), obstacles: &[(f64, f64)], clearance: f64, bounds: 
             })
         })
         .filter(|&p| inside(p) && obstacles.iter().all(|o| (o.0 - p.0).hypot(o.1 - p.1) >= clearance))
+        .collect()
+}
+
+/// Points a block that starts within the clearance of an obstacle (wedged in among placed
+/// blocks) can leave by: around it out to one clearance, each no nearer to any obstacle than the
+/// start is (or the clearance), so a route through them never passes one closer than it began.
+fn escapes(from: (f64, f64), obstacles: &[(f64, f64)], clearance: f64, bounds: [f64; 4]) -> Vec<(f64, f64)> {
+    let d = |o: &(f64, f64), p: (f64, f64)| (o.0 - p.0).hypot(o.1 - p.1);
+    if obstacles.iter().all(|o| d(o, from) >= clearance) {
+        return Vec::new();
+    }
+    let inside = |p: (f64, f64)| p.0 >= bounds[0] && p.0 <= bounds[2] && p.1 >= bounds[1] && p.1 <= bounds[3];
+    let keeps = |p: (f64, f64)| obstacles.iter().all(|o| d(o, p) >= clearance.min(d(o, from)));
+    [0.25, 0.5, 0.75, 1.0]
+        .into_iter()
+        .flat_map(|k| {
+            (0..APPROACHES).map(move |j| {
+                let a = std::f64::consts::TAU * j as f64 / APPROACHES as f64;
+                (from.0 + k * clearance * a.cos(), from.1 + k * clearance * a.sin())
+            })
+        })
+        .filter(|&p| inside(p) && keeps(p))
         .collect()
 }
 

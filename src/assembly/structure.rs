@@ -60,6 +60,15 @@ pub struct Structure {
 pub const DEFAULT_CLEARANCE_NM: f64 = 2.5;
 
 impl Structure {
+    /// The structure as build.jsonl's first line records it (and a resume compares its copy
+    /// with).
+    pub fn journalled(&self) -> serde_json::Value {
+        serde_json::json!({
+            "sites_nm": self.sites_nm, "reference_nm": self.reference_nm, "species": self.species,
+            "clearance_nm": self.clearance_nm, "order": self.order,
+        })
+    }
+
     /// Reads and validates a structure file; errors name the file, the key and the range.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let base = path.parent().unwrap_or(Path::new(""));

@@ -72,6 +72,47 @@ fn check_sites(path: &std::path::Path, structure: &Structure, sites: &[(f64, f64
     Ok(())
 }
 
+/// The least clearance a species' input allows, nm, and why: its keep-out radius (closer, a
+/// block on its site would be inside its neighbour's keep-out); in lateral mode also the drag's
+/// start behind the block, offset_factor × max(l, w) (a neighbour closer to a site than that is
+/// in the way of every drag that comes in from its side). At least 1 nm (touching moieties).
+fn least_clearance(input: &Input) -> (f64, String) {
+    let m = &input.raw.moiety;
+    let mut least = (m.keep_out(), format!("its moiety.keep_out_nm, {:.2} nm", m.keep_out()));
+    if input.raw.mode == crate::config::input::Mode::Lateral {
+        let start = m.length_nm.max(m.width_nm) * input.raw.lateral.offset_factor;
+        if start > least.0 {
+            least = (
+                start,
+                format!("a drag starts lateral.offset_factor × max(l, w) = {start:.2} nm behind its block"),
+            );
+        }
+    }
+    if least.0 < 1.0 {
+        least = (1.0, "closer than 1 nm two moieties touch".into());
+    }
+    least
+}
+
+/// The structure's clearance against each species' least ([`least_clearance`]).
+fn check_clearance(path: &std::path::Path, structure: &Structure, inputs: &[Input]) -> anyhow::Result<()> {
+    for (k, input) in inputs.iter().enumerate() {
+        let (least, why) = least_clearance(input);
+        if structure.clearance_nm < least - 1e-9 {
+            let whose = match structure.species_names.get(k) {
+                Some(n) if inputs.len() > 1 => format!("species {n} in {} mode", input.raw.mode.name()),
+                _ => format!("{} mode", input.raw.mode.name()),
+            };
+            bail!(
+                "{}: clearance_nm = {}: allowed: at least {least:.2} nm for {whose} ({why}) … 10 nm",
+                path.display(),
+                structure.clearance_nm
+            );
+        }
+    }
+    Ok(())
+}
+
 /// Goals reached as events.jsonl records them (`"kind":"goal_reached"` lines).
 fn goals_in_events(path: &std::path::Path) -> u64 {
     let text = crate::util::read_text(path).unwrap_or_default();
@@ -82,7 +123,7 @@ fn goals_in_events(path: &std::path::Path) -> u64 {
 /// (build.jsonl's first line): an edited copy would change the build under the plans made.
 fn check_copy(copy: &std::path::Path, now: &Structure, started: Option<&serde_json::Value>) -> anyhow::Result<()> {
     let Some(started) = started else { return Ok(()) };
-    let now = crate::assembly::director::journalled(now);
+    let now = now.journalled();
     for key in ["sites_nm", "reference_nm", "species", "clearance_nm", "order"] {
         if now[key] != started[key] {
             bail!(
@@ -148,14 +189,20 @@ struct Opened {
 }
 
 /// How the moves are run, from the flags and the overview.
-fn params(args: &BuildArgs, radius_nm: f64, frame: ScanFrame) -> BuildParams {
+fn params(args: &BuildArgs, radius_nm: f64, frame: ScanFrame, keep_out_nm: Vec<f64>) -> BuildParams {
     BuildParams {
         radius_nm,
+        keep_out_nm,
         overview: frame,
         bounds: inner(&frame, 1.0),
         move_budget: args.move_budget,
         max_fails: args.max_fails,
     }
+}
+
+/// Each species' keep-out radius, nm.
+fn keep_outs(inputs: &[Input]) -> Vec<f64> {
+    inputs.iter().map(|i| i.raw.moiety.keep_out()).collect()
 }
 
 /// The simulator puts the structure's reference adsorbate where it was last seen.
@@ -186,6 +233,7 @@ fn open_new(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Opened> 
     let sites = structure.lab_sites(None);
     let reach = sp.inputs.iter().map(Input::a_max_nm).fold(1.0, f64::max);
     check_sites(path, &structure, &sites, &settings, reach)?;
+    check_clearance(path, &structure, &sp.inputs)?;
     let radius = input.raw.goal.radius_nm;
     let frame = overview_frame(&sites, &settings);
     // The session of a build: no moieties of its own (the director gives them), one lap.
@@ -205,8 +253,12 @@ fn open_new(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Opened> 
     eprintln!("run directory: {}", dir.display());
     let text = crate::util::read_text(path).with_context(|| format!("read {}", path.display()))?;
     crate::util::atomic_write(&dir.join(STRUCTURE_COPY), text.as_bytes()).with_context(|| format!("copy the structure into {}", dir.display()))?;
-    let (mut director, report) =
-        BuildDirector::new(structure, params(args, radius, frame), Some(dir.join(BUILD_JOURNAL))).map_err(anyhow::Error::msg)?;
+    let (mut director, report) = BuildDirector::new(
+        structure,
+        params(args, radius, frame, keep_outs(&sp.inputs)),
+        Some(dir.join(BUILD_JOURNAL)),
+    )
+    .map_err(anyhow::Error::msg)?;
     if settings.instrument.kind == InstrumentKind::Sim {
         // The simulated surface, so a build cut off before its first plan resumes on it.
         let at: Vec<(f64, f64)> = blocks.iter().map(|b| b.position_nm).collect();
@@ -312,7 +364,8 @@ fn open_resumed(args: &BuildArgs, path: &std::path::Path) -> anyhow::Result<Open
     let journal = Journal::reopen(r.dir, &cfg).map_err(anyhow::Error::msg)?;
     let dir = journal.dir().path.clone();
     cfg.run_dir = Some(dir.clone());
-    let p = params(args, r.input.raw.goal.radius_nm, frame);
+    let inputs: Vec<Input> = std::iter::once(r.input.clone()).chain(cfg.species.iter().cloned()).collect();
+    let p = params(args, r.input.raw.goal.radius_nm, frame, keep_outs(&inputs));
     let before = crate::session::journal::status::read(journal.dir()).ok().flatten();
     let instrument_before = before.map_or_else(Default::default, |s| (s.instrument_total(), s.unrecorded.instrument_s));
     let (director, report) = BuildDirector::resume(structure, p, dir.join(BUILD_JOURNAL), &prev, total, time_before_s).map_err(anyhow::Error::msg)?;

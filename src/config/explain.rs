@@ -171,6 +171,13 @@ pub const KEYS: &[KeyDoc] = &[
         "1.1.2"
     ),
     k!(
+        "moiety.keep_out_nm",
+        "nm",
+        "0 … 10 (absent: max(l, w) / 2 + 0.5)",
+        "in a build no tip action (pulse position, drag segment) comes closer to this species (docs/build.md)",
+        "ours"
+    ),
+    k!(
         "moiety.isotropic",
         "-",
         "true/false",
@@ -329,8 +336,9 @@ mod tests {
         for k in &keys {
             assert!(documented.contains(&k.as_str()), "undocumented key {k}");
         }
-        for k in documented.iter().filter(|k| !k.starts_with("mask.")) {
-            // mask.vertical / mask.lateral are the per-mode form, absent from the default file.
+        for k in documented.iter().filter(|k| !k.starts_with("mask.") && **k != "moiety.keep_out_nm") {
+            // mask.vertical / mask.lateral are the per-mode form, absent from the default file;
+            // moiety.keep_out_nm is absent until given (its default is derived from the size).
             assert!(keys.iter().any(|x| x == k), "documented key {k} does not exist");
         }
     }

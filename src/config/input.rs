@@ -270,6 +270,22 @@ pub struct MoietyFile {
     pub width_nm: f64,
     /// No readable orientation (adatom): φ is measured from the lab x axis.
     pub isotropic: bool,
+    /// No tip action of a build comes closer to this species than this, nm (None: half its
+    /// larger size plus [`TIP_REACH_NM`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub keep_out_nm: Option<f64>,
+}
+
+/// How far beyond a moiety's edge a tip action still acts on it, nm: the tunnelling current
+/// and the field concentrate within about this of the apex.
+pub const TIP_REACH_NM: f64 = 0.5;
+
+impl MoietyFile {
+    /// The keep-out radius around this species, nm: given, or half its larger size plus the
+    /// tip's reach.
+    pub fn keep_out(&self) -> f64 {
+        self.keep_out_nm.unwrap_or(self.length_nm.max(self.width_nm) / 2.0 + TIP_REACH_NM)
+    }
 }
 
 impl Default for MoietyFile {
@@ -278,6 +294,7 @@ impl Default for MoietyFile {
             length_nm: 1.5,
             width_nm: 1.0,
             isotropic: false,
+            keep_out_nm: None,
         }
     }
 }

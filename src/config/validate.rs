@@ -25,6 +25,8 @@ const MAX_GOAL_RADIUS_NM: f64 = 10.0;
 const MIN_MOIETY_NM: f64 = 0.1;
 /// Largest moiety: the biggest molecules manipulated so are a few nm.
 const MAX_MOIETY_NM: f64 = 20.0;
+/// Largest keep-out radius: farther than the action box's reach it keeps nothing out.
+const MAX_KEEP_OUT_NM: f64 = 10.0;
 /// Largest reward scale factor.
 const MAX_REWARD_SCALE: f64 = 1000.0;
 
@@ -130,6 +132,9 @@ impl InputFile {
         check_range("lateral.offset_factor", self.lateral.offset_factor, 0.0, 10.0, "0 <= offset_factor <= 10")?;
         check_range("moiety.length_nm", self.moiety.length_nm, MIN_MOIETY_NM, MAX_MOIETY_NM, "0.1 … 20 nm")?;
         check_range("moiety.width_nm", self.moiety.width_nm, MIN_MOIETY_NM, MAX_MOIETY_NM, "0.1 … 20 nm")?;
+        if let Some(k) = self.moiety.keep_out_nm {
+            check_range("moiety.keep_out_nm", k, 0.0, MAX_KEEP_OUT_NM, "0 … 10 nm (0: no keep-out)")?;
+        }
         check_range_open("reward.k_move", self.reward.k_move, MAX_REWARD_SCALE, "0 < k_move <= 1000")?;
         check_range_open("reward.c_prec", self.reward.c_prec, MAX_REWARD_SCALE, "0 < c_prec <= 1000")?;
         check_range(

@@ -2,6 +2,7 @@
 //! moiety's pose. Angles are degrees, counter-clockwise from lab x.
 
 pub mod frames;
+pub mod keep_out;
 pub mod labels;
 
 use serde::{Deserialize, Serialize};

@@ -140,6 +140,17 @@ impl SimHandle {
             m.on_surface = true;
         }
     }
+
+    /// Puts the picked-up moiety last seen nearest `pose` back there; false when none is off
+    /// the surface.
+    pub fn redeposit_lifted(&self, pose: Pose) -> bool {
+        let mut w = self.world();
+        let d = |m: &SimMoiety| (m.pose.x - pose.x).hypot(m.pose.y - pose.y);
+        let lifted = w.moieties.iter_mut().filter(|m| !m.on_surface).min_by(|a, b| d(a).total_cmp(&d(b)));
+        let Some(m) = lifted else { return false };
+        (m.pose, m.on_surface) = (pose, true);
+        true
+    }
 }
 
 /// The simulated instrument.
@@ -398,6 +409,7 @@ impl Instrument for SimInstrument {
                     if m.isotropic {
                         new.theta_deg = m.pose.theta_deg;
                     }
+                    let new = stop_at_contact(&w.moieties, i, new);
                     let moved = new != m.pose;
                     self.world().moieties[i].pose = new;
                     moved
@@ -456,6 +468,7 @@ impl Instrument for SimInstrument {
             .filter(|&i| on_path(&w.moieties[i].pose, s, e, 0.6));
         if let Some(i) = hit {
             let (pose, outcome) = model_for(&self.models, &w.moieties[i]).drag(w.moieties[i].pose, d.bias_mv, d.approach_nm, e, &mut self.rng);
+            let pose = stop_at_contact(&w.moieties, i, pose);
             let mut wm = self.world();
             wm.moieties[i].pose = pose;
             if outcome == LateralOutcome::PickedUp {
@@ -489,6 +502,44 @@ impl Instrument for SimInstrument {
         w.approach_nm = 0.0;
         w.log.push(SimCall::SafeState);
         Ok(())
+    }
+}
+
+/// Moiety `i`'s new pose, stopped where it first touches another moiety on its way (centres
+/// the mean of their widths apart): two adsorbates never overlap, the one that moves stops at
+/// the other (docs/simulator.md, "Neighbours"). One already touching at the start is passed.
+fn stop_at_contact(all: &[SimMoiety], i: usize, new: Pose) -> Pose {
+    let old = all[i].pose;
+    let (dx, dy) = (new.x - old.x, new.y - old.y);
+    let len2 = dx * dx + dy * dy;
+    if len2 == 0.0 {
+        return new;
+    }
+    let mut first = 1.0f64;
+    for o in all.iter().enumerate().filter(|(j, o)| *j != i && o.on_surface).map(|(_, o)| o) {
+        let c = (all[i].width_nm + o.width_nm) / 2.0;
+        let (fx, fy) = (old.x - o.pose.x, old.y - o.pose.y);
+        let start2 = fx * fx + fy * fy;
+        if start2 < c * c {
+            continue;
+        }
+        // |f + t·d| = c: the smaller root, when it lies on the way.
+        let b = fx * dx + fy * dy;
+        let disc = b * b - len2 * (start2 - c * c);
+        if disc >= 0.0 {
+            let t = (-b - disc.sqrt()) / len2;
+            if (0.0..first).contains(&t) {
+                first = t;
+            }
+        }
+    }
+    if first >= 1.0 {
+        return new;
+    }
+    Pose {
+        x: old.x + first * dx,
+        y: old.y + first * dy,
+        ..new
     }
 }
 

@@ -328,7 +328,8 @@ impl Agent {
         if refused.is_empty() {
             return Some(self.choose(s));
         }
-        let allowed: Vec<usize> = (0..self.actions.len()).filter(|a| !refused.contains(a)).collect();
+        let banned = banned(refused, self.actions.len());
+        let allowed: Vec<usize> = (0..self.actions.len()).filter(|&a| !banned[a]).collect();
         if allowed.is_empty() {
             return None;
         }
@@ -568,6 +569,15 @@ impl Sweep {
         sw.contiguous_from = (consecutive && !sw.active.is_empty()).then_some(first);
         sw
     }
+}
+
+/// `refused` as one flag per action: a build's keep-out refuses hundreds at once.
+fn banned(refused: &[usize], n: usize) -> Vec<bool> {
+    let mut out = vec![false; n];
+    for &a in refused.iter().filter(|&&a| a < n) {
+        out[a] = true;
+    }
+    out
 }
 
 mod policy;

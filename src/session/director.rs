@@ -5,6 +5,7 @@
 
 use super::build_view::{BuildView, Interrupt};
 use super::plan::MoietyPlan;
+use crate::geom::keep_out::KeepOut;
 use crate::image::ScanFrame;
 use crate::vision::Detection;
 
@@ -68,6 +69,12 @@ pub trait Director: Send {
     fn strayed(&self, at: (f64, f64)) -> Option<String> {
         let _ = at;
         None
+    }
+    /// What the tip must keep away from during the move under way: every other moiety and
+    /// filled site with its keep-out radius (`session/run/keep_out.rs` masks the actions that
+    /// would touch one).
+    fn keep_out(&self) -> Vec<KeepOut> {
+        Vec::new()
     }
     /// The plan for front-ends (sites, links, route, progress).
     fn view(&self) -> Option<BuildView> {

@@ -29,7 +29,7 @@ pub mod streak;
 pub use crate::geom::wrap_deg;
 pub use found::{Detection, Report, Shape};
 pub use params::{DetectParams, Expected, Polarity};
-pub use pipeline::{detect, detect_all, find_moiety};
+pub use pipeline::{detect, detect_all, find_moiety, find_moiety_apart};
 pub use species::{SpeciesProfile, check_distinguishable, detect_species};
 
 #[cfg(test)]

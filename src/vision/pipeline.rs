@@ -12,12 +12,31 @@ pub fn detect_all(img: &ScanImage, p: &DetectParams) -> Vec<Detection> {
 
 /// The moiety nearest `expected` (lab nm) within `search_radius_nm`, with orientation read when !isotropic.
 pub fn find_moiety(img: &ScanImage, expected: (f64, f64), search_radius_nm: f64, isotropic: bool, p: &DetectParams) -> Option<Detection> {
+    find_moiety_apart(img, expected, search_radius_nm, isotropic, p, &[])
+}
+
+/// A detection this close to a known neighbour is that neighbour, nm: two moieties cannot
+/// overlap, so the moving one is never there.
+pub const NEIGHBOUR_NM: f64 = 0.5;
+
+/// [`find_moiety`] that passes over the detections within [`NEIGHBOUR_NM`] of `neighbours`
+/// (lab nm: the other blocks of a build), so the nearest feature is not taken for the moving
+/// block when it is a neighbour.
+pub fn find_moiety_apart(
+    img: &ScanImage,
+    expected: (f64, f64),
+    search_radius_nm: f64,
+    isotropic: bool,
+    p: &DetectParams,
+    neighbours: &[(f64, f64)],
+) -> Option<Detection> {
     let shape = if isotropic { Shape::Round } else { Shape::Elongated };
     let dist = |d: &Detection| (d.x_nm - expected.0).hypot(d.y_nm - expected.1);
+    let free = |d: &Detection| neighbours.iter().all(|n| (d.x_nm - n.0).hypot(d.y_nm - n.1) >= NEIGHBOUR_NM);
     detect(img, p, shape)
         .detections
         .into_iter()
-        .filter(|d| dist(d) <= search_radius_nm)
+        .filter(|d| dist(d) <= search_radius_nm && free(d))
         .min_by(|a, b| dist(a).total_cmp(&dist(b)))
 }
 

@@ -16,6 +16,7 @@ fn adatom() -> SpeciesProfile {
         length_nm: 0.7,
         width_nm: 0.7,
         isotropic: true,
+        keep_out_nm: None,
     };
     SpeciesProfile::of("adatom", &m)
 }
@@ -106,6 +107,7 @@ fn one_profile_is_exactly_detect_all() {
                 length_nm: p.length_nm,
                 width_nm: p.width_nm,
                 isotropic: p.isotropic,
+                keep_out_nm: None,
             }),
         );
         let labelled = detect_species(&img, std::slice::from_ref(&p));

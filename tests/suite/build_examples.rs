@@ -47,6 +47,11 @@ fn build(example: &Path) -> Result<(), String> {
             b["stopped"]
         ));
     }
+    // Every move says how many blocks it knocked off; the report adds them up.
+    let per_move: Option<u64> = b["moves"].as_array().into_iter().flatten().map(|m| m["disturbed"].as_u64()).sum();
+    if per_move.is_none() || b["disturbances"].as_u64() != per_move {
+        return Err(format!("{name}: disturbances {} against the moves' {per_move:?}", b["disturbances"]));
+    }
     run_files(dir.path(), n_sites).map_err(|e| format!("{name}: {e}"))
 }
 
@@ -87,6 +92,9 @@ fn every_example_structure_builds_with_the_default_seed() {
         .collect();
     examples.sort();
     assert!(examples.len() >= 4, "ring, line, square, infinity: {examples:?}");
+    for dense in ["ring-dense.toml", "square-dense.toml", "hex-dense.toml"] {
+        assert!(examples.iter().any(|e| e.ends_with(dense)), "{dense} is built too: {examples:?}");
+    }
     // One after another: each build is a whole session (the CI box has 2 cores).
     let failed: Vec<String> = examples.iter().filter_map(|e| build(e).err()).collect();
     assert!(failed.is_empty(), "{}", failed.join("\n"));

@@ -77,6 +77,7 @@ mod session_loop;
 mod session_nanonis;
 mod session_species;
 mod signals;
+mod sim_neighbours;
 mod sim_species;
 mod tui_bindings;
 mod tui_build;

@@ -337,11 +337,13 @@ fn a_moiety_is_drawn_as_its_footprint() {
         length_nm: 6.0,
         width_nm: 3.0,
         isotropic: false,
+        keep_out_nm: None,
     });
     let small = cells(MoietyFile {
         length_nm: 0.3,
         width_nm: 0.3,
         isotropic: true,
+        keep_out_nm: None,
     });
     assert!(big > 2 * small && big > 20, "footprint cells: 6 × 3 nm {big}, 0.3 nm {small}");
 }

@@ -89,19 +89,47 @@ fn blocks_on_their_sites_stay() {
 }
 
 #[test]
-fn a_block_inside_a_closed_ring_is_blocked_by_a_named_site() {
-    // A filled ring of 8 at 4 nm (gaps 3.1 nm < 2 × clearance) and a block at its centre whose
-    // site is outside: no way out.
+fn a_block_inside_a_closed_ring_of_fixed_adsorbates_is_blocked_by_a_named_one() {
+    // A ring of 8 skipped blocks at 4 nm (gaps 3.1 nm < 2 × clearance) and a block at its centre
+    // whose site is outside: no way out.
+    let sites = [(15.0, 0.0)];
+    let fixed = ring(8, 4.0);
+    let blocks = [(0.0, 0.0)];
+    let p = input(&sites, &blocks, &fixed);
+    let plan = plan(&p);
+    assert!(plan.moves.is_empty());
+    let b = plan.blocked.expect("reported, not looped on");
+    assert_eq!((b.site, b.block), (0, 0));
+    assert_eq!(b.obstacle, Obstacle::Fixed(0), "the adsorbate on the way out is named");
+}
+
+#[test]
+fn a_block_inside_a_filled_ring_leaves_by_a_neighbour_moving_out() {
+    // A filled ring of 8 at 4 nm and a block at its centre whose site is outside: the block on
+    // the filled site in its way moves out to the far site, and the inner block takes its place.
     let mut sites = ring(8, 4.0);
     sites.push((15.0, 0.0));
     let mut blocks = ring(8, 4.0);
     blocks.push((0.0, 0.0));
     let p = input(&sites, &blocks, &[]);
     let plan = plan(&p);
-    assert!(plan.moves.is_empty());
-    let b = plan.blocked.expect("reported, not looped on");
-    assert_eq!((b.site, b.block), (8, 8));
-    assert_eq!(b.obstacle, Obstacle::Site(0), "the filled site on the way out is named");
+    assert!(plan.blocked.is_none(), "{:?}", plan.blocked);
+    let order: Vec<(usize, usize)> = plan.moves.iter().map(|m| (m.block, m.site)).collect();
+    assert_eq!(order, [(0, 8), (8, 0)]);
+    check_plan(&p, &plan).unwrap();
+}
+
+#[test]
+fn two_blocks_that_wall_in_each_others_site_are_both_placed() {
+    // Sites 0 and 1 2.5 nm apart; block 0 lies 1.2 nm from site 1 and block 1 1.2 nm from
+    // site 0, both within the clearance of the other's site: neither move can go first unless
+    // a block still to be moved may stand near a site.
+    let sites = [(0.0, 0.0), (2.5, 0.0)];
+    let blocks = [(1.3, 0.9), (1.2, -0.9)];
+    let p = input(&sites, &blocks, &[]);
+    let plan = plan(&p);
+    assert!(plan.blocked.is_none(), "{:?}", plan.blocked);
+    assert_eq!(plan.moves.len(), 2);
 }
 
 #[test]

@@ -27,7 +27,8 @@ impl Agent {
         let Some(fx) = self.effects.as_ref() else {
             return self.choose_avoiding(s, refused);
         };
-        let allow = |a: usize| !refused.contains(&a);
+        let banned = super::banned(refused, self.actions.len());
+        let allow = |a: usize| !banned[a];
         let mut buf = std::mem::take(&mut self.ties);
         let explore = self.rng.random::<f64>() < self.epsilon_now();
         let (gx, gy) = (g.0 as f32, g.1 as f32);

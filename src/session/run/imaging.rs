@@ -3,6 +3,7 @@
 
 use super::*;
 use crate::config::settings::Strategy;
+use crate::vision::find_moiety_apart;
 use crate::vision::relocate::{LocalSearch, Next, acceptance_nm, look};
 
 impl<I: Instrument, O: Observer> Session<I, O> {
@@ -44,7 +45,8 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             let img = self.scan_in(frame, ScanPurpose::Frame).await?;
             let track = self.director.as_ref().map_or(f64::INFINITY, |d| d.track_radius());
             let iso = self.cfg.input.raw.moiety.isotropic;
-            let d = find_moiety(&img, ask.centre_nm, (ask.side_nm * 0.45).min(track), iso, &self.detect);
+            let others = self.neighbours();
+            let d = find_moiety_apart(&img, ask.centre_nm, (ask.side_nm * 0.45).min(track), iso, &self.detect, &others);
             match search.next(look(&frame, d, &self.detect.expected, min_confidence)) {
                 Next::Scan(next) => ask = next,
                 Next::Full(at) => return Ok(Err(at)),
@@ -84,6 +86,14 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         Ok(img)
     }
 
+    /// Where the other moieties of a build are (the moving block is never one of them); empty
+    /// outside a build.
+    fn neighbours(&self) -> Vec<(f64, f64)> {
+        self.director
+            .as_ref()
+            .map_or_else(Vec::new, |d| d.keep_out().iter().map(|k| k.at).collect())
+    }
+
     /// Finds the active moiety near `expected`, re-imaging larger frames before giving up.
     pub(super) async fn find(&mut self, expected: (f64, f64)) -> Result<Option<(Pose, f64)>, InstrumentError> {
         self.find_around(expected, expected).await
@@ -107,7 +117,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             let img = self.image(expected, scale, purpose).await?;
             let track = self.director.as_ref().map_or(f64::INFINITY, |d| d.track_radius());
             let radius = (self.cfg.settings.imaging.frame_nm * scale * 0.45).min(track);
-            if let Some(d) = find_moiety(&img, expected, radius, iso, &self.detect) {
+            if let Some(d) = find_moiety_apart(&img, expected, radius, iso, &self.detect, &self.neighbours()) {
                 let theta = d.orientation_deg.unwrap_or(prev_theta);
                 return Ok(Some((
                     Pose {
@@ -134,7 +144,7 @@ impl<I: Instrument, O: Observer> Session<I, O> {
             let t = k as f64 / n as f64;
             let at = (from.0 + t * (to.0 - from.0), from.1 + t * (to.1 - from.1));
             let img = self.image(at, 1.0, ScanPurpose::Path).await?;
-            if let Some(d) = find_moiety(&img, at, side * 0.6, iso, &self.detect) {
+            if let Some(d) = find_moiety_apart(&img, at, side * 0.6, iso, &self.detect, &self.neighbours()) {
                 let theta = if iso { 0.0 } else { d.orientation_deg.unwrap_or(prev_theta) };
                 return Ok(Some((
                     Pose {

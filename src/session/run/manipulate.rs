@@ -4,6 +4,9 @@
 use super::*;
 use crate::learn::landing::CAPTURE_SHARE;
 
+/// Why a build's move ends when every allowed action would touch a neighbour.
+pub const KEPT_OUT: &str = "every action would touch a neighbour here (keep-out)";
+
 impl<I: Instrument, O: Observer> Session<I, O> {
     /// One manipulation of the active moiety towards its current goal.
     pub(super) async fn manipulate(&mut self, refused: &mut Vec<usize>) -> Result<Attempt, Outcome> {
@@ -14,9 +17,16 @@ impl<I: Instrument, O: Observer> Session<I, O> {
         let frame = agent_frame(before, iso);
         let g = goal_vector(frame, goal);
         let (d, phi) = polar(g);
+        let touching = self.touching(frame, before, goal, mode);
+        let avoid: Vec<usize> = refused.iter().chain(&touching).copied().collect();
         let agent = self.agent_mut_for(mode);
         let s = agent.state_of(g.0, g.1);
-        let Some(choice) = agent.choose_at(s, g, refused) else {
+        let Some(choice) = agent.choose_at(s, g, &avoid) else {
+            if !touching.is_empty() {
+                // Walled in by its neighbours: the director plans again (another order, another
+                // approach) rather than the user being asked.
+                return Ok(Attempt::Failed(KEPT_OUT.into()));
+            }
             self.status = RunStatus::WaitingForUser("every action is refused by the safety envelope here".into());
             return Ok(Attempt::Stop);
         };
@@ -213,7 +223,14 @@ impl<I: Instrument, O: Observer> Session<I, O> {
     /// as one that did not move the moiety, so the agent learns to avoid it.
     async fn redeposit(&mut self, mi: usize, before: Pose) -> Result<Option<(Pose, f64)>, InstrumentError> {
         let Some(r) = self.cfg.redeposit.clone() else { return Ok(None) };
-        r.redeposit(mi, before);
+        if self.director.is_some() {
+            // A build's block is not the instrument's moiety `mi`: only one on the tip goes back.
+            if !r.redeposit_lifted(before) {
+                return Ok(None);
+            }
+        } else {
+            r.redeposit(mi, before);
+        }
         self.emit(Event::Redeposited {
             moiety: mi,
             at_nm: (before.x, before.y),

@@ -28,6 +28,7 @@ pub use mask_view::mask_view;
 mod commands;
 mod directed;
 mod imaging;
+mod keep_out;
 mod locate;
 mod manipulate;
 mod mask;

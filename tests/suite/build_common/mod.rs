@@ -57,6 +57,7 @@ pub fn setup(input: Input, rel: &str, seed: u64, spare: usize) -> Setup {
         bounds: [c.0 - h - 1.0, c.1 - h - 1.0, c.0 + h + 1.0, c.1 + h + 1.0],
         move_budget: 400,
         max_fails: 3,
+        keep_out_nm: vec![input.raw.moiety.keep_out()],
     };
     let (director, report) = BuildDirector::new(s, params, None).unwrap();
     let cfg = setup_config(input, &settings, seed, &sim);
@@ -97,6 +98,7 @@ pub fn setup_mixed(rel: &str, seed: u64) -> Setup {
         bounds: [c.0 - h - 1.0, c.1 - h - 1.0, c.0 + h + 1.0, c.1 + h + 1.0],
         move_budget: 400,
         max_fails: 3,
+        keep_out_nm: sp.inputs.iter().map(|i| i.raw.moiety.keep_out()).collect(),
     };
     let (director, report) = BuildDirector::new(s, params, None).unwrap();
     let mut cfg = setup_config(sp.inputs[0].clone(), &settings, seed, &sim);
