@@ -6,8 +6,7 @@
 use super::build_log::BuildLog;
 use super::disturb::disturbed;
 use super::labelled::Labelled;
-use super::park::park_move;
-use super::plan::{Blocked, Move, Obstacle, Plan, PlanInput, plan};
+use super::plan::{Blocked, Obstacle, Plan, PlanInput, plan};
 use super::plan_view::{initial_view, label_species, view_of};
 use super::report::{BuildReport, Labels, MoveReport};
 use super::stray::{STRAYED, stray, stray_limits};
@@ -20,6 +19,8 @@ use crate::session::run::MoietyPlan;
 use crate::vision::Detection;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
+
+mod moving;
 
 /// A lab position, nm.
 type Point = (f64, f64);
@@ -80,6 +81,8 @@ pub struct BuildDirector {
     parking: bool,
     /// Blocks parked so far (at most two a site: parking never loops).
     parks: usize,
+    /// Where the blocks the user skipped were left (never parked).
+    user_skips: Vec<Point>,
 }
 
 /// How a parking move that got there ends (the report's `why`).
@@ -184,6 +187,7 @@ impl BuildDirector {
             last_site: None,
             parking: false,
             parks: 0,
+            user_skips: vec![],
         };
         Ok((d, report))
     }
@@ -441,6 +445,7 @@ impl Director for BuildDirector {
                 // Left where it is, avoided from now on, like a block that failed too often.
                 self.fails.retain(|f| (f.0.0 - from.0).hypot(f.0.1 - from.1) >= SAME_BLOCK_NM);
                 self.skipped.push(at);
+                self.user_skips.push(at);
                 r.skipped_nm.push([at.0, at.1]);
                 format!(
                     "build: skipped by the user: the block at ({:.2}, {:.2}) nm (for site {site}); re-planning",
@@ -516,7 +521,11 @@ impl Director for BuildDirector {
             let (why, complete) = self.finish(&plan, &blocks.at, &fixed);
             return Directive::Done { why, notes, complete };
         };
-        let species = blocks.species.get(m.block).copied().unwrap_or(0);
+        let k = m.block.checked_sub(blocks.at.len() + usize::from(self.reference.is_some()));
+        let species = match k {
+            Some(k) => skipped.species.get(k).copied().unwrap_or(0),
+            None => blocks.species.get(m.block).copied().unwrap_or(0),
+        };
         let (k, n) = (plan.filled.len(), sites.len());
         let to = m.path_nm.last().copied().unwrap_or(m.from_nm);
         if self.parking {
@@ -553,39 +562,6 @@ impl Director for BuildDirector {
 }
 
 impl BuildDirector {
-    /// The keep-out radius of species k, nm (the largest for an adsorbate of no species).
-    fn radius_of(&self, k: Option<usize>) -> f64 {
-        let r = &self.p.keep_out_nm;
-        k.and_then(|k| r.get(k).copied()).unwrap_or_else(|| r.iter().copied().fold(0.0, f64::max))
-    }
-
-    /// What the tip keeps away from during move `m`: every other block, the skipped ones, the
-    /// reference and the filled sites, each with its species' radius.
-    fn tip_keep_out(&self, m: &Move, blocks: &Labelled, skipped: &Labelled, plan: &Plan, sites: &[Point]) -> Vec<KeepOut> {
-        let ko = |at: Point, k: Option<usize>| KeepOut {
-            at,
-            radius_nm: self.radius_of(k),
-        };
-        let others = (0..blocks.at.len())
-            .filter(|&j| j != m.block)
-            .map(|j| ko(blocks.at[j], blocks.species.get(j).copied()));
-        let skipped = skipped.at.iter().zip(&skipped.species).map(|(&p, &k)| ko(p, Some(k)));
-        // The site the moving block leaves (a repair moves a filled neighbour) is no obstacle.
-        let filled = (plan.filled.iter().filter(|f| f.1 != m.block)).map(|&(s, _)| ko(sites[s], self.structure.site_species.get(s).copied()));
-        others.chain(skipped).chain(self.reference.map(|r| ko(r, None))).chain(filled).collect()
-    }
-
-    /// A parking move when the plan is blocked by a block that moves in no plan (`park.rs`);
-    /// at most two a site, so parking never loops.
-    fn park(&mut self, plan: &Plan, blocks: &[Point], fixed: &[Point], sites: &[Point]) -> Option<Move> {
-        if self.parks >= 2 * sites.len() {
-            return None;
-        }
-        let m = park_move(plan, blocks, fixed, sites, (self.structure.clearance_nm, self.p.radius_nm), self.p.bounds)?;
-        self.parks += 1;
-        Some(m)
-    }
-
     /// The end of the build: complete, or why it stopped short.
     fn finish(&mut self, plan: &Plan, blocks: &[(f64, f64)], fixed: &[(f64, f64)]) -> (String, bool) {
         let mut r = self.report.lock().unwrap_or_else(|p| p.into_inner());

@@ -37,24 +37,33 @@ pub fn parking(from: Point, sites: &[Point], others: &[Point], clearance: f64, r
         .find_map(|p| path(from, p, others, clearance, bounds).ok())
 }
 
-/// The parking move of a blocked plan whose obstacle is a block that moves in it not at all
-/// (no site is left for it): that block to its parking spot, its site the one it walls in; None
-/// when the obstacle is something else or no spot has a route. `room` is (clearance, goal
-/// radius), nm.
-pub fn park_move(plan: &Plan, blocks: &[Point], fixed: &[Point], sites: &[Point], room: (f64, f64), bounds: [f64; 4]) -> Option<Move> {
+/// The parking move of a blocked plan whose obstacle moves in it not at all: a block no site is
+/// left for, or a skipped block (`fixed` from index `skipped_from` on; the reference before it
+/// never moves). That moiety goes to its parking spot, its site the one it walls in; a skipped
+/// block's `Move::block` is `blocks.len()` + its index in `fixed`. None when the obstacle is
+/// something else or no spot has a route. `room` is (clearance, goal radius), nm.
+pub fn park_move(
+    plan: &Plan,
+    blocks: &[Point],
+    fixed: &[Point],
+    skipped_from: usize,
+    sites: &[Point],
+    room: (f64, f64),
+    bounds: [f64; 4],
+) -> Option<Move> {
     let b = plan.blocked?;
-    let Obstacle::Block(j) = b.obstacle else { return None };
-    if plan.moves.iter().any(|m| m.block == j) {
-        return None;
-    }
-    let others: Vec<Point> = (blocks.iter().enumerate().filter(|&(k, _)| k != j).map(|(_, &p)| p))
-        .chain(fixed.iter().copied())
-        .collect();
-    let path_nm = parking(blocks[j], sites, &others, room.0, room.1, bounds)?;
+    let (index, from) = match b.obstacle {
+        Obstacle::Block(j) if plan.moves.iter().all(|m| m.block != j) => (j, blocks[j]),
+        Obstacle::Fixed(j) if j >= skipped_from => (blocks.len() + j, fixed[j]),
+        _ => return None,
+    };
+    let all = blocks.iter().chain(fixed).enumerate();
+    let others: Vec<Point> = all.filter(|&(k, _)| k != index).map(|(_, &p)| p).collect();
+    let path_nm = parking(from, sites, &others, room.0, room.1, bounds)?;
     Some(Move {
-        block: j,
+        block: index,
         site: b.site,
-        from_nm: blocks[j],
+        from_nm: from,
         path_nm,
     })
 }

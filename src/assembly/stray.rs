@@ -22,6 +22,8 @@ pub fn stray_limits(m: &Move, blocks: &[Point], fixed: &[Point], clearance: f64)
         .filter(|&(j, _)| j != m.block)
         .map(|(_, &c)| c)
         .chain(fixed.iter().copied())
+        // A parked skipped block is among `fixed`: it does not stray from itself.
+        .filter(|c| (c.0 - m.from_nm.0).hypot(c.1 - m.from_nm.1) > 0.0)
         .map(|c| (c, STRAY_FRACTION * clearance.min(min_clearance(m.from_nm, &m.path_nm, c))))
         .collect()
 }

@@ -90,6 +90,29 @@ fn a_ring_of_eight_is_built() {
 }
 
 #[test]
+fn the_least_clearance_depends_on_the_mode() {
+    // 1.5 nm: above the default moiety's keep-out radius (1.25 nm), below where a drag starts
+    // behind it (1.25 × 1.5 = 1.875 nm).
+    let dir = tempfile::tempdir().unwrap();
+    let s = dir.path().join("tight.toml");
+    std::fs::write(&s, "clearance_nm = 1.5\nsites_nm = [[0, 0], [5, 0]]\n").unwrap();
+    let vertical = repo("input.json");
+    let (code, out, err) = build(
+        dir.path(),
+        &[s.to_str().unwrap(), "--input", vertical.to_str().unwrap(), "--max-steps", "0"],
+    );
+    assert_eq!(code, Some(3), "a dry run, not refused: {err}\n{out}");
+    let lateral = repo("docs/environments/lateral.json");
+    let (code, _, err) = build(dir.path(), &[s.to_str().unwrap(), "--input", lateral.to_str().unwrap()]);
+    assert_eq!(code, Some(1), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("tight.toml: clearance_nm = 1.5: allowed: at least 1.88 nm for lateral mode") && err.contains("offset_factor"),
+        "{err}"
+    );
+}
+
+#[test]
 fn bad_input_is_one_clear_line() {
     let dir = tempfile::tempdir().unwrap();
     let input = repo("input.json");
