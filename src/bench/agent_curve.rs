@@ -13,6 +13,8 @@ pub struct AgentCurve {
     pub rows: Vec<Row>,
     /// Mean training manipulations (over seeds) before each point.
     pub trained: Vec<f64>,
+    /// Per seed, per point: (training manipulations before it, mean M of its runs).
+    pub by_seed: Vec<Vec<(usize, f64)>>,
     /// The agent's own summary.
     pub summary: Summary,
 }

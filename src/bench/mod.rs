@@ -5,6 +5,7 @@ pub mod agent_curve;
 pub mod compare;
 pub mod imaging;
 pub mod micro;
+pub mod optimal;
 pub mod oracle;
 pub mod output;
 pub mod pool;
@@ -18,6 +19,7 @@ pub mod svg_tip;
 pub mod tip_change;
 pub mod tip_output;
 pub mod world;
+pub mod yardstick;
 
 use crate::config::input::Input;
 use crate::sim::ResponseModel;
@@ -34,8 +36,10 @@ pub struct Config {
     pub seeds: Vec<u64>,
     /// Threads for the seeds.
     pub threads: usize,
-    /// Whether the oracle runs (on the first seed's validation streams).
+    /// Whether the one-step oracle runs (on every seed's validation streams).
     pub oracle: bool,
+    /// Whether the optimal policy is solved and runs (on every seed's validation streams).
+    pub optimal: bool,
     /// No progress bar.
     pub quiet: bool,
 }
@@ -78,22 +82,21 @@ pub fn bench(input: &Input, cfg: &Config) -> anyhow::Result<Report> {
     anyhow::ensure!(!cfg.seeds.is_empty(), "at least one seed");
     let model = ResponseModel::new(input.raw.simulation.clone(), input.raw.moiety.isotropic);
     let p = &cfg.protocol;
-    let units = cfg.seeds.len() * p.points().len() + cfg.oracle as usize;
+    let units = cfg.seeds.len() * p.points().len() + cfg.oracle as usize + cfg.optimal as usize;
     let bar = progress::Progress::new(units, cfg.quiet);
     let t0 = Instant::now();
-    // The oracle runs beside the seeds: with fewer seeds than cores it uses an idle core.
-    let (curves, oracle) = std::thread::scope(|sc| {
-        let oracle = cfg.oracle.then(|| {
-            sc.spawn(|| {
-                let runs = run_oracle(input, &model, p, cfg.seeds[0]);
-                bar.tick();
-                runs
-            })
-        });
-        let curves = pool::run_seeds(input, &model, p, &cfg.seeds, cfg.threads, &|| bar.tick());
-        let oracle = oracle.map(|h| h.join().expect("the oracle thread ran"));
-        (curves, oracle)
+    let curves = pool::run_seeds(input, &model, p, &cfg.seeds, cfg.threads, &|| bar.tick());
+    let oracle = cfg.oracle.then(|| {
+        let runs = yardstick::oracle_runs(input, &model, p, &cfg.seeds, cfg.threads);
+        bar.tick();
+        runs
     });
+    let optimal = cfg.optimal.then(|| {
+        let solved = yardstick::optimal_runs(input, &model, p, &cfg.seeds, cfg.threads);
+        bar.tick();
+        solved
+    });
+    let optimal = optimal.flatten();
     let wall_s = t0.elapsed().as_secs_f64();
     bar.finish(&format!(
         "bench: {} seed(s) × {} points in {wall_s:.2} s",
@@ -104,14 +107,9 @@ pub fn bench(input: &Input, cfg: &Config) -> anyhow::Result<Report> {
         protocol: p.clone(),
         curves,
         oracle,
+        optimal_expected: optimal.as_ref().map(|(o, _)| o.expected_square(p.side_nm)),
+        optimal: optimal.map(|(_, runs)| runs),
         wall_s,
         threads: cfg.threads.min(cfg.seeds.len()),
     })
-}
-
-/// The oracle's validation runs on the streams of `seed`.
-fn run_oracle(input: &Input, model: &ResponseModel, p: &Protocol, seed: u64) -> Vec<usize> {
-    let world = world::World::new(input, model);
-    let square = world::Square::new(p.side_nm, input.raw.goal.radius_nm);
-    oracle::validate(&world, &square, p, seed)
 }

@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 /// Header of curve.csv.
-pub const CURVE_HEADER: &str = "new_actions,mean,std,min,max,capped,runs,seeds,std_seeds";
+pub const CURVE_HEADER: &str = "new_actions,mean,std,min,max,capped,runs,seeds,std_seeds,distinct,reached";
 
 /// curve.csv: one row per point over all runs of all seeds (only seeded quantities: no timings,
 /// so that the same seed gives the same bytes).
@@ -16,14 +16,15 @@ pub fn curve_csv(rows: &[Row]) -> String {
         let a = &r.all;
         let _ = writeln!(
             s,
-            "{},{:.4},{:.4},{},{},{},{},{},{:.4}",
-            r.new_actions, a.mean, a.std, a.min, a.max, a.capped, a.runs, r.seeds, r.std_seeds
+            "{},{:.4},{:.4},{},{},{},{},{},{:.4},{:.1},{}",
+            r.new_actions, a.mean, a.std, a.min, a.max, a.capped, a.runs, r.seeds, r.std_seeds, r.distinct, r.reached
         );
     }
     s
 }
 
-/// runs.csv: every validation run (seed, point, run, manipulations), the oracle's as seed "oracle".
+/// runs.csv: every validation run (seed, point, run, manipulations); a yardstick's runs with its
+/// name, `oracle` or `optimal`, for the point.
 pub fn runs_csv(report: &Report) -> String {
     let mut s = String::from("seed,new_actions,run,manipulations\n");
     for c in &report.curves {
@@ -33,8 +34,12 @@ pub fn runs_csv(report: &Report) -> String {
             }
         }
     }
-    for (k, m) in report.oracle.iter().flatten().enumerate() {
-        let _ = writeln!(s, "oracle,,{k},{m}");
+    for (name, y) in [("oracle", &report.oracle), ("optimal", &report.optimal)] {
+        for seed in y.iter().flatten() {
+            for (k, m) in seed.runs.iter().enumerate() {
+                let _ = writeln!(s, "{},{name},{k},{m}", seed.seed);
+            }
+        }
     }
     s
 }
@@ -44,7 +49,7 @@ pub fn write_all(dir: &Path, report: &Report) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir)?;
     let rows = report.rows();
     let summary = report.summary();
-    let svg = super::svg::plot(&rows, report.oracle_stats().map(|o| o.mean), report.protocol.cap);
+    let svg = super::svg::plot(&rows, &report.yardsticks(), report.protocol.cap);
     let files = [
         ("curve.csv", curve_csv(&rows)),
         ("runs.csv", runs_csv(report)),

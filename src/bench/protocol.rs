@@ -57,6 +57,9 @@ pub struct Point {
     pub runs: Vec<usize>,
     /// Training manipulations made before this point.
     pub trained: usize,
+    /// Distinct actions the agent had tried at this point: `new_actions`, or fewer when the
+    /// training cap stopped it first (the point was not reached).
+    pub distinct: usize,
     /// The instrument time of its squares, at the first-phase and last points with an imager.
     pub instrument: Option<SquareTime>,
 }
@@ -78,10 +81,18 @@ pub struct SeedCurve {
     pub validate_s: f64,
 }
 
-/// Training stops at this many manipulations per new distinct action of the protocol, even short
-/// of a point's count (an agent that rules actions out may never try them all); the points after
-/// are validated where it stopped, and each point records its training manipulations.
+/// Training towards a point stops after this many manipulations per new distinct action of the
+/// point (100 × 400 before the point at 400), even short of its count: an agent that rules actions
+/// out may never try them all. The point is then validated where training stopped, and records
+/// its training manipulations and the distinct actions really tried ([`Point::distinct`]).
 pub const MAX_TRAIN_PER_ACTION: usize = 100;
+
+impl Point {
+    /// Whether training got to the point's count of new distinct actions.
+    pub fn reached(&self) -> bool {
+        self.distinct >= self.new_actions
+    }
+}
 
 /// Greedy action of a frozen agent with ties broken by `rng`, leaving the agent untouched.
 pub fn greedy_with(agent: &Agent, s: usize, g: (f64, f64), rng: &mut impl Rng, ties: &mut Vec<usize>) -> usize {
@@ -171,7 +182,7 @@ pub fn run_seed(input: &Input, model: &ResponseModel, p: &Protocol, seed: u64, t
     let mut points = Vec::new();
     for target in p.points() {
         let t0 = Instant::now();
-        let limit = MAX_TRAIN_PER_ACTION * p.max_actions.max(1);
+        let limit = MAX_TRAIN_PER_ACTION * target;
         while tr.agent.distinct_actions() < target && tr.manipulations < limit {
             tr.step(&world, &square);
         }
@@ -189,6 +200,7 @@ pub fn run_seed(input: &Input, model: &ResponseModel, p: &Protocol, seed: u64, t
             new_actions: target,
             runs,
             trained: tr.manipulations,
+            distinct: tr.agent.distinct_actions(),
             instrument,
         });
         tick();

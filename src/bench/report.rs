@@ -3,6 +3,7 @@
 use super::imaging::SquareTime;
 use super::protocol::{FIRST_PHASE, Protocol, SeedCurve};
 use super::stats::{self, Row, RunStats};
+use super::yardstick::{self, Figures as YardstickFigures, SeedRuns};
 
 /// The paper's reported relative improvements (section 3.1): +59 %, then another +38 %.
 pub const PAPER_FIRST: f64 = 0.59;
@@ -16,8 +17,12 @@ pub struct Report {
     pub protocol: Protocol,
     /// One curve per seed, in seed order.
     pub curves: Vec<SeedCurve>,
-    /// The oracle's validation runs, if it ran.
-    pub oracle: Option<Vec<usize>>,
+    /// The one-step oracle's validation runs on every seed's streams, if it ran.
+    pub oracle: Option<Vec<SeedRuns>>,
+    /// The optimal policy's, if it was solved (not in lateral mode).
+    pub optimal: Option<Vec<SeedRuns>>,
+    /// What the optimal policy's values expect for a square (optimal.rs).
+    pub optimal_expected: Option<f64>,
     /// Wall time of the whole bench, s.
     pub wall_s: f64,
     /// Threads used for the seeds.
@@ -27,25 +32,18 @@ pub struct Report {
 /// One figure of the summary: a point's mean with its capped runs beside it.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Figure {
-    /// New distinct actions at this point.
+    /// New distinct actions at this point (the protocol's count).
     pub new_actions: usize,
+    /// Distinct actions really tried there, mean over the seeds.
+    pub distinct: f64,
+    /// Seeds whose training got to `new_actions` (the others stopped at the training cap).
+    pub reached: usize,
     /// Mean manipulations per square over all runs (capped runs at the cap).
     pub mean: f64,
     /// Capped runs.
     pub capped: usize,
     /// Runs.
     pub runs: usize,
-}
-
-/// The oracle's figures.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct OracleFigures {
-    /// Its runs.
-    pub stats: RunStats,
-    /// Learned mean / oracle mean at the first-phase point.
-    pub ratio_first: f64,
-    /// Learned mean / oracle mean at the last point.
-    pub ratio_last: f64,
 }
 
 /// summary.json.
@@ -71,8 +69,12 @@ pub struct Summary {
     pub paper_first: f64,
     /// See `paper_first`.
     pub paper_second: f64,
-    /// The oracle yardstick, when it ran.
-    pub oracle: Option<OracleFigures>,
+    /// The one-step oracle yardstick, when it ran.
+    pub oracle: Option<YardstickFigures>,
+    /// The optimal yardstick (value iteration), when it ran.
+    pub optimal: Option<YardstickFigures>,
+    /// What the optimal policy's values expect for a square, the moiety unturned at each corner.
+    pub optimal_expected: Option<f64>,
     /// Wall time of the bench, s.
     pub wall_s: f64,
     /// Threads used.
@@ -95,6 +97,8 @@ pub struct Summary {
 fn figure(r: &Row) -> Figure {
     Figure {
         new_actions: r.new_actions,
+        distinct: r.distinct,
+        reached: r.reached,
         mean: r.all.mean,
         capped: r.all.capped,
         runs: r.all.runs,
@@ -107,9 +111,22 @@ impl Report {
         stats::aggregate(&self.curves, self.protocol.cap)
     }
 
-    /// The oracle's statistics, if it ran.
+    /// The oracle's statistics over every seed, if it ran.
     pub fn oracle_stats(&self) -> Option<RunStats> {
-        self.oracle.as_ref().map(|o| RunStats::of(o, self.protocol.cap))
+        self.oracle.as_ref().map(|o| yardstick::stats(o, self.protocol.cap).0)
+    }
+
+    /// The optimal policy's statistics over every seed, if it ran.
+    pub fn optimal_stats(&self) -> Option<RunStats> {
+        self.optimal.as_ref().map(|o| yardstick::stats(o, self.protocol.cap).0)
+    }
+
+    /// The yardsticks' means for the plots.
+    pub fn yardsticks(&self) -> super::svg::Yardsticks {
+        super::svg::Yardsticks {
+            oracle: self.oracle_stats().map(|o| o.mean),
+            optimal: self.optimal_stats().map(|o| o.mean),
+        }
     }
 
     /// The summary figures.
@@ -131,11 +148,15 @@ impl Report {
             improvement_second: stats::relative(m0, rf.all.mean, rl.all.mean),
             paper_first: PAPER_FIRST,
             paper_second: PAPER_SECOND,
-            oracle: self.oracle_stats().map(|o| OracleFigures {
-                stats: o,
-                ratio_first: rf.all.mean / o.mean,
-                ratio_last: rl.all.mean / o.mean,
-            }),
+            oracle: self
+                .oracle
+                .as_ref()
+                .map(|o| yardstick::figures(o, self.protocol.cap, rf.all.mean, rl.all.mean)),
+            optimal: self
+                .optimal
+                .as_ref()
+                .map(|o| yardstick::figures(o, self.protocol.cap, rf.all.mean, rl.all.mean)),
+            optimal_expected: self.optimal_expected,
             wall_s: self.wall_s,
             threads: self.threads,
             train_manipulations: manips,
@@ -182,11 +203,31 @@ pub fn describe(s: &Summary) -> String {
         100.0 * s.improvement_second,
         s.m_last.new_actions,
     );
-    if let Some(o) = &s.oracle {
-        out += &format!(
-            "oracle: {:.1} per square ({} of {} capped); learned / oracle = {:.2} at {}, {:.2} at {}\n",
-            o.stats.mean, o.stats.capped, o.stats.runs, o.ratio_first, s.m_first.new_actions, o.ratio_last, s.m_last.new_actions
-        );
+    for (name, y) in [("oracle", &s.oracle), ("optimal", &s.optimal)] {
+        if let Some(o) = y {
+            out += &format!(
+                "{name}: {:.1} per square ({} of {} capped, {}, s.d. of seed means {:.1}); learned / {name} = {:.2} at {}, {:.2} at {}\n",
+                o.stats.mean,
+                o.stats.capped,
+                o.stats.runs,
+                super::svg::seeds_text(o.seeds),
+                o.std_seeds,
+                o.ratio_first,
+                s.m_first.new_actions,
+                o.ratio_last,
+                s.m_last.new_actions
+            );
+        }
+    }
+    for (label, f) in [(s.m_first.new_actions, &s.m_first), (s.m_last.new_actions, &s.m_last)] {
+        if f.reached < s.seeds {
+            out += &format!(
+                "point {label} not reached on {} of {} seeds: training stopped at its cap with {:.0} distinct actions (mean)\n",
+                s.seeds - f.reached,
+                s.seeds,
+                f.distinct
+            );
+        }
     }
     for (label, t) in [(s.m_first.new_actions, &s.instrument_first), (s.m_last.new_actions, &s.instrument_last)] {
         if let Some(t) = t {

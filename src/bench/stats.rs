@@ -57,6 +57,10 @@ pub struct Row {
     pub seeds: usize,
     /// Standard deviation of the per-seed means (0 for one seed): the error band over seeds.
     pub std_seeds: f64,
+    /// Distinct actions really tried at this point, mean over the seeds.
+    pub distinct: f64,
+    /// Seeds whose training got to `new_actions` (the others stopped at the training cap).
+    pub reached: usize,
 }
 
 impl Row {
@@ -80,6 +84,8 @@ pub fn aggregate(curves: &[SeedCurve], cap: usize) -> Vec<Row> {
                 all: RunStats::of(&all, cap),
                 seeds: curves.len(),
                 std_seeds: mean_std(&means).1,
+                distinct: curves.iter().map(|c| c.points[i].distinct as f64).sum::<f64>() / curves.len() as f64,
+                reached: curves.iter().filter(|c| c.points[i].reached()).count(),
             }
         })
         .collect()

@@ -38,6 +38,25 @@ pub(super) struct Legend {
     pub(super) width: f64,
 }
 
+/// The yardsticks' levels drawn across a plot, when they ran.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Yardsticks {
+    /// The one-step oracle's mean per square.
+    pub oracle: Option<f64>,
+    /// The optimal policy's mean per square.
+    pub optimal: Option<f64>,
+}
+
+impl Yardsticks {
+    /// The levels that ran.
+    fn levels(&self) -> impl Iterator<Item = f64> + Clone {
+        self.oracle.into_iter().chain(self.optimal)
+    }
+}
+
+/// Near-black: the optimal policy's line (the agents' colours are blue, green, purple, orange).
+const INK: &str = "#222";
+
 /// Maps data to pixels: linear x, log10 y.
 struct Axes {
     x_max: f64,
@@ -48,11 +67,11 @@ struct Axes {
 impl Axes {
     /// The axes that hold every point with its band, the oracle and the cap (a margin of 1.3 on
     /// the log axis; y from 1 when nothing is positive).
-    fn fit<'a>(pts: impl Iterator<Item = &'a Pt> + Clone, oracle: Option<f64>, cap: usize) -> Self {
+    fn fit<'a>(pts: impl Iterator<Item = &'a Pt> + Clone, marks: &Yardsticks, cap: usize) -> Self {
         let low = pts
             .clone()
             .flat_map(|p| [p.1 - p.2, p.1])
-            .chain(oracle)
+            .chain(marks.levels())
             .filter(|v| *v > 0.0)
             .fold(f64::INFINITY, f64::min);
         let high = pts.clone().map(|p| p.1 + p.2).fold(cap as f64, f64::max);
@@ -92,14 +111,14 @@ impl Axes {
 }
 
 /// The plot as an SVG document.
-pub fn plot(rows: &[Row], oracle: Option<f64>, cap: usize) -> String {
+pub fn plot(rows: &[Row], marks: &Yardsticks, cap: usize) -> String {
     let curve = Series {
         pts: rows.iter().map(|r| (r.new_actions as f64, r.all.mean, r.band())).collect(),
         colour: BLUE,
         opacity: 0.2,
         dots: true,
     };
-    document(&[curve], oracle, cap, "new distinct actions learned", legend(rows))
+    document(&[curve], marks, cap, "new distinct actions learned", legend(rows))
 }
 
 /// The learned curve's line and band, and what the band spans.
@@ -130,8 +149,8 @@ pub(super) fn seeds_text(seeds: usize) -> String {
 
 /// A whole plot: every band under the cap and oracle lines, every curve over them, the frame
 /// with `x_label`, and the legend.
-pub(super) fn document(series: &[Series], oracle: Option<f64>, cap: usize, x_label: &str, legend: Legend) -> String {
-    let ax = Axes::fit(series.iter().flat_map(|c| &c.pts), oracle, cap);
+pub(super) fn document(series: &[Series], marks: &Yardsticks, cap: usize, x_label: &str, legend: Legend) -> String {
+    let ax = Axes::fit(series.iter().flat_map(|c| &c.pts), marks, cap);
     let mut s = header();
     grid_and_ticks(&mut s, &ax);
     for c in series {
@@ -145,15 +164,18 @@ pub(super) fn document(series: &[Series], oracle: Option<f64>, cap: usize, x_lab
         "2 3",
         &format!("cap {cap}: runs that hit it count as {cap}"),
     );
-    if let Some(o) = oracle {
+    if let Some(o) = marks.oracle {
         hline(&mut s, &ax, o, RED, "7 4", "");
+    }
+    if let Some(o) = marks.optimal {
+        hline(&mut s, &ax, o, INK, "2 3", "");
     }
     for c in series {
         line(&mut s, &ax, c);
     }
     frame(&mut s, x_label);
     // Below the cap line, where the curves have left after the first points.
-    legend_box(&mut s, legend, oracle, ax.py(cap as f64) + 26.0);
+    legend_box(&mut s, legend, marks, ax.py(cap as f64) + 26.0);
     s += "</svg>\n";
     s
 }
@@ -261,13 +283,20 @@ fn frame(s: &mut String, x_label: &str) {
     );
 }
 
-/// Draws the legend, the oracle's dashed line last when it ran, at the plot's top right from `y0`.
-fn legend_box(s: &mut String, legend: Legend, oracle: Option<f64>, y0: f64) {
+/// Draws the legend, the yardsticks' dashed lines last when they ran, at the plot's top right
+/// from `y0`.
+fn legend_box(s: &mut String, legend: Legend, marks: &Yardsticks, y0: f64) {
     let Legend { mut items, width } = legend;
-    if let Some(o) = oracle {
+    if let Some(o) = marks.oracle {
         items.push((
             format!(r#"<line x1="0" y1="0" x2="24" y2="0" stroke="{RED}" stroke-width="1.5" stroke-dasharray="7 4"/>"#),
             format!("oracle planner (knows the model): {o:.1}"),
+        ));
+    }
+    if let Some(o) = marks.optimal {
+        items.push((
+            format!(r#"<line x1="0" y1="0" x2="24" y2="0" stroke="{INK}" stroke-width="1.5" stroke-dasharray="2 3"/>"#),
+            format!("optimal policy (value iteration): {o:.1}"),
         ));
     }
     let x = W - RIGHT - width;
@@ -323,7 +352,12 @@ pub(super) mod tests {
         Report {
             protocol,
             curves,
-            oracle: Some(vec![9, 12, 15, 11]),
+            oracle: Some(vec![super::super::yardstick::SeedRuns {
+                seed: 0,
+                runs: vec![9, 12, 15, 11],
+            }]),
+            optimal: None,
+            optimal_expected: None,
             wall_s: 3.0,
             threads: 2,
         }
@@ -335,6 +369,7 @@ pub(super) mod tests {
             new_actions: n,
             runs: (0..p.runs as u64).map(|r| run(seed, k, r, slow).min(p.cap)).collect(),
             trained: n * 3 + seed as usize * 7,
+            distinct: n,
             instrument: None,
         };
         SeedCurve {
@@ -358,10 +393,10 @@ pub(super) mod tests {
         for (name, seeds, oracle) in [("three_seeds_oracle", 3, true), ("one_seed", 1, false)] {
             let r = report(seeds, 1.0);
             let o = r.oracle_stats().map(|o| o.mean).filter(|_| oracle);
-            let svg = plot(&r.rows(), o, r.protocol.cap);
+            let svg = plot(&r.rows(), &super::Yardsticks { oracle: o, optimal: None }, r.protocol.cap);
             assert!(svg.ends_with("</svg>\n"), "{svg}");
             insta::assert_snapshot!(name, svg);
         }
-        insta::assert_snapshot!("empty", plot(&[], None, 300));
+        insta::assert_snapshot!("empty", plot(&[], &super::Yardsticks::default(), 300));
     }
 }

@@ -1,9 +1,9 @@
 //! compare.svg: several agents' learning curves in one plot, each with its band (± 1 s.d. over
-//! seeds, or over runs for one seed), the oracle and the cap; x is new distinct actions or
+//! seeds, or over runs for one seed), the yardsticks and the cap; x is new distinct actions or
 //! training manipulations. Drawn by svg.rs's `document`, like curve.svg.
 
 use super::agent_curve::AgentCurve;
-use super::svg::{Legend, Pt, Series, document, seeds_text, spread};
+use super::svg::{Legend, Pt, Series, Yardsticks, document, seeds_text, spread};
 
 /// One colour per agent, in order.
 const COLOURS: [&str; 4] = ["#1f5fa8", "#1e8449", "#8e44ad", "#d35400"];
@@ -21,7 +21,7 @@ fn points(c: &AgentCurve, trained: bool) -> Vec<Pt> {
 }
 
 /// The plot as an SVG document (`trained`: x is training manipulations).
-pub fn plot(curves: &[AgentCurve], oracle: Option<f64>, cap: usize, trained: bool) -> String {
+pub fn plot(curves: &[AgentCurve], marks: &Yardsticks, cap: usize, trained: bool) -> String {
     let series: Vec<Series> = curves
         .iter()
         .enumerate()
@@ -37,7 +37,7 @@ pub fn plot(curves: &[AgentCurve], oracle: Option<f64>, cap: usize, trained: boo
     } else {
         "new distinct actions learned"
     };
-    document(&series, oracle, cap, x_label, legend(curves))
+    document(&series, marks, cap, x_label, legend(curves))
 }
 
 /// The colour of the `k`th agent.
@@ -67,6 +67,7 @@ mod tests {
     use super::super::compare::curve_of;
     use super::super::svg::tests::report;
     use super::plot;
+    use crate::bench::svg::Yardsticks;
     use crate::config::agent_kind::AgentKind;
 
     #[test]
@@ -75,10 +76,10 @@ mod tests {
         let curves = [curve_of(AgentKind::Paper, &a), curve_of(AgentKind::Model, &b)];
         let oracle = a.oracle_stats().map(|o| o.mean);
         for (name, trained, oracle) in [("new_actions_oracle", false, oracle), ("trained", true, None)] {
-            let svg = plot(&curves, oracle, a.protocol.cap, trained);
+            let svg = plot(&curves, &Yardsticks { oracle, optimal: None }, a.protocol.cap, trained);
             assert!(svg.ends_with("</svg>\n"), "{svg}");
             insta::assert_snapshot!(name, svg);
         }
-        insta::assert_snapshot!("empty", plot(&[], None, 300, false));
+        insta::assert_snapshot!("empty", plot(&[], &Yardsticks::default(), 300, false));
     }
 }

@@ -1,7 +1,7 @@
 //! tip_change.svg: M against manipulations since the tip change, one line per agent with its
 //! band (± 1 s.d. over seeds), the new world's oracle and the cap; drawn by svg.rs's `document`.
 
-use super::svg::{Legend, Series, document, seeds_text};
+use super::svg::{Legend, Series, Yardsticks, document, seeds_text};
 use super::tip_change::TipSummary;
 
 /// One colour per agent, in order (as compare.svg).
@@ -42,5 +42,11 @@ pub fn plot(agents: &[&TipSummary]) -> String {
         .collect();
     let oracle = agents.first().map(|s| s.tip_change.oracle_after);
     let cap = agents.first().map_or(1000, |s| s.cap);
-    document(&series, oracle, cap, "manipulations since the tip change", Legend { items, width: 430.0 })
+    document(
+        &series,
+        &Yardsticks { oracle, optimal: None },
+        cap,
+        "manipulations since the tip change",
+        Legend { items, width: 430.0 },
+    )
 }

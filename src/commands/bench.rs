@@ -46,12 +46,15 @@ pub struct BenchArgs {
     /// Output directory.
     #[arg(long, default_value = "bench-out")]
     pub out: PathBuf,
-    /// Run the oracle yardstick (the default).
+    /// Run the yardsticks (the default).
     #[arg(long, overrides_with = "no_oracle")]
     pub oracle: bool,
-    /// Skip the oracle yardstick.
+    /// Skip the yardsticks (the one-step oracle and the optimal policy).
     #[arg(long)]
     pub no_oracle: bool,
+    /// Skip the optimal policy's value iteration only (vertical mode solves it once per bench).
+    #[arg(long)]
+    pub no_optimal: bool,
     /// The agent, paper or model (default: input.json's `agent`); given twice, both run on the
     /// same seeds and compare.{csv,json,svg} sit beside one directory per agent.
     #[arg(long = "agent", value_enum, hide_possible_values = true)]
@@ -135,6 +138,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         // At most one Q-table per core: more threads would only add memory.
         threads: threads(args.threads)?,
         oracle: !args.no_oracle,
+        optimal: !(args.no_oracle || args.no_optimal),
         quiet: false,
     };
     if args.protocol == ProtocolKind::TipChange {

@@ -106,6 +106,7 @@ fn small_budget(seeds: Vec<u64>, oracle: bool) -> Config {
         seeds,
         threads: 1,
         oracle,
+        optimal: oracle,
         quiet: true,
     }
 }
@@ -134,6 +135,7 @@ fn the_lateral_environment_benches_both_agents_against_its_oracle() {
     input.raw.agent = AgentKind::Model;
     let model = bench(&input, &cfg).unwrap().summary();
     let oracle = model.oracle.as_ref().expect("the oracle ran").stats.mean;
+    assert!(model.optimal.is_none(), "no optimal yardstick for drags");
     // A drag can take the moiety to the goal in one go: a handful of drags per square.
     assert!(oracle < 12.0, "lateral oracle {oracle} manipulations per square");
     assert!(

@@ -32,6 +32,7 @@ fn config(seeds: Vec<u64>, oracle: bool) -> Config {
         seeds,
         threads: 2,
         oracle,
+        optimal: oracle,
         quiet: true,
     }
 }
@@ -47,10 +48,14 @@ fn learned_agent_beats_untrained_and_oracle_beats_both() {
     let pts = &report.curves[0].points;
     let (m0, m_last) = (mean(&pts[0].runs), mean(&pts[pts.len() - 1].runs));
     assert!(m_last < 0.5 * m0, "learned {m_last} vs untrained {m0}");
-    let oracle = mean(report.oracle.as_ref().unwrap());
-    assert!(oracle < m_last, "oracle {oracle} vs learned {m_last}");
-    // The oracle never needs the cap on this small square.
-    assert!(report.oracle.unwrap().iter().all(|&m| m < 400));
+    for (name, y) in [("oracle", &report.oracle), ("optimal", &report.optimal)] {
+        let y = y.as_ref().unwrap();
+        assert_eq!(y.iter().map(|s| s.seed).collect::<Vec<_>>(), [3], "{name} on every seed");
+        let m = mean(&y[0].runs);
+        assert!(m < m_last, "{name} {m} vs learned {m_last}");
+        // A yardstick never needs the cap on this small square.
+        assert!(y[0].runs.iter().all(|&m| m < 400), "{name}");
+    }
 }
 
 #[test]

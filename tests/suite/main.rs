@@ -23,6 +23,7 @@ mod attach_nanonis;
 mod attach_protocol;
 mod bench_cli;
 mod bench_curve;
+mod bench_optimal;
 mod bench_plateau;
 mod bench_world;
 mod build;
