@@ -333,6 +333,7 @@ mod tests {
             train_s: 1.0,
             learn_s: 0.5,
             validate_s: 0.1,
+            alarms: 0,
         }
     }
 

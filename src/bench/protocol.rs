@@ -79,6 +79,9 @@ pub struct SeedCurve {
     pub learn_s: f64,
     /// Seconds spent validating.
     pub validate_s: f64,
+    /// Tip changes the agent suspected during training (the world never changes here: every
+    /// one is a false alarm).
+    pub alarms: usize,
 }
 
 /// Training towards a point stops after this many manipulations per new distinct action of the
@@ -212,5 +215,6 @@ pub fn run_seed(input: &Input, model: &ResponseModel, p: &Protocol, seed: u64, t
         train_s,
         learn_s: tr.learn_s,
         validate_s,
+        alarms: tr.agent.alarms().len(),
     }
 }

@@ -81,6 +81,9 @@ pub struct Summary {
     pub threads: usize,
     /// Training manipulations over all seeds.
     pub train_manipulations: usize,
+    /// Tip changes the agent suspected in training over all seeds: false alarms (the world
+    /// never changes in this protocol; the paper's agent has no test and raises none).
+    pub false_alarms: usize,
     /// Training manipulations per second of one thread (choice, simulator and update).
     pub manipulations_per_s: f64,
     /// Mean µs per learning update (virtual-goal sweep) over all seeds.
@@ -160,6 +163,7 @@ impl Report {
             wall_s: self.wall_s,
             threads: self.threads,
             train_manipulations: manips,
+            false_alarms: self.curves.iter().map(|c| c.alarms).sum(),
             manipulations_per_s: manips as f64 / sum(|c| c.train_s),
             us_per_update: 1e6 * sum(|c| c.learn_s) / manips as f64,
             validate_s: sum(|c| c.validate_s),
@@ -243,8 +247,8 @@ pub fn describe(s: &Summary) -> String {
         }
     }
     out += &format!(
-        "wall {:.2} s on {} threads; {} training manipulations, {:.0} per s per thread; {:.1} µs per update; validation {:.2} s",
-        s.wall_s, s.threads, s.train_manipulations, s.manipulations_per_s, s.us_per_update, s.validate_s
+        "wall {:.2} s on {} threads; {} training manipulations ({} false alarms of a tip change), {:.0} per s per thread; {:.1} µs per update; validation {:.2} s",
+        s.wall_s, s.threads, s.train_manipulations, s.false_alarms, s.manipulations_per_s, s.us_per_update, s.validate_s
     );
     out
 }

@@ -379,6 +379,7 @@ pub(super) mod tests {
             train_s: 1.0,
             learn_s: 0.5,
             validate_s: 0.25,
+            alarms: 0,
         }
     }
 

@@ -256,7 +256,7 @@ impl Agent {
             n_tried: 0,
             ties: Vec::new(),
             landings: Landings::new(&actions, mode == Mode::Lateral),
-            effects: (input.raw.agent == AgentKind::Model).then(|| model_effects(Effects::new(actions.len(), WINDOW), mode)),
+            effects: (input.raw.agent == AgentKind::Model).then(|| model_effects(Effects::new(actions.len(), WINDOW), mode, &actions)),
             rng: ChaCha8Rng::seed_from_u64(seed),
             change: Cusum::default(),
             alarms: Vec::new(),
@@ -510,9 +510,12 @@ impl Agent {
     }
 }
 
-/// The model agent's statistics for `mode` (goal-relative in lateral mode).
-pub(crate) fn model_effects(fx: Effects, mode: Mode) -> Effects {
-    fx.goal_relative(mode == Mode::Lateral)
+/// The model agent's statistics for `mode` (goal-relative and pooled in lateral mode).
+pub(crate) fn model_effects(fx: Effects, mode: Mode, actions: &ActionSpace) -> Effects {
+    match mode {
+        Mode::Lateral => fx.goal_relative(true).pooled_by(actions),
+        Mode::Vertical => fx,
+    }
 }
 
 /// The header describing a space and mask for a mode.

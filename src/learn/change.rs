@@ -18,7 +18,8 @@ pub const STILL_NM: f32 = 0.1;
 /// A rotation below this counts as none: the detection's angle noise, degrees (a real
 /// molecule's rotation steps are 30–60°, the substrate's symmetry).
 pub const STILL_DEG: f32 = 10.0;
-/// Width of the kernel around each held effect, nm (about the simulator's displacement noise).
+/// Least width of the kernel around each held effect, nm (about the simulator's displacement
+/// noise); wider where the held effects scatter more ([`kernel_nm`]).
 pub const KERNEL_NM: f32 = 0.15;
 /// Width of the "anything" alternative, nm.
 pub const BROAD_NM: f32 = 1.0;
@@ -76,13 +77,24 @@ pub fn score(held: &[[f32; 3]], e: &[f32; 3], goal_relative: bool) -> Option<f32
     // moiety (one-sided: a move like the held ones is no evidence against a change).
     let s = sense(e, goal_relative);
     let q = gauss2(e[0], e[1], BROAD_NM) / 3.0;
-    let near: f32 = held
-        .iter()
-        .filter(|h| !still(h, goal_relative) && sense(h, goal_relative) == s)
-        .map(|h| gauss2(e[0] - h[0], e[1] - h[1], KERNEL_NM) / 3.0)
-        .sum();
+    let like = |h: &&[f32; 3]| !still(h, goal_relative) && sense(h, goal_relative) == s;
+    let width = kernel_nm(held.iter().filter(like));
+    let near: f32 = held.iter().filter(like).map(|h| gauss2(e[0] - h[0], e[1] - h[1], width) / 3.0).sum();
     let pd = (near + PRIOR_WEIGHT * q) / (moved + PRIOR_WEIGHT);
     Some((p1 / p0).ln() + (q.ln() - pd.ln()).max(0.0))
+}
+
+/// The kernel width for these held effects: the rule-of-thumb bandwidth of a 2-D kernel density,
+/// σ̂ · n^(−1/6), and never below [`KERNEL_NM`]. A fixed width made every action of a noisier
+/// world "surprising" (twice the simulator's noise gave 8 false alarms per 10 000 manipulations).
+fn kernel_nm<'a>(effects: impl Iterator<Item = &'a [f32; 3]> + Clone) -> f32 {
+    let n = effects.clone().count() as f32;
+    if n < 2.0 {
+        return KERNEL_NM;
+    }
+    let (mx, my) = effects.clone().fold((0.0, 0.0), |(x, y), h| (x + h[0] / n, y + h[1] / n));
+    let var = effects.map(|h| (h[0] - mx).powi(2) + (h[1] - my).powi(2)).sum::<f32>() / (2.0 * (n - 1.0));
+    (var.sqrt() * n.powf(-1.0 / 6.0)).max(KERNEL_NM)
 }
 
 /// A raised alarm.

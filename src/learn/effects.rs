@@ -14,6 +14,8 @@
 //! ([`Effects::goal_relative`]): (landing − goal, 1) when the moiety moved, (0, 0, 0) when it did
 //! not, and the distance it predicts for goal g is |landing − goal| or |g| accordingly.
 
+use super::pooled::Pooled;
+use crate::config::space::ActionSpace;
 use rand::Rng;
 
 /// Effects kept per action: a sliding window, so a tip that changes is followed (non-stationarity).
@@ -55,6 +57,9 @@ pub struct Effects {
     /// Effects observed before this clock value are from an older tip (`agent/tip.rs`): they
     /// count [`OLD_WEIGHT`] in predictions, and not in the rule-out or the change test.
     changed_at: u32,
+    /// Lateral mode: the counts pooled per (v, z) pair and the releases (pooled.rs), which make
+    /// the predictions; derived from the held effects, so not in the file.
+    pooled: Option<Pooled>,
 }
 
 /// Equal statistics: the same effects held (when each was observed is not compared: a file
@@ -80,6 +85,7 @@ impl Effects {
             stamps: vec![0; n_actions * window],
             clock: 1,
             changed_at: 0,
+            pooled: None,
         }
     }
 
@@ -87,6 +93,40 @@ impl Effects {
     /// now on.
     pub fn tip_changed_at(&mut self, since: u32) {
         self.changed_at = since.min(self.clock);
+        self.rebuild_pooled();
+    }
+
+    /// The same statistics predicting from counts pooled per (v, z) pair and from every release
+    /// (lateral mode, pooled.rs) for the actions of `space`.
+    pub fn pooled_by(mut self, space: &ActionSpace) -> Self {
+        let pooled = Pooled::new(space);
+        self.pooled = pooled.fits(self.len()).then_some(pooled);
+        self.rebuild_pooled();
+        self
+    }
+
+    /// Whether predictions are pooled (lateral mode).
+    pub fn is_pooled(&self) -> bool {
+        self.pooled.is_some()
+    }
+
+    /// The weight of an effect seen at `stamp` in predictions.
+    fn weight(&self, stamp: u32) -> f32 {
+        if stamp >= self.changed_at { 1.0 } else { OLD_WEIGHT }
+    }
+
+    /// Counts every held effect into the pooled statistics afresh.
+    fn rebuild_pooled(&mut self) {
+        let Some(mut pl) = self.pooled.take() else { return };
+        pl.clear();
+        let w = self.window;
+        for a in 0..self.len() {
+            for k in 0..self.held[a] as usize {
+                let stamp = self.stamps[a * w + k];
+                pl.add(a, &self.samples[a * w + k], self.weight(stamp), stamp, true);
+            }
+        }
+        self.pooled = Some(pl);
     }
 
     /// How many of action a's held effects came after the last tip change (the newest ones).
@@ -194,6 +234,13 @@ impl Effects {
     pub fn observe(&mut self, a: usize, dx: f32, dy: f32, rot_deg: f32) {
         let slot = self.next[a] as usize;
         let i = a * self.window + slot;
+        if let Some(mut pl) = self.pooled.take() {
+            if self.held[a] as usize == self.window {
+                pl.remove(a, &self.samples[i], self.weight(self.stamps[i]));
+            }
+            pl.add(a, &[dx, dy, rot_deg], 1.0, self.clock, true);
+            self.pooled = Some(pl);
+        }
         self.samples[i] = [dx, dy, rot_deg];
         self.stamps[i] = self.clock;
         self.clock = self.clock.saturating_add(1);
@@ -234,6 +281,9 @@ impl Effects {
     /// The tried actions allowed by `allow` with the least E d' for (gx, gy), when it is below
     /// |g| (some tried action is predicted to help); ties in `ties`.
     pub fn best(&self, gx: f32, gy: f32, bonus: f32, allow: &dyn Fn(usize) -> bool, ties: &mut Vec<usize>) -> Option<f32> {
+        if let Some(pl) = &self.pooled {
+            return pl.best(gx, gy, bonus, allow, ties, (self.changed_at, OLD_WEIGHT, PRIOR));
+        }
         ties.clear();
         let d0 = gx.hypot(gy);
         let mut best = d0;
@@ -281,7 +331,7 @@ impl Effects {
 
     /// Bytes of memory held.
     pub fn bytes(&self) -> usize {
-        self.samples.len() * 16 + self.held.len() * 12
+        self.samples.len() * 16 + self.held.len() * 12 + self.pooled.as_ref().map_or(0, Pooled::bytes)
     }
 
     /// Rebuilds statistics from their parts (the file reader), checking the sizes.
@@ -306,6 +356,7 @@ impl Effects {
             goal_relative: false,
             clock: 1,
             changed_at: 0,
+            pooled: None,
         })
     }
 }

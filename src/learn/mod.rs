@@ -9,6 +9,7 @@ pub mod landing;
 mod memory;
 pub mod naive;
 pub mod polar;
+pub mod pooled;
 pub mod qfile;
 pub mod qtable;
 pub mod reward;

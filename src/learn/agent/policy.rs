@@ -89,7 +89,7 @@ impl Agent {
             ));
         }
         let fx = effects_file::load(path, &self.table_header())?;
-        self.effects = Some(super::model_effects(fx, self.mode));
+        self.effects = Some(super::model_effects(fx, self.mode, &self.actions));
         Ok(())
     }
 
