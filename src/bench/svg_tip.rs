@@ -1,5 +1,5 @@
 //! tip_change.svg: M against manipulations since the tip change, one line per agent with its
-//! band (± 1 s.d. over seeds), the new world's oracle and the cap; drawn by svg.rs's `document`.
+//! band (± 1 s.d. over seeds), the new world's yardsticks and the cap; drawn by svg.rs's `document`.
 
 use super::svg::{Legend, Series, Yardsticks, document, seeds_text};
 use super::tip_change::TipSummary;
@@ -41,10 +41,11 @@ pub fn plot(agents: &[&TipSummary]) -> String {
         })
         .collect();
     let oracle = agents.first().map(|s| s.tip_change.oracle_after);
+    let optimal = agents.first().and_then(|s| s.tip_change.optimal).map(|o| o.after);
     let cap = agents.first().map_or(1000, |s| s.cap);
     document(
         &series,
-        &Yardsticks { oracle, optimal: None },
+        &Yardsticks { oracle, optimal },
         cap,
         "manipulations since the tip change",
         Legend { items, width: 430.0 },

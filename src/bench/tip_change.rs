@@ -8,6 +8,7 @@ use super::pool;
 use super::protocol::{Protocol, Trainer, validate};
 use super::stats::{RunStats, mean_std};
 use super::world::{Square, World};
+use super::yardstick::{self, SeedRuns};
 use crate::config::input::Input;
 use crate::learn::Agent;
 use crate::sim::ResponseModel;
@@ -92,6 +93,38 @@ pub struct TipFigures {
     /// The first point where learned / oracle is within 10 % of its level before the change
     /// (None: not within the horizon).
     pub recovered_after: Option<usize>,
+    /// The same against the optimal policy of each world (None: not solved, lateral mode or
+    /// `--no-optimal`).
+    pub optimal: Option<OptimalFigures>,
+}
+
+/// The tip-change figures against the optimal policy (value iteration, optimal.rs).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct OptimalFigures {
+    /// Its M in the old world, over every seed's streams.
+    pub before: f64,
+    /// Its M in the new world.
+    pub after: f64,
+    /// The first point where learned / optimal is within 10 % of its level before the change.
+    pub recovered_after: Option<usize>,
+}
+
+/// The optimal policy's runs in both worlds, on every seed's streams (seed order).
+#[derive(Debug, Clone, PartialEq)]
+pub struct OptimalRuns {
+    /// In the world before the change.
+    pub before: Vec<SeedRuns>,
+    /// In the world after it.
+    pub after: Vec<SeedRuns>,
+}
+
+/// Solves both worlds and runs their optimal policies on every seed's streams (they do not
+/// depend on the agent: one solve serves every agent); None in lateral mode.
+pub fn optimal_runs(input: &Input, p: &Protocol, seeds: &[u64], threads: usize) -> anyhow::Result<Option<OptimalRuns>> {
+    let model = ResponseModel::new(input.raw.simulation.clone(), input.raw.moiety.isotropic);
+    let changed = model.after(change_after(&model)?);
+    let runs = |m: &ResponseModel| yardstick::optimal_runs(input, m, p, seeds, threads).map(|(_, r)| r);
+    Ok(runs(&model).zip(runs(&changed)).map(|(before, after)| OptimalRuns { before, after }))
 }
 
 /// summary.json's `detection`: the agent's alarms.
@@ -144,7 +177,7 @@ fn recovered(after: &[(usize, f64)], before: f64, oracle_before: f64, oracle_aft
 }
 
 /// The summary of a finished tip-change bench.
-pub fn summarise(agent: &'static str, seeds: &[TipSeed], p: &Protocol, change_after: u64) -> TipSummary {
+pub fn summarise(agent: &'static str, seeds: &[TipSeed], p: &Protocol, change_after: u64, optimal: Option<&OptimalRuns>) -> TipSummary {
     let cap = p.cap;
     let points = seeds.first().map_or(0, |s| s.after.len());
     let (before, ob, oa) = (
@@ -174,6 +207,14 @@ pub fn summarise(agent: &'static str, seeds: &[TipSeed], p: &Protocol, change_af
             .map(|s| s.alarms.iter().find(|&&a| a > change_after).map(|a| a - change_after))
             .collect(),
     };
+    let optimal = optimal.map(|o| {
+        let (ob, oa) = (yardstick::stats(&o.before, cap).0.mean, yardstick::stats(&o.after, cap).0.mean);
+        OptimalFigures {
+            before: ob,
+            after: oa,
+            recovered_after: recovered(&after, before, ob, oa),
+        }
+    });
     TipSummary {
         protocol: "tip-change",
         agent,
@@ -187,6 +228,7 @@ pub fn summarise(agent: &'static str, seeds: &[TipSeed], p: &Protocol, change_af
             oracle_before: ob,
             oracle_after: oa,
             after,
+            optimal,
         },
         recovered_after_per_seed: per_seed,
         std_seeds,
@@ -194,8 +236,16 @@ pub fn summarise(agent: &'static str, seeds: &[TipSeed], p: &Protocol, change_af
     }
 }
 
-/// Runs the protocol on every seed (at most `threads` at once) and summarises it.
-pub fn bench(input: &Input, p: &Protocol, horizon: usize, seeds: &[u64], threads: usize) -> anyhow::Result<(TipSummary, Vec<TipSeed>)> {
+/// Runs the protocol on every seed (at most `threads` at once) and summarises it, against the
+/// optimal policies' runs too when given.
+pub fn bench(
+    input: &Input,
+    p: &Protocol,
+    horizon: usize,
+    seeds: &[u64],
+    threads: usize,
+    optimal: Option<&OptimalRuns>,
+) -> anyhow::Result<(TipSummary, Vec<TipSeed>)> {
     // The paper protocol's --max-actions / --every do not apply here.
     super::check(
         input,
@@ -212,5 +262,5 @@ pub fn bench(input: &Input, p: &Protocol, horizon: usize, seeds: &[u64], threads
         "--horizon {horizon}: allowed: {EVERY} … 100000 manipulations after the change"
     );
     let runs = pool::map_seeds(seeds, threads, |seed| run_seed(input, &model, p, horizon, seed));
-    Ok((summarise(input.raw.agent.name(), &runs, p, change), runs))
+    Ok((summarise(input.raw.agent.name(), &runs, p, change, optimal), runs))
 }

@@ -5,9 +5,10 @@ use super::tip_change::TipSummary;
 
 /// tip_change.csv: one row per point, over every run of every seed.
 pub fn csv(s: &TipSummary) -> String {
-    let mut out = String::from("manipulations_since_change,mean,std_seeds,oracle_after\n");
+    let mut out = String::from("manipulations_since_change,mean,std_seeds,oracle_after,optimal_after\n");
+    let optimal = s.tip_change.optimal.map_or(String::new(), |o| format!("{:.4}", o.after));
     for ((n, m), sd) in s.tip_change.after.iter().zip(&s.std_seeds) {
-        out += &format!("{n},{m:.4},{sd:.4},{:.4}\n", s.tip_change.oracle_after);
+        out += &format!("{n},{m:.4},{sd:.4},{:.4},{optimal}\n", s.tip_change.oracle_after);
     }
     out
 }
@@ -55,8 +56,15 @@ pub fn describe(s: &TipSummary) -> String {
         .iter()
         .map(|d| d.map_or("-".into(), |n| n.to_string()))
         .collect();
+    let optimal = t.optimal.map_or(String::new(), |o| {
+        let rec = o.recovered_after.map_or("not within the horizon".into(), |n| format!("after {n}"));
+        format!(
+            "\n  optimal policy: {:.1} before, {:.1} after; recovered (learned/optimal within 10 %) {rec}",
+            o.before, o.after
+        )
+    });
     format!(
-        "{} agent, {} seed(s), tip change after {}: M {:.1} before (oracle {:.1}), {first:.1} just after (oracle {:.1}); recovered (learned/oracle within 10 %) after {rec}\n  alarms: {} false in {} manipulations before; first after the change at [{}]",
+        "{} agent, {} seed(s), tip change after {}: M {:.1} before (oracle {:.1}), {first:.1} just after (oracle {:.1}); recovered (learned/oracle within 10 %) after {rec}{optimal}\n  alarms: {} false in {} manipulations before; first after the change at [{}]",
         s.agent,
         s.seeds,
         s.change_after,

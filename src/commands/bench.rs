@@ -162,11 +162,15 @@ fn tip_change(input: &crate::config::input::Input, cfg: &Config, args: &BenchArg
     } else {
         args.agents.clone()
     };
+    let optimal = match cfg.optimal {
+        true => tip::optimal_runs(input, &cfg.protocol, &cfg.seeds, cfg.threads)?,
+        false => None,
+    };
     let mut summaries = Vec::new();
     for &agent in &agents {
         let mut input = input.clone();
         input.raw.agent = agent;
-        let (summary, _) = tip::bench(&input, &cfg.protocol, args.horizon, &cfg.seeds, cfg.threads)?;
+        let (summary, _) = tip::bench(&input, &cfg.protocol, args.horizon, &cfg.seeds, cfg.threads, optimal.as_ref())?;
         let dir = if agents.len() > 1 {
             args.out.join(agent.name())
         } else {

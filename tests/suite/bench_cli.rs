@@ -210,10 +210,16 @@ fn the_tip_change_protocol_writes_its_figures() {
             assert!(t[k].as_f64().is_some_and(|v| v > 0.0 && v <= 200.0), "{k}: {t}");
         }
         assert!(t.get("recovered_after").is_some(), "{t}");
+        // The optimal policy of each world, the same for both agents (one solve serves both).
+        for k in ["before", "after"] {
+            assert!(t["optimal"][k].as_f64().is_some_and(|v| v > 0.0 && v <= 200.0), "optimal {k}: {t}");
+        }
+        assert!(t["optimal"].get("recovered_after").is_some(), "{t}");
         assert_eq!(s["detection"]["detected_after"].as_array().map(|a| a.len()), Some(2));
     }
     let svg = std::fs::read_to_string(dir.path().join("tc/tip_change.svg")).unwrap();
     assert!(svg.contains("model agent") && svg.contains("paper agent") && svg.ends_with("</svg>\n"));
+    assert!(svg.contains("optimal policy"), "the new world's optimal policy is drawn");
     let both: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("tc/summary.json")).unwrap()).unwrap();
     assert_eq!(both.as_array().map(|a| a.len()), Some(2));
 }
