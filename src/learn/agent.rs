@@ -510,11 +510,12 @@ impl Agent {
     }
 }
 
-/// The model agent's statistics for `mode` (goal-relative and pooled in lateral mode).
+/// The model agent's statistics for `mode` (goal-relative and pooled in lateral mode; relearning
+/// move rates per tip position after a tip change in vertical mode).
 pub(crate) fn model_effects(fx: Effects, mode: Mode, actions: &ActionSpace) -> Effects {
     match mode {
         Mode::Lateral => fx.goal_relative(true).pooled_by(actions),
-        Mode::Vertical => fx,
+        Mode::Vertical => fx.by_position(actions),
     }
 }
 

@@ -15,6 +15,7 @@
 //! not, and the distance it predicts for goal g is |landing − goal| or |g| accordingly.
 
 use super::pooled::Pooled;
+use super::relearn::Relearn;
 use crate::config::space::ActionSpace;
 use rand::Rng;
 
@@ -60,6 +61,12 @@ pub struct Effects {
     /// Lateral mode: the counts pooled per (v, z) pair and the releases (pooled.rs), which make
     /// the predictions; derived from the held effects, so not in the file.
     pooled: Option<Pooled>,
+    /// Vertical mode: move counts per tip position since the last tip change (relearn.rs);
+    /// derived from the held effects, so not in the file.
+    relearn: Option<Relearn>,
+    /// Whether a tip change has been seen (or a loaded file holds effects from before one): the
+    /// predictions then relearn move rates (relearn.rs).
+    after_change: bool,
 }
 
 /// Equal statistics: the same effects held (when each was observed is not compared: a file
@@ -86,6 +93,8 @@ impl Effects {
             clock: 1,
             changed_at: 0,
             pooled: None,
+            relearn: None,
+            after_change: false,
         }
     }
 
@@ -93,7 +102,33 @@ impl Effects {
     /// now on.
     pub fn tip_changed_at(&mut self, since: u32) {
         self.changed_at = since.min(self.clock);
+        self.after_change = true;
         self.rebuild_pooled();
+        self.rebuild_relearn();
+    }
+
+    /// The same statistics relearning move rates per tip position after a tip change (vertical
+    /// mode, relearn.rs) for the actions of `space`.
+    pub fn by_position(mut self, space: &ActionSpace) -> Self {
+        let r = Relearn::new(space);
+        self.relearn = r.fits(self.len()).then_some(r);
+        self.rebuild_relearn();
+        self
+    }
+
+    /// Counts the held effects since the last tip change into the per-position counts afresh.
+    fn rebuild_relearn(&mut self) {
+        let Some(mut r) = self.relearn.take() else { return };
+        r.clear();
+        let w = self.window;
+        for a in 0..self.len() {
+            for k in 0..self.held[a] as usize {
+                if self.stamps[a * w + k] >= self.changed_at {
+                    r.count(a, !self.still(&self.samples[a * w + k]), 1.0);
+                }
+            }
+        }
+        self.relearn = Some(r);
     }
 
     /// The same statistics predicting from counts pooled per (v, z) pair and from every release
@@ -155,6 +190,9 @@ impl Effects {
         }
         self.changed_at = base;
         self.clock = latest;
+        self.after_change = (0..self.len()).any(|a| fresh.get(a).is_some_and(|&f| (f as usize) < self.held[a] as usize));
+        self.rebuild_pooled();
+        self.rebuild_relearn();
     }
 
     /// The clock: effects observed since these statistics were made or loaded, plus one.
@@ -234,12 +272,20 @@ impl Effects {
     pub fn observe(&mut self, a: usize, dx: f32, dy: f32, rot_deg: f32) {
         let slot = self.next[a] as usize;
         let i = a * self.window + slot;
+        let evicts = self.held[a] as usize == self.window;
         if let Some(mut pl) = self.pooled.take() {
-            if self.held[a] as usize == self.window {
+            if evicts {
                 pl.remove(a, &self.samples[i], self.weight(self.stamps[i]));
             }
             pl.add(a, &[dx, dy, rot_deg], 1.0, self.clock, true);
             self.pooled = Some(pl);
+        }
+        if let Some(mut r) = self.relearn.take() {
+            if evicts && self.stamps[i] >= self.changed_at {
+                r.count(a, !self.still(&self.samples[i]), -1.0);
+            }
+            r.count(a, !self.still(&[dx, dy, rot_deg]), 1.0);
+            self.relearn = Some(r);
         }
         self.samples[i] = [dx, dy, rot_deg];
         self.stamps[i] = self.clock;
@@ -253,6 +299,9 @@ impl Effects {
     /// shrunk towards "nothing happens" by [`PRIOR`] pseudo-effects; effects from before the
     /// last tip change count [`OLD_WEIGHT`] each.
     pub fn predict(&self, a: usize, gx: f32, gy: f32) -> f32 {
+        if let Some(r) = self.relearn.as_ref().filter(|_| self.after_change && !self.goal_relative) {
+            return self.predict_relearnt(r, a, gx, gy);
+        }
         let d0 = gx.hypot(gy);
         let w = self.window;
         let (mut weights, mut sum) = (PRIOR, PRIOR * d0);
@@ -268,6 +317,27 @@ impl Effects {
             sum += weight * dist;
         }
         sum / weights
+    }
+
+    /// E d'(a) after a tip change (relearn.rs): (1 − p̂)·|g| + p̂·(the shrunk mean distance after
+    /// the action's held moves, old and new at full weight).
+    fn predict_relearnt(&self, r: &Relearn, a: usize, gx: f32, gy: f32) -> f32 {
+        let d0 = gx.hypot(gy);
+        let w = self.window;
+        let (mut own, mut old) = ((0.0f32, 0.0f32), (0.0f32, 0.0f32));
+        let (mut sum, mut moves) = (PRIOR * d0, PRIOR);
+        for (k, e) in self.held(a).iter().enumerate() {
+            let moved = !self.still(e);
+            let tally = if self.stamps[a * w + k] >= self.changed_at { &mut own } else { &mut old };
+            tally.1 += 1.0;
+            if moved {
+                tally.0 += 1.0;
+                sum += (gx - e[0]).hypot(gy - e[1]);
+                moves += 1.0;
+            }
+        }
+        let p = r.rate(a, own, (old.0 + 0.5) / (old.1 + 1.0));
+        (1.0 - p) * d0 + p * sum / moves
     }
 
     /// Whether action a is ruled out of exploration: tried often enough and never moved beyond
@@ -357,6 +427,8 @@ impl Effects {
             clock: 1,
             changed_at: 0,
             pooled: None,
+            relearn: None,
+            after_change: false,
         })
     }
 }

@@ -12,6 +12,7 @@ pub mod polar;
 pub mod pooled;
 pub mod qfile;
 pub mod qtable;
+pub mod relearn;
 pub mod reward;
 mod tracker;
 pub mod transition;
