@@ -120,15 +120,22 @@ impl Effects {
     fn rebuild_relearn(&mut self) {
         let Some(mut r) = self.relearn.take() else { return };
         r.clear();
+        self.each_held(|a, e, stamp| {
+            if stamp >= self.changed_at {
+                r.count(a, !self.still(e), 1.0);
+            }
+        });
+        self.relearn = Some(r);
+    }
+
+    /// `f(action, effect, clock when seen)` for every held effect.
+    fn each_held(&self, mut f: impl FnMut(usize, &[f32; 3], u32)) {
         let w = self.window;
         for a in 0..self.len() {
             for k in 0..self.held[a] as usize {
-                if self.stamps[a * w + k] >= self.changed_at {
-                    r.count(a, !self.still(&self.samples[a * w + k]), 1.0);
-                }
+                f(a, &self.samples[a * w + k], self.stamps[a * w + k]);
             }
         }
-        self.relearn = Some(r);
     }
 
     /// The same statistics predicting from counts pooled per (v, z) pair and from every release
@@ -140,11 +147,6 @@ impl Effects {
         self
     }
 
-    /// Whether predictions are pooled (lateral mode).
-    pub fn is_pooled(&self) -> bool {
-        self.pooled.is_some()
-    }
-
     /// The weight of an effect seen at `stamp` in predictions.
     fn weight(&self, stamp: u32) -> f32 {
         if stamp >= self.changed_at { 1.0 } else { OLD_WEIGHT }
@@ -154,13 +156,7 @@ impl Effects {
     fn rebuild_pooled(&mut self) {
         let Some(mut pl) = self.pooled.take() else { return };
         pl.clear();
-        let w = self.window;
-        for a in 0..self.len() {
-            for k in 0..self.held[a] as usize {
-                let stamp = self.stamps[a * w + k];
-                pl.add(a, &self.samples[a * w + k], self.weight(stamp), stamp, true);
-            }
-        }
+        self.each_held(|a, e, stamp| pl.add(a, e, self.weight(stamp), stamp, true));
         self.pooled = Some(pl);
     }
 
@@ -354,21 +350,10 @@ impl Effects {
         if let Some(pl) = &self.pooled {
             return pl.best(gx, gy, bonus, allow, ties, (self.changed_at, OLD_WEIGHT, PRIOR));
         }
-        ties.clear();
-        let d0 = gx.hypot(gy);
-        let mut best = d0;
-        for a in (0..self.len()).filter(|&a| self.held[a] > 0 && allow(a)) {
-            let p = self.predict(a, gx, gy) - bonus / (self.held[a] as f32).sqrt();
-            if p < best {
-                best = p;
-                ties.clear();
-            }
-            // Only a predicted improvement counts: an action that never moved ties with |g|.
-            if p == best && p < d0 {
-                ties.push(a);
-            }
-        }
-        (!ties.is_empty()).then_some(best)
+        let scored = (0..self.len())
+            .filter(|&a| self.held[a] > 0 && allow(a))
+            .map(|a| (a, self.predict(a, gx, gy) - bonus / (self.held[a] as f32).sqrt()));
+        super::least::least(scored, gx.hypot(gy), ties)
     }
 
     /// The actions exploration draws from: the untried allowed ones; when none is left, the

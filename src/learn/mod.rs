@@ -6,6 +6,7 @@ pub mod change;
 pub mod effects;
 pub mod effects_file;
 pub mod landing;
+pub mod least;
 mod memory;
 pub mod naive;
 pub mod polar;

@@ -108,26 +108,19 @@ impl Pooled {
     /// `old_weight`; `prior` is k₀.
     pub fn best(&self, gx: f32, gy: f32, bonus: f32, allow: &dyn Fn(usize) -> bool, ties: &mut Vec<usize>, weights: (u32, f32, f32)) -> Option<f32> {
         let (changed_at, old_weight, prior) = weights;
-        ties.clear();
         let d0 = gx.hypot(gy);
         let near = self.release_terms(d0, changed_at, old_weight);
-        let mut best = d0;
-        for a in 0..self.pair_of.len() {
-            let p = self.pair_of[a] as usize;
-            if self.tried[p] <= 0.0 || !allow(a) {
-                continue;
-            }
-            let f = self.moved[p] / (prior + self.tried[p]);
-            let e = (1.0 - f) * d0 + f * near[self.end_of[a] as usize] - bonus / self.tried[p].max(1.0).sqrt();
-            if e < best {
-                best = e;
-                ties.clear();
-            }
-            if e == best && e < d0 {
-                ties.push(a);
-            }
-        }
-        (!ties.is_empty()).then_some(best)
+        let scored = (0..self.pair_of.len())
+            .filter(|&a| self.tried[self.pair_of[a] as usize] > 0.0 && allow(a))
+            .map(|a| {
+                let p = self.pair_of[a] as usize;
+                let f = self.moved[p] / (prior + self.tried[p]);
+                (
+                    a,
+                    (1.0 - f) * d0 + f * near[self.end_of[a] as usize] - bonus / self.tried[p].max(1.0).sqrt(),
+                )
+            });
+        super::least::least(scored, d0, ties)
     }
 
     /// Per drag end: the weighted mean of min(|end + r|, d0) over the releases (d0 when none).
