@@ -236,6 +236,25 @@ pub fn summarise(agent: &'static str, seeds: &[TipSeed], p: &Protocol, change_af
     }
 }
 
+/// Checks the flags and input.json's tip change before anything runs (one line naming the flag).
+pub fn check(input: &Input, p: &Protocol, horizon: usize) -> anyhow::Result<()> {
+    // The paper protocol's --max-actions / --every do not apply here.
+    super::check(
+        input,
+        &Protocol {
+            max_actions: 1,
+            every: 1,
+            ..p.clone()
+        },
+    )?;
+    change_after(&ResponseModel::new(input.raw.simulation.clone(), input.raw.moiety.isotropic))?;
+    anyhow::ensure!(
+        (EVERY..=100_000).contains(&horizon),
+        "--horizon {horizon}: allowed: {EVERY} … 100000 manipulations after the change"
+    );
+    Ok(())
+}
+
 /// Runs the protocol on every seed (at most `threads` at once) and summarises it, against the
 /// optimal policies' runs too when given.
 pub fn bench(
@@ -246,21 +265,9 @@ pub fn bench(
     threads: usize,
     optimal: Option<&OptimalRuns>,
 ) -> anyhow::Result<(TipSummary, Vec<TipSeed>)> {
-    // The paper protocol's --max-actions / --every do not apply here.
-    super::check(
-        input,
-        &Protocol {
-            max_actions: 1,
-            every: 1,
-            ..p.clone()
-        },
-    )?;
+    check(input, p, horizon)?;
     let model = ResponseModel::new(input.raw.simulation.clone(), input.raw.moiety.isotropic);
     let change = change_after(&model)?;
-    anyhow::ensure!(
-        (EVERY..=100_000).contains(&horizon),
-        "--horizon {horizon}: allowed: {EVERY} … 100000 manipulations after the change"
-    );
     let runs = pool::map_seeds(seeds, threads, |seed| run_seed(input, &model, p, horizon, seed));
     Ok((summarise(input.raw.agent.name(), &runs, p, change, optimal), runs))
 }

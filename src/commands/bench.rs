@@ -162,6 +162,8 @@ fn tip_change(input: &crate::config::input::Input, cfg: &Config, args: &BenchArg
     } else {
         args.agents.clone()
     };
+    // Bad flags are refused before the optimal policies are solved (≈ 30 s).
+    tip::check(input, &cfg.protocol, args.horizon)?;
     let optimal = match cfg.optimal {
         true => tip::optimal_runs(input, &cfg.protocol, &cfg.seeds, cfg.threads)?,
         false => None,

@@ -2,11 +2,12 @@
 //! nearest the tip, a drag the one on its line nearest its middle, and only a moiety on the tip
 //! is put back by a build's redeposit.
 
+use crate::sim_species::pulse_at;
 use mamstm::config::input::Input;
 use mamstm::config::settings::Settings;
 use mamstm::geom::Pose;
 use mamstm::instrument::sim::SimInstrument;
-use mamstm::instrument::{DragSpec, Instrument, PulseSpec};
+use mamstm::instrument::{DragSpec, Instrument};
 use mamstm::session::simulated::sim_instrument_species;
 
 /// Two moieties of one species that move only with the tip at (0.5, 0.5) in their frame (σ_fix
@@ -31,19 +32,6 @@ fn close(a: (f64, f64), b: (f64, f64)) -> bool {
 
 fn run<F: std::future::Future>(f: F) -> F::Output {
     tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap().block_on(f)
-}
-
-fn pulse_at(sim: &mut SimInstrument, tip: (f64, f64)) {
-    run(async {
-        sim.move_tip(tip, 100.0).await.unwrap();
-        let p = PulseSpec {
-            approach_nm: 0.1,
-            bias_mv: 600.0,
-            duration_s: 0.1,
-            i_max_pa: 1e9,
-        };
-        sim.pulse(p).await.unwrap();
-    });
 }
 
 #[test]

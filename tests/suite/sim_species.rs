@@ -36,7 +36,8 @@ fn at(sim: &SimInstrument, k: usize) -> (f64, f64) {
     (p.x, p.y)
 }
 
-fn pulse_at(sim: &mut SimInstrument, tip: (f64, f64)) {
+/// One 600 mV pulse at 0.1 nm approach with the tip at `tip` (lab, nm); also sim_neighbours'.
+pub(crate) fn pulse_at(sim: &mut SimInstrument, tip: (f64, f64)) {
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
     rt.block_on(async {
         sim.move_tip(tip, 100.0).await.unwrap();
