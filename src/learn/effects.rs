@@ -295,7 +295,7 @@ impl Effects {
     /// shrunk towards "nothing happens" by [`PRIOR`] pseudo-effects; effects from before the
     /// last tip change count [`OLD_WEIGHT`] each.
     pub fn predict(&self, a: usize, gx: f32, gy: f32) -> f32 {
-        if let Some(r) = self.relearn.as_ref().filter(|_| self.after_change && !self.goal_relative) {
+        if let Some(r) = self.relearn_now() {
             return self.predict_relearnt(r, a, gx, gy);
         }
         let d0 = gx.hypot(gy);
@@ -356,8 +356,14 @@ impl Effects {
         super::least::least(scored, gx.hypot(gy), ties)
     }
 
+    /// The relearnt move rates when they make the predictions: vertical mode after a tip change.
+    fn relearn_now(&self) -> Option<&Relearn> {
+        self.relearn.as_ref().filter(|_| self.after_change && !self.goal_relative)
+    }
+
     /// The actions exploration draws from: the untried allowed ones; when none is left, the
-    /// allowed ones not ruled out; when none, every allowed one.
+    /// allowed ones not ruled out; when none, every allowed one. (Also the draw when no tried
+    /// action is predicted to help.)
     pub fn explore_set(&self, allow: &dyn Fn(usize) -> bool, out: &mut Vec<usize>) {
         out.clear();
         out.extend((0..self.len()).filter(|&a| self.total[a] == 0 && allow(a)));
@@ -366,6 +372,36 @@ impl Effects {
         }
         if out.is_empty() {
             out.extend((0..self.len()).filter(|&a| allow(a)));
+        }
+    }
+
+    /// Exploration's set after a tip change (vertical mode): the open actions at the tip
+    /// positions least tried since the change, so the new move rates are learnt over the whole
+    /// box and not only where the agent happens to pulse; empty when none is open.
+    fn least_tried_set(&self, r: &Relearn, allow: &dyn Fn(usize) -> bool, out: &mut Vec<usize>) {
+        out.clear();
+        let open = |a: usize| allow(a) && !self.ruled_out(a);
+        if let Some(least) = (0..self.len()).filter(|&a| open(a)).map(|a| r.tried_at(a)).min_by(f32::total_cmp) {
+            out.extend((0..self.len()).filter(|&a| open(a) && r.tried_at(a) == least));
+        }
+    }
+
+    /// Keeps, of the least-tried set after a tip change, the actions whose held moves would bring
+    /// the moiety closest to (gx, gy) (a rate is learnt as well from a useful pulse as from a
+    /// useless one); all of them when none of those moves helps.
+    fn aim(&self, gx: f32, gy: f32, set: &mut Vec<usize>) {
+        if set.len() < 2 {
+            return;
+        }
+        let d0 = gx.hypot(gy);
+        let after_moves = |a: usize| {
+            let moves = self.held(a).iter().filter(|e| !self.still(e));
+            let (sum, n) = moves.fold((PRIOR * d0, PRIOR), |(s, n), e| (s + (gx - e[0]).hypot(gy - e[1]), n + 1.0));
+            sum / n
+        };
+        let mut best = Vec::new();
+        if super::least::least(set.iter().map(|&a| (a, after_moves(a))), d0, &mut best).is_some() {
+            *set = best;
         }
     }
 
@@ -378,9 +414,18 @@ impl Effects {
         (!buf.is_empty()).then(|| buf[rng.random_range(0..buf.len())])
     }
 
-    /// An exploration draw; None when `allow` allows nothing.
-    pub fn explore(&self, allow: &dyn Fn(usize) -> bool, rng: &mut impl Rng, buf: &mut Vec<usize>) -> Option<usize> {
-        self.explore_set(allow, buf);
+    /// An exploration draw: from [`Effects::explore_set`], or with `aim` = Some(goal vector) after
+    /// a tip change from the least-tried positions' actions aimed at that goal (the agent aims
+    /// while it explores more after a change); None when `allow` allows nothing.
+    pub fn explore(&self, aim: Option<(f32, f32)>, allow: &dyn Fn(usize) -> bool, rng: &mut impl Rng, buf: &mut Vec<usize>) -> Option<usize> {
+        buf.clear();
+        if let (Some(r), Some((gx, gy))) = (self.relearn_now(), aim) {
+            self.least_tried_set(r, allow, buf);
+            self.aim(gx, gy, buf);
+        }
+        if buf.is_empty() {
+            self.explore_set(allow, buf);
+        }
         (!buf.is_empty()).then(|| buf[rng.random_range(0..buf.len())])
     }
 

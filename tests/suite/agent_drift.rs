@@ -188,3 +188,28 @@ fn the_model_agent_notices_a_tip_change_and_not_a_steady_tip() {
         println!("seed {seed}: noticed {} manipulations after the change", first.unwrap_or(0));
     }
 }
+
+/// Issue 24's recovery target, as the issue states it: `bench --protocol tip-change --agent
+/// model --seeds 10` on docs/environments/tip-change.json recovers (learned / oracle back within
+/// 10 % of its level before the change) within 300 manipulations. About 35 s in release; ignored
+/// because the whole suite must stay inside CI's budget. It fails today: measured 350 on seeds
+/// 1–10 (M 56.35 at 300 against a bound of 56.2), 550 on seeds 11–20 (docs/agents.md).
+#[test]
+#[ignore = "the 10-seed tip-change bench, about 35 s in release; run with --ignored --nocapture"]
+fn the_recovery_target() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mamstm"))
+        .current_dir(root)
+        .args(["bench", "--protocol", "tip-change", "--input", "docs/environments/tip-change.json"])
+        .args(["--agent", "model", "--seeds", "10", "--no-optimal", "--horizon", "600", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("summary.json")).unwrap()).unwrap();
+    let t = &summary["tip_change"];
+    println!("before {}, after {}, recovered after {}", t["before"], t["after"], t["recovered_after"]);
+    let n = t["recovered_after"].as_u64();
+    assert!(n.is_some_and(|n| n <= 300), "recovered after {n:?} manipulations (target ≤ 300)");
+}

@@ -33,7 +33,9 @@ impl Agent {
         let explore = self.rng.random::<f64>() < self.epsilon_now();
         let (gx, gy) = (g.0 as f32, g.1 as f32);
         let action = if explore {
-            fx.explore(&allow, &mut self.rng, &mut buf)
+            // Aimed while exploration is raised after a tip change (agent/tip.rs), plain after.
+            let aim = self.relearning().then_some((gx, gy));
+            fx.explore(aim, &allow, &mut self.rng, &mut buf)
         } else {
             fx.greedy(gx, gy, crate::learn::effects::BONUS, &allow, &mut self.rng, &mut buf)
         };

@@ -2,7 +2,8 @@
 //! (`learn/change.rs`), and what it does when a change is suspected or marked by the operator:
 //! the effects from before count [`crate::learn::effects::OLD_WEIGHT`] each from then on (a hint
 //! of what each action did, soon outweighed by what it does now), the actions it ruled out are
-//! open again, and it explores more for a while.
+//! open again, and for a while it explores more, aimed at the tip positions least tried since
+//! the change (`Effects::explore`).
 
 use super::Agent;
 use crate::learn::change::Alarm;
@@ -53,9 +54,14 @@ impl Agent {
         &self.alarms
     }
 
+    /// Whether exploration is raised after a change (for [`EXPLORE_FOR`] effects).
+    pub(super) fn relearning(&self) -> bool {
+        self.change.clock() < self.explore_until
+    }
+
     /// ε now: raised for a while after a change.
     pub(super) fn epsilon_now(&self) -> f64 {
-        if self.change.clock() < self.explore_until {
+        if self.relearning() {
             self.params.epsilon.max(EPSILON_AFTER)
         } else {
             self.params.epsilon

@@ -56,12 +56,12 @@ fn exploration_tries_new_actions_first() {
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let mut buf = Vec::new();
     for _ in 0..50 {
-        let a = e.explore(&|_| true, &mut rng, &mut buf).unwrap();
+        let a = e.explore(None, &|_| true, &mut rng, &mut buf).unwrap();
         assert!(a == 1 || a == 3, "{a}");
     }
     e.observe(1, 0.0, 0.0, 0.0);
     e.observe(3, 0.0, 0.0, 0.0);
-    assert_eq!(e.explore(&|a| a != 0, &mut rng, &mut buf).map(|a| a != 0), Some(true));
+    assert_eq!(e.explore(None, &|a| a != 0, &mut rng, &mut buf).map(|a| a != 0), Some(true));
 }
 
 #[test]
@@ -112,4 +112,40 @@ fn after_a_tip_change_old_effects_are_a_hint_and_ruled_out_actions_reopen() {
         e.observe(1, 0.02, -0.03, 1.0);
     }
     assert!(e.ruled_out(1), "moves within the detection noise are not moves");
+}
+
+#[test]
+fn after_a_tip_change_exploration_goes_to_the_least_tried_positions_and_aims() {
+    use crate::config::input::{Input, Mode};
+    let space = Input::paper().actions_for(Mode::Vertical).clone();
+    let n = space.n_pos();
+    let mut e = Effects::new(space.len(), 8).by_position(&space);
+    // Before the change: action n + 60 (tip position 60, the centre) moved the moiety 1 nm along
+    // x, action 60 1 nm along y.
+    for _ in 0..4 {
+        e.observe(n + 60, 1.0, 0.0, 0.0);
+        e.observe(60, 0.0, 1.0, 0.0);
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut buf = Vec::new();
+    // Before any change exploration draws the untried actions, as always.
+    let a = e.explore(Some((2.0, 0.0)), &|_| true, &mut rng, &mut buf).unwrap();
+    assert!(a != 60 && a != n + 60 && buf.len() == space.len() - 2, "{a}, {} in the set", buf.len());
+    e.tip_changed_at(e.clock());
+    // Since the change only the edge of the box was tried: the 3 × 3 positions round the centre
+    // are the least tried (the edges' counts reach 0.75 nm in), and of their actions exploration
+    // takes the one whose moves bring the goal closer.
+    let edge = |p: usize| matches!(p % 11, 0 | 10) || matches!(p / 11, 0 | 10);
+    for p in (0..n).filter(|&p| edge(p)) {
+        e.observe(p, 0.0, 0.0, 0.0);
+    }
+    for _ in 0..20 {
+        assert_eq!(e.explore(Some((2.0, 0.0)), &|_| true, &mut rng, &mut buf), Some(n + 60));
+        assert_eq!(e.explore(Some((0.0, 2.0)), &|_| true, &mut rng, &mut buf), Some(60));
+    }
+    // A goal no held move helps: any action round the centre may be drawn.
+    e.explore(Some((-2.0, -2.0)), &|_| true, &mut rng, &mut buf);
+    let central = |a: usize| (4..=6).contains(&(a % n % 11)) && (4..=6).contains(&(a % n / 11));
+    assert_eq!(buf.len(), 9 * space.mask.pairs.len(), "{buf:?}");
+    assert!(buf.iter().all(|&a| central(a)));
 }
