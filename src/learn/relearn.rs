@@ -13,7 +13,9 @@
 //! with where the tip sits, on the scale of the moiety), p_old,a the action's held rate from
 //! before (the hint). Before any change nothing here is used: the first phase is unchanged.
 
+use crate::config::grid::Grid;
 use crate::config::space::ActionSpace;
+use std::sync::Arc;
 
 /// Pseudo-tries of the tip position's rate in an action's rate.
 pub const SHRINK: f32 = 6.0;
@@ -31,8 +33,9 @@ pub struct Relearn {
     tried: Vec<f32>,
     /// Per position: of them, moves.
     moved: Vec<f32>,
-    /// Per position: its neighbours within 3 [`KERNEL_NM`] and their weights (itself 1).
-    near: Vec<Vec<(u32, f32)>>,
+    /// Per position: its neighbours within 3 [`KERNEL_NM`] and their weights (itself 1); the
+    /// same for every copy of these counts, so shared.
+    near: Arc<Vec<Vec<(u32, f32)>>>,
     /// Per position: tries since the change at the neighbours, weighted.
     near_tried: Vec<f32>,
     /// Per position: moves since the change at the neighbours, weighted.
@@ -43,24 +46,11 @@ impl Relearn {
     /// Empty counts for the actions of `space`.
     pub fn new(space: &ActionSpace) -> Self {
         let n = space.n_pos();
-        let xy = |p: usize| (space.x.value(p % space.x.len), space.y.value(p / space.x.len));
-        let near = (0..n)
-            .map(|p| {
-                let (px, py) = xy(p);
-                (0..n)
-                    .filter_map(|q| {
-                        let (qx, qy) = xy(q);
-                        let r2 = ((px - qx).powi(2) + (py - qy).powi(2)) / (KERNEL_NM * KERNEL_NM);
-                        (r2 <= 9.0).then(|| (q as u32, (-0.5 * r2).exp() as f32))
-                    })
-                    .collect()
-            })
-            .collect();
         Self {
             pos_of: (0..space.len()).map(|a| (a % n) as u32).collect(),
             tried: vec![0.0; n],
             moved: vec![0.0; n],
-            near,
+            near: Arc::new(neighbours(space)),
             near_tried: vec![0.0; n],
             near_moved: vec![0.0; n],
         }
@@ -110,6 +100,36 @@ impl Relearn {
     }
 }
 
+/// Each tip position's neighbours within 3 [`KERNEL_NM`] with their Gaussian weights, found in
+/// the window of grid indices that reach covers (not over every pair of positions).
+fn neighbours(space: &ActionSpace) -> Vec<Vec<(u32, f32)>> {
+    let (gx, gy) = (&space.x, &space.y);
+    let reach = |g: &Grid| {
+        if g.len > 1 && g.step > 0.0 {
+            (3.0 * KERNEL_NM / g.step).floor() as usize
+        } else {
+            0
+        }
+    };
+    let (rx, ry) = (reach(gx), reach(gy));
+    let window = |i: usize, r: usize, len: usize| i.saturating_sub(r)..(i + r + 1).min(len);
+    (0..space.n_pos())
+        .map(|p| {
+            let (xi, yi) = (p % gx.len, p / gx.len);
+            let mut out = Vec::new();
+            for qy in window(yi, ry, gy.len) {
+                for qx in window(xi, rx, gx.len) {
+                    let r2 = ((gx.value(xi) - gx.value(qx)).powi(2) + (gy.value(yi) - gy.value(qy)).powi(2)) / (KERNEL_NM * KERNEL_NM);
+                    if r2 <= 9.0 {
+                        out.push(((qy * gx.len + qx) as u32, (-0.5 * r2).exp() as f32));
+                    }
+                }
+            }
+            out
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use crate::config::input::{Input, Mode};
@@ -144,6 +164,31 @@ mod tests {
         assert!(near_after > near_before + 0.3, "the neighbour: {near_before} → {near_after}");
         // … and a far one keeps its old rate.
         assert!(fx.predict(n - 1, 3.0, 0.0) < 2.25, "{}", fx.predict(n - 1, 3.0, 0.0));
+    }
+
+    #[test]
+    fn the_neighbours_are_every_position_within_reach_and_only_those() {
+        let space = Input::paper().actions_for(Mode::Vertical).clone();
+        let near = super::neighbours(&space);
+        let xy = |p: usize| (space.x.value(p % space.x.len), space.y.value(p / space.x.len));
+        let n = space.n_pos();
+        for (p, near_p) in near.iter().enumerate() {
+            let mut want: Vec<u32> = (0..n)
+                .filter(|&q| {
+                    let ((a, b), (c, d)) = (xy(p), xy(q));
+                    (a - c).hypot(b - d) <= 3.0 * super::KERNEL_NM + 1e-9
+                })
+                .map(|q| q as u32)
+                .collect();
+            let mut got: Vec<u32> = near_p.iter().map(|&(q, _)| q).collect();
+            want.sort();
+            got.sort();
+            assert_eq!(got, want, "position {p}");
+            assert!(near_p.iter().any(|&(q, w)| q as usize == p && w == 1.0), "itself at weight 1");
+        }
+        // The paper's 0.25 nm grid: a corner has 11 neighbours within 0.75 nm (itself included), an
+        // inner position 29.
+        assert_eq!((near[0].len(), near[60].len()), (11, 29));
     }
 
     #[test]
