@@ -7,6 +7,7 @@ use crate::config::settings::SimSettings;
 use crate::geom::Pose;
 use crate::geom::frames::agent_frame;
 use crate::image::{ScanFrame, ScanImage};
+use crate::sim::contact::{self, Footprint};
 use crate::sim::model::{LateralOutcome, ResponseModel};
 use crate::sim::render::{self, Noise, RenderMoiety};
 use crate::sim::rng::{Purpose, stream};
@@ -505,41 +506,27 @@ impl Instrument for SimInstrument {
     }
 }
 
-/// Moiety `i`'s new pose, stopped where it first touches another moiety on its way (centres
-/// the mean of their widths apart): two adsorbates never overlap, the one that moves stops at
-/// the other (docs/simulator.md, "Neighbours"). One already touching at the start is passed.
+/// Moiety `i`'s new pose, stopped where it first touches another on-surface moiety on its way
+/// (`sim::contact`: two adsorbates never overlap, the one that moves stops at the other).
 fn stop_at_contact(all: &[SimMoiety], i: usize, new: Pose) -> Pose {
-    let old = all[i].pose;
-    let (dx, dy) = (new.x - old.x, new.y - old.y);
-    let len2 = dx * dx + dy * dy;
-    if len2 == 0.0 {
-        return new;
-    }
-    let mut first = 1.0f64;
-    for o in all.iter().enumerate().filter(|(j, o)| *j != i && o.on_surface).map(|(_, o)| o) {
-        let c = (all[i].width_nm + o.width_nm) / 2.0;
-        let (fx, fy) = (old.x - o.pose.x, old.y - o.pose.y);
-        let start2 = fx * fx + fy * fy;
-        if start2 < c * c {
-            continue;
+    let others: Vec<Footprint> = all
+        .iter()
+        .enumerate()
+        .filter(|(j, o)| *j != i && o.on_surface)
+        .map(|(_, o)| o.footprint())
+        .collect();
+    contact::stop_at_contact(&all[i].footprint(), new, &others)
+}
+
+impl SimMoiety {
+    /// Its footprint on the surface.
+    fn footprint(&self) -> Footprint {
+        Footprint {
+            pose: self.pose,
+            length_nm: self.length_nm,
+            width_nm: self.width_nm,
+            isotropic: self.isotropic,
         }
-        // |f + t·d| = c: the smaller root, when it lies on the way.
-        let b = fx * dx + fy * dy;
-        let disc = b * b - len2 * (start2 - c * c);
-        if disc >= 0.0 {
-            let t = (-b - disc.sqrt()) / len2;
-            if (0.0..first).contains(&t) {
-                first = t;
-            }
-        }
-    }
-    if first >= 1.0 {
-        return new;
-    }
-    Pose {
-        x: old.x + first * dx,
-        y: old.y + first * dy,
-        ..new
     }
 }
 

@@ -19,19 +19,23 @@ pub struct Lobes {
     pub amps: (f64, f64),
     /// Fraction of the samples' variance the model explains.
     pub r2: f64,
+    /// The fitted parameters as the model holds them (centre x, y, θ, half separation, σ
+    /// along, σ across, the two amplitudes, background): the start of a joint fit.
+    pub params: [f64; NP],
 }
 
-const NP: usize = 9;
+/// Parameters of the two-lobe model.
+pub const NP: usize = 9;
 
 /// The two-lobe model with its parameters, the axis's sine and cosine taken once.
-struct TwoLobes {
+pub struct TwoLobes {
     q: [f64; NP],
     sin: f64,
     cos: f64,
 }
 
 /// The model for parameters `q`.
-fn model(q: &[f64; NP]) -> TwoLobes {
+pub fn model(q: &[f64; NP]) -> TwoLobes {
     let (sin, cos) = q[2].sin_cos();
     TwoLobes { q: *q, sin, cos }
 }
@@ -88,7 +92,7 @@ pub fn fit_lobes(data: &Samples, centre: (f64, f64), theta: f64, sep: f64, sl: f
 }
 
 /// Normalises the fit: positive separation, the brighter lobe along +θ.
-fn lobes(q: [f64; NP], r2: f64) -> Option<Lobes> {
+pub fn lobes(q: [f64; NP], r2: f64) -> Option<Lobes> {
     let [cx, cy, mut th, mut d, _, _, mut a1, mut a2, _] = q;
     if !q.iter().all(|v| v.is_finite()) {
         return None;
@@ -107,6 +111,7 @@ fn lobes(q: [f64; NP], r2: f64) -> Option<Lobes> {
         half_sep: d,
         amps: (a1, a2),
         r2,
+        params: q,
     })
 }
 

@@ -2,12 +2,13 @@
 //! then a round-Gaussian fit with neighbours subtracted, or the two-lobe fit for an oriented
 //! molecule), apparent height, size, orientation and confidence.
 
+use super::fit::Lobes;
 use super::found::{Detection, Shape};
 use super::params::DetectParams;
 use super::prepare::Prepared;
 use super::refine::{Round, fit_round};
 use super::split::Region;
-use super::{fit, segment};
+use super::{fit, pair_fit, segment, split};
 use crate::geom::wrap_deg;
 use crate::image::ScanImage;
 
@@ -26,12 +27,19 @@ struct Found {
     round: Option<Round>,
     /// Signal-to-noise factor of the confidence.
     snr_term: f64,
+    /// Two-lobe fit (or the guess it started from, when it failed), for oriented features.
+    lobes: Option<Lobes>,
+    /// The region measured.
+    region: usize,
 }
 
 /// Measures every region; round features are fitted twice, the second time with the fitted
 /// neighbours subtracted.
 pub fn measure_all(img: &ScanImage, prep: &Prepared, regions: &[Region], p: &DetectParams, shape: Shape) -> Vec<Detection> {
-    let mut found: Vec<Found> = regions.iter().filter_map(|r| measure(prep, r, p, shape)).collect();
+    let mut found: Vec<Found> = regions.iter().enumerate().filter_map(|(k, r)| measure(prep, k, r, p, shape)).collect();
+    if p.cut_pairs {
+        refit_pairs(prep, regions, &mut found);
+    }
     let fits: Vec<Option<Round>> = found.iter().map(|f| f.round).collect();
     for (k, f) in found.iter_mut().enumerate() {
         if f.round.is_some() {
@@ -62,7 +70,7 @@ fn finish(img: &ScanImage, mut f: Found, p: &DetectParams) -> Detection {
     f.det
 }
 
-fn measure(prep: &Prepared, region: &Region, p: &DetectParams, shape: Shape) -> Option<Found> {
+fn measure(prep: &Prepared, index: usize, region: &Region, p: &DetectParams, shape: Shape) -> Option<Found> {
     let comp = &region.pixels;
     let (nx, ny) = (prep.nx, prep.ny);
     let (px, py) = prep.pix;
@@ -99,11 +107,11 @@ fn measure(prep: &Prepared, region: &Region, p: &DetectParams, shape: Shape) -> 
     if peak < p.min_peak_sigma * prep.sigma && !template {
         return None;
     }
-    let (centre, theta, r2, round) = if elongated {
-        let (c, t, r2) = orient(prep, comp, &m, peak);
-        (c, t, r2, None)
+    let (centre, theta, r2, round, lobes) = if elongated {
+        let (c, t, r2, l) = orient(prep, comp, &m, peak);
+        (c, t, r2, None, Some(l))
     } else {
-        (m.centre, None, 1.0, lone)
+        (m.centre, None, 1.0, lone, None)
     };
     Some(Found {
         det: Detection {
@@ -120,7 +128,69 @@ fn measure(prep: &Prepared, region: &Region, p: &DetectParams, shape: Shape) -> 
         start: m.centre,
         round,
         snr_term,
+        lobes,
+        region: index,
     })
+}
+
+/// The two regions of one split component (`Region::pair`) refitted as one pair of molecules
+/// on their joined pixels grown by 3: apart, each fit takes in the other's near lobe. Started
+/// from the two regions' own fits and again from a 2-means cut of the joined pixels (the
+/// watershed's cut can leave one molecule's lobe with the other); the better fit is taken,
+/// unless it moves a centre farther than its start allows.
+fn refit_pairs(prep: &Prepared, regions: &[Region], found: &mut [Found]) {
+    let (nx, ny) = (prep.nx, prep.ny);
+    for k in 0..found.len() {
+        let Some(id) = regions[found[k].region].pair else { continue };
+        let Some(j) = (k + 1..found.len()).find(|&j| regions[found[j].region].pair == Some(id)) else {
+            continue;
+        };
+        let pixels = |f: &Found| &regions[f.region].pixels;
+        let joined: Vec<usize> = pixels(&found[k]).iter().chain(pixels(&found[j])).copied().collect();
+        let grown = segment::dilate(&mask_of(&joined, nx * ny), nx, ny, 3);
+        let samples: Vec<(f64, f64, f64)> = (0..nx * ny)
+            .filter(|&i| grown[i])
+            .map(|i| {
+                let (x, y) = prep.centre(i);
+                (x, y, prep.v[i])
+            })
+            .collect();
+        let own = [k, j].map(|f| found[f].lobes.unwrap_or_else(|| start_of(prep, pixels(&found[f]))));
+        let mut starts = vec![own];
+        if let Some((a, b)) = split::bisect(&joined, &prep.s, nx, prep.pix) {
+            starts.push([start_of(prep, &a), start_of(prep, &b)]);
+        }
+        let near = |f: &Lobes, o: &Lobes| (f.centre.0 - o.centre.0).hypot(f.centre.1 - o.centre.1) < 2.0 * o.half_sep.max(0.1) + 0.1;
+        let best = starts
+            .iter()
+            .filter_map(|[a, b]| {
+                let (fa, fb) = pair_fit::fit_pair(&samples, a, b)?;
+                (near(&fa, a) && near(&fb, b) && fa.amps.0 > 0.0 && fb.amps.0 > 0.0).then_some((fa, fb))
+            })
+            .max_by(|x, y| x.0.r2.total_cmp(&y.0.r2));
+        let Some((fa, fb)) = best else { continue };
+        // The 2-means start may have swapped the two: each result goes to the nearer region.
+        let (ca, _) = (own[0].centre, own[1].centre);
+        let d = |l: &Lobes| (l.centre.0 - ca.0).hypot(l.centre.1 - ca.1);
+        let (fa, fb) = if d(&fa) <= d(&fb) { (fa, fb) } else { (fb, fa) };
+        for (f, l) in [(k, fa), (j, fb)] {
+            let d = &mut found[f].det;
+            (d.frame_x_nm, d.frame_y_nm) = l.centre;
+            d.orientation_deg = Some(l.theta.to_degrees());
+            d.confidence = found[f].snr_term * (0.5 + 0.5 * l.r2);
+            found[f].lobes = Some(l);
+            found[f].round = None;
+        }
+    }
+}
+
+/// The two-lobe start of a region from its moments (the one `orient` fits from).
+fn start_of(prep: &Prepared, pixels: &[usize]) -> Lobes {
+    let m = Moments::of(pixels.iter().map(|&i| (prep.centre(i), prep.v[i].max(0.0))));
+    let peak = pixels.iter().map(|&i| prep.v[i]).fold(0.0, f64::max);
+    let (l1, l2, axis) = m.axes();
+    let guess = [m.centre.0, m.centre.1, axis, 0.7 * l1.sqrt(), 0.6 * l1.sqrt(), l2.sqrt(), peak, peak, 0.0];
+    fit::lobes(guess, 0.0).expect("moments are finite")
 }
 
 /// A round Gaussian fitted within 0.75 × the expected width of `start`, the `others` subtracted.
@@ -157,7 +227,8 @@ fn window(prep: &Prepared, c: (f64, f64), radius: f64) -> impl Iterator<Item = u
 
 /// Centre, head direction (frame radians) and fit quality of an elongated feature from the
 /// two-lobe fit; falls back to moments, with the head on the side of the brightest pixel.
-fn orient(prep: &Prepared, comp: &[usize], m: &Moments, peak: f64) -> ((f64, f64), Option<f64>, f64) {
+/// Last the fit, or the moments' guess where it failed: a joint fit's start.
+fn orient(prep: &Prepared, comp: &[usize], m: &Moments, peak: f64) -> ((f64, f64), Option<f64>, f64, Lobes) {
     let (nx, ny) = (prep.nx, prep.ny);
     let region = segment::dilate(&mask_of(comp, nx * ny), nx, ny, 3);
     let samples: Vec<(f64, f64, f64)> = (0..nx * ny)
@@ -171,7 +242,7 @@ fn orient(prep: &Prepared, comp: &[usize], m: &Moments, peak: f64) -> ((f64, f64
     let fitted = fit::fit_lobes(&samples, m.centre, axis, 0.7 * l1.sqrt(), 0.6 * l1.sqrt(), l2.sqrt(), peak);
     let moved = |c: (f64, f64)| (c.0 - m.centre.0).hypot(c.1 - m.centre.1);
     match fitted {
-        Some(f) if moved(f.centre) < 2.0 * l1.sqrt() + 0.1 && f.amps.0 > 0.0 => (f.centre, Some(f.theta), f.r2),
+        Some(f) if moved(f.centre) < 2.0 * l1.sqrt() + 0.1 && f.amps.0 > 0.0 => (f.centre, Some(f.theta), f.r2, f),
         _ => {
             let &top = comp
                 .iter()
@@ -179,7 +250,12 @@ fn orient(prep: &Prepared, comp: &[usize], m: &Moments, peak: f64) -> ((f64, f64
                 .expect("components are non-empty");
             let (tx, ty) = prep.centre(top);
             let ahead = (tx - m.centre.0) * axis.cos() + (ty - m.centre.1) * axis.sin() >= 0.0;
-            (m.centre, Some(if ahead { axis } else { axis + std::f64::consts::PI }), 0.0)
+            (
+                m.centre,
+                Some(if ahead { axis } else { axis + std::f64::consts::PI }),
+                0.0,
+                start_of(prep, comp),
+            )
         }
     }
 }

@@ -12,6 +12,7 @@ pub mod level;
 pub mod lm;
 pub mod measure;
 pub mod overview;
+pub mod pair_fit;
 pub mod params;
 pub mod pipeline;
 pub mod png_out;

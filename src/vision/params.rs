@@ -46,6 +46,10 @@ pub struct DetectParams {
     pub min_elongation: f64,
     /// Gaussian smoothing (σ, nm) of the image used for segmentation; measurement uses the unsmoothed one.
     pub smooth_nm: f64,
+    /// Cut a region too large for one anisotropic moiety in two (`split::cut_pairs`), and fit
+    /// two molecules of one region together. Off in a mixed image's passes, where `species`
+    /// splits joined adsorbates by what each species looks like.
+    pub cut_pairs: bool,
 }
 
 impl Default for DetectParams {
@@ -75,6 +79,7 @@ impl DetectParams {
             min_peak_sigma: 8.0,
             min_elongation: 1.2,
             smooth_nm: 0.1_f64.min(w / 6.0),
+            cut_pairs: true,
         }
     }
 

@@ -67,6 +67,11 @@ pub fn detect(img: &ScanImage, p: &DetectParams, shape: Shape) -> Report {
         .zip(&by_comp)
         .flat_map(|(c, s)| split::split(c, s, &prep.s, nx, ny, prep.pix, e))
         .collect();
+    let regions = if p.cut_pairs {
+        split::cut_pairs(regions, &prep.s, nx, prep.pix, e)
+    } else {
+        regions
+    };
     let mut detections = measure::measure_all(img, &prep, &regions, p, shape);
     let ghost = ghost::reject(&mut detections, e);
     Report {

@@ -105,7 +105,12 @@ fn detect_mixed(img: &ScanImage, profiles: &[SpeciesProfile]) -> Vec<(Detection,
     let Some(sizer) = Sizer::new(img, profiles, fine) else {
         return Vec::new();
     };
-    let own: Vec<Vec<Detection>> = profiles.iter().map(|p| detect_all(img, &p.params())).collect();
+    // Joined adsorbates are split here, by species, not by the one-species pair cut.
+    let params = |p: &SpeciesProfile| DetectParams {
+        cut_pairs: false,
+        ..p.params()
+    };
+    let own: Vec<Vec<Detection>> = profiles.iter().map(|p| detect_all(img, &params(p))).collect();
     let mut items: Vec<(Detection, bool)> = own[finder(profiles)].iter().map(|d| (d.clone(), false)).collect();
     // Features finer than any species (lobes, an adatom on a molecule's flank): what a joined
     // detection is split into.

@@ -15,12 +15,18 @@ pub struct Region {
     pub pixels: Vec<usize>,
     /// Cut out of a region shared with neighbours (then positions are deblended).
     pub split: bool,
+    /// The two halves of one region cut by [`cut_pairs`] share a number: they are fitted together.
+    pub pair: Option<usize>,
 }
 
 /// The regions of one thresholded component given the seeds inside it.
 pub fn split(comp: Vec<usize>, seeds: &[Seed], s: &[f64], nx: usize, ny: usize, pix: (f64, f64), e: &Expected) -> Vec<Region> {
     if seeds.len() < 2 {
-        return vec![Region { pixels: comp, split: false }];
+        return vec![Region {
+            pixels: comp,
+            split: false,
+            pair: None,
+        }];
     }
     let basins = watershed(&comp, seeds, s, nx, ny);
     let groups = if e.isotropic {
@@ -29,13 +35,21 @@ pub fn split(comp: Vec<usize>, seeds: &[Seed], s: &[f64], nx: usize, ny: usize, 
         lobes(seeds, &basins, s, nx, pix, e)
     };
     if groups.len() == 1 {
-        return vec![Region { pixels: comp, split: false }];
+        return vec![Region {
+            pixels: comp,
+            split: false,
+            pair: None,
+        }];
     }
+    // Two molecules of one component are fitted together (two-lobe models: not atoms); the
+    // smallest pixel names the pair.
+    let pair = (groups.len() == 2 && !e.isotropic).then(|| comp.iter().copied().min().unwrap_or(0));
     groups
         .into_iter()
         .map(|g| Region {
             pixels: g.iter().flat_map(|&k| basins[k].iter().copied()).collect(),
             split: true,
+            pair,
         })
         .collect()
 }
@@ -101,9 +115,41 @@ fn lobes(seeds: &[Seed], basins: &[Vec<usize>], s: &[f64], nx: usize, pix: (f64,
         if members.len() == 1 || fits(&pixels, s, nx, pix, e) {
             out.push(members);
         } else {
-            out.extend(members.into_iter().map(|m| vec![m]));
+            out.extend(pair_lobes(&members, seeds, basins, s, nx, pix, e));
         }
     }
+    out
+}
+
+/// The lobes of a chain too large for one molecule (the lobes of neighbours within reach of
+/// each other), paired closest first where the two fit one molecule; the rest stay single.
+fn pair_lobes(members: &[usize], seeds: &[Seed], basins: &[Vec<usize>], s: &[f64], nx: usize, pix: (f64, f64), e: &Expected) -> Vec<Vec<usize>> {
+    let at = |i: usize| (((i % nx) as f64 + 0.5) * pix.0, ((i / nx) as f64 + 0.5) * pix.1);
+    let dist = |a: usize, b: usize| {
+        let (p, q) = (at(seeds[a].index), at(seeds[b].index));
+        (p.0 - q.0).hypot(p.1 - q.1)
+    };
+    let mut pairs: Vec<(f64, usize, usize)> = members
+        .iter()
+        .enumerate()
+        .flat_map(|(k, &a)| members[k + 1..].iter().map(move |&b| (a, b)))
+        .map(|(a, b)| (dist(a, b), a, b))
+        .filter(|p| p.0 <= 0.75 * e.length_nm)
+        .collect();
+    pairs.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let mut taken = vec![false; seeds.len()];
+    let mut out = Vec::new();
+    for (_, a, b) in pairs {
+        if taken[a] || taken[b] {
+            continue;
+        }
+        let union: Vec<usize> = basins[a].iter().chain(&basins[b]).copied().collect();
+        if fits(&union, s, nx, pix, e) {
+            (taken[a], taken[b]) = (true, true);
+            out.push(vec![a, b]);
+        }
+    }
+    out.extend(members.iter().filter(|&&m| !taken[m]).map(|&m| vec![m]));
     out
 }
 
@@ -111,24 +157,179 @@ fn lobes(seeds: &[Seed], basins: &[Vec<usize>], s: &[f64], nx: usize, pix: (f64,
 /// the threshold's reach into the tails) is within 1.6 × the expected length and 1.8 × its
 /// width: two molecules one size apart, end to end or side by side, span about 2.2 ×.
 fn fits(pixels: &[usize], s: &[f64], nx: usize, pix: (f64, f64), e: &Expected) -> bool {
-    let pts: Vec<(f64, f64, f64)> = pixels
-        .iter()
-        .map(|&i| ((i % nx) as f64 * pix.0, (i / nx) as f64 * pix.1, s[i].max(0.0)))
-        .collect();
-    let w = pts.iter().map(|p| p.2).sum::<f64>().max(1e-300);
-    let (mx, my) = (
-        pts.iter().map(|p| p.2 * p.0).sum::<f64>() / w,
-        pts.iter().map(|p| p.2 * p.1).sum::<f64>() / w,
-    );
+    let (major, minor, _) = extent(pixels, s, nx, pix);
+    major <= 1.6 * e.length_nm && minor <= 1.8 * e.width_nm
+}
+
+/// 4 × the height-weighted spread of a region along and across its major axis (nm), and the
+/// centroid and major-axis direction (frame nm, radians).
+fn extent(pixels: &[usize], s: &[f64], nx: usize, pix: (f64, f64)) -> (f64, f64, Axis) {
+    let pts = || pixels.iter().map(|&i| (at(i, nx, pix), s[i].max(0.0)));
+    let w = pts().map(|p| p.1).sum::<f64>().max(1e-300);
+    let (mx, my) = (pts().map(|p| p.1 * p.0.0).sum::<f64>() / w, pts().map(|p| p.1 * p.0.1).sum::<f64>() / w);
     let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
-    for (x, y, v) in &pts {
+    for ((x, y), v) in pts() {
         a += v * (x - mx).powi(2) / w;
         b += v * (x - mx) * (y - my) / w;
         c += v * (y - my).powi(2) / w;
     }
     let (mean, r) = (0.5 * (a + c), (0.25 * (a - c).powi(2) + b * b).sqrt());
-    let (major, minor) = (4.0 * (mean + r).sqrt(), 4.0 * (mean - r).max(0.0).sqrt());
-    major <= 1.6 * e.length_nm && minor <= 1.8 * e.width_nm
+    let axis = Axis {
+        centre: (mx, my),
+        angle: 0.5 * (2.0 * b).atan2(a - c),
+    };
+    (4.0 * (mean + r).sqrt(), 4.0 * (mean - r).max(0.0).sqrt(), axis)
+}
+
+/// A region's centroid and major-axis direction.
+struct Axis {
+    centre: (f64, f64),
+    angle: f64,
+}
+
+/// A pixel's position, frame nm (its corner, as the extent test has always taken it).
+fn at(i: usize, nx: usize, pix: (f64, f64)) -> (f64, f64) {
+    ((i % nx) as f64 * pix.0, (i / nx) as f64 * pix.1)
+}
+
+/// An extent (major × minor, nm²) this many times the image's single moiety is two moieties
+/// touching: one molecule of the simulator's render spans 1.35 L·W (at most 1.36 over noise),
+/// two touching ones 1.8–2.7 (vision::tests, `touching_molecules_are_two_detections`).
+const TWO_AREAS: f64 = 1.3;
+/// The extent of one anisotropic moiety when the image has too few features to measure it, in
+/// units of L·W: the two-lobe render's.
+const ONE_AREA: f64 = 1.35;
+/// Features needed to take the image's own median extent as one moiety's.
+const MEDIAN_OF: usize = 3;
+
+/// For an anisotropic moiety, cuts every region too large for one molecule in two (weighted
+/// 2-means along its axis, up to twice): two molecules touching are one thresholded region
+/// with one seed, as the blob scale spans both. "Too large" is [`TWO_AREAS`] × one molecule's
+/// extent, taken as the median of the image's features when it has [`MEDIAN_OF`] (so a
+/// moiety imaged larger than input.json says is not cut), else as [`ONE_AREA`] × L·W.
+pub fn cut_pairs(regions: Vec<Region>, s: &[f64], nx: usize, pix: (f64, f64), e: &Expected) -> Vec<Region> {
+    if e.isotropic {
+        return regions;
+    }
+    let expected = ONE_AREA * e.length_nm * e.width_nm;
+    let areas: Vec<f64> = regions.iter().map(|r| area(&r.pixels, s, nx, pix)).collect();
+    let mut real: Vec<f64> = areas.iter().copied().filter(|&a| a >= 0.5 * expected).collect();
+    real.sort_by(f64::total_cmp);
+    let one = if real.len() >= MEDIAN_OF {
+        real[real.len() / 2].max(expected)
+    } else {
+        expected
+    };
+    // The watershed's pairs renumbered 0, 1, …; the cuts' pairs follow.
+    let mut names = std::collections::HashMap::new();
+    let regions: Vec<Region> = regions
+        .into_iter()
+        .map(|r| {
+            let n = names.len();
+            let pair = r.pair.map(|p| *names.entry(p).or_insert(n));
+            Region { pair, ..r }
+        })
+        .collect();
+    let limit = TWO_AREAS * one;
+    let mut cut = Cut {
+        s,
+        nx,
+        pix,
+        limit,
+        pairs: names.len(),
+        out: Vec::with_capacity(regions.len()),
+    };
+    let mut regions: Vec<Option<Region>> = regions.into_iter().map(Some).collect();
+    for k in 0..regions.len() {
+        let Some(r) = regions[k].take() else { continue };
+        // A watershed pair with a half too large for one molecule was cut in the wrong place
+        // (a lobe of one with the other): the two are cut again as one.
+        let twin = r
+            .pair
+            .and_then(|p| (k + 1..regions.len()).find(|&j| regions[j].as_ref().is_some_and(|o| o.pair == Some(p))));
+        let large = |h: &Region| area(&h.pixels, s, nx, pix) > limit;
+        match twin {
+            Some(j) if large(&r) || regions[j].as_ref().is_some_and(large) => {
+                let other = regions[j].take().expect("found");
+                let pixels = r.pixels.into_iter().chain(other.pixels).collect();
+                cut.push(
+                    Region {
+                        pixels,
+                        split: true,
+                        pair: None,
+                    },
+                    2,
+                );
+            }
+            _ => cut.push(r, 2),
+        }
+    }
+    cut.out
+}
+
+/// The cutting of [`cut_pairs`]: the image, the largest extent kept whole, the regions so far.
+struct Cut<'a> {
+    s: &'a [f64],
+    nx: usize,
+    pix: (f64, f64),
+    /// Major × minor extent above which a region is cut, nm².
+    limit: f64,
+    /// Pairs numbered so far.
+    pairs: usize,
+    out: Vec<Region>,
+}
+
+impl Cut<'_> {
+    /// Pushes `r`, cut in two while larger than the limit, `depth` cuts deep.
+    fn push(&mut self, r: Region, depth: usize) {
+        if depth == 0 || area(&r.pixels, self.s, self.nx, self.pix) <= self.limit {
+            self.out.push(r);
+            return;
+        }
+        let Some((a, b)) = bisect(&r.pixels, self.s, self.nx, self.pix) else {
+            self.out.push(r);
+            return;
+        };
+        let pair = Some(self.pairs);
+        self.pairs += 1;
+        for pixels in [a, b] {
+            self.push(Region { pixels, split: true, pair }, depth - 1);
+        }
+    }
+}
+
+/// Major × minor extent of a region, nm².
+fn area(pixels: &[usize], s: &[f64], nx: usize, pix: (f64, f64)) -> f64 {
+    let (major, minor, _) = extent(pixels, s, nx, pix);
+    major * minor
+}
+
+/// Weighted 2-means of a region's pixels, started a quarter of its extent either side of the
+/// centroid along its axis; `None` when one side ends empty.
+pub fn bisect(pixels: &[usize], s: &[f64], nx: usize, pix: (f64, f64)) -> Option<(Vec<usize>, Vec<usize>)> {
+    let (major, _, axis) = extent(pixels, s, nx, pix);
+    let (dx, dy) = (axis.angle.cos() * major / 4.0, axis.angle.sin() * major / 4.0);
+    let mut c = [(axis.centre.0 + dx, axis.centre.1 + dy), (axis.centre.0 - dx, axis.centre.1 - dy)];
+    let mut side = vec![false; pixels.len()];
+    for _ in 0..10 {
+        for (k, &i) in pixels.iter().enumerate() {
+            let p = at(i, nx, pix);
+            side[k] = (p.0 - c[1].0).hypot(p.1 - c[1].1) < (p.0 - c[0].0).hypot(p.1 - c[0].1);
+        }
+        for (j, cj) in c.iter_mut().enumerate() {
+            let mut sum = (0.0, 0.0, 0.0);
+            for (&i, _) in pixels.iter().zip(&side).filter(|(_, s)| **s == (j == 1)) {
+                let (p, v) = (at(i, nx, pix), s[i].max(0.0));
+                sum = (sum.0 + v * p.0, sum.1 + v * p.1, sum.2 + v);
+            }
+            if sum.2 <= 0.0 {
+                return None;
+            }
+            *cj = (sum.0 / sum.2, sum.1 / sum.2);
+        }
+    }
+    let pick = |want: bool| pixels.iter().zip(&side).filter(|(_, s)| **s == want).map(|(&i, _)| i).collect();
+    Some((pick(false), pick(true)))
 }
 
 /// Flood from the seeds, highest pixels first, within the component.

@@ -188,3 +188,58 @@ fn a_scan_without_contrast_has_no_adsorbates() {
     let img = render(&frame, &[moiety(pose)], &[], &noise, &mut rng);
     assert_eq!(detect_all(&img, &DetectParams::for_moiety(1.5, 1.0, false)).len(), 1);
 }
+
+/// Two molecules touching (`sim::contact`: the simulator stops a hop there) or 0.2 or 0.5 nm
+/// short of it, side by side, end to end, at 45° or at random orientations, in the build's
+/// overview pixels (0.15 nm): both found, each within 0.1 nm, in 29 of 30 images of every
+/// arrangement, median error ≤ 0.03 nm. Before `split::cut_pairs` and the joint fit, side by
+/// side at 1.0 nm was one detection in 34 of 40 images, and its halves were off by 0.36 nm.
+#[test]
+fn touching_molecules_are_two_detections() {
+    use crate::sim::contact::{Footprint, contact_nm};
+    let frame = ScanFrame::square((0.0, 0.0), 18.0, 120);
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let foot = |pose: Pose| Footprint {
+        pose,
+        length_nm: 1.5,
+        width_nm: 1.0,
+        isotropic: false,
+    };
+    let mut bad = Vec::new();
+    for extra in [0.0, 0.2, 0.5] {
+        for rel in [Some(0.0), Some(90.0), Some(45.0), None] {
+            let (mut both, mut errs) = (0, Vec::new());
+            for _ in 0..30 {
+                let t1: f64 = rng.random_range(-180.0..180.0);
+                let t2 = rel.map_or_else(|| rng.random_range(-180.0..180.0), |_| t1);
+                let (s, c) = (t1 + rel.unwrap_or_else(|| rng.random_range(-180.0..180.0))).to_radians().sin_cos();
+                let a = Pose {
+                    x: 0.3,
+                    y: -0.2,
+                    theta_deg: t1,
+                };
+                let toward = |d: f64| Pose {
+                    x: a.x + d * c,
+                    y: a.y + d * s,
+                    theta_deg: t2,
+                };
+                let gap = contact_nm(&foot(a), &foot(toward(5.0))) + extra;
+                let b = toward(gap);
+                let img = render(&frame, &[moiety(a), moiety(b)], &[], &Noise::default(), &mut rng);
+                let dets = detect_all(&img, &DetectParams::default());
+                let err = |t: Pose| dets.iter().map(|d| (d.x_nm - t.x).hypot(d.y_nm - t.y)).fold(f64::MAX, f64::min);
+                let (ea, eb) = (err(a), err(b));
+                both += usize::from(ea < 0.1 && eb < 0.1);
+                errs.extend([ea, eb]);
+            }
+            let m = median(errs);
+            eprintln!("touching + {extra} nm, relative bearing {rel:?}: both found in {both} of 30, median error {m:.4} nm");
+            if both < 29 || m > 0.03 {
+                bad.push(format!(
+                    "touching + {extra} nm, bearing {rel:?}: both found in {both} of 30, median error {m:.4} nm"
+                ));
+            }
+        }
+    }
+    assert!(bad.is_empty(), "{bad:#?}");
+}

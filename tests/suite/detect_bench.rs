@@ -40,6 +40,21 @@ fn fast_targets_hold() {
 }
 
 #[test]
+fn two_lobe_molecules_1_3_lengths_apart_are_each_found_once() {
+    // Pairs and triples 1.3 L apart at random orientations: a lobe of one molecule lies within
+    // 0.75 L of a neighbour's, so the lobe grouping chains them. Before `split::pair_lobes`
+    // the chain was cut into single lobes (F1 0.879, RMSE 0.126 nm at 0.05 nm/px).
+    for (pixel, seed) in [(0.02, 100), (0.05, 200), (0.1, 300)] {
+        let c = Condition {
+            profile: Profile::TwoLobe,
+            ..atoms(1.3, pixel, 10.0)
+        };
+        let s = row(&c, seed).score;
+        assert!(s.tp >= 10 && s.f1() >= 0.98 && s.rmse_nm() <= 0.03 && s.merged == 0, "{c:?}: {s:?}");
+    }
+}
+
+#[test]
 fn double_tip_ghosts_are_rejected() {
     // Every atom has a 45 % copy 1.8 sizes away: without the rejection each is a false detection.
     let c = Condition {

@@ -9,6 +9,7 @@ use mamstm::geom::Pose;
 use mamstm::instrument::sim::SimInstrument;
 use mamstm::instrument::{DragSpec, Instrument};
 use mamstm::session::simulated::sim_instrument_species;
+use mamstm::sim::contact::{Footprint, contact_nm};
 
 /// Two moieties of one species that move only with the tip at (0.5, 0.5) in their frame (σ_fix
 /// 0.01 nm, no noise) and follow drags from 600 mV; no drops, no release scatter.
@@ -36,15 +37,16 @@ fn run<F: std::future::Future>(f: F) -> F::Output {
 
 #[test]
 fn a_pulse_moves_the_moiety_nearest_the_tip() {
-    let mut sim = two((0.0, 0.0), (1.0, 0.0));
-    // (1.5, 0.5) is B's fixed point and 1.58 nm from A: B hops by (0.4, 0.4), A stays.
-    pulse_at(&mut sim, (1.5, 0.5));
-    assert!(close(at(&sim, 1), (1.4, 0.4)), "B at {:?}", at(&sim, 1));
+    // Both along x, so A's hop to (0.4, 0.4) ends 1.6 nm from B, short of touching end to end.
+    let mut sim = two((0.0, 0.0), (1.6, 0.0));
+    // (2.1, 0.5) is B's fixed point and 2.16 nm from A: B hops by (0.4, 0.4), A stays.
+    pulse_at(&mut sim, (2.1, 0.5));
+    assert!(close(at(&sim, 1), (2.0, 0.4)), "B at {:?}", at(&sim, 1));
     assert!(close(at(&sim, 0), (0.0, 0.0)), "A at {:?}", at(&sim, 0));
-    // (0.5, 0.5) is A's fixed point, 0.71 nm from A and 0.91 nm from B: A hops.
+    // (0.5, 0.5) is A's fixed point, 0.71 nm from A and 1.50 nm from B: A hops.
     pulse_at(&mut sim, (0.5, 0.5));
     assert!(close(at(&sim, 0), (0.4, 0.4)), "A at {:?}", at(&sim, 0));
-    assert!(close(at(&sim, 1), (1.4, 0.4)), "B at {:?}", at(&sim, 1));
+    assert!(close(at(&sim, 1), (2.0, 0.4)), "B at {:?}", at(&sim, 1));
     // A tip at A's fixed point but nearer B (B at 0.3 nm from it) moves B, by B's own frame.
     let mut sim = two((0.0, 0.0), (0.7, 0.3));
     pulse_at(&mut sim, (0.5, 0.5));
@@ -92,13 +94,38 @@ fn only_a_moiety_on_the_tip_is_put_back_by_position() {
 
 #[test]
 fn a_hop_stops_where_it_touches_another_moiety() {
-    // A hops by (0.4, 0.4) towards B at (1.05, 1.05) (0.78 nm from the tip, A 0.71 nm): the two
-    // are 1.0 nm wide, so A stops with its centre 1.0 nm from B's, on its way.
+    // A hops by (0.4, 0.4) towards B at (1.05, 1.05) (0.78 nm from the tip, A 0.71 nm). Both are
+    // 1.5 × 1.0 nm ellipses; A stops where they touch along the line joining them, its centre
+    // as far from B's as the two reach towards each other — more than their width, 1.0 nm,
+    // as neither lies side-on to the other.
     let mut sim = two((0.0, 0.0), (1.05, 1.05));
     pulse_at(&mut sim, (0.5, 0.5));
-    let a = at(&sim, 0);
-    let gap = (a.0 - 1.05).hypot(a.1 - 1.05);
-    assert!((gap - 1.0).abs() < 1e-9, "A at {a:?}, {gap:.3} nm from B");
-    assert!((a.0 - a.1).abs() < 1e-12 && a.0 > 0.0, "on its way: {a:?}");
-    assert!(close(at(&sim, 1), (1.05, 1.05)), "B stays");
+    let handle = sim.handle();
+    let world = handle.world();
+    let foot = |k: usize| {
+        let m = &world.moieties[k];
+        Footprint {
+            pose: m.pose,
+            length_nm: m.length_nm,
+            width_nm: m.width_nm,
+            isotropic: m.isotropic,
+        }
+    };
+    let (a, b) = (foot(0), foot(1));
+    let gap = (a.pose.x - 1.05).hypot(a.pose.y - 1.05);
+    let touch = contact_nm(&a, &b);
+    assert!(
+        (gap - touch).abs() < 1e-6,
+        "A at {:?}, {gap:.4} nm from B, touching at {touch:.4}",
+        a.pose
+    );
+    assert!(
+        touch > 1.05,
+        "A turned {:.1}°, B {:.1}°: touching at {touch:.3} nm",
+        a.pose.theta_deg,
+        b.pose.theta_deg
+    );
+    assert!((a.pose.x - a.pose.y).abs() < 1e-12 && a.pose.x > 0.0, "on its way: {:?}", a.pose);
+    assert!(gap < 1.05f64.hypot(1.05) - 0.1, "it moved: {:?}", a.pose);
+    assert!((b.pose.x, b.pose.y) == (1.05, 1.05), "B stays");
 }
