@@ -364,7 +364,20 @@ async fn front_end(
     }
     drop(rx);
     let commander = handle.commander();
-    let reason = crate::ui::run_tui(handle, settings).await?;
+    let reason = match crate::ui::run_tui(handle, settings).await {
+        Ok(r) => r,
+        Err(e) => {
+            // The UI failed (its terminal unusable): the session must still end in the safe
+            // state before the process does, or the run is left "crashed" mid-manipulation.
+            tracing::error!("TUI failed: {e:#}; aborting the session");
+            let _ = commander.send(crate::session::Command::Abort).await;
+            let ended = await_aborted(&mut task, settings).await;
+            return Err(match ended {
+                Ok(_) => e,
+                Err(why) => e.context(why),
+            });
+        }
+    };
     tracing::info!("TUI ended: {reason:?}");
     // A hang-up is a signal too (SIGHUP; Windows' console closing): whatever then aborts the
     // session, the exit code says a signal did (130), not the user.

@@ -58,6 +58,7 @@ pub async fn run_tui_with(mut handle: SessionHandle, settings: &Settings, link: 
         Ok(()) => run_loop(&mut term, &mut app, &mut rx, &mut handle, opts).await,
         Err(e) => Err(e.into()),
     };
+    let result = hangup_if_signalled(result, &mut rx).await;
     if matches!(result, Ok(ExitReason::Hangup)) {
         // Before `term` drops: its Drop writes to the terminal, which must no longer be the dead tty.
         terminal::restore();
@@ -69,4 +70,74 @@ pub async fn run_tui_with(mut handle: SessionHandle, settings: &Settings, link: 
     drop(guard);
     tracing::info!(target: "mamstm::ui", "ui ended: {result:?}");
     result
+}
+
+/// How long after the terminal fails (a write or a read) its SIGHUP may still be on its way.
+const HANGUP_LAG: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// A terminal that goes away fails a draw or ends the input a moment before its SIGHUP is
+/// handled: a failure (or the input's end) followed within [`HANGUP_LAG`] by the hang-up is the
+/// hang-up, so `on_hangup` applies to it, not the failure's way out.
+async fn hangup_if_signalled(result: anyhow::Result<ExitReason>, rx: &mut mpsc::Receiver<run::Input>) -> anyhow::Result<ExitReason> {
+    if !matches!(result, Err(_) | Ok(ExitReason::InputClosed)) {
+        return result;
+    }
+    let hung_up = async {
+        while let Some(input) = rx.recv().await {
+            if input == run::Input::Hangup {
+                return true;
+            }
+        }
+        false
+    };
+    match tokio::time::timeout(HANGUP_LAG, hung_up).await {
+        Ok(true) => {
+            tracing::warn!(target: "mamstm::ui", "the terminal failed, then hung up: {result:?}");
+            Ok(ExitReason::Hangup)
+        }
+        _ => result,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rt() -> tokio::runtime::Runtime {
+        tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap()
+    }
+
+    #[test]
+    fn a_draw_failure_followed_by_a_hang_up_is_the_hang_up() {
+        rt().block_on(async {
+            let (tx, mut rx) = mpsc::channel(4);
+            tx.send(run::Input::Term(crossterm::event::Event::FocusLost)).await.unwrap();
+            tx.send(run::Input::Hangup).await.unwrap();
+            let r = hangup_if_signalled(Err(anyhow::anyhow!("drawing the screen: EIO")), &mut rx).await;
+            assert_eq!(r.unwrap(), ExitReason::Hangup);
+            tx.send(run::Input::Hangup).await.unwrap();
+            assert_eq!(
+                hangup_if_signalled(Ok(ExitReason::InputClosed), &mut rx).await.unwrap(),
+                ExitReason::Hangup
+            );
+        });
+    }
+
+    #[test]
+    fn without_a_hang_up_the_failure_stands() {
+        rt().block_on(async {
+            let (tx, mut rx) = mpsc::channel(4);
+            drop(tx);
+            let r = hangup_if_signalled(Err(anyhow::anyhow!("drawing the screen")), &mut rx).await;
+            assert!(r.unwrap_err().to_string().contains("drawing"));
+            let (_tx, mut rx) = mpsc::channel(4);
+            let t = std::time::Instant::now();
+            assert_eq!(
+                hangup_if_signalled(Ok(ExitReason::InputClosed), &mut rx).await.unwrap(),
+                ExitReason::InputClosed
+            );
+            assert!(t.elapsed() >= HANGUP_LAG, "it waited for a hang-up");
+            assert_eq!(hangup_if_signalled(Ok(ExitReason::Quit), &mut rx).await.unwrap(), ExitReason::Quit);
+        });
+    }
 }
