@@ -201,14 +201,22 @@ const TWO_AREAS: f64 = 1.3;
 const ONE_AREA: f64 = 1.35;
 /// Features needed to take the image's own median extent as one moiety's.
 const MEDIAN_OF: usize = 3;
+/// Regions larger than this many molecules' extent are left whole: an island or a cluster, not
+/// two or three molecules in contact (three side by side span 3.0 ×).
+const MOST_AREAS: f64 = 4.5;
+/// The working pixel must be this fine against the moiety's width for a cut: on coarser pixels
+/// a molecule is a blob of a few pixels and its halves are noise.
+const PIXELS_PER_WIDTH: f64 = 4.0;
 
 /// For an anisotropic moiety, cuts every region too large for one molecule in two (weighted
 /// 2-means along its axis, up to twice): two molecules touching are one thresholded region
 /// with one seed, as the blob scale spans both. "Too large" is [`TWO_AREAS`] × one molecule's
 /// extent, taken as the median of the image's features when it has [`MEDIAN_OF`] (so a
-/// moiety imaged larger than input.json says is not cut), else as [`ONE_AREA`] × L·W.
+/// moiety imaged larger than input.json says is not cut), else as [`ONE_AREA`] × L·W. Regions
+/// over [`MOST_AREAS`] × are left whole, and nothing is cut on pixels coarser than
+/// W / [`PIXELS_PER_WIDTH`].
 pub fn cut_pairs(regions: Vec<Region>, s: &[f64], nx: usize, pix: (f64, f64), e: &Expected) -> Vec<Region> {
-    if e.isotropic {
+    if e.isotropic || pix.0.max(pix.1) * PIXELS_PER_WIDTH > e.width_nm {
         return regions;
     }
     let expected = ONE_AREA * e.length_nm * e.width_nm;
@@ -236,6 +244,7 @@ pub fn cut_pairs(regions: Vec<Region>, s: &[f64], nx: usize, pix: (f64, f64), e:
         nx,
         pix,
         limit,
+        most: MOST_AREAS * one,
         pairs: names.len(),
         out: Vec::with_capacity(regions.len()),
     };
@@ -274,6 +283,8 @@ struct Cut<'a> {
     pix: (f64, f64),
     /// Major × minor extent above which a region is cut, nm².
     limit: f64,
+    /// … and above which it is left whole, nm².
+    most: f64,
     /// Pairs numbered so far.
     pairs: usize,
     out: Vec<Region>,
@@ -282,11 +293,12 @@ struct Cut<'a> {
 impl Cut<'_> {
     /// Pushes `r`, cut in two while larger than the limit, `depth` cuts deep.
     fn push(&mut self, r: Region, depth: usize) {
-        if depth == 0 || area(&r.pixels, self.s, self.nx, self.pix) <= self.limit {
+        let a = area(&r.pixels, self.s, self.nx, self.pix);
+        if depth == 0 || a <= self.limit || a > self.most {
             self.out.push(r);
             return;
         }
-        let Some((a, b)) = bisect(&r.pixels, self.s, self.nx, self.pix) else {
+        let Some((a, b)) = bisect(&r.pixels, self.s, self.nx, self.pix).filter(|(a, b)| self.dips(a, b)) else {
             self.out.push(r);
             return;
         };
@@ -297,6 +309,35 @@ impl Cut<'_> {
         }
     }
 }
+
+impl Cut<'_> {
+    /// Whether the image dips between the two halves' peaks, to [`DIP`] of the lower one or
+    /// below: two molecules in contact do (side by side, ~0.45 of the peak between them); one
+    /// large round feature does not, and is not cut.
+    fn dips(&self, a: &[usize], b: &[usize]) -> bool {
+        let top = |h: &[usize]| h.iter().copied().max_by(|&x, &y| self.s[x].total_cmp(&self.s[y]));
+        let (Some(pa), Some(pb)) = (top(a), top(b)) else { return false };
+        let centre = |h: &[usize]| {
+            let w: f64 = h.iter().map(|&i| self.s[i].max(0.0)).sum::<f64>().max(1e-300);
+            let x = h.iter().map(|&i| self.s[i].max(0.0) * at(i, self.nx, self.pix).0).sum::<f64>() / w;
+            let y = h.iter().map(|&i| self.s[i].max(0.0) * at(i, self.nx, self.pix).1).sum::<f64>() / w;
+            (x, y)
+        };
+        let (p, q) = (centre(a), centre(b));
+        let lowest = (1..20)
+            .map(|k| {
+                let t = k as f64 / 20.0;
+                let (x, y) = (p.0 + t * (q.0 - p.0), p.1 + t * (q.1 - p.1));
+                let i = (y / self.pix.1).round() as usize * self.nx + (x / self.pix.0).round() as usize;
+                self.s.get(i).copied().unwrap_or(f64::MAX)
+            })
+            .fold(f64::MAX, f64::min);
+        lowest <= DIP * self.s[pa].min(self.s[pb])
+    }
+}
+
+/// A cut needs the image between the halves' peaks to fall to this fraction of the lower peak.
+const DIP: f64 = 0.8;
 
 /// Major × minor extent of a region, nm².
 fn area(pixels: &[usize], s: &[f64], nx: usize, pix: (f64, f64)) -> f64 {
