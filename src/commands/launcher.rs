@@ -370,7 +370,7 @@ async fn front_end(
             // The UI failed (its terminal unusable): the session must still end in the safe
             // state before the process does, or the run is left "crashed" mid-manipulation.
             tracing::error!("TUI failed: {e:#}; aborting the session");
-            let _ = commander.send(crate::session::Command::Abort).await;
+            let _ = tokio::time::timeout(abort_grace(settings), commander.send(crate::session::Command::Abort)).await;
             let ended = await_aborted(&mut task, settings).await;
             return Err(match ended {
                 Ok(_) => e,

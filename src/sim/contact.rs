@@ -52,8 +52,8 @@ fn clearance(a: &Footprint, b: &Footprint) -> f64 {
 const STEPS: usize = 48;
 
 /// `mover`'s new pose after a straight hop to `new` (its orientation `new`'s all the way),
-/// stopped where it first touches one of `others`; one it already touches at the start is
-/// passed, so two that touch can part.
+/// stopped where it first touches one of `others`. One it overlaps at the start is passed; one
+/// it touches (where an earlier hop stopped it) stops it again unless it moves away.
 pub fn stop_at_contact(mover: &Footprint, new: Pose, others: &[Footprint]) -> Pose {
     let old = mover.pose;
     let at = |t: f64| {

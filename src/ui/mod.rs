@@ -77,23 +77,29 @@ const HANGUP_LAG: std::time::Duration = std::time::Duration::from_secs(2);
 
 /// A terminal that goes away fails a draw or ends the input a moment before its SIGHUP is
 /// handled: a failure (or the input's end) followed within [`HANGUP_LAG`] by the hang-up is the
-/// hang-up, so `on_hangup` applies to it, not the failure's way out.
+/// hang-up, so `on_hangup` applies to it, not the failure's way out; a termination in that time
+/// ends the wait at once as a termination.
 async fn hangup_if_signalled(result: anyhow::Result<ExitReason>, rx: &mut mpsc::Receiver<run::Input>) -> anyhow::Result<ExitReason> {
     if !matches!(result, Err(_) | Ok(ExitReason::InputClosed)) {
         return result;
     }
-    let hung_up = async {
+    let signal = async {
         while let Some(input) = rx.recv().await {
-            if input == run::Input::Hangup {
-                return true;
+            if matches!(input, run::Input::Hangup | run::Input::Terminate) {
+                return Some(input);
             }
         }
-        false
+        None
     };
-    match tokio::time::timeout(HANGUP_LAG, hung_up).await {
-        Ok(true) => {
+    match tokio::time::timeout(HANGUP_LAG, signal).await {
+        Ok(Some(run::Input::Hangup)) => {
             tracing::warn!(target: "mamstm::ui", "the terminal failed, then hung up: {result:?}");
             Ok(ExitReason::Hangup)
+        }
+        // A termination (Windows' console closing among them) ends the wait at once.
+        Ok(Some(_)) => {
+            tracing::warn!(target: "mamstm::ui", "the terminal failed, then a termination: {result:?}");
+            Ok(ExitReason::Terminated)
         }
         _ => result,
     }
@@ -120,6 +126,9 @@ mod tests {
                 hangup_if_signalled(Ok(ExitReason::InputClosed), &mut rx).await.unwrap(),
                 ExitReason::Hangup
             );
+            tx.send(run::Input::Terminate).await.unwrap();
+            let r = hangup_if_signalled(Ok(ExitReason::InputClosed), &mut rx).await;
+            assert_eq!(r.unwrap(), ExitReason::Terminated);
         });
     }
 

@@ -109,7 +109,7 @@ fn measure(prep: &Prepared, index: usize, region: &Region, p: &DetectParams, sha
     }
     let (centre, theta, r2, round, lobes) = if elongated {
         let (c, t, r2, l) = orient(prep, comp, &m, peak);
-        (c, t, r2, None, Some(l))
+        (c, t, r2, None, l)
     } else {
         (m.centre, None, 1.0, lone, None)
     };
@@ -155,10 +155,14 @@ fn refit_pairs(prep: &Prepared, regions: &[Region], found: &mut [Found]) {
                 (x, y, prep.v[i])
             })
             .collect();
-        let own = [k, j].map(|f| found[f].lobes.unwrap_or_else(|| start_of(prep, pixels(&found[f]))));
+        let start = |f: usize| found[f].lobes.or_else(|| start_of(prep, pixels(&found[f])));
+        let (Some(a), Some(b)) = (start(k), start(j)) else { continue };
+        let own = [a, b];
         let mut starts = vec![own];
-        if let Some((a, b)) = split::bisect(&joined, &prep.s, nx, prep.pix) {
-            starts.push([start_of(prep, &a), start_of(prep, &b)]);
+        if let Some((a, b)) = split::bisect(&joined, &prep.s, nx, prep.pix)
+            && let (Some(a), Some(b)) = (start_of(prep, &a), start_of(prep, &b))
+        {
+            starts.push([a, b]);
         }
         let near = |f: &Lobes, o: &Lobes| (f.centre.0 - o.centre.0).hypot(f.centre.1 - o.centre.1) < 2.0 * o.half_sep.max(0.1) + 0.1;
         let best = starts
@@ -169,10 +173,14 @@ fn refit_pairs(prep: &Prepared, regions: &[Region], found: &mut [Found]) {
             })
             .max_by(|x, y| x.0.r2.total_cmp(&y.0.r2));
         let Some((fa, fb)) = best else { continue };
-        // The 2-means start may have swapped the two: each result goes to the nearer region.
-        let (ca, _) = (own[0].centre, own[1].centre);
-        let d = |l: &Lobes| (l.centre.0 - ca.0).hypot(l.centre.1 - ca.1);
-        let (fa, fb) = if d(&fa) <= d(&fb) { (fa, fb) } else { (fb, fa) };
+        // The 2-means start may have swapped the two: the results go to the regions so that
+        // both move least from their own starts.
+        let d = |l: &Lobes, o: &Lobes| (l.centre.0 - o.centre.0).hypot(l.centre.1 - o.centre.1);
+        let (fa, fb) = if d(&fa, &own[0]) + d(&fb, &own[1]) <= d(&fb, &own[0]) + d(&fa, &own[1]) {
+            (fa, fb)
+        } else {
+            (fb, fa)
+        };
         for (f, l) in [(k, fa), (j, fb)] {
             let d = &mut found[f].det;
             (d.frame_x_nm, d.frame_y_nm) = l.centre;
@@ -185,12 +193,12 @@ fn refit_pairs(prep: &Prepared, regions: &[Region], found: &mut [Found]) {
 }
 
 /// The two-lobe start of a region from its moments (the one `orient` fits from).
-fn start_of(prep: &Prepared, pixels: &[usize]) -> Lobes {
+fn start_of(prep: &Prepared, pixels: &[usize]) -> Option<Lobes> {
     let m = Moments::of(pixels.iter().map(|&i| (prep.centre(i), prep.v[i].max(0.0))));
     let peak = pixels.iter().map(|&i| prep.v[i]).fold(0.0, f64::max);
     let (l1, l2, axis) = m.axes();
     let guess = [m.centre.0, m.centre.1, axis, 0.7 * l1.sqrt(), 0.6 * l1.sqrt(), l2.sqrt(), peak, peak, 0.0];
-    fit::lobes(guess, 0.0).expect("moments are finite")
+    fit::lobes(guess, 0.0)
 }
 
 /// A round Gaussian fitted within 0.75 × the expected width of `start`, the `others` subtracted.
@@ -228,7 +236,7 @@ fn window(prep: &Prepared, c: (f64, f64), radius: f64) -> impl Iterator<Item = u
 /// Centre, head direction (frame radians) and fit quality of an elongated feature from the
 /// two-lobe fit; falls back to moments, with the head on the side of the brightest pixel.
 /// Last the fit, or the moments' guess where it failed: a joint fit's start.
-fn orient(prep: &Prepared, comp: &[usize], m: &Moments, peak: f64) -> ((f64, f64), Option<f64>, f64, Lobes) {
+fn orient(prep: &Prepared, comp: &[usize], m: &Moments, peak: f64) -> ((f64, f64), Option<f64>, f64, Option<Lobes>) {
     let (nx, ny) = (prep.nx, prep.ny);
     let region = segment::dilate(&mask_of(comp, nx * ny), nx, ny, 3);
     let samples: Vec<(f64, f64, f64)> = (0..nx * ny)
@@ -242,7 +250,7 @@ fn orient(prep: &Prepared, comp: &[usize], m: &Moments, peak: f64) -> ((f64, f64
     let fitted = fit::fit_lobes(&samples, m.centre, axis, 0.7 * l1.sqrt(), 0.6 * l1.sqrt(), l2.sqrt(), peak);
     let moved = |c: (f64, f64)| (c.0 - m.centre.0).hypot(c.1 - m.centre.1);
     match fitted {
-        Some(f) if moved(f.centre) < 2.0 * l1.sqrt() + 0.1 && f.amps.0 > 0.0 => (f.centre, Some(f.theta), f.r2, f),
+        Some(f) if moved(f.centre) < 2.0 * l1.sqrt() + 0.1 && f.amps.0 > 0.0 => (f.centre, Some(f.theta), f.r2, Some(f)),
         _ => {
             let &top = comp
                 .iter()

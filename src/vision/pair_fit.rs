@@ -46,7 +46,8 @@ impl Model<NQ> for Pair {
     }
 }
 
-/// Both molecules refitted together from their separate fits; `None` when the fit diverges.
+/// Both molecules refitted together from their separate fits; `None` when a parameter ends
+/// non-finite.
 /// Each result's `r2` is the pair's.
 pub fn fit_pair(data: &Samples, a: &Lobes, b: &Lobes) -> Option<(Lobes, Lobes)> {
     let mut q = [0.0; NQ];

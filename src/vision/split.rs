@@ -260,15 +260,12 @@ pub fn cut_pairs(regions: Vec<Region>, s: &[f64], nx: usize, pix: (f64, f64), e:
         match twin {
             Some(j) if large(&r) || regions[j].as_ref().is_some_and(large) => {
                 let other = regions[j].take().expect("found");
-                let pixels = r.pixels.into_iter().chain(other.pixels).collect();
-                cut.push(
-                    Region {
-                        pixels,
-                        split: true,
-                        pair: None,
-                    },
-                    2,
-                );
+                let union: Vec<usize> = r.pixels.iter().chain(&other.pixels).copied().collect();
+                match cut.halves(&union) {
+                    Some(halves) => cut.push_halves(halves, 2),
+                    // Not cut as one: the watershed's two stay as they were.
+                    None => cut.out.extend([r, other]),
+                }
             }
             _ => cut.push(r, 2),
         }
@@ -293,27 +290,36 @@ struct Cut<'a> {
 impl Cut<'_> {
     /// Pushes `r`, cut in two while larger than the limit, `depth` cuts deep.
     fn push(&mut self, r: Region, depth: usize) {
-        let a = area(&r.pixels, self.s, self.nx, self.pix);
-        if depth == 0 || a <= self.limit || a > self.most {
-            self.out.push(r);
-            return;
+        match (depth > 0).then(|| self.halves(&r.pixels)).flatten() {
+            Some(halves) => self.push_halves(halves, depth),
+            None => self.out.push(r),
         }
-        let Some((a, b)) = bisect(&r.pixels, self.s, self.nx, self.pix).filter(|(a, b)| self.dips(a, b)) else {
-            self.out.push(r);
-            return;
-        };
+    }
+
+    /// Pushes the two halves of one cut as a pair, each cut further while `depth` allows.
+    fn push_halves(&mut self, (a, b): (Vec<usize>, Vec<usize>), depth: usize) {
         let pair = Some(self.pairs);
         self.pairs += 1;
         for pixels in [a, b] {
             self.push(Region { pixels, split: true, pair }, depth - 1);
         }
     }
+
+    /// The two halves of a region to cut: larger than the limit, not over the most, and
+    /// dipping between the halves; else `None`.
+    fn halves(&self, pixels: &[usize]) -> Option<(Vec<usize>, Vec<usize>)> {
+        let a = area(pixels, self.s, self.nx, self.pix);
+        if a <= self.limit || a > self.most {
+            return None;
+        }
+        bisect(pixels, self.s, self.nx, self.pix).filter(|(a, b)| self.dips(a, b))
+    }
 }
 
 impl Cut<'_> {
-    /// Whether the image dips between the two halves' peaks, to [`DIP`] of the lower one or
-    /// below: two molecules in contact do (side by side, ~0.45 of the peak between them); one
-    /// large round feature does not, and is not cut.
+    /// Whether the image dips, on the line between the two halves' weighted centres, to [`DIP`]
+    /// of the lower half's peak or below: two molecules in contact do; one large round feature
+    /// does not, and is not cut.
     fn dips(&self, a: &[usize], b: &[usize]) -> bool {
         let top = |h: &[usize]| h.iter().copied().max_by(|&x, &y| self.s[x].total_cmp(&self.s[y]));
         let (Some(pa), Some(pb)) = (top(a), top(b)) else { return false };
@@ -336,7 +342,7 @@ impl Cut<'_> {
     }
 }
 
-/// A cut needs the image between the halves' peaks to fall to this fraction of the lower peak.
+/// A cut needs the image between the halves' centres to fall to this fraction of the lower peak.
 const DIP: f64 = 0.8;
 
 /// Major × minor extent of a region, nm².
