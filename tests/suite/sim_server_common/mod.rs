@@ -27,7 +27,7 @@ pub fn start(bin: &str, extra: &[&str], record: &Path, base: u16) -> (Server, u1
         if !(free(port) && free(port + 1)) {
             continue;
         }
-        let child = Command::new(bin)
+        let mut child = Command::new(bin)
             .args(["sim-server", "--port", &port.to_string(), "--ports", "2", "--record"])
             .arg(record)
             .args(extra)
@@ -39,6 +39,12 @@ pub fn start(bin: &str, extra: &[&str], record: &Path, base: u16) -> (Server, u1
         while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
             assert!(Instant::now() < deadline, "sim-server did not start on {port}");
             std::thread::sleep(Duration::from_millis(20));
+        }
+        // Another test's server may have taken the port between the check and the bind: then
+        // the connection went to it, and this one has exited on its failed bind. Next pair.
+        std::thread::sleep(Duration::from_millis(200));
+        if child.try_wait().ok().flatten().is_some() {
+            continue;
         }
         return (Server(child), port);
     }
