@@ -139,7 +139,7 @@ fn measure(prep: &Prepared, index: usize, region: &Region, p: &DetectParams, sha
 /// watershed's cut can leave one molecule's lobe with the other); the better fit is taken,
 /// unless it moves a centre farther than its start allows.
 fn refit_pairs(prep: &Prepared, regions: &[Region], found: &mut [Found]) {
-    let (nx, ny) = (prep.nx, prep.ny);
+    let nx = prep.nx;
     for k in 0..found.len() {
         let Some(id) = regions[found[k].region].pair else { continue };
         let Some(j) = (k + 1..found.len()).find(|&j| regions[found[j].region].pair == Some(id)) else {
@@ -147,14 +147,7 @@ fn refit_pairs(prep: &Prepared, regions: &[Region], found: &mut [Found]) {
         };
         let pixels = |f: &Found| &regions[f.region].pixels;
         let joined: Vec<usize> = pixels(&found[k]).iter().chain(pixels(&found[j])).copied().collect();
-        let grown = segment::dilate(&mask_of(&joined, nx * ny), nx, ny, 3);
-        let samples: Vec<(f64, f64, f64)> = (0..nx * ny)
-            .filter(|&i| grown[i])
-            .map(|i| {
-                let (x, y) = prep.centre(i);
-                (x, y, prep.v[i])
-            })
-            .collect();
+        let samples = samples_around(prep, &joined);
         let start = |f: usize| found[f].lobes.or_else(|| start_of(prep, pixels(&found[f])));
         let (Some(a), Some(b)) = (start(k), start(j)) else { continue };
         let own = [a, b];
@@ -237,15 +230,7 @@ fn window(prep: &Prepared, c: (f64, f64), radius: f64) -> impl Iterator<Item = u
 /// two-lobe fit; falls back to moments, with the head on the side of the brightest pixel.
 /// Last the fit, or the moments' guess where it failed: a joint fit's start.
 fn orient(prep: &Prepared, comp: &[usize], m: &Moments, peak: f64) -> ((f64, f64), Option<f64>, f64, Option<Lobes>) {
-    let (nx, ny) = (prep.nx, prep.ny);
-    let region = segment::dilate(&mask_of(comp, nx * ny), nx, ny, 3);
-    let samples: Vec<(f64, f64, f64)> = (0..nx * ny)
-        .filter(|&i| region[i])
-        .map(|i| {
-            let (x, y) = prep.centre(i);
-            (x, y, prep.v[i])
-        })
-        .collect();
+    let samples = samples_around(prep, comp);
     let (l1, l2, axis) = m.axes();
     let fitted = fit::fit_lobes(&samples, m.centre, axis, 0.7 * l1.sqrt(), 0.6 * l1.sqrt(), l2.sqrt(), peak);
     let moved = |c: (f64, f64)| (c.0 - m.centre.0).hypot(c.1 - m.centre.1);
@@ -266,6 +251,19 @@ fn orient(prep: &Prepared, comp: &[usize], m: &Moments, peak: f64) -> ((f64, f64
             )
         }
     }
+}
+
+/// The working pixels of a region grown by 3, as (x, y, value): what a two-lobe fit reads.
+fn samples_around(prep: &Prepared, pixels: &[usize]) -> Vec<(f64, f64, f64)> {
+    let (nx, ny) = (prep.nx, prep.ny);
+    let grown = segment::dilate(&mask_of(pixels, nx * ny), nx, ny, 3);
+    (0..nx * ny)
+        .filter(|&i| grown[i])
+        .map(|i| {
+            let (x, y) = prep.centre(i);
+            (x, y, prep.v[i])
+        })
+        .collect()
 }
 
 fn mask_of(comp: &[usize], n: usize) -> Vec<bool> {
