@@ -221,6 +221,8 @@ pub struct Agent {
     alarms: Vec<Alarm>,
     /// Effects observed (Cusum clock) until which exploration stays raised after a change.
     explore_until: u64,
+    /// Effects observed (Cusum clock) until which exploration draws the move rates.
+    sample_until: u64,
 }
 
 impl Agent {
@@ -261,6 +263,7 @@ impl Agent {
             change: Cusum::default(),
             alarms: Vec::new(),
             explore_until: 0,
+            sample_until: 0,
             states,
             actions,
             params,

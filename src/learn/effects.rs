@@ -7,7 +7,8 @@
 //! towards "nothing happens" by k₀ = [`PRIOR`] pseudo-observations: one lucky pulse does not outrank
 //! an action that moved the moiety the same way ten times (the winner's curse of plain means).
 //! Exploitation takes the least E d' − BONUS/√n (optimism for the rarely tried); exploration (probability ε) tries an action never tried, and
-//! once every action is tried, one not ruled out (tried ≥ [`RULE_OUT_AFTER`] times, never moved).
+//! once every action is tried, one not ruled out (tried ≥ [`RULE_OUT_AFTER`] times, never moved);
+//! for a while after a tip change it draws the move rates instead ([`Effects::explore_sampled`]).
 //!
 //! Lateral mode is the exception: a drag ends at the goal plus the action's (x, y), so where the
 //! moiety lands depends on the goal. There an effect is held relative to the goal it was aimed at
@@ -295,8 +296,14 @@ impl Effects {
     /// shrunk towards "nothing happens" by [`PRIOR`] pseudo-effects; effects from before the
     /// last tip change count [`OLD_WEIGHT`] each.
     pub fn predict(&self, a: usize, gx: f32, gy: f32) -> f32 {
+        self.predict_with(a, gx, gy, None)
+    }
+
+    /// [`Effects::predict`], after a tip change with the move rates drawn by `draws` (one
+    /// standard normal per tip position: [`Effects::explore_sampled`]).
+    fn predict_with(&self, a: usize, gx: f32, gy: f32, draws: Option<&[f32]>) -> f32 {
         if let Some(r) = self.relearn_now() {
-            return self.predict_relearnt(r, a, gx, gy);
+            return self.predict_relearnt(r, a, gx, gy, draws);
         }
         let d0 = gx.hypot(gy);
         let w = self.window;
@@ -316,8 +323,8 @@ impl Effects {
     }
 
     /// E d'(a) after a tip change (relearn.rs): (1 − p̂)·|g| + p̂·(the shrunk mean distance after
-    /// the action's held moves, old and new at full weight).
-    fn predict_relearnt(&self, r: &Relearn, a: usize, gx: f32, gy: f32) -> f32 {
+    /// the action's held moves, old and new at full weight); with `draws`, p̂ is drawn.
+    fn predict_relearnt(&self, r: &Relearn, a: usize, gx: f32, gy: f32, draws: Option<&[f32]>) -> f32 {
         let d0 = gx.hypot(gy);
         let w = self.window;
         let (mut own, mut old) = ((0.0f32, 0.0f32), (0.0f32, 0.0f32));
@@ -332,7 +339,13 @@ impl Effects {
                 moves += 1.0;
             }
         }
-        let p = r.rate(a, own, (old.0 + 0.5) / (old.1 + 1.0));
+        let mut p = r.rate(a, own, (old.0 + 0.5) / (old.1 + 1.0));
+        if let Some(z) = draws {
+            // Thompson sampling: p̂ plus its standard error times the position's draw, from the
+            // tries it rests on (around the position, weighted; the action's own; the hint).
+            let n = r.tried_at(a) + own.1 + 1.0;
+            p = (p + z[r.position(a)] * (p * (1.0 - p) / n).sqrt()).clamp(0.0, 1.0);
+        }
         (1.0 - p) * d0 + p * sum / moves
     }
 
@@ -347,12 +360,17 @@ impl Effects {
     /// The tried actions allowed by `allow` with the least E d' for (gx, gy), when it is below
     /// |g| (some tried action is predicted to help); ties in `ties`.
     pub fn best(&self, gx: f32, gy: f32, bonus: f32, allow: &dyn Fn(usize) -> bool, ties: &mut Vec<usize>) -> Option<f32> {
+        self.best_with(gx, gy, bonus, allow, ties, None)
+    }
+
+    /// [`Effects::best`], with the move rates drawn after a tip change when `draws` is given.
+    fn best_with(&self, gx: f32, gy: f32, bonus: f32, allow: &dyn Fn(usize) -> bool, ties: &mut Vec<usize>, draws: Option<&[f32]>) -> Option<f32> {
         if let Some(pl) = &self.pooled {
             return pl.best(gx, gy, bonus, allow, ties, (self.changed_at, OLD_WEIGHT, PRIOR));
         }
         let scored = (0..self.len())
             .filter(|&a| self.held[a] > 0 && allow(a))
-            .map(|a| (a, self.predict(a, gx, gy) - bonus / (self.held[a] as f32).sqrt()));
+            .map(|a| (a, self.predict_with(a, gx, gy, draws) - bonus / (self.held[a] as f32).sqrt()));
         super::least::least(scored, gx.hypot(gy), ties)
     }
 
@@ -375,36 +393,6 @@ impl Effects {
         }
     }
 
-    /// Exploration's set after a tip change (vertical mode): the open actions at the tip
-    /// positions least tried since the change, so the new move rates are learnt over the whole
-    /// box and not only where the agent happens to pulse; empty when none is open.
-    fn least_tried_set(&self, r: &Relearn, allow: &dyn Fn(usize) -> bool, out: &mut Vec<usize>) {
-        out.clear();
-        let open = |a: usize| allow(a) && !self.ruled_out(a);
-        if let Some(least) = (0..self.len()).filter(|&a| open(a)).map(|a| r.tried_at(a)).min_by(f32::total_cmp) {
-            out.extend((0..self.len()).filter(|&a| open(a) && r.tried_at(a) == least));
-        }
-    }
-
-    /// Keeps, of the least-tried set after a tip change, the actions whose held moves would bring
-    /// the moiety closest to (gx, gy) (a rate is learnt as well from a useful pulse as from a
-    /// useless one); all of them when none of those moves helps.
-    fn aim(&self, gx: f32, gy: f32, set: &mut Vec<usize>) {
-        if set.len() < 2 {
-            return;
-        }
-        let d0 = gx.hypot(gy);
-        let after_moves = |a: usize| {
-            let moves = self.held(a).iter().filter(|e| !self.still(e));
-            let (sum, n) = moves.fold((PRIOR * d0, PRIOR), |(s, n), e| (s + (gx - e[0]).hypot(gy - e[1]), n + 1.0));
-            sum / n
-        };
-        let mut best = Vec::new();
-        if super::least::least(set.iter().map(|&a| (a, after_moves(a))), d0, &mut best).is_some() {
-            *set = best;
-        }
-    }
-
     /// The greedy action for (gx, gy), ties and "nothing helps" broken by `rng` (an exploration
     /// draw then); None when `allow` allows nothing.
     pub fn greedy(&self, gx: f32, gy: f32, bonus: f32, allow: &dyn Fn(usize) -> bool, rng: &mut impl Rng, buf: &mut Vec<usize>) -> Option<usize> {
@@ -414,16 +402,36 @@ impl Effects {
         (!buf.is_empty()).then(|| buf[rng.random_range(0..buf.len())])
     }
 
-    /// An exploration draw: from [`Effects::explore_set`], or with `aim` = Some(goal vector) after
-    /// a tip change from the least-tried positions' actions aimed at that goal (the agent aims
-    /// while it explores more after a change); None when `allow` allows nothing.
-    pub fn explore(&self, aim: Option<(f32, f32)>, allow: &dyn Fn(usize) -> bool, rng: &mut impl Rng, buf: &mut Vec<usize>) -> Option<usize> {
-        buf.clear();
-        if let (Some(r), Some((gx, gy))) = (self.relearn_now(), aim) {
-            self.least_tried_set(r, allow, buf);
-            self.aim(gx, gy, buf);
-        }
-        if buf.is_empty() {
+    /// An exploration draw from [`Effects::explore_set`]; None when `allow` allows nothing.
+    pub fn explore(&self, allow: &dyn Fn(usize) -> bool, rng: &mut impl Rng, buf: &mut Vec<usize>) -> Option<usize> {
+        self.explore_set(allow, buf);
+        (!buf.is_empty()).then(|| buf[rng.random_range(0..buf.len())])
+    }
+
+    /// Whether exploration can draw move rates ([`Effects::explore_sampled`]): vertical mode
+    /// after a tip change.
+    pub fn samples_rates(&self) -> bool {
+        self.relearn_now().is_some()
+    }
+
+    /// An exploration draw after a tip change (Thompson sampling): the action with the least E d'
+    /// for (gx, gy) when every tip position's move rate is drawn from what is known of it
+    /// (`draws`: one standard normal per tip position, shared by its actions, as the rate is
+    /// mostly the position's). Tries go where a rate could still make an action the best: to
+    /// the promising positions little tried and to a lucky streak's, which a plain draw over the
+    /// whole box reaches only by chance. Outside vertical mode after a change, or when no draw
+    /// helps, as [`Effects::greedy`] without a bonus.
+    pub fn explore_sampled(
+        &self,
+        gx: f32,
+        gy: f32,
+        draws: &[f32],
+        allow: &dyn Fn(usize) -> bool,
+        rng: &mut impl Rng,
+        buf: &mut Vec<usize>,
+    ) -> Option<usize> {
+        let draws = (draws.len() == self.relearn_now().map_or(0, Relearn::positions)).then_some(draws);
+        if self.best_with(gx, gy, 0.0, allow, buf, draws).is_none() {
             self.explore_set(allow, buf);
         }
         (!buf.is_empty()).then(|| buf[rng.random_range(0..buf.len())])

@@ -81,6 +81,16 @@ impl Relearn {
         }
     }
 
+    /// Action a's tip position (an index below [`Relearn::positions`]).
+    pub fn position(&self, a: usize) -> usize {
+        self.pos_of[a] as usize
+    }
+
+    /// Number of tip positions.
+    pub fn positions(&self) -> usize {
+        self.tried.len()
+    }
+
     /// Weighted tries since the change around action a's tip position.
     pub fn tried_at(&self, a: usize) -> f32 {
         self.near_tried[self.pos_of[a] as usize]

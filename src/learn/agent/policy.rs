@@ -7,6 +7,7 @@ use crate::learn::effects::Effects;
 use crate::learn::effects_file;
 use crate::learn::transition::Transition;
 use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
 use std::path::Path;
 
 impl Agent {
@@ -32,10 +33,12 @@ impl Agent {
         let mut buf = std::mem::take(&mut self.ties);
         let explore = self.rng.random::<f64>() < self.epsilon_now();
         let (gx, gy) = (g.0 as f32, g.1 as f32);
-        let action = if explore {
-            // Aimed while exploration is raised after a tip change (agent/tip.rs), plain after.
-            let aim = self.relearning().then_some((gx, gy));
-            fx.explore(aim, &allow, &mut self.rng, &mut buf)
+        let action = if explore && self.sampling() && fx.samples_rates() {
+            // For a while after a tip change exploration draws the move rates (agent/tip.rs).
+            let draws: Vec<f32> = (0..self.actions.n_pos()).map(|_| StandardNormal.sample(&mut self.rng)).collect();
+            fx.explore_sampled(gx, gy, &draws, &allow, &mut self.rng, &mut buf)
+        } else if explore {
+            fx.explore(&allow, &mut self.rng, &mut buf)
         } else {
             fx.greedy(gx, gy, crate::learn::effects::BONUS, &allow, &mut self.rng, &mut buf)
         };

@@ -2,8 +2,8 @@
 //! (`learn/change.rs`), and what it does when a change is suspected or marked by the operator:
 //! the effects from before count [`crate::learn::effects::OLD_WEIGHT`] each from then on (a hint
 //! of what each action did, soon outweighed by what it does now), the actions it ruled out are
-//! open again, and for a while it explores more, aimed at the tip positions least tried since
-//! the change (`Effects::explore`).
+//! open again, for a while it explores more, and for longer its exploration draws the move
+//! rates (Thompson sampling, `Effects::explore_sampled`).
 
 use super::Agent;
 use crate::learn::change::Alarm;
@@ -12,6 +12,10 @@ use crate::learn::change::Alarm;
 pub const EPSILON_AFTER: f64 = 0.5;
 /// Effects for which exploration stays at [`EPSILON_AFTER`].
 pub const EXPLORE_FOR: u64 = 100;
+/// Effects for which exploration draws the move rates (Thompson sampling) after a change; then
+/// it is the plain rule again, untried actions first (a false alarm must not stop the agent
+/// trying new actions for good).
+pub const SAMPLE_FOR: u64 = 1000;
 
 impl Agent {
     /// Takes the score of the effect just observed; on an alarm, adapts (module doc).
@@ -42,11 +46,12 @@ impl Agent {
     /// Down-weights the effects older than the last `recent` ones observed and raises
     /// exploration; the paper's agent has no effects to down-weight (its Q-table learns on).
     fn adapt(&mut self, recent: u64) {
-        let until = self.change.clock() + EXPLORE_FOR;
+        let now = self.change.clock();
         let Some(fx) = self.effects.as_mut() else { return };
         let since = (fx.clock() as u64).saturating_sub(recent) as u32;
         fx.tip_changed_at(since);
-        self.explore_until = until;
+        self.explore_until = now + EXPLORE_FOR;
+        self.sample_until = now + SAMPLE_FOR;
     }
 
     /// The changes suspected or marked so far.
@@ -57,6 +62,11 @@ impl Agent {
     /// Whether exploration is raised after a change (for [`EXPLORE_FOR`] effects).
     pub(super) fn relearning(&self) -> bool {
         self.change.clock() < self.explore_until
+    }
+
+    /// Whether exploration draws the move rates (for [`SAMPLE_FOR`] effects after a change).
+    pub(super) fn sampling(&self) -> bool {
+        self.change.clock() < self.sample_until
     }
 
     /// ε now: raised for a while after a change.

@@ -56,12 +56,12 @@ fn exploration_tries_new_actions_first() {
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let mut buf = Vec::new();
     for _ in 0..50 {
-        let a = e.explore(None, &|_| true, &mut rng, &mut buf).unwrap();
+        let a = e.explore(&|_| true, &mut rng, &mut buf).unwrap();
         assert!(a == 1 || a == 3, "{a}");
     }
     e.observe(1, 0.0, 0.0, 0.0);
     e.observe(3, 0.0, 0.0, 0.0);
-    assert_eq!(e.explore(None, &|a| a != 0, &mut rng, &mut buf).map(|a| a != 0), Some(true));
+    assert_eq!(e.explore(&|a| a != 0, &mut rng, &mut buf).map(|a| a != 0), Some(true));
 }
 
 #[test]
@@ -115,37 +115,56 @@ fn after_a_tip_change_old_effects_are_a_hint_and_ruled_out_actions_reopen() {
 }
 
 #[test]
-fn after_a_tip_change_exploration_goes_to_the_least_tried_positions_and_aims() {
+fn after_a_tip_change_exploration_draws_the_move_rates() {
     use crate::config::input::{Input, Mode};
+    use rand_distr::{Distribution, StandardNormal};
     let space = Input::paper().actions_for(Mode::Vertical).clone();
     let n = space.n_pos();
-    let mut e = Effects::new(space.len(), 8).by_position(&space);
-    // Before the change: action n + 60 (tip position 60, the centre) moved the moiety 1 nm along
-    // x, action 60 1 nm along y.
+    let mut e = Effects::new(space.len(), WINDOW).by_position(&space);
+    // Tip positions 0 (a corner), 60 (the centre) and 120 (the far corner) are more than 0.75 nm
+    // apart: they share no counts. Before the change actions 0 and n + 60 moved the moiety 1 nm
+    // along x, action 120 1.2 nm, 4 times each.
     for _ in 0..4 {
+        e.observe(0, 1.0, 0.0, 0.0);
         e.observe(n + 60, 1.0, 0.0, 0.0);
-        e.observe(60, 0.0, 1.0, 0.0);
+        e.observe(120, 1.2, 0.0, 0.0);
     }
-    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
     let mut buf = Vec::new();
-    // Before any change exploration draws the untried actions, as always.
-    let a = e.explore(Some((2.0, 0.0)), &|_| true, &mut rng, &mut buf).unwrap();
-    assert!(a != 60 && a != n + 60 && buf.len() == space.len() - 2, "{a}, {} in the set", buf.len());
+    let zeros = vec![0.0f32; n];
+    let greedy = |e: &Effects, rng: &mut ChaCha8Rng, buf: &mut Vec<usize>| e.greedy(2.0, 0.0, 0.0, &|_| true, rng, buf);
+    // Before any change nothing is drawn: the greedy choice.
+    assert!(!e.samples_rates());
+    let wild: Vec<f32> = (0..n).map(|k| if k == 60 { -3.0 } else { 3.0 }).collect();
+    assert_eq!(
+        e.explore_sampled(2.0, 0.0, &wild, &|_| true, &mut rng, &mut buf),
+        greedy(&e, &mut rng, &mut buf)
+    );
     e.tip_changed_at(e.clock());
-    // Since the change only the edge of the box was tried: the 3 × 3 positions round the centre
-    // are the least tried (the edges' counts reach 0.75 nm in), and of their actions exploration
-    // takes the one whose moves bring the goal closer.
-    let edge = |p: usize| matches!(p % 11, 0 | 10) || matches!(p / 11, 0 | 10);
-    for p in (0..n).filter(|&p| edge(p)) {
-        e.observe(p, 0.0, 0.0, 0.0);
+    assert!(e.samples_rates());
+    // Since the change: action 0 moved 16 times in 20 (a rate well known), n + 60 once in once
+    // (a rate hardly known), 120 never in 20.
+    for k in 0..20 {
+        e.observe(0, if k % 5 == 0 { 0.0 } else { 1.0 }, 0.0, 0.0);
+        e.observe(120, 0.0, 0.0, 0.0);
     }
-    for _ in 0..20 {
-        assert_eq!(e.explore(Some((2.0, 0.0)), &|_| true, &mut rng, &mut buf), Some(n + 60));
-        assert_eq!(e.explore(Some((0.0, 2.0)), &|_| true, &mut rng, &mut buf), Some(60));
+    e.observe(n + 60, 1.0, 0.0, 0.0);
+    // Draws of 0 give the greedy choice (without a bonus).
+    let want = greedy(&e, &mut rng, &mut buf);
+    assert_eq!(e.explore_sampled(2.0, 0.0, &zeros, &|_| true, &mut rng, &mut buf), want);
+    // Drawn rates: both promising actions are tried (their E d' are 1.22 and 1.24 nm, n + 60's
+    // rate 0.94 ± 0.08), the one that stopped moving never.
+    let mut chosen = [0usize; 3];
+    for _ in 0..400 {
+        let draws: Vec<f32> = (0..n).map(|_| StandardNormal.sample(&mut rng)).collect();
+        match e.explore_sampled(2.0, 0.0, &draws, &|_| true, &mut rng, &mut buf) {
+            Some(0) => chosen[0] += 1,
+            Some(a) if a == n + 60 => chosen[1] += 1,
+            Some(120) => chosen[2] += 1,
+            other => panic!("{other:?}: an action never tried since or before the change"),
+        }
     }
-    // A goal no held move helps: any action round the centre may be drawn.
-    e.explore(Some((-2.0, -2.0)), &|_| true, &mut rng, &mut buf);
-    let central = |a: usize| (4..=6).contains(&(a % n % 11)) && (4..=6).contains(&(a % n / 11));
-    assert_eq!(buf.len(), 9 * space.mask.pairs.len(), "{buf:?}");
-    assert!(buf.iter().all(|&a| central(a)));
+    assert!(chosen[0] >= 40 && chosen[1] >= 40 && chosen[2] == 0, "{chosen:?} (greedy: {want:?})");
+    // Draws of the wrong length are not used.
+    assert_eq!(e.explore_sampled(2.0, 0.0, &wild[..5], &|_| true, &mut rng, &mut buf), want);
 }
