@@ -123,7 +123,7 @@ impl Effects {
         r.clear();
         self.each_held(|a, e, stamp| {
             if stamp >= self.changed_at {
-                r.count(a, !self.still(e), 1.0);
+                r.count(a, self.shifted(e), 1.0);
             }
         });
         self.relearn = Some(r);
@@ -221,6 +221,12 @@ impl Effects {
         super::change::score(&fresh, e, self.goal_relative)
     }
 
+    /// Whether a held effect shifted the moiety beyond the detection noise (a rotation alone
+    /// does not: it brings the moiety no closer).
+    fn shifted(&self, e: &[f32; 3]) -> bool {
+        e[0].hypot(e[1]) >= super::change::STILL_NM
+    }
+
     /// Whether a held effect is "still" (moved less than the detection noise).
     fn still(&self, e: &[f32; 3]) -> bool {
         super::change::still(e, self.goal_relative)
@@ -279,9 +285,9 @@ impl Effects {
         }
         if let Some(mut r) = self.relearn.take() {
             if evicts && self.stamps[i] >= self.changed_at {
-                r.count(a, !self.still(&self.samples[i]), -1.0);
+                r.count(a, self.shifted(&self.samples[i]), -1.0);
             }
-            r.count(a, !self.still(&[dx, dy, rot_deg]), 1.0);
+            r.count(a, self.shifted(&[dx, dy, rot_deg]), 1.0);
             self.relearn = Some(r);
         }
         self.samples[i] = [dx, dy, rot_deg];
@@ -323,14 +329,18 @@ impl Effects {
     }
 
     /// E d'(a) after a tip change (relearn.rs): (1 − p̂)·|g| + p̂·(the shrunk mean distance after
-    /// the action's held moves, old and new at full weight); with `draws`, p̂ is drawn.
+    /// the action's held shifts, old and new at full weight), p̂ its rate of shifts; with
+    /// `draws`, p̂ is drawn. A rotation alone counts as no shift: it leaves the distance as it
+    /// was, and counted as a move it mixed the rotation rate, which the new tip need not change,
+    /// into the relearnt shift rate (in the simulator a pulse with y ≠ 0 turns the moiety with a chance of about 0.4 wherever the
+    /// tip sits).
     fn predict_relearnt(&self, r: &Relearn, a: usize, gx: f32, gy: f32, draws: Option<&[f32]>) -> f32 {
         let d0 = gx.hypot(gy);
         let w = self.window;
         let (mut own, mut old) = ((0.0f32, 0.0f32), (0.0f32, 0.0f32));
         let (mut sum, mut moves) = (PRIOR * d0, PRIOR);
         for (k, e) in self.held(a).iter().enumerate() {
-            let moved = !self.still(e);
+            let moved = self.shifted(e);
             let tally = if self.stamps[a * w + k] >= self.changed_at { &mut own } else { &mut old };
             tally.1 += 1.0;
             if moved {

@@ -8,7 +8,9 @@
 //!   p_pos  = (m_pos + N·p_near) / (n_pos + N)                  its tip position
 //!   p_near = (Σ_q w_q·m_q + p_old,a) / (Σ_q w_q·n_q + 1)       the neighbours q ≠ pos
 //!
-//! m / n moved / tried since the change, K = [`SHRINK`], N = [`NEAR`], w_q = exp(−r²/2h²) over
+//! m / n shifted / tried since the change ("shifted": moved beyond the detection noise; a rotation
+//! alone is not counted, it brings the moiety no closer and its rate need not change with the
+//! tip), K = [`SHRINK`], N = [`NEAR`], w_q = exp(−r²/2h²) over
 //! the positions q within 3h of it (h = [`KERNEL_NM`]: the rate to move a moiety varies smoothly
 //! with where the tip sits, on the scale of the moiety), p_old,a the action's held rate from
 //! before (the hint). Before any change nothing here is used: the first phase is unchanged.

@@ -191,18 +191,17 @@ fn the_model_agent_notices_a_tip_change_and_not_a_steady_tip() {
 
 /// Issue 24's recovery target, as the issue states it: `bench --protocol tip-change --agent
 /// model --seeds 10` on docs/environments/tip-change.json recovers (learned / oracle back within
-/// 10 % of its level before the change) within 300 manipulations. About 35 s in release; ignored
-/// because the whole suite must stay inside CI's budget. It fails today: measured 350 on seeds
-/// 1–10 (M 56.35 at 300 against a bound of 56.2), 550 on seeds 11–20 (docs/agents.md).
+/// 10 % of its level before the change) within 300 manipulations. Followed to 300 only (about
+/// 30 s in release on 2 cores). Measured 2026-12-25: 250 (M 55.1 at 250 against a bound of
+/// 56.2), per seed 150 … 350; 200 on seeds 11–20 (docs/agents.md, "Tip changes").
 #[test]
-#[ignore = "the 10-seed tip-change bench, about 35 s in release; run with --ignored --nocapture"]
 fn the_recovery_target() {
     let dir = tempfile::tempdir().unwrap();
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_mamstm"))
         .current_dir(root)
         .args(["bench", "--protocol", "tip-change", "--input", "docs/environments/tip-change.json"])
-        .args(["--agent", "model", "--seeds", "10", "--no-optimal", "--horizon", "600", "--out"])
+        .args(["--agent", "model", "--seeds", "10", "--no-optimal", "--horizon", "300", "--out"])
         .arg(dir.path())
         .output()
         .unwrap();

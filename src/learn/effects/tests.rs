@@ -168,3 +168,26 @@ fn after_a_tip_change_exploration_draws_the_move_rates() {
     // Draws of the wrong length are not used.
     assert_eq!(e.explore_sampled(2.0, 0.0, &wild[..5], &|_| true, &mut rng, &mut buf), want);
 }
+
+#[test]
+fn after_a_tip_change_a_rotation_alone_is_not_a_move() {
+    use crate::config::input::{Input, Mode};
+    let space = Input::paper().actions_for(Mode::Vertical).clone();
+    let n = space.n_pos();
+    let mut e = Effects::new(space.len(), WINDOW).by_position(&space);
+    // Before the change action n + 5 shifted the moiety 1 nm along x, 6 times.
+    for _ in 0..6 {
+        e.observe(n + 5, 1.0, 0.0, 0.0);
+    }
+    e.tip_changed_at(e.clock());
+    // Since then it only turns it (60°, in place), 8 times: for the distance to the goal that is
+    // nothing, so the prediction for a goal 3 nm along x is close to "nothing happens" (2.91 nm).
+    // Counted as moves, the rotations kept the old shifts' promise: 2.62 nm.
+    for _ in 0..8 {
+        e.observe(n + 5, 0.0, 0.0, 60.0);
+    }
+    let d = e.predict(n + 5, 3.0, 0.0);
+    assert!(d > 2.85, "{d}");
+    // Still not ruled out: it does something.
+    assert!(!e.ruled_out(n + 5));
+}
