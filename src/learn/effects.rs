@@ -332,8 +332,8 @@ impl Effects {
     /// the action's held shifts, old and new at full weight), p̂ its rate of shifts; with
     /// `draws`, p̂ is drawn. A rotation alone counts as no shift: it leaves the distance as it
     /// was, and counted as a move it mixed the rotation rate, which the new tip need not change,
-    /// into the relearnt shift rate (in the simulator a pulse with y ≠ 0 turns the moiety with a chance of about 0.4 wherever the
-    /// tip sits).
+    /// into the relearnt shift rate (in the simulator a pulse with y ≠ 0 turns the moiety with a
+    /// chance of about 0.4 wherever the tip sits).
     fn predict_relearnt(&self, r: &Relearn, a: usize, gx: f32, gy: f32, draws: Option<&[f32]>) -> f32 {
         let d0 = gx.hypot(gy);
         let w = self.window;

@@ -153,7 +153,7 @@ fn after_a_tip_change_exploration_draws_the_move_rates() {
     let want = greedy(&e, &mut rng, &mut buf);
     assert_eq!(e.explore_sampled(2.0, 0.0, &zeros, &|_| true, &mut rng, &mut buf), want);
     // Drawn rates: both promising actions are tried (their E d' are 1.22 and 1.24 nm, n + 60's
-    // rate 0.94 ± 0.08), the one that stopped moving never.
+    // rate 0.94 ± 0.14), the one that stopped moving never.
     let mut chosen = [0usize; 3];
     for _ in 0..400 {
         let draws: Vec<f32> = (0..n).map(|_| StandardNormal.sample(&mut rng)).collect();
